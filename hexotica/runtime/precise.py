@@ -1,0 +1,214 @@
+"""Precise timing: a microsecond-timeout loop, and a hybrid sleep-then-yield wait for any loop.
+
+Theory of operation
+-------------------
+Two things make an asyncio timer late on Linux:
+
+1. CPython's epoll and poll selectors round every timeout *up* to whole milliseconds, so a timer
+   on the default loop fires 0..1 ms late before the OS even starts waking the thread.
+   ``select()`` takes a ``timeval``: :class:`PreciseEventLoop` is the standard selector loop on
+   ``selectors.SelectSelector``, which removes that rounding (measured here: p50 565 us -> 110 us).
+2. The OS (a shared VM here) wakes a sleeping thread 60-100 us late at the median, with a long
+   tail. No timeout fixes that; only being awake already does. :class:`HybridWait` sleeps until a
+   *margin* before the deadline, then yields to the loop (``sleep(0)``, or ``call_soon`` in a
+   callback) until the deadline has passed. Other tasks and I/O keep running while it spins,
+   because every spin iteration is a full loop iteration.
+
+The margin trades CPU for precision. Adaptive mode (the default) keeps the last ``window``
+*oversleeps* (how late the coarse sleep woke) and picks the margin that covers their
+``quantile`` (p99 by default), lowered if needed so that the predicted spinning, from the same
+samples and the observed interval between waits, stays within ``spin_budget`` of one core. The
+cost is reported beside the precision: :attr:`HybridWait.spin_fraction`.
+
+On a virtual loop a hybrid wait is a plain timer wait: spinning would never see the clock move.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import selectors
+from collections.abc import Coroutine
+from typing import Any, TypeVar, final
+
+T = TypeVar("T")
+
+
+class PreciseEventLoop(asyncio.SelectorEventLoop):
+    """The standard selector event loop on ``select()``, whose timeouts have microsecond resolution.
+
+    ``select()`` handles file descriptors below ``FD_SETSIZE`` (1024) only: fine for a robot's few
+    serial ports and sockets, not for a server with thousands of connections.
+    """
+
+    #: FixedRateTask reads this: its default wait here is an adaptive :class:`HybridWait`.
+    prefers_hybrid_wait = True
+
+    def __init__(self) -> None:
+        super().__init__(selectors.SelectSelector())
+
+
+def precise_loop_factory() -> PreciseEventLoop:
+    """A new :class:`PreciseEventLoop`; usable as ``asyncio.Runner(loop_factory=...)``."""
+    return PreciseEventLoop()
+
+
+def run_precise(main: Coroutine[Any, Any, T], *, debug: bool = False) -> T:
+    """Run ``main`` to completion on a :class:`PreciseEventLoop`, like :func:`asyncio.run`."""
+    with asyncio.Runner(debug=debug, loop_factory=precise_loop_factory) as runner:
+        return runner.run(main)
+
+
+@final
+class HybridWait:
+    """Sleep until ``margin`` before a deadline, then yield to the loop until it is due.
+
+    ``margin=None`` (default) adapts the margin as the module docstring says, starting from
+    ``initial_margin``; a number fixes it. ``spin_budget`` is the fraction of one core that the
+    adaptive margin may spend spinning (0.15 = 15%); ``max_margin`` bounds it in any case.
+
+    One instance serves one periodic waiter (its statistics assume a single sequence of waits);
+    give each :class:`~hexotica.runtime.FixedRateTask` its own.
+    """
+
+    __slots__ = (
+        "_adaptive",
+        "_guard",
+        "_max_margin",
+        "_oversleep",
+        "_quantile",
+        "_since_update",
+        "_spin_budget",
+        "_update_every",
+        "_window",
+        "first_wake",
+        "last_wake",
+        "late_wakes",
+        "margin",
+        "spin_time",
+        "waits",
+    )
+
+    def __init__(
+        self,
+        margin: float | None = None,
+        *,
+        initial_margin: float = 150e-6,
+        spin_budget: float = 0.15,
+        quantile: float = 0.99,
+        guard: float = 10e-6,
+        max_margin: float = 2e-3,
+        window: int = 512,
+        update_every: int = 64,
+    ) -> None:
+        if margin is not None and margin < 0:
+            raise ValueError(f"margin must be >= 0 s, got {margin}")
+        if not 0 < spin_budget <= 1:
+            raise ValueError(f"spin_budget must be within (0, 1], got {spin_budget}")
+        if not 0 < quantile <= 1:
+            raise ValueError(f"quantile must be within (0, 1], got {quantile}")
+        self._adaptive = margin is None
+        #: the current margin, seconds
+        self.margin = min(initial_margin, max_margin) if margin is None else margin
+        self._spin_budget = spin_budget
+        self._quantile = quantile
+        self._guard = guard
+        self._max_margin = max_margin
+        self._window = window
+        self._update_every = update_every
+        self._oversleep: list[float] = []
+        self._since_update = 0
+        #: coarse wakes so far, and those that woke after the deadline already
+        self.waits = 0
+        self.late_wakes = 0
+        #: seconds spent yielding between the coarse wake and the deadline
+        self.spin_time = 0.0
+        self.first_wake = math.nan
+        self.last_wake = math.nan
+
+    @property
+    def adaptive(self) -> bool:
+        return self._adaptive
+
+    @property
+    def spin_fraction(self) -> float:
+        """Time spent spinning / time since the first coarse wake: the CPU this wait costs."""
+        elapsed = self.last_wake - self.first_wake
+        return self.spin_time / elapsed if elapsed > 0 else math.nan
+
+    def coarse_time(self, deadline: float) -> float:
+        """When to set the coarse timer for ``deadline``."""
+        return deadline - self.margin
+
+    def woke(self, armed_at: float, now: float, deadline: float) -> None:
+        """Account a coarse wake at ``now`` of a timer set for ``armed_at`` (hot path)."""
+        self.waits += 1
+        if self.waits == 1:
+            self.first_wake = now
+        self.last_wake = now
+        if now >= deadline:
+            self.late_wakes += 1
+        if not self._adaptive:
+            return
+        samples = self._oversleep
+        samples.append(now - armed_at)
+        if len(samples) > self._window:
+            del samples[0]
+        self._since_update += 1
+        if self._since_update >= self._update_every:
+            self._since_update = 0
+            self._update_margin()
+
+    def spun(self, seconds: float) -> None:
+        """Account ``seconds`` spent yielding until the deadline."""
+        self.spin_time += seconds
+
+    def _update_margin(self) -> None:
+        samples = sorted(self._oversleep)
+        n = len(samples)
+        wanted = samples[min(n - 1, math.ceil(self._quantile * n) - 1)] + self._guard
+        wanted = min(wanted, self._max_margin)
+        interval = (self.last_wake - self.first_wake) / max(1, self.waits - 1)
+        allowed = _margin_for_spin(samples, self._spin_budget * interval)
+        self.margin = max(0.0, min(wanted, allowed))
+
+    async def sleep_until(self, deadline: float) -> None:
+        """Return at the first loop iteration at or after ``deadline`` (loop time)."""
+        loop = asyncio.get_running_loop()
+        if getattr(loop, "is_virtual", False):
+            await asyncio.sleep(max(0.0, deadline - loop.time()))
+            return
+        coarse = self.coarse_time(deadline)
+        if coarse > loop.time():
+            fut: asyncio.Future[None] = loop.create_future()
+            handle = loop.call_at(coarse, _resolve, fut)
+            try:
+                await fut
+            finally:
+                handle.cancel()
+        now = loop.time()
+        self.woke(coarse, now, deadline)
+        start = now
+        while now < deadline:
+            await asyncio.sleep(0)
+            now = loop.time()
+        self.spun(now - start)
+
+
+def _margin_for_spin(sorted_oversleep: list[float], spin_allowed: float) -> float:
+    """The largest margin M whose mean spin, mean(max(0, M - oversleep)), is ``spin_allowed``."""
+    n = len(sorted_oversleep)
+    prefix = 0.0
+    for j, s in enumerate(sorted_oversleep):
+        # For M in [s_j, s_j+1]: mean spin = ((j + 1) * M - sum(s_0..s_j)) / n.
+        prefix += s
+        upper = sorted_oversleep[j + 1] if j + 1 < n else math.inf
+        m = (spin_allowed * n + prefix) / (j + 1)
+        if m <= upper:
+            return max(m, s)
+    return math.inf  # pragma: no cover - the last segment is unbounded
+
+
+def _resolve(fut: asyncio.Future[None]) -> None:
+    if not fut.done():
+        fut.set_result(None)

@@ -1,0 +1,318 @@
+"""Fixed-rate tasks: a step run once per tick, on absolute deadlines from the running loop's clock.
+
+Theory of operation
+-------------------
+Tick ``k`` is due at ``start + k / rate_hz`` on ``loop.time()``; the deadline is computed from
+``k`` every time, never accumulated, so neither a late wake nor float rounding can make the rate
+drift (the seed's ``leg_handler`` interrupt had a hardware timer for that; we have arithmetic).
+
+Two engines, picked from the step:
+
+- a plain callable runs straight from a timer callback that re-arms itself with
+  ``loop.call_at``: no coroutine, no Task, no Future per tick (the cheap path, ~3x faster on
+  virtual time, and the one the leg controllers use);
+- a coroutine function runs inside :meth:`FixedRateTask.run`'s own task, awaited once per tick.
+
+Waiting for a deadline is a plain timer, or a :class:`~hexotica.runtime.HybridWait` (sleep to a
+margin before it, then yield until due). The default, ``wait="auto"``, is hybrid on a
+:class:`~hexotica.runtime.PreciseEventLoop` and a plain timer elsewhere: on a host's ordinary
+loop we never burn CPU unasked, and on a virtual loop spinning would never see time move.
+
+Overrun (the step ended after the next deadline, or the loop woke after it): with
+``Overrun.SKIP`` the latest due tick runs at once and the ones before it are skipped and counted
+in ``stats.missed``; there is never a burst. With ``Overrun.CATCH_UP`` every tick runs, in order,
+as fast as possible until the schedule is met again.
+
+Lifecycle: IDLE -> RUNNING (inside :meth:`run`) -> STOPPED. :meth:`stop` lets a running step finish
+and then makes :meth:`run` return; cancelling the task running :meth:`run` cancels the pending
+timer (and, for a coroutine step, the step itself) and leaves nothing scheduled. An exception
+from the step stops the task and propagates out of :meth:`run`. A stopped task may run again.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import enum
+import inspect
+import math
+from collections.abc import Awaitable, Callable
+from time import perf_counter
+from typing import Literal, cast, final
+
+from hexotica.runtime.precise import HybridWait
+from hexotica.runtime.stats import DEFAULT_WINDOW, TaskStats
+
+
+class Overrun(enum.Enum):
+    """What a late task does about the ticks it missed."""
+
+    #: skip the ticks that are already missed, count them in ``stats.missed``; run the latest
+    #: due tick at once (default)
+    SKIP = "skip"
+    #: run every missed tick, back to back, until the schedule is met again
+    CATCH_UP = "catch-up"
+
+
+class TaskState(enum.Enum):
+    IDLE = "idle"
+    STARTING = "starting"
+    RUNNING = "running"
+    STOPPED = "stopped"
+
+
+WaitArg = HybridWait | Literal["auto"] | None
+
+
+@final
+class FixedRateTask:
+    """Call ``step()`` at ``rate_hz`` on absolute deadlines (see the module docstring).
+
+    ``step`` is a plain callable or a coroutine function, called with no argument once per tick.
+    ``start_at`` (loop time) is the deadline of tick 0; default: when :meth:`run` begins.
+    ``wait`` is ``"auto"``, ``None`` (plain timers) or a :class:`HybridWait` of this task's own.
+    ``window`` is the number of recent ticks kept for percentiles.
+    """
+
+    def __init__(
+        self,
+        step: Callable[[], object],
+        rate_hz: float,
+        *,
+        name: str = "",
+        overrun: Overrun = Overrun.SKIP,
+        start_at: float | None = None,
+        wait: WaitArg = "auto",
+        window: int = DEFAULT_WINDOW,
+    ) -> None:
+        if not (rate_hz > 0 and math.isfinite(rate_hz)):
+            raise ValueError(f"rate_hz must be a positive finite number, got {rate_hz!r}")
+        self.step = step
+        self.rate_hz = float(rate_hz)
+        self.period = 1.0 / self.rate_hz
+        self.name = name or getattr(step, "__name__", "fixed-rate task")
+        self.overrun = overrun
+        self.start_at = start_at
+        self.stats = TaskStats(window)
+        #: deadline (loop time) of the tick that runs or ran last; nan before the first
+        self.deadline = math.nan
+        self.state = TaskState.IDLE
+        self._wait_arg = wait
+        self._wait: HybridWait | None = None
+        self._is_coroutine = inspect.iscoroutinefunction(step)
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._start = 0.0
+        self._k = 0
+        self._stop_requested = False
+        self._handle: asyncio.Handle | None = None
+        self._done: asyncio.Future[None] | None = None
+        self._coarse_at = 0.0
+        self._spin_from = 0.0
+
+    # -- public API ----------------------------------------------------------------------------
+
+    @property
+    def ticks(self) -> int:
+        """Steps run so far."""
+        return self.stats.ticks
+
+    @property
+    def wait(self) -> HybridWait | None:
+        """The hybrid wait in use while running (``None``: plain timers)."""
+        return self._wait
+
+    def start(self) -> asyncio.Task[None]:
+        """Schedule :meth:`run` as a task on the running loop and return it."""
+        loop = asyncio.get_running_loop()
+        if self.state is not TaskState.RUNNING:
+            self.state = TaskState.STARTING
+        return loop.create_task(self.run(), name=self.name)
+
+    def stop(self) -> None:
+        """Let the running step finish, run no further tick, make :meth:`run` return."""
+        if self.state not in (TaskState.STARTING, TaskState.RUNNING):
+            return
+        self._stop_requested = True
+        if self._handle is not None:
+            self._handle.cancel()
+            self._handle = None
+        if self._done is not None and not self._done.done():
+            self._done.set_result(None)
+
+    async def run(self) -> None:
+        """Run ticks in the current task until :meth:`stop`, cancellation, or a step's error."""
+        if self.state is TaskState.RUNNING:
+            raise RuntimeError(f"{self.name}: already running")
+        loop = asyncio.get_running_loop()
+        if self._stop_requested:  # stop() came between start() and the task's first step
+            self._stop_requested = False
+            self.state = TaskState.STOPPED
+            return
+        self.state = TaskState.RUNNING
+        self._loop = loop
+        self._wait = self._choose_wait(loop)
+        self._start = loop.time() if self.start_at is None else self.start_at
+        self._k = 0
+        try:
+            if self._is_coroutine:
+                await self._run_coroutine(loop)
+            else:
+                self._done = loop.create_future()
+                self._arm(self._start)
+                await self._done
+        finally:
+            if self._handle is not None:
+                self._handle.cancel()
+                self._handle = None
+            self._done = None
+            self._stop_requested = False
+            self.state = TaskState.STOPPED
+
+    def __repr__(self) -> str:
+        state = self.state.value
+        return f"<FixedRateTask {self.name!r} {self.rate_hz:g} Hz {state} {self.stats!r}>"
+
+    # -- schedule arithmetic -------------------------------------------------------------------
+
+    def _deadline_of(self, k: int) -> float:
+        return self._start + k / self.rate_hz
+
+    def _slot_at(self, now: float) -> int:
+        """The latest tick whose deadline is at or before ``now``."""
+        k = max(0, int((now - self._start) * self.rate_hz))
+        while self._deadline_of(k + 1) <= now:
+            k += 1
+        while k > 0 and self._deadline_of(k) > now:
+            k -= 1
+        return k
+
+    def _due_tick(self, k: int, now: float) -> int:
+        """Tick ``k`` is next; under SKIP, skip (and count) those a later due tick supersedes."""
+        if self.overrun is Overrun.SKIP and now >= self._deadline_of(k + 1):
+            latest = self._slot_at(now)
+            self.stats.missed += latest - k
+            return latest
+        return k
+
+    def _choose_wait(self, loop: asyncio.AbstractEventLoop) -> HybridWait | None:
+        if getattr(loop, "is_virtual", False):
+            return None
+        if self._wait_arg == "auto":
+            return HybridWait() if getattr(loop, "prefers_hybrid_wait", False) else None
+        return self._wait_arg
+
+    # -- callback engine (plain callables) -----------------------------------------------------
+
+    def _arm(self, deadline: float) -> None:
+        loop = cast(asyncio.AbstractEventLoop, self._loop)
+        wait = self._wait
+        if wait is None:
+            self._handle = loop.call_at(deadline, self._fire)
+        else:
+            self._coarse_at = wait.coarse_time(deadline)
+            self._handle = loop.call_at(self._coarse_at, self._coarse_wake)
+
+    def _coarse_wake(self) -> None:
+        loop = cast(asyncio.AbstractEventLoop, self._loop)
+        wait = cast(HybridWait, self._wait)
+        now = loop.time()
+        deadline = self._deadline_of(self._k)
+        wait.woke(self._coarse_at, now, deadline)
+        if now >= deadline:
+            self._fire()
+        else:
+            self._spin_from = now
+            self._handle = loop.call_soon(self._spin)
+
+    def _spin(self) -> None:
+        loop = cast(asyncio.AbstractEventLoop, self._loop)
+        now = loop.time()
+        if now >= self._deadline_of(self._k):
+            cast(HybridWait, self._wait).spun(now - self._spin_from)
+            self._fire()
+        else:
+            self._handle = loop.call_soon(self._spin)
+
+    def _fire(self) -> None:
+        loop = cast(asyncio.AbstractEventLoop, self._loop)
+        self._handle = None
+        now = loop.time()
+        k = self._due_tick(self._k, now)
+        deadline = self._deadline_of(k)
+        self.deadline = deadline
+        t0 = perf_counter()
+        try:
+            result = self.step()
+            if inspect.isawaitable(result):
+                if inspect.iscoroutine(result):
+                    result.close()
+                raise TypeError(
+                    f"{self.name}: step returned an awaitable; pass a coroutine function "
+                    "(async def) so that the task can await it"
+                )
+        except Exception as exc:  # the step's error ends run(), like an exception in a task
+            done = self._done
+            if done is not None and not done.done():
+                done.set_exception(exc)
+            return
+        self.stats.record(now - deadline, perf_counter() - t0)
+        if self._stop_requested:
+            return
+        end = loop.time()
+        k += 1
+        if end > self._deadline_of(k):
+            self.stats.overruns += 1
+            k = self._due_tick(k, end)
+        self._k = k
+        self._arm(self._deadline_of(k))
+
+    # -- coroutine engine ----------------------------------------------------------------------
+
+    async def _run_coroutine(self, loop: asyncio.AbstractEventLoop) -> None:
+        step = cast(Callable[[], Awaitable[object]], self.step)
+        k = 0
+        while True:
+            await self._sleep_until(loop, self._deadline_of(k))
+            if self._stop_requested:
+                return
+            now = loop.time()
+            k = self._due_tick(k, now)
+            deadline = self._deadline_of(k)
+            self.deadline = deadline
+            t0 = perf_counter()
+            await step()
+            self.stats.record(now - deadline, perf_counter() - t0)
+            if self._stop_requested:
+                return
+            end = loop.time()
+            k += 1
+            if end > self._deadline_of(k):
+                self.stats.overruns += 1
+                k = self._due_tick(k, end)
+            self._k = k
+
+    async def _sleep_until(self, loop: asyncio.AbstractEventLoop, deadline: float) -> None:
+        wait = self._wait
+        coarse = deadline if wait is None else wait.coarse_time(deadline)
+        if coarse > loop.time():
+            fut: asyncio.Future[None] = loop.create_future()
+            handle = loop.call_at(coarse, _resolve, fut)
+            self._done, self._handle = fut, handle
+            try:
+                await fut
+            finally:
+                handle.cancel()
+                self._done = self._handle = None
+        if wait is None or self._stop_requested:
+            return
+        now = loop.time()
+        wait.woke(coarse, now, deadline)
+        start = now
+        while now < deadline and not self._stop_requested:
+            await asyncio.sleep(0)
+            now = loop.time()
+        wait.spun(now - start)
+
+
+def _resolve(fut: asyncio.Future[None]) -> None:
+    if not fut.done():
+        fut.set_result(None)

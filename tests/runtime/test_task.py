@@ -1,0 +1,298 @@
+import asyncio
+import random
+
+import numpy as np
+import pytest
+
+from hexotica.runtime import (
+    FixedRateTask,
+    Overrun,
+    TaskState,
+    run_virtual,
+)
+
+
+def _run_for(task: FixedRateTask, seconds: float) -> None:
+    async def main() -> None:
+        running = task.start()
+        await asyncio.sleep(seconds)
+        task.stop()
+        await running
+
+    run_virtual(main())
+
+
+@pytest.mark.parametrize("rate_hz", [1000.0, 333.0, 50.0])
+def test_rate_is_exact_over_a_long_run(rate_hz: float) -> None:
+    times: list[float] = []
+    task = FixedRateTask(lambda: times.append(asyncio.get_running_loop().time()), rate_hz)
+    seconds = 60.0
+    _run_for(task, seconds - 0.5 / rate_hz)  # stop half a period before the last tick
+    expected = round(seconds * rate_hz)
+    assert task.ticks == len(times) == expected
+    assert times == [k / rate_hz for k in range(expected)]  # absolute deadlines, to the bit
+    assert task.stats.missed == task.stats.overruns == 0
+
+
+def test_coroutine_step_runs_on_the_same_absolute_schedule() -> None:
+    times: list[float] = []
+
+    async def step() -> None:
+        loop = asyncio.get_running_loop()
+        times.append(loop.time())
+        await asyncio.sleep(0.0004)  # shorter than a period: no overrun
+
+    task = FixedRateTask(step, 1000.0)
+    _run_for(task, 9.9995)
+    assert times == [k / 1000.0 for k in range(10_000)]
+    assert task.stats.overruns == 0
+
+
+def test_start_at_sets_tick_zero_deadline() -> None:
+    times: list[float] = []
+
+    async def main() -> None:
+        task = FixedRateTask(
+            lambda: times.append(asyncio.get_running_loop().time()), 10.0, start_at=5.0
+        )
+        running = task.start()
+        await asyncio.sleep(5.25)
+        task.stop()
+        await running
+
+    run_virtual(main())
+    assert times == [5.0, 5.1, 5.2]
+
+
+def test_overrun_skips_missed_ticks_and_counts_them() -> None:
+    times: list[float] = []
+
+    async def step() -> None:
+        loop = asyncio.get_running_loop()
+        times.append(loop.time())
+        if len(times) == 3:  # tick 2 runs for 3.5 periods: ticks 3, 4, 5 are due meanwhile
+            await asyncio.sleep(0.0035)
+
+    task = FixedRateTask(step, 1000.0)
+    _run_for(task, 0.0095)
+    # tick 2 ends at 5.5 ms: the latest due tick (5) runs at once, 3 and 4 are skipped; no burst.
+    assert times == pytest.approx([0.0, 0.001, 0.002, 0.0055, 0.006, 0.007, 0.008, 0.009])
+    assert task.stats.missed == 2
+    assert task.stats.overruns == 1
+    assert task.ticks == 8
+
+
+def test_late_wake_skips_to_the_latest_due_tick() -> None:
+    late = iter([0.0, 0.0, 0.0042])  # tick 0 needs no wake; the wake for tick 3 is 4.2 ms late
+
+    times: list[float] = []
+    task = FixedRateTask(lambda: times.append(asyncio.get_running_loop().time()), 1000.0)
+
+    async def main() -> None:
+        running = task.start()
+        await asyncio.sleep(0.0085)
+        task.stop()
+        await running
+
+    run_virtual(main(), wake_latency=lambda: next(late, 0.0))
+    assert times == pytest.approx([0.0, 0.001, 0.002, 0.0072, 0.008])
+    assert task.stats.missed == 4  # ticks 3..6 superseded by tick 7
+    assert task.stats.overruns == 0
+
+
+def test_catch_up_runs_every_missed_tick_back_to_back() -> None:
+    times: list[float] = []
+
+    async def step() -> None:
+        times.append(asyncio.get_running_loop().time())
+        if len(times) == 3:
+            await asyncio.sleep(0.0035)
+
+    task = FixedRateTask(step, 1000.0, overrun=Overrun.CATCH_UP)
+    _run_for(task, 0.0095)
+    assert times == pytest.approx(
+        [0.0, 0.001, 0.002, 0.0055, 0.0055, 0.0055, 0.006, 0.007, 0.008, 0.009]
+    )
+    assert task.stats.missed == 0
+    assert task.ticks == 10
+
+
+@pytest.mark.parametrize("coroutine", [False, True])
+def test_cancellation_leaves_nothing_running(coroutine: bool) -> None:
+    calls = 0
+
+    def sync_step() -> None:
+        nonlocal calls
+        calls += 1
+
+    async def async_step() -> None:
+        sync_step()
+        await asyncio.sleep(0.0002)
+
+    async def main() -> None:
+        task = FixedRateTask(async_step if coroutine else sync_step, 1000.0)
+        running = task.start()
+        await asyncio.sleep(0.0101)
+        running.cancel()
+        with pytest.raises(asyncio.CancelledError):
+            await running
+        assert task.state is TaskState.STOPPED
+        before = calls
+        await asyncio.sleep(1.0)
+        assert calls == before == 11
+        assert asyncio.all_tasks() == {asyncio.current_task()}
+        loop = asyncio.get_running_loop()
+        assert not [h for h in loop._scheduled if not h.cancelled()]  # type: ignore[attr-defined]
+
+    run_virtual(main())
+
+
+def test_stop_from_inside_the_step_finishes_run() -> None:
+    task: FixedRateTask
+
+    def step() -> None:
+        if task.ticks == 4:
+            task.stop()
+
+    task = FixedRateTask(step, 100.0)
+
+    async def main() -> float:
+        await task.run()
+        return asyncio.get_running_loop().time()
+
+    assert run_virtual(main()) == pytest.approx(0.04)
+    assert task.ticks == 5
+
+
+def test_stop_before_the_task_started_runs_nothing() -> None:
+    calls: list[None] = []
+    task = FixedRateTask(lambda: calls.append(None), 100.0)
+
+    async def main() -> None:
+        running = task.start()
+        task.stop()
+        await running
+
+    run_virtual(main())
+    assert calls == []
+    assert task.state is TaskState.STOPPED
+
+
+def test_a_stopped_task_can_run_again_and_keeps_its_statistics() -> None:
+    task = FixedRateTask(lambda: None, 1000.0)
+    _run_for(task, 0.0095)
+    _run_for(task, 0.0095)
+    assert task.ticks == 20
+
+
+def test_step_error_propagates_out_of_run_and_taskgroup() -> None:
+    def step() -> None:
+        if task.ticks == 2:
+            raise ValueError("joint 2 pot disconnected")
+
+    task = FixedRateTask(step, 1000.0)
+
+    async def main() -> None:
+        async with asyncio.TaskGroup() as tg:
+            tg.create_task(task.run())
+
+    with pytest.raises(ExceptionGroup) as info:
+        run_virtual(main())
+    assert info.group_contains(ValueError, match="pot disconnected")
+    assert task.state is TaskState.STOPPED
+
+
+def test_plain_callable_returning_a_coroutine_is_refused() -> None:
+    async def work() -> None:
+        pass
+
+    task = FixedRateTask(lambda: work(), 10.0)
+    with pytest.raises(TypeError, match="coroutine function"):
+        run_virtual(task.run())
+
+
+def test_running_twice_at_once_is_refused() -> None:
+    task = FixedRateTask(lambda: None, 10.0)
+
+    async def main() -> None:
+        running = task.start()
+        await asyncio.sleep(0.05)
+        with pytest.raises(RuntimeError, match="already running"):
+            await task.run()
+        task.stop()
+        await running
+
+    run_virtual(main())
+
+
+@pytest.mark.parametrize("rate", [0.0, -5.0, float("inf"), float("nan")])
+def test_bad_rate_is_refused(rate: float) -> None:
+    with pytest.raises(ValueError, match="rate_hz"):
+        FixedRateTask(lambda: None, rate)
+
+
+def test_runs_inside_an_already_running_loop_beside_other_tasks() -> None:
+    """A host application's loop: its own tasks, a queue, and our 1 kHz task among them."""
+
+    async def host() -> tuple[int, list[int], list[float]]:
+        loop = asyncio.get_running_loop()
+        queue: asyncio.Queue[int] = asyncio.Queue()
+        handled: list[int] = []
+        joint_angle = [0.0]
+        angles: list[float] = []
+
+        def control_step() -> None:  # reads what the host's tasks produced
+            joint_angle[0] += 0.001
+            if loop.time() >= 0.1 * (len(angles) + 1) - 1e-9:
+                angles.append(round(joint_angle[0], 6))
+
+        async def host_producer() -> None:
+            for i in range(20):
+                await asyncio.sleep(0.0137)
+                await queue.put(i)
+
+        async def host_consumer() -> None:
+            while len(handled) < 20:
+                handled.append(await queue.get())
+
+        task = FixedRateTask(control_step, 1000.0, name="leg handler")
+        async with asyncio.TaskGroup() as tg:
+            tg.create_task(host_producer())
+            tg.create_task(host_consumer())
+            tg.create_task(task.run())
+            await asyncio.sleep(0.3)  # the host decides when to stop its components
+            task.stop()
+        return task.ticks, handled, angles
+
+    ticks, handled, angles = run_virtual(host())
+    assert ticks == 301
+    assert handled == list(range(20))
+    assert angles == [0.101, 0.201, 0.301]
+
+
+def test_statistics_agree_with_numpy_on_the_same_samples() -> None:
+    rng = random.Random(3)
+    times: list[float] = []
+    task = FixedRateTask(
+        lambda: times.append(asyncio.get_running_loop().time()), 1000.0, window=1000
+    )
+
+    async def main() -> None:
+        running = task.start()
+        await asyncio.sleep(2.4995)
+        task.stop()
+        await running
+
+    # Wakes come late by up to 0.9 periods: every tick runs, in its own period.
+    run_virtual(main(), wake_latency=lambda: min(rng.expovariate(1 / 50e-6), 900e-6))
+    lateness = np.array(times) - np.arange(len(times)) / 1000.0
+    assert task.ticks == len(times) == 2500
+    window = lateness[-1000:]
+    np.testing.assert_allclose(task.stats.lateness_samples(), window, atol=1e-12)
+    for q in (50, 99, 99.9):
+        assert task.stats.lateness(q) == pytest.approx(np.percentile(window, q), abs=1e-12)
+    summary = task.stats.summary()
+    assert summary.lateness_p99 == pytest.approx(np.percentile(window, 99), abs=1e-12)
+    assert summary.lateness_max == pytest.approx(lateness.max(), abs=1e-12)  # over every tick
+    assert summary.ticks == 2500
+    assert summary.exec_mean > 0
