@@ -1,1 +1,31 @@
-"""devices"""
+"""Everything that touches hardware or pretends to: ADC, motor, joint plant, links, the bus.
+
+- :class:`Backend` is the seam a real board driver implements; :class:`SimBackend` (the
+  default) wires :class:`SimJoint` plants behind it.
+- :class:`Adc` and :class:`Motor` are ADC.LIB and MOTOR.LIB.
+- :class:`ByteStream` is what nodes talk over: :func:`stream_pair` (in memory),
+  :func:`open_serial` (pyserial-asyncio: ports and URLs), :class:`SimBus` drops.
+"""
+
+from hexotica.devices.adc import Adc
+from hexotica.devices.backend import Backend, DeviceError, SimBackend
+from hexotica.devices.joint import JointFault, JointParams, SimJoint
+from hexotica.devices.motor import Motor, MotorCommand
+from hexotica.devices.streams import ByteStream, LinkClosed, LinkError, MemoryStream, stream_pair
+
+__all__ = [
+    "Adc",
+    "Backend",
+    "ByteStream",
+    "DeviceError",
+    "JointFault",
+    "JointParams",
+    "LinkClosed",
+    "LinkError",
+    "MemoryStream",
+    "Motor",
+    "MotorCommand",
+    "SimBackend",
+    "SimJoint",
+    "stream_pair",
+]

@@ -1,0 +1,67 @@
+"""ADC.LIB: an 8-bit ADC channel read in the caller's units.
+
+``value = count * k + offset``; for the leg pots the units are radians. The conversion is the
+seed's; the reset pulse that ``adc_init`` gives belongs to the :class:`Backend`.
+"""
+
+from __future__ import annotations
+
+import math
+
+from hexotica.devices.backend import Backend
+
+#: the largest count an 8-bit converter returns
+ADC_MAX = 255
+
+
+class Adc:
+    """One ADC device on a motor control card (seed ``adc_device`` / ``adc_init``).
+
+    Construction pulses the card's reset line, as ``adc_init`` does. ``k`` must be non-zero
+    and finite (it may be negative: a pot wired the other way round).
+    """
+
+    def __init__(self, backend: Backend, cs: int, device: int, k: float, offset: float) -> None:
+        if not math.isfinite(k) or k == 0.0:
+            raise ValueError(f"ADC conversion factor k must be finite and non-zero, got {k}")
+        if not math.isfinite(offset):
+            raise ValueError(f"ADC offset must be finite, got {offset}")
+        self.backend = backend
+        self.cs = cs
+        self.device = device
+        self.k = k
+        self.offset = offset
+        backend.adc_reset(cs)
+
+    def read_count(self) -> int:
+        """The raw conversion, 0..255."""
+        return self.backend.adc_read(self.cs, self.device)
+
+    def read_value(self) -> float:
+        """One conversion in the caller's units (seed ``adc_read_value``)."""
+        return self.read_count() * self.k + self.offset
+
+    def read_smooth(self, n: int) -> float:
+        """The mean of ``n`` conversions (seed ``adc_read_smooth``: a box-car low-pass filter)."""
+        if n < 1:
+            raise ValueError(f"read_smooth needs at least one sample, got {n}")
+        total = 0
+        for _ in range(n):
+            total += self.read_count()
+        return total / n * self.k + self.offset
+
+    def to_count(self, value: float) -> int:
+        """The count nearest to ``value``, clamped to 0..255 (the inverse of the conversion)."""
+        return count_for(value, self.k, self.offset)
+
+
+def count_for(value: float, k: float, offset: float) -> int:
+    """``round((value - offset) / k)`` clamped to 0..255; NaN reads as 0 (a rail)."""
+    raw = (value - offset) / k
+    if math.isnan(raw):
+        return 0
+    if raw >= ADC_MAX:
+        return ADC_MAX
+    if raw <= 0:
+        return 0
+    return round(raw)

@@ -1,0 +1,253 @@
+"""A simulated leg joint: DC gear motor behind an 8-bit command word, hard stops, and a pot.
+
+Theory of operation
+-------------------
+The plant is deliberately small, cheap and deterministic:
+
+- **Driver.** The command word is offset binary around ``zero_word``: the duty
+  ``u = (word - zero_word) / full_scale_words`` clipped to -1..1. Inside the dead band
+  (``|u| < dead_band``) the motor does not turn; above ``saturation`` it gives no more. Between
+  the two, the steady-state speed rises linearly to ``no_load_speed``. The brake line, when set,
+  overrides the word and stops the motor with the (shorter) ``brake_time_constant``.
+- **Dynamics.** First-order velocity lag: ``dv/dt = (v_target - v) / time_constant``, integrated
+  exactly over fixed sub-steps of ``dt`` (zero-order hold on the drive), so it is stable for any
+  step and the result does not depend on how often it is read.
+- **Hard stops.** The angle is clamped to ``[min_angle, max_angle]``; hitting a stop kills the
+  velocity (an inelastic stop).
+- **Pot.** ``count = round((angle - pot_offset) / pot_k)`` plus seeded Gaussian noise of
+  ``pot_noise_counts`` sigma, clamped 0..255 (an 8-bit ADC).
+
+Time is pulled, never pushed: the joint has no task. Every read or command first integrates up
+to ``clock()`` (the running loop's ``time()`` in practice), so the same plant runs on the real,
+precise or virtual clock. Commands take effect from the instant they are given.
+
+Faults (:class:`JointFault`, combinable) stand in for what ERROR.LIB must catch:
+BLOCKED (the joint cannot move), POT_DISCONNECTED (the wiper floats to the 0 rail),
+DEAD_MOTOR (the driver ignores commands: the joint coasts to rest), RUNAWAY (the motor is
+driven at ``runaway_duty`` whatever it is told).
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import random
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from hexotica.devices.adc import count_for
+
+
+class JointFault(enum.Flag):
+    """Injectable joint faults; combine with ``|``."""
+
+    NONE = 0
+    #: the joint is mechanically jammed: it does not move, whatever the motor does
+    BLOCKED = enum.auto()
+    #: the pot's wiper is open: the ADC reads the 0 rail
+    POT_DISCONNECTED = enum.auto()
+    #: the motor driver ignores commands (and the brake): the joint coasts to rest
+    DEAD_MOTOR = enum.auto()
+    #: the motor is driven at ``runaway_duty`` with no command ("moves with no command")
+    RUNAWAY = enum.auto()
+
+
+@dataclass(frozen=True)
+class JointParams:
+    """Parameters of one joint; the defaults are a small hobby gear motor on a ~30 cm leg."""
+
+    #: the command word meaning zero speed (offset binary)
+    zero_word: int = 128
+    #: words from zero to full duty (127: word 255 is full forward, words 0 and 1 full reverse)
+    full_scale_words: int = 127
+    #: duty fraction below which the motor does not turn (static friction, driver dead band)
+    dead_band: float = 0.05
+    #: duty fraction above which the motor gives no more speed
+    saturation: float = 0.95
+    #: steady joint speed at (or above) saturation, rad/s
+    no_load_speed: float = 6.0
+    #: velocity lag of motor and gearbox, s
+    time_constant: float = 0.020
+    #: velocity lag with the brake set, s
+    brake_time_constant: float = 0.004
+    #: hard stops, rad
+    min_angle: float = -1.6
+    max_angle: float = 1.6
+    #: pot conversion, rad per count and rad at count 0 (Adc k and offset for this joint)
+    pot_k: float = 4.712389 / 255  # a 270 degree pot over the full 8 bits
+    pot_offset: float = -128 * (4.712389 / 255)  # 0 rad reads as count 128
+    #: sigma of the pot's noise, counts (0 for a noiseless pot)
+    pot_noise_counts: float = 0.5
+    #: duty a RUNAWAY motor is driven at
+    runaway_duty: float = 0.5
+    #: angle at power-on, rad
+    initial_angle: float = 0.0
+    #: integration sub-step, s
+    dt: float = 0.0005
+
+    def __post_init__(self) -> None:
+        if not self.min_angle < self.max_angle:
+            raise ValueError("min_angle must be below max_angle")
+        if not 0.0 <= self.dead_band < self.saturation <= 1.0:
+            raise ValueError("need 0 <= dead_band < saturation <= 1")
+        if self.time_constant <= 0 or self.brake_time_constant <= 0 or self.dt <= 0:
+            raise ValueError("time constants and dt must be positive")
+        if self.full_scale_words <= 0 or not 0 <= self.zero_word <= 255:
+            raise ValueError("need full_scale_words > 0 and zero_word 0..255")
+        if self.pot_k == 0:
+            raise ValueError("pot_k must be non-zero")
+
+    def steady_speed(self, duty: float) -> float:
+        """The speed the motor settles at for a duty -1..1 (dead band and saturation applied)."""
+        mag = abs(duty)
+        if mag < self.dead_band:
+            return 0.0
+        frac = min(1.0, (mag - self.dead_band) / (self.saturation - self.dead_band))
+        return math.copysign(frac * self.no_load_speed, duty)
+
+
+class SimJoint:
+    """One simulated joint, integrated lazily up to ``clock()`` (see the module docstring)."""
+
+    def __init__(self, params: JointParams, rng: random.Random,
+                 clock: Callable[[], float]) -> None:
+        self.params = params
+        self._rng = rng
+        self._clock = clock
+        self._t = clock()
+        self._angle = min(max(params.initial_angle, params.min_angle), params.max_angle)
+        self._velocity = 0.0
+        self._word = params.zero_word
+        self._brake = False
+        self._faults = JointFault.NONE
+        self._target = 0.0
+        self._decay_run = math.exp(-params.dt / params.time_constant)
+        self._decay_brake = math.exp(-params.dt / params.brake_time_constant)
+
+    # -- what the world sees -------------------------------------------------------------
+
+    @property
+    def angle(self) -> float:
+        """The true joint angle, rad (no quantisation, no noise)."""
+        self.advance()
+        return self._angle
+
+    @property
+    def velocity(self) -> float:
+        """The true joint velocity, rad/s."""
+        self.advance()
+        return self._velocity
+
+    @property
+    def word(self) -> int:
+        """The motor word last commanded."""
+        return self._word
+
+    @property
+    def braked(self) -> bool:
+        return self._brake
+
+    @property
+    def faults(self) -> JointFault:
+        return self._faults
+
+    def pot_count(self) -> int:
+        """One ADC conversion of the pot, 0..255."""
+        self.advance()
+        p = self.params
+        if JointFault.POT_DISCONNECTED in self._faults:
+            return 0
+        angle = self._angle
+        if p.pot_noise_counts > 0:
+            angle += self._rng.gauss(0.0, p.pot_noise_counts) * p.pot_k
+        return count_for(angle, p.pot_k, p.pot_offset)
+
+    # -- inputs --------------------------------------------------------------------------
+
+    def command(self, word: int) -> None:
+        """Latch a motor word (0..255); it acts from now on."""
+        self.advance()
+        self._word = word
+        self._retarget()
+
+    def set_brake(self, on: bool) -> None:
+        self.advance()
+        self._brake = on
+        self._retarget()
+
+    def inject(self, fault: JointFault) -> None:
+        """Add ``fault`` (one or several flags) from now on."""
+        self.advance()
+        self._faults |= fault
+        if JointFault.BLOCKED in fault:
+            self._velocity = 0.0
+        self._retarget()
+
+    def clear(self, fault: JointFault | None = None) -> None:
+        """Remove ``fault``, or every fault when None."""
+        self.advance()
+        self._faults = JointFault.NONE if fault is None else self._faults & ~fault
+        self._retarget()
+
+    def set_angle(self, angle: float) -> None:
+        """Move the joint by hand (tests, resets); velocity becomes zero."""
+        self.advance()
+        p = self.params
+        self._angle = min(max(angle, p.min_angle), p.max_angle)
+        self._velocity = 0.0
+
+    # -- integration ---------------------------------------------------------------------
+
+    def _retarget(self) -> None:
+        p = self.params
+        f = self._faults
+        if JointFault.RUNAWAY in f:
+            self._target = p.steady_speed(p.runaway_duty)
+        elif JointFault.DEAD_MOTOR in f or self._brake:
+            self._target = 0.0
+        else:
+            duty = (self._word - p.zero_word) / p.full_scale_words
+            self._target = p.steady_speed(max(-1.0, min(1.0, duty)))
+
+    def advance(self) -> None:
+        """Integrate from the last update up to ``clock()``."""
+        now = self._clock()
+        span = now - self._t
+        if span <= 0.0:
+            return
+        p = self.params
+        if JointFault.BLOCKED in self._faults:
+            self._t = now
+            return
+        braking = self._brake and not self._faults & (JointFault.RUNAWAY | JointFault.DEAD_MOTOR)
+        tau = p.brake_time_constant if braking else p.time_constant
+        full_decay = self._decay_brake if braking else self._decay_run
+        target, v, angle = self._target, self._velocity, self._angle
+        lo, hi = p.min_angle, p.max_angle
+        steps = int(span / p.dt)
+        rest = span - steps * p.dt
+        full_gain = tau * (1.0 - full_decay)  # integral of the decay over one dt
+        for i in range(steps + 1):
+            if i < steps:
+                h, decay, gain = p.dt, full_decay, full_gain
+            elif rest > 0.0:
+                h = rest
+                decay = math.exp(-h / tau)
+                gain = tau * (1.0 - decay)
+            else:
+                break
+            # exact solution of dv/dt = (target - v)/tau over h, and of its integral
+            angle += target * h + (v - target) * gain
+            v = target + (v - target) * decay
+            if angle >= hi:
+                angle, v = hi, min(v, 0.0)
+                if target >= 0.0:
+                    break  # pressed against the stop: it stays there until an input changes
+            elif angle <= lo:
+                angle, v = lo, max(v, 0.0)
+                if target <= 0.0:
+                    break
+            if target == 0.0 and abs(v) < 1e-9:
+                v = 0.0
+                break  # at rest: nothing more can happen until an input changes
+        self._velocity, self._angle, self._t = v, angle, now

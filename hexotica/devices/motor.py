@@ -1,0 +1,90 @@
+"""MOTOR.LIB: a speed command converted to an 8-bit motor word, plus the brake line.
+
+``word = clamp(round(k * speed + offset), 0, 255)``. With the usual ``offset = 128`` this is
+offset binary: 128 is zero speed, 255 full forward, 0 full reverse (see docs/devices.md). The
+clamp is made visible (:attr:`MotorCommand.limited`) so that the leg controller can latch
+ERR_MTR_SPD_LTD.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from hexotica.devices.backend import Backend
+
+#: the largest motor command word
+WORD_MAX = 255
+
+
+class MotorCommand(NamedTuple):
+    """What :meth:`Motor.set_speed` wrote."""
+
+    #: the 8-bit word latched into the driver
+    word: int
+    #: True when the requested speed was outside what a word can say and was clamped
+    limited: bool
+
+
+class Motor:
+    """One motor driver on a motor control card (seed ``motor_device`` / ``motor_init``).
+
+    ``k`` (words per unit of speed, non-zero; negative for a motor wired reversed) and
+    ``offset`` (the word for zero speed, 0..255) are integers, as in the seed.
+    """
+
+    def __init__(self, backend: Backend, cs: int, device: int, k: int, offset: int) -> None:
+        if k == 0:
+            raise ValueError("motor conversion factor k must be non-zero")
+        if not 0 <= offset <= WORD_MAX:
+            raise ValueError(f"motor offset must be a word 0..{WORD_MAX}, got {offset}")
+        self.backend = backend
+        self.cs = cs
+        self.device = device
+        self.k = k
+        self.offset = offset
+        #: the last command written (the zero word, brake off, until the first one)
+        self.last = MotorCommand(offset, False)
+        self.braked = False
+
+    @property
+    def max_speed(self) -> float:
+        """The largest ``|speed|`` that is not clamped in either direction."""
+        return min(self.offset, WORD_MAX - self.offset) / abs(self.k)
+
+    def word_for(self, speed: float) -> MotorCommand:
+        """The word for ``speed`` without writing it. NaN gives the zero word, limited."""
+        if math.isnan(speed):
+            return MotorCommand(self.offset, True)
+        raw = self.k * speed + self.offset
+        if raw > WORD_MAX:
+            return MotorCommand(WORD_MAX, True)
+        if raw < 0:
+            return MotorCommand(0, True)
+        word = round(raw)
+        # round() can only carry raw up to the rails, never past them, so no clamp here.
+        return MotorCommand(word, False)
+
+    def set_speed(self, speed: float) -> MotorCommand:
+        """Write the word for ``speed`` and release the brake (seed ``motor_set_speed``).
+
+        The word goes out before the brake is released, so the driver never runs on a stale word.
+        """
+        cmd = self.word_for(speed)
+        self.backend.motor_write(self.cs, self.device, cmd.word)
+        if self.braked:
+            self.backend.motor_brake(self.cs, self.device, False)
+            self.braked = False
+        self.last = cmd
+        return cmd
+
+    def stop(self) -> None:
+        """Set the brake line and command zero speed (seed ``motor_stop``).
+
+        "Speed bits 0" in the seed is read as the zero-speed word, ``offset``: with offset
+        binary a literal 0 would be full reverse the moment the brake is released.
+        """
+        self.backend.motor_brake(self.cs, self.device, True)
+        self.braked = True
+        self.backend.motor_write(self.cs, self.device, self.offset)
+        self.last = MotorCommand(self.offset, False)

@@ -1,0 +1,119 @@
+"""The byte-stream seam that nodes talk over, and an in-memory null modem.
+
+Theory of operation
+-------------------
+A node (master or slave) needs three things from its link: ``read()`` some bytes, ``write()``
+one frame, ``close()``. Serial ports (:mod:`hexotica.devices.serial_port`), drops on the
+simulated bus (:mod:`hexotica.devices.simbus`) and :func:`stream_pair` all give exactly that, so
+node code never knows which one it has.
+
+Reads return whatever has arrived (at least one byte), not frames: framing is the protocol's
+job. After ``close()`` (either end, for a pair) reads drain what had already arrived, then
+raise :class:`LinkClosed`; writes raise :class:`LinkClosed` at once.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from typing import Protocol, runtime_checkable
+
+from hexotica.errors import HexoticaError
+
+
+class LinkError(HexoticaError):
+    """A byte link failed."""
+
+
+class LinkClosed(LinkError):
+    """The link is closed (by us or the peer); no more bytes will come."""
+
+
+@runtime_checkable
+class ByteStream(Protocol):
+    """What the nodes talk over."""
+
+    async def read(self) -> bytes:
+        """Some bytes (at least one); raises :class:`LinkClosed` once closed and drained."""
+        ...
+
+    async def write(self, data: bytes) -> None:
+        """Send ``data``; one frame is one write call."""
+        ...
+
+    async def close(self) -> None:
+        """Close the link; idempotent."""
+        ...
+
+
+class Inbox:
+    """A receive buffer with a waiter: the common half of every in-process stream.
+
+    Not a ``asyncio.Queue`` of chunks: a reader takes everything that has arrived in one go,
+    which keeps a busy reader at one wake-up per burst rather than per write.
+    """
+
+    def __init__(self) -> None:
+        self._buf = bytearray()
+        self._event = asyncio.Event()
+        self.closed = False
+
+    def put(self, data: bytes) -> None:
+        if self.closed or not data:
+            return
+        self._buf += data
+        self._event.set()
+
+    def close(self) -> None:
+        self.closed = True
+        self._event.set()
+
+    def pending(self) -> int:
+        """Bytes that arrived and were not read yet."""
+        return len(self._buf)
+
+    async def get(self) -> bytes:
+        while not self._buf:
+            if self.closed:
+                raise LinkClosed("link closed")
+            self._event.clear()
+            await self._event.wait()
+        data = bytes(self._buf)
+        self._buf.clear()
+        return data
+
+
+class MemoryStream:
+    """One end of :func:`stream_pair`."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self._inbox = Inbox()
+        self._peer: MemoryStream | None = None
+        #: bytes written by this end
+        self.bytes_written = 0
+
+    async def read(self) -> bytes:
+        return await self._inbox.get()
+
+    async def write(self, data: bytes) -> None:
+        if self._inbox.closed or self._peer is None:
+            raise LinkClosed(f"{self.name}: link closed")
+        self.bytes_written += len(data)
+        self._peer._inbox.put(bytes(data))
+        # A write is a scheduling point, as a real transport's drain() would be.
+        await asyncio.sleep(0)
+
+    async def close(self) -> None:
+        self._inbox.close()
+        if self._peer is not None:
+            self._peer._inbox.close()
+
+    def __repr__(self) -> str:
+        return f"MemoryStream({self.name!r})"
+
+
+def stream_pair(names: tuple[str, str] = ("a", "b")) -> tuple[MemoryStream, MemoryStream]:
+    """Two connected in-memory ends (a null modem): what one writes the other reads, instantly."""
+    a, b = MemoryStream(names[0]), MemoryStream(names[1])
+    a._peer, b._peer = b, a
+    return a, b
