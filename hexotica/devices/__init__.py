@@ -11,13 +11,22 @@ from hexotica.devices.adc import Adc
 from hexotica.devices.backend import Backend, DeviceError, SimBackend
 from hexotica.devices.joint import JointFault, JointParams, SimJoint
 from hexotica.devices.motor import Motor, MotorCommand
-from hexotica.devices.streams import ByteStream, LinkClosed, LinkError, MemoryStream, stream_pair
+from hexotica.devices.serial_port import SerialPortError, SerialStream, open_serial
+from hexotica.devices.streams import (
+    ByteStream,
+    EchoSuppressed,
+    LinkClosed,
+    LinkError,
+    MemoryStream,
+    stream_pair,
+)
 
 __all__ = [
     "Adc",
     "Backend",
     "ByteStream",
     "DeviceError",
+    "EchoSuppressed",
     "JointFault",
     "JointParams",
     "LinkClosed",
@@ -25,7 +34,10 @@ __all__ = [
     "MemoryStream",
     "Motor",
     "MotorCommand",
+    "SerialPortError",
+    "SerialStream",
     "SimBackend",
     "SimJoint",
+    "open_serial",
     "stream_pair",
 ]

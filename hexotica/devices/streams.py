@@ -117,3 +117,66 @@ def stream_pair(names: tuple[str, str] = ("a", "b")) -> tuple[MemoryStream, Memo
     a, b = MemoryStream(names[0]), MemoryStream(names[1])
     a._peer, b._peer = b, a
     return a, b
+
+
+class EchoFilter:
+    """Drops the bytes we just wrote when a two-wire line hands them back (local echo).
+
+    A two-wire RS-485 adapter hears its own transmitter. :meth:`sent` records what went out;
+    :meth:`strip` removes it from the head of what comes in, byte for byte. The first byte that
+    differs (a collision garbled the echo, or the adapter does not echo at all) ends the
+    expectation, and everything from there on is delivered: better a garbage byte to the
+    decoder, which resynchronises, than a swallowed reply.
+    """
+
+    #: the most bytes kept waiting for their echo (a line that never echoes must not grow this)
+    LIMIT = 4096
+
+    def __init__(self) -> None:
+        self._expected = bytearray()
+        #: echo bytes removed so far
+        self.stripped = 0
+        #: times an expected echo failed to match
+        self.mismatches = 0
+
+    def sent(self, data: bytes) -> None:
+        self._expected += data
+        if len(self._expected) > self.LIMIT:
+            del self._expected[: len(self._expected) - self.LIMIT]
+
+    def strip(self, data: bytes) -> bytes:
+        exp = self._expected
+        if not exp:
+            return data
+        n = 0
+        limit = min(len(data), len(exp))
+        while n < limit and data[n] == exp[n]:
+            n += 1
+        self.stripped += n
+        if n < limit:  # a byte differs: the echo is not coming back as sent
+            self.mismatches += 1
+            exp.clear()
+        else:
+            del exp[:n]
+        return data[n:]
+
+
+class EchoSuppressed:
+    """A :class:`ByteStream` wrapper that strips our own echo (see :class:`EchoFilter`)."""
+
+    def __init__(self, inner: ByteStream) -> None:
+        self.inner = inner
+        self.echo = EchoFilter()
+
+    async def read(self) -> bytes:
+        while True:
+            data = self.echo.strip(await self.inner.read())
+            if data:
+                return data
+
+    async def write(self, data: bytes) -> None:
+        self.echo.sent(data)
+        await self.inner.write(data)
+
+    async def close(self) -> None:
+        await self.inner.close()
