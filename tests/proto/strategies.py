@@ -61,7 +61,9 @@ frames = st.one_of(
 wires = frames.map(encode)
 
 #: bytes that are likely to be meaningful to a decoder: delimiters, small codes, 0xFF
-garbage = st.binary(max_size=80) | st.lists(st.sampled_from([0, 1, 2, 0xFF, 0x40, 0x60]), max_size=40).map(bytes)
+garbage = st.binary(max_size=80) | st.lists(
+    st.sampled_from([0, 1, 2, 0xFF, 0x40, 0x60]), max_size=40
+).map(bytes)
 
 
 @st.composite
@@ -73,7 +75,9 @@ def crc_valid_pieces(draw: st.DrawFn) -> bytes:
     instruction = draw(st.integers(0, 8) | u8)
     args = draw(st.lists(st.sampled_from([0, 1, 2, 3, 4, 0xFE, 0xFF]) | u8, max_size=39))
     payload = bytes([instruction, *args])
-    length = draw(st.just(len(payload)) | st.integers(0, 255)) if draw(st.booleans()) else len(payload)
+    length = (
+        draw(st.just(len(payload)) | st.integers(0, 255)) if draw(st.booleans()) else len(payload)
+    )
     raw = bytes([ctl, addr, draw(u8), length]) + payload
     raw += binascii.crc_hqx(raw, 0xFFFF).to_bytes(2, "big")
     piece: bytes = cobs.encode(raw)

@@ -41,7 +41,9 @@ def test_fast_decoder_agrees_with_construct_on_arbitrary_pieces(piece: bytes) ->
 
 
 @given(wires, st.data())
-def test_fast_decoder_agrees_with_construct_on_mutated_frames(wire: bytes, data: st.DataObject) -> None:
+def test_fast_decoder_agrees_with_construct_on_mutated_frames(
+    wire: bytes, data: st.DataObject
+) -> None:
     piece = bytearray(wire[1:-1])
     for _ in range(data.draw(st.integers(1, 3))):
         i = data.draw(st.integers(0, len(piece) - 1))

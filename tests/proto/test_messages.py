@@ -3,8 +3,8 @@ from dataclasses import fields
 
 import pytest
 from hypothesis import given
-from hypothesis import strategies as st
 
+from hexotica.errors import HexoticaError
 from hexotica.proto import (
     ALL_LEGS,
     Ack,
@@ -28,7 +28,6 @@ from hexotica.proto import (
     decode,
     encode,
 )
-from hexotica.errors import HexoticaError
 from tests.proto.strategies import frames, replies, requests
 
 
@@ -108,14 +107,16 @@ def test_decoded_messages_have_the_declared_field_types(message: object) -> None
 
 def test_flags_and_enums_are_normalized_at_construction() -> None:
     s = SndStatus(0, 0, 1, 0, ErrorRecord(10, 0, 0, 1, 1))  # type: ignore[arg-type]
-    assert s.in_pos is True and s.moving is False
-    assert s.error.severity is Severity.WARNING and s.error.new is True
+    assert s.in_pos is True
+    assert s.moving is False
+    assert s.error.severity is Severity.WARNING
+    assert s.error.new is True
     assert Ack(1).instruction is Instruction.MOVE_LEG  # type: ignore[arg-type]
     assert Nak(9, 4).reason is NakReason.FATAL_LATCHED  # type: ignore[arg-type]
 
 
 def test_error_record_none_is_all_zero() -> None:
-    assert ErrorRecord.NONE == ErrorRecord(0, 0, 0, Severity.NONE, False)
+    assert ErrorRecord(0, 0, 0, Severity.NONE, False) == ErrorRecord.NONE
 
 
 @pytest.mark.parametrize(
@@ -159,6 +160,6 @@ def test_strict_decode_names_the_drop_reason() -> None:
 
 
 def test_request_classes_carry_their_instruction() -> None:
-    assert [c.instruction for c in (MoveLeg, StartLeg, StopLeg, ReqStatus, SndStatus, Dirn, Quit)] == [
-        *Instruction
-    ]
+    assert [
+        c.instruction for c in (MoveLeg, StartLeg, StopLeg, ReqStatus, SndStatus, Dirn, Quit)
+    ] == [*Instruction]

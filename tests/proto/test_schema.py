@@ -31,7 +31,9 @@ def test_struct_and_construct_agree_on_every_valid_value(name: str, data: st.Dat
 
 
 @given(st.sampled_from(sorted(SCHEMAS)), st.data())
-def test_struct_checks_refuse_exactly_what_construct_refuses(name: str, data: st.DataObject) -> None:
+def test_struct_checks_refuse_exactly_what_construct_refuses(
+    name: str, data: st.DataObject
+) -> None:
     schema = SCHEMAS[name]
     layout = sc.derive(schema)
     size = st.just(layout.size) | st.integers(0, 12)
