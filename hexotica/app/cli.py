@@ -25,6 +25,7 @@ from hexotica.errors import HexoticaError
 
 #: subcommand -> (module, one-line help). The module is imported only when chosen.
 COMMANDS: dict[str, tuple[str, str]] = {
+    "fuzz": ("hexotica.app.fuzz", "fuzz the protocol decoder with random and mutated byte streams"),
 }
 
 #: ``hexotica bench NAME`` -> (module, one-line help).
