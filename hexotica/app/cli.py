@@ -30,6 +30,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
 
 #: ``hexotica bench NAME`` -> (module, one-line help).
 BENCHES: dict[str, tuple[str, str]] = {
+    "codec": ("hexotica.bench.codec", "frame encode/decode cost vs pymodbus RTU and pymavlink v2"),
 }
 
 

@@ -1,0 +1,407 @@
+"""``hexotica bench codec``: what a frame costs us, against pymodbus RTU and pymavlink v2.
+
+Theory of operation
+-------------------
+Everything runs in this process, in one run, on the same seeded traffic, so that ratios mean
+something on a noisy machine (absolute microseconds do not travel). Three figures per codec:
+
+* encode: build the wire bytes of a message object that already exists (``encode(frame)``,
+  ``FramerRTU.buildFrame(pdu)``, ``MAVLink_message.pack(mav)``);
+* decode: one whole frame in, one message object out, through the codec's receiving entry
+  point (``Decoder.feed``, ``FramerRTU.handleFrame``, ``MAVLink.parse_buffer``);
+* stream: ``--frames`` frames back to back, fed in seeded random chunks of 1..256 bytes,
+  with the number of frames recovered. pymodbus's RTU framer assumes one frame per read
+  (RTU delimits frames by line silence; fed two at once it keeps the first): its stream is
+  the responses a master receives, each split into random chunks of its own.
+
+Each per-frame figure is the best of ``--repeat`` passes over the traffic, with the garbage
+collector off. Our traffic is the mix the issue names (MOVE_LEG, REQ_STATUS, SND_STATUS, ACK);
+pymodbus gets read/write holding-register requests and responses (8-9 byte frames), pymavlink
+HEARTBEAT, COMMAND_ACK, ATTITUDE and PARAM_REQUEST_READ. The construct reference codec runs
+too, on a fiftieth of the traffic, to show what deriving the fast path buys. Peers that are
+not installed (the ``bench`` extra) are skipped and the skip is said.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import json
+import platform
+import random
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, TypeVar
+
+from hexotica.proto import (
+    Ack,
+    Decoder,
+    ErrorRecord,
+    Frame,
+    Instruction,
+    MoveLeg,
+    ReqStatus,
+    Severity,
+    SndStatus,
+    encode,
+    reference,
+)
+
+HELP = "frame encode/decode cost vs pymodbus RTU and pymavlink v2"
+T = TypeVar("T")
+
+
+@dataclass
+class Row:
+    """One codec's figures, microseconds per frame; None where not measured."""
+
+    codec: str
+    encode_us: float | None
+    decode_us: float | None
+    stream_us: float | None = None
+    stream_recovered: int | None = None
+    stream_sent: int | None = None
+    note: str = ""
+
+
+def _per_item(op: Callable[[T], object], items: Sequence[T], repeat: int) -> float:
+    """Best of ``repeat`` passes of ``op`` over ``items``, microseconds per item."""
+    best = float("inf")
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        for _ in range(repeat):
+            start = time.perf_counter()
+            for item in items:
+                op(item)
+            best = min(best, time.perf_counter() - start)
+    finally:
+        if enabled:
+            gc.enable()
+    return best / len(items) * 1e6
+
+
+def _chunks(data: bytes, rng: random.Random, limit: int = 256) -> list[bytes]:
+    out, i = [], 0
+    while i < len(data):
+        n = rng.randint(1, limit)
+        out.append(data[i : i + n])
+        i += n
+    return out
+
+
+def _stream(feed: Callable[[bytes], int], chunks: list[bytes]) -> tuple[float, int]:
+    """Seconds to feed every chunk, and the frames recovered."""
+    gc.disable()
+    try:
+        start = time.perf_counter()
+        recovered = 0
+        for chunk in chunks:
+            recovered += feed(chunk)
+        return time.perf_counter() - start, recovered
+    finally:
+        gc.enable()
+
+
+def our_traffic(n: int, rng: random.Random) -> list[Frame]:
+    """``n`` frames of the issue's mix, fields seeded."""
+    r = rng.randrange
+    out: list[Frame] = []
+    for i in range(n):
+        addr, seq = r(1, 256), r(256)
+        kind = i % 4
+        if kind == 0:
+            out.append(Frame(addr, seq, MoveLeg(r(6), r(4), r(256))))
+        elif kind == 1:
+            out.append(Frame(addr, seq, ReqStatus(r(6))))
+        elif kind == 2:
+            error = ErrorRecord(r(256), r(6), r(3), Severity(r(4)), bool(r(2)))
+            status = SndStatus(r(6), r(4), bool(r(2)), bool(r(2)), error)
+            out.append(Frame(addr, seq, status, reply=True))
+        else:
+            out.append(Frame(addr, seq, Ack(Instruction.MOVE_LEG), reply=True))
+    return out
+
+
+def bench_ours(n: int, repeat: int, rng: random.Random) -> tuple[Row, Row, dict[str, Row]]:
+    frames = our_traffic(n, rng)
+    wires = [encode(f) for f in frames]
+    decoder = Decoder()
+    feed = decoder.feed
+    row = Row("hexotica", _per_item(encode, frames, repeat), _per_item(feed, wires, repeat))
+    assert decoder.stats.frames == n * repeat, "the benchmark traffic must all decode"
+    chunks = _chunks(b"".join(wires), rng)
+    stream_decoder = Decoder()
+    seconds, got = _stream(lambda c: len(stream_decoder.feed(c)), chunks)
+    row.stream_us, row.stream_recovered, row.stream_sent = seconds / n * 1e6, got, n
+    by_message: dict[str, Row] = {}
+    for kind in (MoveLeg, ReqStatus, SndStatus, Ack):
+        fs = [f for f in frames if type(f.message) is kind]
+        ws = [encode(f) for f in fs]
+        by_message[kind.__name__] = Row(
+            kind.__name__, _per_item(encode, fs, repeat), _per_item(Decoder().feed, ws, repeat)
+        )
+    few = max(1, n // 50)
+    pieces = [w[1:-1] for w in wires[:few]]
+    slow = Row(
+        "hexotica, construct reference",
+        _per_item(reference.encode, frames[:few], repeat),
+        _per_item(reference.decode_piece, pieces, repeat),
+        note=f"{few:,} frames; the codec the fast path is derived from and tested against",
+    )
+    return row, slow, by_message
+
+
+def bench_pymodbus(n: int, repeat: int, rng: random.Random) -> Row:
+    from pymodbus.framer import FramerRTU
+    from pymodbus.pdu import DecodePDU
+    from pymodbus.pdu import register_message as rm
+
+    server, client = FramerRTU(DecodePDU(True)), FramerRTU(DecodePDU(False))
+    r = rng.randrange
+    pdus: list[tuple[Any, Any]] = []
+    for i in range(n):
+        dev, address, value = r(1, 248), r(100), r(65536)
+        kind = i % 4
+        if kind == 0:
+            pdus.append(
+                (server, rm.ReadHoldingRegistersRequest(address=address, count=2, dev_id=dev))
+            )
+        elif kind == 1:
+            pdus.append(
+                (client, rm.ReadHoldingRegistersResponse(registers=[value, r(65536)], dev_id=dev))
+            )
+        elif kind == 2:
+            pdus.append(
+                (
+                    server,
+                    rm.WriteSingleRegisterRequest(address=address, registers=[value], dev_id=dev),
+                )
+            )
+        else:
+            pdus.append(
+                (
+                    client,
+                    rm.WriteSingleRegisterResponse(address=address, registers=[value], dev_id=dev),
+                )
+            )
+    encode_us = _per_item(lambda fp: fp[0].buildFrame(fp[1]), pdus, repeat)
+    wires = [(framer, framer.buildFrame(pdu)) for framer, pdu in pdus]
+    decode_us = _per_item(lambda fw: fw[0].handleFrame(fw[1], 0, 0), wires, repeat)
+    # A stream is what one side receives: the master's view, every response. RTU delimits
+    # frames by silence, so a read never spans two frames: each one arrives in random chunks.
+    responses = [w for framer, w in wires if framer is client]
+    chunks = [c for w in responses for c in _chunks(w, rng, limit=len(w))]
+    buffer = b""
+
+    def feed(chunk: bytes) -> int:
+        nonlocal buffer
+        buffer += chunk
+        got = 0
+        while buffer:
+            used, pdu = client.handleFrame(buffer, 0, 0)
+            got += pdu is not None
+            if not used:
+                break
+            buffer = buffer[used:]
+        return got
+
+    seconds, got = _stream(feed, chunks)
+    return Row(
+        "pymodbus RTU framer",
+        encode_us,
+        decode_us,
+        seconds / len(responses) * 1e6,
+        got,
+        len(responses),
+        note="stream: the responses, each in random chunks of its own (RTU frames are"
+        " delimited by silence, so no read spans two)",
+    )
+
+
+def bench_pymavlink(n: int, repeat: int, rng: random.Random) -> Row:
+    from pymavlink.dialects.v20 import common as mavlink
+
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    r = rng.random
+    messages: list[Any] = []
+    for i in range(n):
+        kind = i % 4
+        if kind == 0:
+            messages.append(mav.heartbeat_encode(2, 3, 4, 5, 6))
+        elif kind == 1:
+            messages.append(mav.command_ack_encode(400, 0))
+        elif kind == 2:
+            messages.append(mav.attitude_encode(i, r(), r(), r(), r(), r(), r()))
+        else:
+            messages.append(mav.param_request_read_encode(1, 1, b"GAIT_SPEED", -1))
+    encode_us = _per_item(lambda m: m.pack(mav), messages, repeat)
+    wires = [m.pack(mav) for m in messages]
+    parser = mavlink.MAVLink(None)
+    decode_us = _per_item(parser.parse_buffer, wires, repeat)
+    stream_parser = mavlink.MAVLink(None)
+    seconds, got = _stream(
+        lambda c: len(stream_parser.parse_buffer(c) or ()), _chunks(b"".join(wires), rng)
+    )
+    return Row("pymavlink v2", encode_us, decode_us, seconds / n * 1e6, got, n)
+
+
+PEERS: dict[str, tuple[str, Callable[[int, int, random.Random], Row]]] = {
+    "pymodbus RTU framer": ("pymodbus", bench_pymodbus),
+    "pymavlink v2": ("pymavlink", bench_pymavlink),
+}
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--frames",
+        type=int,
+        default=100_000,
+        metavar="N",
+        help="frames of traffic per codec (default: 100000)",
+    )
+    parser.add_argument(
+        "--repeat",
+        type=int,
+        default=3,
+        metavar="R",
+        help="passes per figure, the best one counts (default: 3)",
+    )
+    parser.add_argument(
+        "--seed", type=int, default=1, metavar="N", help="traffic seed (default: 1)"
+    )
+    parser.add_argument(
+        "--json",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="also write the results as JSON to FILE",
+    )
+
+
+def _ratio(ours: float | None, peer: float | None) -> float | None:
+    return None if ours is None or not peer else ours / peer
+
+
+def measure(
+    frames: int, repeat: int, seed: int, progress: Callable[[str], None] = lambda _: None
+) -> dict[str, Any]:
+    """Run the whole benchmark; the JSON-ready result."""
+    import importlib.util
+
+    progress("hexotica")
+    ours, slow, by_message = bench_ours(frames, repeat, random.Random(seed))
+    rows, skipped = [ours, slow], {}
+    for name, (module, bench) in PEERS.items():
+        if importlib.util.find_spec(module) is None:
+            skipped[name] = f"{module} is not installed (pip install -e '.[bench]')"
+            continue
+        progress(name)
+        rows.append(bench(frames, repeat, random.Random(seed)))
+    ratios: dict[str, float | None] = {}
+    for row in rows[2:]:
+        key = row.codec.split()[0]
+        ratios[f"decode_vs_{key}"] = _ratio(ours.decode_us, row.decode_us)
+        ratios[f"encode_vs_{key}"] = _ratio(ours.encode_us, row.encode_us)
+        ratios[f"stream_vs_{key}"] = _ratio(ours.stream_us, row.stream_us)
+    ratios["decode_vs_construct_reference"] = _ratio(ours.decode_us, slow.decode_us)
+    targets = {}
+    if "decode_vs_pymodbus" in ratios:
+        targets = {
+            "decode_at_most_pymodbus_rtu": (ratios["decode_vs_pymodbus"] or 2) <= 1,
+            "encode_at_most_pymodbus_rtu": (ratios["encode_vs_pymodbus"] or 2) <= 1,
+        }
+    return {
+        "benchmark": "codec",
+        "frames": frames,
+        "repeat": repeat,
+        "seed": seed,
+        "python": platform.python_version(),
+        "machine": platform.machine(),
+        "unit": "microseconds per frame",
+        "rows": [asdict(r) for r in rows],
+        "hexotica_by_message": [asdict(r) for r in by_message.values()],
+        "skipped": skipped,
+        "ratios": ratios,
+        "targets": targets,
+    }
+
+
+def _fmt(x: float | None) -> str:
+    return "-" if x is None else f"{x:.2f}"
+
+
+def print_result(result: dict[str, Any], console: Any) -> None:
+    from rich.table import Table
+
+    table = Table(
+        title=f"codec: {result['frames']:,} frames per codec, best of {result['repeat']}, "
+        f"{result['unit']}"
+    )
+    for col in ("codec", "encode", "decode", "stream", "stream recovered"):
+        table.add_column(col, justify="left" if col == "codec" else "right")
+    for row in result["rows"]:
+        recovered = (
+            "-"
+            if row["stream_sent"] is None
+            else f"{row['stream_recovered']:,}/{row['stream_sent']:,}"
+        )
+        table.add_row(
+            row["codec"],
+            _fmt(row["encode_us"]),
+            _fmt(row["decode_us"]),
+            _fmt(row["stream_us"]),
+            recovered,
+        )
+    console.print(table)
+    by = Table(title="hexotica by message")
+    for col in ("message", "encode", "decode"):
+        by.add_column(col, justify="left" if col == "message" else "right")
+    for row in result["hexotica_by_message"]:
+        by.add_row(row["codec"], _fmt(row["encode_us"]), _fmt(row["decode_us"]))
+    console.print(by)
+    for row in result["rows"]:
+        if row["note"]:
+            console.print(f"  {row['codec']}: {row['note']}")
+    for name, why in result["skipped"].items():
+        console.print(f"  skipped {name}: {why}")
+    for key, value in result["ratios"].items():
+        if value is not None:
+            console.print(f"  [bold]{key}[/]: {value:.2f}x (ours / theirs, below 1 is faster)")
+    for key, met in result["targets"].items():
+        console.print(f"  target {key}: {'met' if met else 'NOT met'}")
+
+
+def run(args: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.progress import Progress, SpinnerColumn, TextColumn
+
+    from hexotica.app.cli import UsageError
+
+    if args.frames < 4:
+        raise UsageError(f"--frames must be at least 4 (one of each message), got {args.frames}")
+    if args.repeat < 1:
+        raise UsageError(f"--repeat must be at least 1, got {args.repeat}")
+    console = Console()
+    with Progress(
+        SpinnerColumn(), TextColumn("measuring {task.description}"), console=console, transient=True
+    ) as bar:
+        task = bar.add_task("", total=None)
+        result = measure(
+            args.frames, args.repeat, args.seed, lambda name: bar.update(task, description=name)
+        )
+    print_result(result, console)
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result, indent=2) + "\n")
+        console.print(f"  wrote {args.json}")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """For ``benchmarks/codec.py``: parse ``argv`` like the subcommand and run."""
+    parser = argparse.ArgumentParser(prog="benchmarks/codec.py", description=HELP)
+    configure(parser)
+    return run(parser.parse_args(argv))

@@ -1,0 +1,55 @@
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+from hexotica.app import cli
+from hexotica.bench import codec
+
+
+def test_bench_codec_prints_a_table_and_writes_json(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "codec.json"
+    assert cli.main(["bench", "codec", "--frames", "40", "--repeat", "1", "--json", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "hexotica by message" in printed
+    result = json.loads(out.read_text())
+    assert result["benchmark"] == "codec"
+    assert result["frames"] == 40
+    rows = {r["codec"]: r for r in result["rows"]}
+    ours = rows["hexotica"]
+    assert ours["stream_recovered"] == ours["stream_sent"] == 40
+    for row in rows.values():
+        assert row["encode_us"] > 0
+        assert row["decode_us"] > 0
+    installed = {name for name, (mod, _) in codec.PEERS.items() if importlib.util.find_spec(mod)}
+    assert set(rows) == {"hexotica", "hexotica, construct reference", *installed}
+    assert set(result["skipped"]) == set(codec.PEERS) - installed
+    if "pymodbus RTU framer" in installed:
+        assert set(result["targets"]) == {
+            "decode_at_most_pymodbus_rtu",
+            "encode_at_most_pymodbus_rtu",
+        }
+        assert result["ratios"]["decode_vs_pymodbus"] > 0
+
+
+def test_a_missing_peer_is_skipped_and_said(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    real = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util,
+        "find_spec",
+        lambda name, *a: None if name == "pymavlink" else real(name, *a),
+    )
+    assert cli.main(["bench", "codec", "--frames", "8", "--repeat", "1"]) == 0
+    assert "skipped pymavlink v2: pymavlink is not installed" in capsys.readouterr().out
+
+
+def test_too_few_frames_is_a_usage_error(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["bench", "codec", "--frames", "2"])
+    assert exc.value.code == 2
+    assert "--frames must be at least 4" in capsys.readouterr().err
