@@ -268,8 +268,8 @@ class DecoderStats:
 class Decoder:
     """Bytes in, frames out. Sans-IO: no clock, no I/O, no logging; :meth:`feed` never raises.
 
-    ``max_buffered`` is a property for tests: the bytes held between calls (never more than
-    :data:`MAX_WIRE_RUN`).
+    At most :data:`MAX_WIRE_RUN` bytes are held between calls (:attr:`buffered`); counters are
+    in :attr:`stats`. One decoder per byte stream: it carries the partial frame between calls.
     """
 
     __slots__ = ("_discarding", "_partial", "stats")
@@ -300,14 +300,14 @@ class Decoder:
                 if not piece:
                     continue  # an empty frame is nothing
                 result = decode_piece(piece)
-                if type(result) is Frame:
-                    frames.append(result)
-                    if type(result.message) is Invalid:
-                        stats.invalid += 1
-                    else:
-                        stats.frames += 1
+                if isinstance(result, DropReason):
+                    stats.dropped[result] += 1
+                    continue
+                frames.append(result)
+                if type(result.message) is Invalid:
+                    stats.invalid += 1
                 else:
-                    stats.dropped[result] += 1  # type: ignore[index]
+                    stats.frames += 1
         elif self._discarding:
             return frames
         else:
