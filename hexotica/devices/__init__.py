@@ -12,6 +12,7 @@ from hexotica.devices.backend import Backend, DeviceError, SimBackend
 from hexotica.devices.joint import JointFault, JointParams, SimJoint
 from hexotica.devices.motor import Motor, MotorCommand
 from hexotica.devices.serial_port import SerialPortError, SerialStream, open_serial
+from hexotica.devices.simbus import BusFaults, BusStats, Drop, SimBus
 from hexotica.devices.streams import (
     ByteStream,
     EchoSuppressed,
@@ -24,8 +25,11 @@ from hexotica.devices.streams import (
 __all__ = [
     "Adc",
     "Backend",
+    "BusFaults",
+    "BusStats",
     "ByteStream",
     "DeviceError",
+    "Drop",
     "EchoSuppressed",
     "JointFault",
     "JointParams",
@@ -37,6 +41,7 @@ __all__ = [
     "SerialPortError",
     "SerialStream",
     "SimBackend",
+    "SimBus",
     "SimJoint",
     "open_serial",
     "stream_pair",

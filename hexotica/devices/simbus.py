@@ -1,0 +1,401 @@
+"""A simulated half-duplex multi-drop line (two-wire RS-485), on whatever clock the loop runs.
+
+Theory of operation
+-------------------
+Every drop (:meth:`SimBus.attach`) has a UART: a write queues its bytes behind what that drop
+is still sending, and each byte then occupies the line for ``bits_per_byte / baudrate`` seconds
+(10 bits for 8N1). A write is one *burst* ``[start, end)``. Nothing listens before talking
+(RS-485 has no carrier sense), so when bursts of two drops overlap in time, the bytes that
+overlap are garbled in both: a collision, as on a real line. Bytes reach every other drop (and
+the sender too when ``echo`` is on: a two-wire transceiver hears itself) when the burst's last
+stop bit ends, plus any injected latency. Because a burst that could collide with another must
+start before that one ends, every collision is known by then, so delivery at the end is exact.
+
+Time is the running loop's: ``loop.time()`` and ``loop.call_at``. The bus owns no task except
+the noise generator (only when garbage bursts are configured), so it runs the same on the real
+loop and on a virtual-time loop, where its timing is exact to the byte.
+
+Faults (:class:`BusFaults`) draw from the bus's own seeded ``random.Random``, so a run replays
+exactly: line noise (bit error rate, dropped bytes) is applied to each burst as it is delivered
+and is heard the same by every drop; garbage bursts arrive as a Poisson process and occupy the
+line like any sender (so they collide too); latency is added to deliveries, never reordering
+them; a drop can go silent (it neither drives nor hears the line) at random, as a Poisson
+process with exponential episodes, or by :meth:`SimBus.silence`.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import random
+from collections import deque
+from dataclasses import dataclass, field, fields
+
+from hexotica.devices.streams import Inbox, LinkClosed
+
+
+@dataclass(frozen=True)
+class BusFaults:
+    """Fault injection rates; all zero is a perfect line."""
+
+    #: probability that a data bit is flipped (line noise)
+    ber: float = 0.0
+    #: probability that a byte vanishes from the line (framing error, overrun)
+    drop: float = 0.0
+    #: garbage bursts per second (Poisson), of 1..garbage_len random bytes
+    garbage: float = 0.0
+    garbage_len: int = 8
+    #: added delivery latency, s, plus a uniform jitter in [0, jitter)
+    latency: float = 0.0
+    jitter: float = 0.0
+    #: times per second that each drop goes silent (Poisson), for silence_time s on average
+    silence: float = 0.0
+    silence_time: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("ber", "drop"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"fault {name} must be a probability 0..1")
+        for name in ("garbage", "latency", "jitter", "silence"):
+            if not getattr(self, name) >= 0.0:
+                raise ValueError(f"fault {name} must be >= 0")
+        if self.garbage_len < 1 or not self.silence_time > 0:
+            raise ValueError("fault garbage_len must be >= 1 and silence_time > 0")
+
+    @classmethod
+    def parse(cls, text: str) -> BusFaults:
+        """``"ber=1e-5,drop=1e-4,garbage=2,latency=0.002"`` -> BusFaults; ValueError if bad."""
+        known = {f.name: f.type for f in fields(cls)}
+        values: dict[str, float | int] = {}
+        for item in filter(None, (part.strip() for part in text.split(","))):
+            name, sep, raw = item.partition("=")
+            name = name.strip()
+            if not sep or name not in known:
+                raise ValueError(
+                    f"bad fault {item!r}: expected NAME=VALUE, NAME one of {', '.join(known)}")
+            try:
+                values[name] = int(raw) if name == "garbage_len" else float(raw)
+            except ValueError:
+                raise ValueError(f"bad fault {item!r}: {raw.strip()!r} is not a number") from None
+        return cls(**values)  # type: ignore[arg-type]
+
+    def __str__(self) -> str:
+        parts = [f"{f.name}={getattr(self, f.name):g}" for f in fields(self)
+                 if getattr(self, f.name) != f.default]
+        return ",".join(parts) or "none"
+
+
+@dataclass
+class BusStats:
+    """What happened on the line. ``frames`` counts delimiters (two per frame)."""
+
+    #: bytes that drops wrote (silenced ones included) and 0x00 delimiters among them
+    bytes_sent: int = 0
+    delimiters: int = 0
+    #: bytes put into drops' receive buffers (one count per receiving drop)
+    bytes_delivered: int = 0
+    #: seconds the line was driven, and seconds since the bus started
+    busy_time: float = 0.0
+    elapsed: float = 0.0
+    #: overlapping bursts of two senders, and the bytes garbled by them (both sides)
+    collisions: int = 0
+    collided_bytes: int = 0
+    #: injected faults
+    bit_errors: int = 0
+    dropped_bytes: int = 0
+    garbage_bursts: int = 0
+    garbage_bytes: int = 0
+    silences: int = 0
+    silenced_bytes: int = 0
+    #: bytes per drop name, as written
+    sent_by: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def frames(self) -> int:
+        return self.delimiters // 2
+
+    @property
+    def utilisation(self) -> float:
+        """Fraction of the elapsed time that the line was driven."""
+        return self.busy_time / self.elapsed if self.elapsed > 0 else 0.0
+
+
+class _Burst:
+    __slots__ = ("data", "end", "source", "start")
+
+    def __init__(self, source: Drop | None, start: float, end: float, data: bytes) -> None:
+        self.source = source
+        self.start = start
+        self.end = end
+        self.data = bytearray(data)
+
+
+def _skip(rng: random.Random, p: float) -> int:
+    """Trials before the next success of probability ``p`` (geometric); huge when p is 0."""
+    if p <= 0.0:
+        return 1 << 62
+    if p >= 1.0:
+        return 0
+    return int(math.log(1.0 - rng.random()) / math.log(1.0 - p))
+
+
+class Drop:
+    """One station on a :class:`SimBus`: a :class:`~hexotica.devices.streams.ByteStream`."""
+
+    def __init__(self, bus: SimBus, name: str) -> None:
+        self.bus = bus
+        self.name = name
+        self._inbox = Inbox()
+        #: when this drop's UART finishes sending what it was given
+        self.tx_end = 0.0
+        self.forced_silent = False
+        self.silent_until = -math.inf
+        self.next_silence: float | None = None  # drawn at the first look, on the line's clock
+        self.bytes_received = 0
+
+    async def read(self) -> bytes:
+        return await self._inbox.get()
+
+    async def write(self, data: bytes) -> None:
+        self.bus._transmit(self, bytes(data))
+        await asyncio.sleep(0)
+
+    async def drain(self) -> None:
+        """Wait until the last byte this drop wrote has left its UART."""
+        delay = self.tx_end - self.bus.time()
+        if delay > 0:
+            await asyncio.sleep(delay)
+
+    async def close(self) -> None:
+        self.bus._detach(self)
+        self._inbox.close()
+
+    def silent(self, now: float) -> bool:
+        return self.forced_silent or now < self.silent_until
+
+    def __repr__(self) -> str:
+        return f"Drop({self.name!r})"
+
+
+class SimBus:
+    """One half-duplex line shared by drops (see the module docstring)."""
+
+    def __init__(self, baudrate: float, *, echo: bool = False, faults: BusFaults | None = None,
+                 rng: random.Random | None = None, bits_per_byte: int = 10) -> None:
+        if not baudrate > 0:
+            raise ValueError(f"baud rate must be positive, got {baudrate}")
+        self.baudrate = baudrate
+        self.echo = echo
+        self.faults = faults or BusFaults()
+        self.rng = rng or random.Random(0)
+        #: seconds one byte occupies the line
+        self.byte_time = bits_per_byte / baudrate
+        self._stats = BusStats()
+        self._drops: dict[str, Drop] = {}
+        self._active: list[_Burst] = []
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._t0 = 0.0
+        self._busy_until = -math.inf
+        self._last_delivery = -math.inf
+        self._garbage_end = -math.inf
+        self._ber_skip = _skip(self.rng, self.faults.ber)
+        self._drop_skip = _skip(self.rng, self.faults.drop)
+        self._noise: asyncio.TimerHandle | None = None
+        self._pending: deque[tuple[float, _Burst]] = deque()
+        self._timer: asyncio.TimerHandle | None = None
+        self.closed = False
+
+    # -- clock ---------------------------------------------------------------------------
+
+    def _bind(self) -> asyncio.AbstractEventLoop:
+        if self._loop is None:
+            self._loop = asyncio.get_running_loop()
+            self._t0 = self._loop.time()
+            if self.faults.garbage > 0:
+                self._schedule_noise()
+        return self._loop
+
+    def time(self) -> float:
+        """The line's clock: the running loop's ``time()``."""
+        return self._bind().time()
+
+    # -- drops ---------------------------------------------------------------------------
+
+    def attach(self, name: str) -> Drop:
+        """A new drop on the line, named for statistics and :meth:`silence`."""
+        if self.closed:
+            raise LinkClosed("bus closed")
+        if name in self._drops:
+            raise ValueError(f"a drop named {name!r} is already attached")
+        drop = Drop(self, name)
+        self._drops[name] = drop
+        self._stats.sent_by.setdefault(name, 0)
+        return drop
+
+    @property
+    def drops(self) -> list[str]:
+        return list(self._drops)
+
+    def silence(self, name: str, silent: bool = True) -> None:
+        """Make a drop go silent (neither drives nor hears the line) or come back."""
+        self._drops[name].forced_silent = silent
+
+    def _detach(self, drop: Drop) -> None:
+        if self._drops.get(drop.name) is drop:
+            del self._drops[drop.name]
+
+    def _update_silence(self, drop: Drop, now: float) -> None:
+        f = self.faults
+        if f.silence <= 0:
+            return
+        if drop.next_silence is None:
+            drop.next_silence = now + self.rng.expovariate(f.silence)
+        while now >= drop.next_silence:
+            drop.silent_until = drop.next_silence + self.rng.expovariate(1.0 / f.silence_time)
+            drop.next_silence = drop.silent_until + self.rng.expovariate(f.silence)
+            self._stats.silences += 1
+
+    def close(self) -> None:
+        """Detach every drop (their reads end with LinkClosed) and stop the noise."""
+        self.closed = True
+        for timer in (self._noise, self._timer):
+            if timer is not None:
+                timer.cancel()
+        self._pending.clear()
+        for drop in list(self._drops.values()):
+            drop._inbox.close()
+        self._drops.clear()
+
+    # -- the line ------------------------------------------------------------------------
+
+    def _transmit(self, drop: Drop, data: bytes) -> None:
+        if self.closed or self._drops.get(drop.name) is not drop:
+            raise LinkClosed(f"{drop.name}: not on the bus")
+        if not data:
+            return
+        now = self.time()
+        start = max(now, drop.tx_end)
+        end = start + len(data) * self.byte_time
+        drop.tx_end = end
+        st = self._stats
+        st.bytes_sent += len(data)
+        st.delimiters += data.count(0)
+        st.sent_by[drop.name] = st.sent_by.get(drop.name, 0) + len(data)
+        self._update_silence(drop, start)
+        if drop.silent(start):
+            st.silenced_bytes += len(data)
+            return
+        self._put_on_line(_Burst(drop, start, end, data), now)
+
+    def _put_on_line(self, burst: _Burst, now: float) -> None:
+        self._active = [b for b in self._active if b.end > now]
+        for other in self._active:
+            if other.source is not burst.source and other.start < burst.end \
+                    and burst.start < other.end:
+                self._collide(other, burst)
+        self._active.append(burst)
+        st = self._stats
+        st.busy_time += max(0.0, burst.end - max(burst.start, self._busy_until))
+        self._busy_until = max(self._busy_until, burst.end)
+        f = self.faults
+        at = burst.end + f.latency + (self.rng.random() * f.jitter if f.jitter else 0.0)
+        at = max(at, self._last_delivery)  # latency never reorders bytes on the line
+        self._last_delivery = at
+        # A FIFO with one timer for its head: the loop's timer heap is not stable for equal
+        # times, and equal delivery times are common once latency clamps them.
+        self._pending.append((at, burst))
+        if self._timer is None:
+            assert self._loop is not None
+            self._timer = self._loop.call_at(at, self._flush)
+
+    def _flush(self) -> None:
+        self._timer = None
+        pending = self._pending
+        due = pending[0][0]
+        while pending and pending[0][0] <= due:
+            self._deliver(pending.popleft()[1])
+        if pending and not self.closed:
+            assert self._loop is not None
+            self._timer = self._loop.call_at(pending[0][0], self._flush)
+
+    def _overlap(self, burst: _Burst, start: float, end: float) -> range:
+        bt = self.byte_time
+        first = max(0, math.floor((start - burst.start) / bt + 1e-6))
+        last = min(len(burst.data), math.ceil((end - burst.start) / bt - 1e-6))
+        return range(first, last)
+
+    def _collide(self, a: _Burst, b: _Burst) -> None:
+        """Garble the bytes of ``a`` and ``b`` that were on the line at the same time."""
+        start, end = max(a.start, b.start), min(a.end, b.end)
+        self._stats.collisions += 1
+        for burst in (a, b):
+            for i in self._overlap(burst, start, end):
+                burst.data[i] = self.rng.randrange(256)
+                self._stats.collided_bytes += 1
+
+    def _line_noise(self, data: bytearray) -> bytes:
+        st, f = self._stats, self.faults
+        bits = 8 * len(data)
+        while self._ber_skip < bits:
+            data[self._ber_skip >> 3] ^= 1 << (self._ber_skip & 7)
+            st.bit_errors += 1
+            self._ber_skip += 1 + _skip(self.rng, f.ber)
+        self._ber_skip -= bits
+        if self._drop_skip >= len(data):
+            self._drop_skip -= len(data)
+            return bytes(data)
+        kept = bytearray()
+        i = 0
+        while self._drop_skip < len(data) - i:
+            j = i + self._drop_skip
+            kept += data[i:j]
+            st.dropped_bytes += 1
+            i = j + 1
+            self._drop_skip = _skip(self.rng, f.drop)
+        self._drop_skip -= len(data) - i
+        kept += data[i:]
+        return bytes(kept)
+
+    def _deliver(self, burst: _Burst) -> None:
+        if self.closed:
+            return
+        data = self._line_noise(burst.data)
+        if not data:
+            return
+        now = burst.end
+        for drop in self._drops.values():
+            if drop is burst.source and not self.echo:
+                continue
+            self._update_silence(drop, now)
+            if drop.silent(now):
+                continue
+            drop._inbox.put(data)
+            drop.bytes_received += len(data)
+            self._stats.bytes_delivered += len(data)
+
+    # -- noise ---------------------------------------------------------------------------
+
+    def _schedule_noise(self) -> None:
+        assert self._loop is not None
+        at = self._loop.time() + self.rng.expovariate(self.faults.garbage)
+        self._noise = self._loop.call_at(at, self._garbage_burst)
+
+    def _garbage_burst(self) -> None:
+        if self.closed:
+            return
+        now = self.time()
+        n = self.rng.randint(1, self.faults.garbage_len)
+        data = bytes(self.rng.randrange(256) for _ in range(n))
+        start = max(now, self._garbage_end)
+        self._garbage_end = start + n * self.byte_time
+        self._stats.garbage_bursts += 1
+        self._stats.garbage_bytes += n
+        self._put_on_line(_Burst(None, start, self._garbage_end, data), now)
+        self._schedule_noise()
+
+    @property
+    def stats(self) -> BusStats:
+        """The statistics (live, not a copy), with ``elapsed`` brought up to now."""
+        if self._loop is not None and not self._loop.is_closed():
+            self._stats.elapsed = self._loop.time() - self._t0
+        return self._stats

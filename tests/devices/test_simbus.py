@@ -1,0 +1,217 @@
+import asyncio
+import math
+import random
+
+import pytest
+
+from hexotica.devices import BusFaults, LinkClosed, SimBus
+from tests.devices.virtual import run_virtual
+
+BAUD = 115200
+BT = 10 / BAUD
+
+
+async def arrivals(drop: object, n: int) -> list[tuple[float, bytes]]:
+    """(time, bytes) of each read until ``n`` bytes came."""
+    loop = asyncio.get_running_loop()
+    got: list[tuple[float, bytes]] = []
+    total = 0
+    while total < n:
+        data = await drop.read()  # type: ignore[attr-defined]
+        got.append((loop.time(), data))
+        total += len(data)
+    return got
+
+
+def test_bytes_arrive_after_their_wire_time_exactly_and_queue_back_to_back() -> None:
+    async def main() -> None:
+        bus = SimBus(BAUD)
+        a, b = bus.attach("a"), bus.attach("b")
+        t0 = asyncio.get_running_loop().time()
+        await a.write(b"\x00" + b"x" * 11 + b"\x00")  # 13 bytes
+        await a.write(b"\x00yy\x00")  # queued behind the first: starts at 13 byte times
+        got = await arrivals(b, 17)
+        assert [d for _, d in got] == [b"\x00" + b"x" * 11 + b"\x00", b"\x00yy\x00"]
+        assert got[0][0] - t0 == pytest.approx(13 * BT, abs=1e-12)
+        assert got[1][0] - t0 == pytest.approx(17 * BT, abs=1e-12)
+        await asyncio.sleep(1.0)
+        # a write after a quiet gap starts when it is made, not when the last one ended
+        t1 = asyncio.get_running_loop().time()
+        await b.write(b"abc")
+        (when, data), = await arrivals(a, 3)
+        assert data == b"abc"
+        assert when - t1 == pytest.approx(3 * BT, abs=1e-12)
+        assert bus.stats.bytes_sent == 20
+        assert bus.stats.frames == 2
+        assert bus.stats.busy_time == pytest.approx(20 * BT)
+        assert bus.stats.utilisation == pytest.approx(20 * BT / bus.stats.elapsed)
+        assert bus.stats.collisions == 0
+
+    run_virtual(main())
+
+
+def test_every_drop_hears_every_byte_and_its_own_only_with_echo() -> None:
+    async def main(echo: bool) -> dict[str, int]:
+        bus = SimBus(BAUD, echo=echo)
+        drops = [bus.attach(n) for n in ("m", "s1", "s2")]
+        await drops[0].write(b"hello")
+        await asyncio.sleep(1.0)
+        return {d.name: d.bytes_received for d in drops}
+
+    assert run_virtual(main(False)) == {"m": 0, "s1": 5, "s2": 5}
+    assert run_virtual(main(True)) == {"m": 5, "s1": 5, "s2": 5}
+
+
+def test_a_collision_corrupts_what_both_senders_put_on_the_line() -> None:
+    async def main() -> None:
+        bus = SimBus(BAUD, echo=True, rng=random.Random(3))
+        a, b, c = bus.attach("a"), bus.attach("b"), bus.attach("c")
+        sent_a, sent_b = bytes(range(1, 11)), bytes(range(101, 111))
+        await a.write(sent_a)
+        await asyncio.sleep(4.5 * BT)  # b starts talking in the middle of a's 5th byte
+        await b.write(sent_b)
+        heard = b"".join(d for _, d in await arrivals(c, 20))
+        heard_a, heard_b = heard[:10], heard[10:]
+        # a's bytes 4..9 overlap b's bytes 0..5 (b starts at 4.5 byte times, a ends at 10)
+        assert heard_a[:4] == sent_a[:4]
+        assert heard_b[6:] == sent_b[6:]
+        assert heard_a[4:] != sent_a[4:]
+        assert heard_b[:6] != sent_b[:6]
+        # the senders hear the same garbled line (that is how they could detect it)
+        assert b"".join(d for _, d in await arrivals(a, 20)) == heard
+        assert bus.stats.collisions == 1
+        assert bus.stats.collided_bytes == 12
+
+    run_virtual(main())
+
+
+def test_back_to_back_turns_of_different_drops_do_not_collide() -> None:
+    async def main() -> None:
+        bus = SimBus(BAUD)
+        m, s = bus.attach("m"), bus.attach("s")
+        await m.write(b"req")
+        assert await s.read() == b"req"  # at the end of the last stop bit
+        await s.write(b"ack")  # no turnaround at all: still no overlap
+        assert await m.read() == b"ack"
+        assert bus.stats.collisions == 0
+
+    run_virtual(main())
+
+
+def test_fault_statistics_match_the_configured_rates_for_a_seed() -> None:
+    faults = BusFaults(ber=1e-3, drop=2e-3, garbage=50.0, garbage_len=4)
+
+    async def main() -> tuple[int, int, int, float]:
+        bus = SimBus(BAUD, faults=faults, rng=random.Random(11))
+        tx = bus.attach("tx")
+        bus.attach("rx")
+        for _ in range(1000):  # 1000 x 100 bytes, spaced so that garbage rarely collides
+            await tx.write(bytes(range(100)))
+            await asyncio.sleep(0.01)
+        st = bus.stats
+        return st.bit_errors, st.dropped_bytes, st.garbage_bursts, st.elapsed
+
+    bits, dropped, garbage, elapsed = run_virtual(main())
+    n_bytes = 100_000
+    # the counts are Poisson-like: allow 4 sigma around the configured rate
+    for count, expected in ((bits, 8 * n_bytes * 1e-3), (dropped, n_bytes * 2e-3),
+                            (garbage, 50.0 * elapsed)):
+        assert abs(count - expected) < 4 * math.sqrt(expected), (count, expected)
+    assert run_virtual(main()) == (bits, dropped, garbage, elapsed)  # the seed replays
+
+
+def test_bit_errors_and_drops_change_what_receivers_get() -> None:
+    async def main() -> bytes:
+        bus = SimBus(BAUD, faults=BusFaults(ber=0.01, drop=0.01), rng=random.Random(5))
+        tx, rx = bus.attach("tx"), bus.attach("rx")
+        await tx.write(bytes(1000))
+        await asyncio.sleep(1.0)
+        got = await rx.read()
+        st = bus.stats
+        assert len(got) == 1000 - st.dropped_bytes
+        flipped = sum(bin(x).count("1") for x in got)
+        assert 0 < flipped <= st.bit_errors
+        return got
+
+    assert run_virtual(main()) == run_virtual(main())
+
+
+def test_latency_delays_deliveries_without_reordering() -> None:
+    async def main() -> None:
+        bus = SimBus(BAUD, faults=BusFaults(latency=0.002, jitter=0.001), rng=random.Random(2))
+        tx, rx = bus.attach("tx"), bus.attach("rx")
+        t0 = asyncio.get_running_loop().time()
+        for i in range(50):
+            await tx.write(bytes([i]))
+        got = await arrivals(rx, 50)
+        assert b"".join(d for _, d in got) == bytes(range(50))
+        assert got[0][0] - t0 >= BT + 0.002
+
+    run_virtual(main())
+
+
+def test_a_silenced_drop_neither_drives_nor_hears_the_line_until_it_comes_back() -> None:
+    async def main() -> None:
+        bus = SimBus(BAUD)
+        m, s = bus.attach("m"), bus.attach("s")
+        bus.silence("s")
+        await s.write(b"lost")
+        await m.write(b"unheard")
+        await asyncio.sleep(0.01)
+        assert m.bytes_received == 0
+        assert s.bytes_received == 0
+        assert bus.stats.silenced_bytes == 4
+        bus.silence("s", False)
+        await m.write(b"back")
+        assert await s.read() == b"back"
+
+    run_virtual(main())
+
+
+def test_random_silences_come_and_go_at_the_configured_rate() -> None:
+    async def main() -> tuple[int, int]:
+        faults = BusFaults(silence=2.0, silence_time=0.1)
+        bus = SimBus(BAUD, faults=faults, rng=random.Random(8))
+        m, s = bus.attach("m"), bus.attach("s")
+        for _ in range(2000):
+            await m.write(b"x")
+            await asyncio.sleep(0.01)
+        return bus.stats.silences, s.bytes_received
+
+    silences, heard = run_virtual(main())
+    # both drops: 20 s at 2/s, each episode ~0.1 s of a ~0.6 s cycle, so ~33 episodes each,
+    # and a byte gets through when neither is silent: (5/6)^2 of 2000
+    expected = 2 * 20 / (1 / 2.0 + 0.1)
+    assert abs(silences - expected) < 4 * math.sqrt(expected)
+    assert abs(heard - 2000 * (5 / 6) ** 2) < 250
+
+
+def test_closed_drops_and_buses_raise_link_closed() -> None:
+    async def main() -> None:
+        bus = SimBus(BAUD)
+        a, b = bus.attach("a"), bus.attach("b")
+        await a.close()
+        with pytest.raises(LinkClosed):
+            await a.write(b"x")
+        reader = asyncio.ensure_future(b.read())
+        await asyncio.sleep(0)
+        bus.close()
+        with pytest.raises(LinkClosed):
+            await reader
+        with pytest.raises(LinkClosed):
+            bus.attach("c")
+
+    run_virtual(main())
+
+
+def test_faults_parse_from_the_command_line_form() -> None:
+    f = BusFaults.parse("ber=1e-5, drop=0.001,garbage=2,garbage_len=3,latency=0.002")
+    assert f == BusFaults(ber=1e-5, drop=0.001, garbage=2.0, garbage_len=3, latency=0.002)
+    assert BusFaults.parse(str(f)) == f
+    assert str(BusFaults()) == "none"
+    with pytest.raises(ValueError, match="NAME=VALUE"):
+        BusFaults.parse("noise=3")
+    with pytest.raises(ValueError, match="not a number"):
+        BusFaults.parse("ber=lots")
+    with pytest.raises(ValueError, match="probability"):
+        BusFaults.parse("ber=2")
