@@ -25,6 +25,7 @@ from hexotica.errors import HexoticaError
 
 #: subcommand -> (module, one-line help). The module is imported only when chosen.
 COMMANDS: dict[str, tuple[str, str]] = {
+    "bus": ("hexotica.app.bus_hub", "run a bus hub: each TCP connection is a drop on one line"),
 }
 
 #: ``hexotica bench NAME`` -> (module, one-line help).

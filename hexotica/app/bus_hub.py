@@ -1,0 +1,233 @@
+"""``hexotica bus``: one RS-485 line for separate processes, as a TCP hub.
+
+Theory of operation
+-------------------
+Each TCP connection is one drop. Whatever a drop sends reaches every other drop (and itself
+with ``--echo``), so a master and slaves in separate processes share a line by opening
+``socket://HOST:PORT`` (pyserial's URL, hence :func:`hexotica.devices.open_serial`).
+
+- Unpaced (the default): bytes are relayed as they come, in arrival order.
+- ``--baud B`` (or any ``--faults``): the line is a :class:`~hexotica.devices.SimBus` on the
+  hub's real clock, so bytes take their wire time, simultaneous senders collide, and the
+  seeded faults apply. Without ``--baud``, faults pace at 115200.
+
+The hub listens on loopback unless told otherwise, prints where, and prints the drop count
+whenever it changes. SIGINT (Ctrl-C) or SIGTERM closes every connection and exits 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import ipaddress
+import random
+import signal
+import sys
+from collections.abc import Callable
+
+from hexotica.app.cli import UsageError
+from hexotica.devices import BusFaults, Drop, LinkClosed, SimBus
+from hexotica.errors import HexoticaError
+
+HELP = "run a bus hub: every TCP connection is one drop on a shared half-duplex line"
+
+#: where the hub listens by default (loopback; 4850 is unassigned)
+DEFAULT_LISTEN = "127.0.0.1:4850"
+#: baud rate that --faults paces at when --baud is not given
+FAULTS_BAUD = 115200
+#: a drop whose socket buffers this much unsent data is too slow for the line and is dropped
+WRITE_BUFFER_LIMIT = 1 << 20
+
+
+class HubError(HexoticaError):
+    """The hub could not start (the address is taken, the host does not resolve...)."""
+
+
+def parse_listen(text: str) -> tuple[str, int]:
+    """``"HOST:PORT"`` or ``"[V6]:PORT"`` -> (host, port); :class:`UsageError` if malformed."""
+    host, sep, port_text = text.rpartition(":")
+    if host.startswith("[") and host.endswith("]"):
+        host = host[1:-1]
+    if not sep or not host or not port_text.isdigit() or not 0 <= int(port_text) <= 65535:
+        raise UsageError(f"--listen {text!r}: expected HOST:PORT with PORT 0..65535, "
+                         f"e.g. {DEFAULT_LISTEN}")
+    return host, int(port_text)
+
+
+def is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+class Hub:
+    """The hub's state: its server, its connections, and the line they share."""
+
+    def __init__(self, *, baud: int | None = None, faults: BusFaults | None = None,
+                 echo: bool = False, seed: int = 0,
+                 on_change: Callable[[int, str], None] | None = None) -> None:
+        if faults is not None and baud is None:
+            baud = FAULTS_BAUD
+        self.baud = baud
+        self.echo = echo
+        self.bus = (SimBus(baud, echo=echo, faults=faults, rng=random.Random(seed))
+                    if baud is not None else None)
+        self.on_change = on_change
+        self.bytes_in = 0
+        self._writers: dict[str, asyncio.StreamWriter] = {}
+        self._tasks: set[asyncio.Task[None]] = set()
+        self._server: asyncio.Server | None = None
+        self._serial = 0
+        self.address: tuple[str, int] = ("", 0)
+
+    @property
+    def drop_count(self) -> int:
+        return len(self._writers)
+
+    async def start(self, host: str, port: int) -> tuple[str, int]:
+        try:
+            self._server = await asyncio.start_server(self._serve, host, port)
+        except OSError as exc:
+            raise HubError(f"cannot listen on {host}:{port}: {exc.strerror or exc}") from None
+        name = self._server.sockets[0].getsockname()
+        self.address = (name[0], name[1])
+        return self.address
+
+    async def close(self) -> None:
+        if self._server is not None:
+            self._server.close()
+        for writer in list(self._writers.values()):
+            writer.close()  # each connection's reader sees EOF and its handler ends by itself
+        if self._tasks:
+            # Not cancelled: asyncio's stream server logs a cancelled handler as an error.
+            await asyncio.wait(list(self._tasks), timeout=5.0)
+        if self._server is not None:
+            await self._server.wait_closed()
+        if self.bus is not None:
+            self.bus.close()
+
+    def _changed(self, what: str) -> None:
+        if self.on_change is not None:
+            self.on_change(self.drop_count, what)
+
+    async def _serve(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        task = asyncio.current_task()
+        assert task is not None
+        self._tasks.add(task)
+        peer = writer.get_extra_info("peername")
+        self._serial += 1
+        name = f"{peer[0]}:{peer[1]}" if peer else f"drop{self._serial}"
+        self._writers[name] = writer
+        self._changed(f"+{name}")
+        try:
+            if self.bus is None:
+                await self._relay(name, reader)
+            else:
+                await self._paced(name, reader, writer)
+        except (ConnectionError, LinkClosed):
+            pass
+        finally:
+            del self._writers[name]
+            writer.close()
+            with contextlib.suppress(ConnectionError):
+                await writer.wait_closed()
+            self._changed(f"-{name}")
+            self._tasks.discard(task)
+
+    def _send(self, name: str, writer: asyncio.StreamWriter, data: bytes) -> None:
+        if writer.transport.get_write_buffer_size() > WRITE_BUFFER_LIMIT:
+            writer.close()  # a stalled reader must not grow the hub without bound
+            return
+        writer.write(data)
+
+    async def _relay(self, name: str, reader: asyncio.StreamReader) -> None:
+        while data := await reader.read(4096):
+            self.bytes_in += len(data)
+            for other, writer in list(self._writers.items()):
+                if other != name or self.echo:
+                    self._send(other, writer, data)
+
+    async def _paced(self, name: str, reader: asyncio.StreamReader,
+                     writer: asyncio.StreamWriter) -> None:
+        assert self.bus is not None
+        drop = self.bus.attach(name)
+        out = asyncio.create_task(self._to_tcp(drop, name, writer))
+        try:
+            while data := await reader.read(4096):
+                self.bytes_in += len(data)
+                await drop.write(data)
+        finally:
+            out.cancel()
+            await drop.close()
+            with contextlib.suppress(asyncio.CancelledError):
+                await out
+
+    async def _to_tcp(self, drop: Drop, name: str, writer: asyncio.StreamWriter) -> None:
+        with contextlib.suppress(LinkClosed):
+            while True:
+                self._send(name, writer, await drop.read())
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--listen", default=DEFAULT_LISTEN, metavar="HOST:PORT",
+                        help=f"address to listen on (default {DEFAULT_LISTEN}; port 0 picks one)")
+    parser.add_argument("--baud", type=int, default=None, metavar="B",
+                        help="pace bytes at this baud rate, 8N1, with collisions "
+                             "(default: relay unpaced)")
+    parser.add_argument("--faults", default=None, metavar="SPEC",
+                        help="inject line faults, e.g. ber=1e-5,drop=1e-4,garbage=2,"
+                             "latency=0.002,jitter=0.001,silence=0.1,silence_time=1")
+    parser.add_argument("--echo", action="store_true",
+                        help="every drop also hears its own bytes (a two-wire transceiver)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the fault generator")
+
+
+async def serve(hub: Hub, host: str, port: int, out: Callable[[str], None]) -> None:
+    """Run ``hub`` until SIGINT or SIGTERM."""
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, stop.set)
+    try:
+        bound_host, bound_port = await hub.start(host, port)
+        line = "unpaced" if hub.baud is None else f"{hub.baud} baud"
+        if hub.bus is not None:
+            line += f", faults {hub.bus.faults}"
+        out(f"hexotica bus: listening on {bound_host}:{bound_port} ({line}); "
+            f"join with --port socket://{bound_host}:{bound_port}")
+        if not is_loopback(bound_host):
+            out("hexotica bus: warning: listening beyond loopback: anyone who can reach this "
+                "address can drive the line")
+        await stop.wait()
+    finally:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.remove_signal_handler(sig)
+        await hub.close()
+    out(f"hexotica bus: stopped ({hub.bytes_in} bytes received from drops)")
+
+
+def run(args: argparse.Namespace) -> int:
+    host, port = parse_listen(args.listen)
+    if args.baud is not None and args.baud <= 0:
+        raise UsageError(f"--baud {args.baud}: must be a positive baud rate")
+    try:
+        faults = BusFaults.parse(args.faults) if args.faults is not None else None
+    except ValueError as exc:
+        raise UsageError(f"--faults: {exc}") from None
+
+    def out(text: str) -> None:
+        print(text, flush=True)
+
+    def changed(count: int, what: str) -> None:
+        out(f"hexotica bus: {count} drop{'s' if count != 1 else ''} ({what})")
+
+    hub = Hub(baud=args.baud, faults=faults, echo=args.echo, seed=args.seed, on_change=changed)
+    try:
+        asyncio.run(serve(hub, host, port, out))
+    except KeyboardInterrupt:  # a second Ctrl-C during shutdown
+        print("hexotica bus: interrupted", file=sys.stderr)
+    return 0
