@@ -5,7 +5,7 @@ import random
 import pytest
 
 from hexotica.devices import BusFaults, LinkClosed, SimBus
-from tests.devices.virtual import run_virtual
+from hexotica.runtime import run_virtual
 
 BAUD = 115200
 BT = 10 / BAUD
