@@ -29,6 +29,7 @@ from collections.abc import Callable
 from hexotica.app.cli import UsageError
 from hexotica.devices import BusFaults, Drop, LinkClosed, SimBus
 from hexotica.errors import HexoticaError
+from hexotica.runtime import run_precise
 
 HELP = "run a bus hub: every TCP connection is one drop on a shared half-duplex line"
 
@@ -226,8 +227,10 @@ def run(args: argparse.Namespace) -> int:
         out(f"hexotica bus: {count} drop{'s' if count != 1 else ''} ({what})")
 
     hub = Hub(baud=args.baud, faults=faults, echo=args.echo, seed=args.seed, on_change=changed)
+    # Paced, the line's timers want microsecond timeouts (epoll rounds up to milliseconds).
+    runner = run_precise if hub.bus is not None else asyncio.run
     try:
-        asyncio.run(serve(hub, host, port, out))
+        runner(serve(hub, host, port, out))
     except KeyboardInterrupt:  # a second Ctrl-C during shutdown
         print("hexotica bus: interrupted", file=sys.stderr)
     return 0

@@ -30,6 +30,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
 
 #: ``hexotica bench NAME`` -> (module, one-line help).
 BENCHES: dict[str, tuple[str, str]] = {
+    "bus": ("hexotica.bench.bus", "transactions over SimBus vs the wire-time limit; hub latency"),
 }
 
 

@@ -23,6 +23,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import re
+import socket
 from typing import Any
 
 import serial
@@ -60,6 +61,9 @@ def _make_port(url: str, baudrate: int, rs485: bool) -> serial.SerialBase:
     if rs485:
         port.rs485_mode = RS485Settings(rts_level_for_tx=True, rts_level_for_rx=False)
     port.open()
+    sock = getattr(port, "_socket", None)  # socket:// does not disable Nagle; we want it off:
+    if isinstance(sock, socket.socket):    # a frame must not wait for the previous one's ACK
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
     return port
 
 

@@ -120,6 +120,10 @@ class BusStats:
         return self.busy_time / self.elapsed if self.elapsed > 0 else 0.0
 
 
+#: stands in for the delivery timer while a spin is in progress
+_SPINNING = object()
+
+
 class _Burst:
     __slots__ = ("data", "end", "source", "start")
 
@@ -152,6 +156,9 @@ class Drop:
         self.silent_until = -math.inf
         self.next_silence: float | None = None  # drawn at the first look, on the line's clock
         self.bytes_received = 0
+        #: line time at which the last burst this drop heard ended (its last stop bit): what a
+        #: UART's receive interrupt would timestamp, whenever the reader gets to run
+        self.rx_time = -math.inf
 
     async def read(self) -> bytes:
         return await self._inbox.get()
@@ -181,11 +188,15 @@ class SimBus:
     """One half-duplex line shared by drops (see the module docstring)."""
 
     def __init__(self, baudrate: float, *, echo: bool = False, faults: BusFaults | None = None,
-                 rng: random.Random | None = None, bits_per_byte: int = 10) -> None:
+                 rng: random.Random | None = None, bits_per_byte: int = 10,
+                 spin: float = 0.0) -> None:
         if not baudrate > 0:
             raise ValueError(f"baud rate must be positive, got {baudrate}")
         self.baudrate = baudrate
         self.echo = echo
+        #: on a real clock, wake this long before each delivery and yield to the loop until it
+        #: is due (a busy wait, for precise timing on a loop that wakes late); 0: plain timers
+        self.spin = spin
         self.faults = faults or BusFaults()
         self.rng = rng or random.Random(0)
         #: seconds one byte occupies the line
@@ -202,7 +213,7 @@ class SimBus:
         self._drop_skip = _skip(self.rng, self.faults.drop)
         self._noise: asyncio.TimerHandle | None = None
         self._pending: deque[tuple[float, _Burst]] = deque()
-        self._timer: asyncio.TimerHandle | None = None
+        self._timer: asyncio.TimerHandle | object | None = None
         self.closed = False
 
     # -- clock ---------------------------------------------------------------------------
@@ -259,7 +270,7 @@ class SimBus:
         """Detach every drop (their reads end with LinkClosed) and stop the noise."""
         self.closed = True
         for timer in (self._noise, self._timer):
-            if timer is not None:
+            if isinstance(timer, asyncio.TimerHandle):
                 timer.cancel()
         self._pending.clear()
         for drop in list(self._drops.values()):
@@ -305,18 +316,31 @@ class SimBus:
         # times, and equal delivery times are common once latency clamps them.
         self._pending.append((at, burst))
         if self._timer is None:
-            assert self._loop is not None
-            self._timer = self._loop.call_at(at, self._flush)
+            self._arm()
+
+    def _arm(self) -> None:
+        assert self._loop is not None
+        at = self._pending[0][0]
+        if self.spin > 0 and not getattr(self._loop, "is_virtual", False):
+            at -= self.spin
+        self._timer = self._loop.call_at(at, self._flush)
 
     def _flush(self) -> None:
         self._timer = None
+        if self.closed:
+            return
         pending = self._pending
         due = pending[0][0]
+        assert self._loop is not None
+        if self.spin > 0 and self._loop.time() < due and \
+                not getattr(self._loop, "is_virtual", False):
+            self._loop.call_soon(self._flush)  # spin: one loop iteration, then look again
+            self._timer = _SPINNING
+            return
         while pending and pending[0][0] <= due:
             self._deliver(pending.popleft()[1])
-        if pending and not self.closed:
-            assert self._loop is not None
-            self._timer = self._loop.call_at(pending[0][0], self._flush)
+        if pending:
+            self._arm()
 
     def _overlap(self, burst: _Burst, start: float, end: float) -> range:
         bt = self.byte_time
@@ -370,6 +394,7 @@ class SimBus:
             if drop.silent(now):
                 continue
             drop._inbox.put(data)
+            drop.rx_time = now
             drop.bytes_received += len(data)
             self._stats.bytes_delivered += len(data)
 

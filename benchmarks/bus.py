@@ -1,0 +1,12 @@
+"""Thin runner: ``python benchmarks/bus.py [ARGS]`` is ``hexotica bench bus [ARGS]``.
+
+The benchmark itself lives in hexotica/bench/bus.py, so it also runs from a fresh install.
+Results go to benchmarks/results/bus.json.
+"""
+
+import sys
+
+from hexotica.app.cli import main
+
+if __name__ == "__main__":
+    sys.exit(main(["bench", "bus", *sys.argv[1:]]))

@@ -1,0 +1,394 @@
+"""``hexotica bench bus``: how close transactions get to the wire-time limit, and hub latency.
+
+Theory of operation
+-------------------
+Part 1, **transaction rate over SimBus at 115200 baud.** A master drop sends a MOVE_LEG request
+(4-byte payload, 13 bytes framed per PROTOCOL.md) and waits for the slave's ACK (10 bytes); the
+slave replies a turnaround (max(1 ms, 3.5 character times)) after the request's last byte, and
+the master sends the next request as soon as the ACK's last byte is in. The limit is therefore
+``1 / (23 bytes * 10 bits / baud + turnaround)``. The same code runs on three loops in one run:
+the virtual-time loop (the bus model alone: any dead time it added would show), the project's
+precise loop (real time; a hybrid wait for the turnaround and a short spin before each bus
+delivery), and asyncio's default loop with plain timers (the peer: what plain asyncio gets).
+The slave counts its turnaround from the request's last stop bit (``Drop.rx_time``), as a UART
+interrupt would timestamp it, not from when its task got to run.
+
+Part 2, **round trip between two processes over the hub.** ``hexotica bus`` runs as a child
+process; a responder process joins it with ``open_serial("socket://...")`` and ACKs every
+request; this process is the master, also through ``open_serial``. Peers in the same run: the
+same responder connected straight to the master over TCP (no hub), and the hub paced at 115200
+baud (whose floor is the 23 bytes' wire time).
+
+Frames are built by hand here (CRC-16/CCITT-FALSE + COBS, PROTOCOL.md section 1) so that the
+benchmark depends on the devices layer only; every received frame is COBS-decoded and
+CRC-checked, as a node would.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import binascii
+import contextlib
+import json
+import os
+import re
+import statistics
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Coroutine
+from pathlib import Path
+from typing import Any
+
+from cobs import cobs
+
+from hexotica.devices import ByteStream, LinkClosed, SimBus, open_serial
+from hexotica.errors import HexoticaError
+
+HELP = "bus: transaction rate over SimBus vs the wire-time limit, and hub round-trip latency"
+
+BAUD = 115200
+#: protocol version bits, RSP bit (PROTOCOL.md section 1)
+CTL_REQUEST, CTL_REPLY = 0x40, 0x60
+MOVE_LEG = 0x01
+#: how early the precise run's bus wakes before a delivery to spin until it is due
+SPIN = 500e-6
+#: an overall bound on every wait of the benchmark
+TIMEOUT = 10.0
+
+
+class BenchError(HexoticaError):
+    """The benchmark could not run (a child process failed, a reply never came)."""
+
+
+def frame(ctl: int, addr: int, seq: int, payload: bytes) -> bytes:
+    """``0x00 || COBS(ctl addr seq len payload crc_hi crc_lo) || 0x00``."""
+    raw = bytes((ctl, addr, seq, len(payload))) + payload
+    crc = binascii.crc_hqx(raw, 0xFFFF)
+    body: bytes = cobs.encode(raw + crc.to_bytes(2, "big"))
+    return b"\x00" + body + b"\x00"
+
+
+def request(seq: int) -> bytes:
+    """MOVE_LEG(leg 0, via 1, speed 100) to slave 1."""
+    return frame(CTL_REQUEST, 1, seq, bytes((MOVE_LEG, 0, 1, 100)))
+
+
+def ack(seq: int) -> bytes:
+    return frame(CTL_REPLY, 1, seq, bytes((MOVE_LEG,)))
+
+
+def turnaround(baud: float) -> float:
+    """PROTOCOL.md section 3: max(1 ms, 3.5 character times)."""
+    return max(1e-3, 3.5 * 10 / baud)
+
+
+Pending = list[tuple[int, int]]
+
+
+class Frames:
+    """Splits a byte stream at 0x00 and returns (ctl, seq) of each frame with a good CRC."""
+
+    def __init__(self) -> None:
+        self._buf = b""
+        self.bad = 0
+
+    def feed(self, data: bytes) -> list[tuple[int, int]]:
+        parts = (self._buf + data).split(b"\x00")
+        self._buf = parts.pop()
+        out = []
+        for part in parts:
+            if not part:
+                continue
+            try:
+                raw = cobs.decode(part)
+            except cobs.DecodeError:
+                self.bad += 1
+                continue
+            if len(raw) < 6 or binascii.crc_hqx(raw[:-2], 0xFFFF) != int.from_bytes(raw[-2:]):
+                self.bad += 1
+                continue
+            out.append((raw[0], raw[2]))
+        return out
+
+
+async def next_frame(stream: ByteStream, frames: Frames, queue: list[tuple[int, int]]) -> \
+        tuple[int, int]:
+    while not queue:
+        queue.extend(frames.feed(await stream.read()))
+    return queue.pop(0)
+
+
+# -- part 1: transaction rate over SimBus -------------------------------------------------
+
+async def _transactions(n: int, precise: bool) -> dict[str, float]:
+    loop = asyncio.get_running_loop()
+    real_precise = precise and not getattr(loop, "is_virtual", False)
+    bus = SimBus(BAUD, spin=SPIN if real_precise else 0.0)
+    master, slave = bus.attach("master"), bus.attach("slave1")
+    gap = turnaround(BAUD)
+    wait: Callable[[float], Coroutine[Any, Any, None]]
+    if real_precise:
+        from hexotica.runtime import HybridWait
+
+        wait = HybridWait().sleep_until
+    else:
+        async def wait(deadline: float) -> None:
+            await asyncio.sleep(max(0.0, deadline - loop.time()))
+
+    async def slave_node() -> None:
+        frames, queue = Frames(), Pending()
+        with contextlib.suppress(LinkClosed):
+            while True:
+                ctl, seq = await next_frame(slave, frames, queue)
+                if ctl == CTL_REQUEST:
+                    # turnaround from the request's last stop bit, as a UART interrupt sees it
+                    await wait(slave.rx_time + gap)
+                    await slave.write(ack(seq))
+
+    server = asyncio.create_task(slave_node())
+    frames, queue = Frames(), Pending()
+    start = loop.time()
+    done = 0
+    durations = []
+    for i in range(n):
+        seq = i & 0xFF
+        t0 = loop.time()
+        await master.write(request(seq))
+        while True:
+            ctl, got = await asyncio.wait_for(next_frame(master, frames, queue), TIMEOUT)
+            if ctl == CTL_REPLY and got == seq:
+                done += 1
+                break
+        durations.append(loop.time() - t0)
+    elapsed = loop.time() - start
+    bus.close()
+    server.cancel()
+    with contextlib.suppress(asyncio.CancelledError):
+        await server
+    wire = (len(request(0)) + len(ack(0))) * bus.byte_time
+    limit = 1.0 / (wire + gap)
+    rate = done / elapsed
+    durations.sort()
+    median = statistics.median(durations)
+    return {"transactions": done, "elapsed_s": elapsed, "rate_per_s": rate,
+            "limit_per_s": limit, "of_limit": rate / limit,
+            "median_transaction_us": median * 1e6,
+            "p99_transaction_us": durations[int(0.99 * (len(durations) - 1))] * 1e6,
+            "of_limit_at_median": 1.0 / limit / median, "wire_s": wire,
+            "turnaround_s": gap, "utilisation": bus.stats.utilisation,
+            "collisions": bus.stats.collisions}
+
+
+def transaction_rate(loop_kind: str, n: int) -> dict[str, float]:
+    from hexotica.runtime import precise_loop_factory, virtual_loop_factory
+
+    factory: Callable[[], asyncio.AbstractEventLoop] | None = {
+        "virtual": virtual_loop_factory, "precise": precise_loop_factory, "default": None,
+    }[loop_kind]
+    with asyncio.Runner(loop_factory=factory) as runner:
+        return runner.run(_transactions(n, precise=loop_kind == "precise"))
+
+
+# -- part 2: round trips between processes ------------------------------------------------
+
+def responder_main(url: str) -> None:
+    """The child process that ACKs every request it hears on ``url``."""
+
+    async def main() -> None:
+        stream = open_serial(url, BAUD)
+        frames, queue = Frames(), Pending()
+        with contextlib.suppress(LinkClosed, HexoticaError):
+            while True:
+                ctl, seq = await next_frame(stream, frames, queue)
+                if ctl == CTL_REQUEST:
+                    await stream.write(ack(seq))
+
+    asyncio.run(main())
+
+
+def _child(*args: str) -> subprocess.Popen[str]:
+    return subprocess.Popen([sys.executable, *args], stdin=subprocess.DEVNULL,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+
+
+def _stop(proc: subprocess.Popen[str]) -> str:
+    """Terminate a child (if still running), reap it, close its pipes; returns its stderr."""
+    if proc.poll() is None:
+        proc.terminate()
+    try:
+        _, err = proc.communicate(timeout=5.0)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        _, err = proc.communicate()
+    return err or ""
+
+
+def _responder(url: str) -> subprocess.Popen[str]:
+    return _child("-c", f"from hexotica.bench.bus import responder_main; responder_main({url!r})")
+
+
+async def _round_trips(n: int, read: Callable[[], Coroutine[Any, Any, bytes]],
+                       write: Callable[[bytes], Coroutine[Any, Any, None]]) -> list[float]:
+    frames, queue = Frames(), Pending()
+
+    class _Reader:
+        async def read(self) -> bytes:
+            return await read()
+
+    reader: Any = _Reader()
+    # the responder may still be connecting: retry the first request until it answers
+    for attempt in range(200):
+        await write(request(attempt & 0xFF))
+        with contextlib.suppress(asyncio.TimeoutError):
+            await asyncio.wait_for(next_frame(reader, frames, queue), 0.05)
+            break
+    else:
+        raise BenchError("the responder never answered")
+    await asyncio.sleep(0.1)
+    queue.clear()
+    times = []
+    for i in range(n):
+        seq = i & 0xFF
+        t0 = time.perf_counter()
+        await write(request(seq))
+        while True:
+            ctl, got = await asyncio.wait_for(next_frame(reader, frames, queue), TIMEOUT)
+            if ctl == CTL_REPLY and got == seq:
+                break
+        times.append(time.perf_counter() - t0)
+    return times
+
+
+async def _via_hub(n: int, baud: int | None) -> list[float]:
+    hub = _child("-m", "hexotica", "bus", "--listen", "127.0.0.1:0",
+                 *(["--baud", str(baud)] if baud else []))
+    responder = None
+    try:
+        assert hub.stdout is not None
+        line = await asyncio.wait_for(asyncio.to_thread(hub.stdout.readline), TIMEOUT)
+        match = re.search(r"listening on (\S+):(\d+)", line)
+        if not match:
+            detail = (line + _stop(hub)).strip().splitlines()
+            raise BenchError(f"hexotica bus did not start: {detail[-1] if detail else 'no output'}")
+        url = f"socket://{match[1]}:{match[2]}"
+        responder = _responder(url)
+        master = open_serial(url, BAUD)
+        try:
+            return await _round_trips(n, master.read, master.write)
+        finally:
+            await master.close()
+    finally:
+        if responder is not None:
+            _stop(responder)
+        _stop(hub)
+
+
+async def _direct(n: int) -> list[float]:
+    conns: asyncio.Queue[tuple[asyncio.StreamReader, asyncio.StreamWriter]] = asyncio.Queue()
+
+    async def accept(r: asyncio.StreamReader, w: asyncio.StreamWriter) -> None:
+        await conns.put((r, w))
+
+    server = await asyncio.start_server(accept, "127.0.0.1", 0)
+    port = server.sockets[0].getsockname()[1]
+    responder = _responder(f"socket://127.0.0.1:{port}")
+    try:
+        reader, writer = await asyncio.wait_for(conns.get(), TIMEOUT)
+
+        async def read() -> bytes:
+            data = await reader.read(4096)
+            if not data:
+                raise LinkClosed("responder closed")
+            return data
+
+        async def write(data: bytes) -> None:
+            writer.write(data)
+            await writer.drain()
+
+        try:
+            return await _round_trips(n, read, write)
+        finally:
+            writer.close()
+    finally:
+        _stop(responder)
+        server.close()
+        await server.wait_closed()
+
+
+def _summary(times: list[float]) -> dict[str, float]:
+    ordered = sorted(times)
+    return {"n": len(ordered), "median_us": statistics.median(ordered) * 1e6,
+            "p99_us": ordered[min(len(ordered) - 1, int(0.99 * len(ordered)))] * 1e6,
+            "max_us": ordered[-1] * 1e6}
+
+
+# -- the command --------------------------------------------------------------------------
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--transactions", type=int, default=1000,
+                        help="transactions per loop in part 1 (default 1000, ~3 s per real loop)")
+    parser.add_argument("--round-trips", type=int, default=1000,
+                        help="round trips per path in part 2 (default 1000)")
+    parser.add_argument("--json", type=Path, default=Path("benchmarks/results/bus.json"),
+                        help="where to write the results (default benchmarks/results/bus.json)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.progress import Progress
+    from rich.table import Table
+
+    from hexotica.app.cli import UsageError
+
+    if args.transactions < 1 or args.round_trips < 10:
+        raise UsageError("--transactions must be >= 1 and --round-trips >= 10")
+    console = Console(width=None if sys.stdout.isatty() else 120)
+    results: dict[str, Any] = {"baud": BAUD, "request_bytes": len(request(0)),
+                               "ack_bytes": len(ack(0)), "turnaround_s": turnaround(BAUD)}
+    steps: list[tuple[str, Callable[[], Any]]] = [
+        *((f"rate {kind}", lambda kind=kind: transaction_rate(kind, args.transactions))
+          for kind in ("virtual", "precise", "default")),
+        ("rtt hub", lambda: _summary(asyncio.run(_via_hub(args.round_trips, None)))),
+        ("rtt direct", lambda: _summary(asyncio.run(_direct(args.round_trips)))),
+        ("rtt hub@115200", lambda: _summary(asyncio.run(_via_hub(args.round_trips // 2, BAUD)))),
+    ]
+    with Progress(console=console, transient=True) as progress:
+        task = progress.add_task("bus benchmark", total=len(steps))
+        for name, step in steps:
+            progress.update(task, description=name)
+            results[name.replace(" ", "_").replace("@", "_")] = step()
+            progress.advance(task)
+
+    rate = Table(title=f"Transactions over SimBus at {BAUD} baud: 4-byte MOVE_LEG + ACK, "
+                       f"turnaround {turnaround(BAUD) * 1e3:.1f} ms")
+    for col in ("loop", "tx/s", "limit/s", "of limit", "median tx", "p99 tx",
+                "of limit at median", "line busy"):
+        rate.add_column(col, justify="right")
+    for kind in ("virtual", "precise", "default"):
+        r = results[f"rate_{kind}"]
+        rate.add_row(kind, f"{r['rate_per_s']:.1f}", f"{r['limit_per_s']:.1f}",
+                     f"{100 * r['of_limit']:.1f}%", f"{r['median_transaction_us']:.0f} us",
+                     f"{r['p99_transaction_us']:.0f} us", f"{100 * r['of_limit_at_median']:.1f}%",
+                     f"{100 * r['utilisation']:.1f}%")
+    console.print(rate)
+
+    rtt = Table(title="Round trip, request -> ACK, master and responder in separate processes")
+    for col in ("path", "n", "median", "p99", "max", "median vs direct"):
+        rtt.add_column(col, justify="right")
+    direct = results["rtt_direct"]["median_us"]
+    for key, label in (("rtt_direct", "direct TCP (peer)"), ("rtt_hub", "hexotica bus"),
+                       ("rtt_hub_115200", f"hexotica bus --baud {BAUD}")):
+        r = results[key]
+        rtt.add_row(label, str(r["n"]), f"{r['median_us']:.0f} us", f"{r['p99_us']:.0f} us",
+                    f"{r['max_us']:.0f} us", f"{r['median_us'] / direct:.2f}x")
+    console.print(rtt)
+    wire_us = results["rate_virtual"]["wire_s"] * 1e6
+    console.print(f"wire time of request + ACK at {BAUD} baud: {wire_us:.0f} us "
+                  f"(the paced hub's floor)")
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps(results, indent=2) + "\n")
+    console.print(f"wrote {args.json}")
+    return 0
