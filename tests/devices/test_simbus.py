@@ -215,3 +215,43 @@ def test_faults_parse_from_the_command_line_form() -> None:
         BusFaults.parse("ber=lots")
     with pytest.raises(ValueError, match="probability"):
         BusFaults.parse("ber=2")
+
+
+def test_rx_time_is_the_line_time_of_the_last_stop_bit_even_with_latency() -> None:
+    async def main() -> None:
+        bus = SimBus(BAUD, faults=BusFaults(latency=0.005))
+        a, b = bus.attach("a"), bus.attach("b")
+        t0 = asyncio.get_running_loop().time()
+        await a.write(b"12345")
+        await b.read()
+        assert b.rx_time - t0 == pytest.approx(5 * BT, abs=1e-12)
+        assert asyncio.get_running_loop().time() - t0 == pytest.approx(5 * BT + 0.005)
+
+    run_virtual(main())
+
+
+async def test_a_spinning_bus_on_a_real_loop_never_delivers_early() -> None:
+    bus = SimBus(BAUD, spin=200e-6)
+    a, b = bus.attach("a"), bus.attach("b")
+    loop = asyncio.get_running_loop()
+    for i in range(5):
+        await a.write(bytes([i]) * 3)
+        assert await asyncio.wait_for(b.read(), 5.0) == bytes([i]) * 3
+        assert loop.time() >= b.rx_time
+    bus.close()
+
+
+def test_echo_suppression_on_a_two_wire_drop_leaves_only_the_others() -> None:
+    from hexotica.devices import EchoSuppressed
+
+    async def main() -> None:
+        bus = SimBus(BAUD, echo=True)
+        master = EchoSuppressed(bus.attach("m"))
+        slave = bus.attach("s")
+        await master.write(b"\x00request\x00")
+        assert await slave.read() == b"\x00request\x00"
+        await slave.write(b"\x00reply\x00")
+        assert await master.read() == b"\x00reply\x00"  # its own echo came first, stripped
+        assert master.echo.stripped == 9
+
+    run_virtual(main())
