@@ -9,9 +9,10 @@ The plant is deliberately small, cheap and deterministic:
   (``|u| < dead_band``) the motor does not turn; above ``saturation`` it gives no more. Between
   the two, the steady-state speed rises linearly to ``no_load_speed``. The brake line, when set,
   overrides the word and stops the motor with the (shorter) ``brake_time_constant``.
-- **Dynamics.** First-order velocity lag: ``dv/dt = (v_target - v) / time_constant``, integrated
-  exactly over fixed sub-steps of ``dt`` (zero-order hold on the drive), so it is stable for any
-  step and the result does not depend on how often it is read.
+- **Dynamics.** First-order velocity lag: ``dv/dt = (v_target - v) / time_constant``, solved
+  in closed form (the drive is held between inputs), so it is stable for any step and the result
+  does not depend on how often it is read. Only when a hard stop may be reached on the way does
+  it sub-step at ``dt`` (each sub-step still exact) to find where it stopped.
 - **Hard stops.** The angle is clamped to ``[min_angle, max_angle]``; hitting a stop kills the
   velocity (an inelastic stop).
 - **Pot.** ``count = round((angle - pot_offset) / pot_k)`` plus seeded Gaussian noise of
@@ -224,6 +225,17 @@ class SimJoint:
         full_decay = self._decay_brake if braking else self._decay_run
         target, v, angle = self._target, self._velocity, self._angle
         lo, hi = p.min_angle, p.max_angle
+        if v * target >= 0.0:
+            # Fast path, exact: with v and target on one side of zero the angle moves one way,
+            # so if the closed-form end point is inside the stops no stop was touched on the way.
+            decay = math.exp(-span / tau)
+            end = angle + target * span + (v - target) * tau * (1.0 - decay)
+            if lo < end < hi:
+                v = target + (v - target) * decay
+                if target == 0.0 and abs(v) < 1e-9:
+                    v = 0.0  # at rest
+                self._angle, self._velocity, self._t = end, v, now
+                return
         steps = int(span / p.dt)
         rest = span - steps * p.dt
         full_gain = tau * (1.0 - full_decay)  # integral of the decay over one dt

@@ -129,3 +129,20 @@ def test_faults_blocked_pot_dead_motor_runaway() -> None:
     clock.t = 2.7
     assert joint.angle > start + 0.3
     assert joint.velocity == pytest.approx(joint.params.steady_speed(0.5), rel=1e-2)
+
+
+def test_a_reversal_integrates_the_same_in_one_jump_as_in_many_small_reads() -> None:
+    a, ma, _, ca = make()
+    b, mb, _, cb = make()
+    for m in (ma, mb):
+        m.set_speed(5.0)
+    ca.t = cb.t = 0.1
+    ma.set_speed(-5.0)
+    mb.set_speed(-5.0)
+    for i in range(1, 1001):
+        ca.t = 0.1 + i * 0.0001
+        a.advance()
+    cb.t = ca.t
+    assert b.angle == pytest.approx(a.angle, rel=1e-9)
+    assert b.velocity == pytest.approx(a.velocity, rel=1e-9)
+    assert a.velocity < 0
