@@ -19,16 +19,14 @@ request; this process is the master, also through ``open_serial``. Peers in the 
 same responder connected straight to the master over TCP (no hub), and the hub paced at 115200
 baud (whose floor is the 23 bytes' wire time).
 
-Frames are built by hand here (CRC-16/CCITT-FALSE + COBS, PROTOCOL.md section 1) so that the
-benchmark depends on the devices layer only; every received frame is COBS-decoded and
-CRC-checked, as a node would.
+Frames come from ``hexotica.proto.encode`` and every byte received goes through a
+``hexotica.proto.Decoder``, as in a node.
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
-import binascii
 import contextlib
 import json
 import os
@@ -41,17 +39,13 @@ from collections.abc import Callable, Coroutine
 from pathlib import Path
 from typing import Any
 
-from cobs import cobs
-
 from hexotica.devices import ByteStream, LinkClosed, SimBus, open_serial
 from hexotica.errors import HexoticaError
+from hexotica.proto import Ack, Decoder, Frame, Instruction, MoveLeg, encode
 
 HELP = "bus: transaction rate over SimBus vs the wire-time limit, and hub round-trip latency"
 
 BAUD = 115200
-#: protocol version bits, RSP bit (PROTOCOL.md section 1)
-CTL_REQUEST, CTL_REPLY = 0x40, 0x60
-MOVE_LEG = 0x01
 #: how early the precise run's bus wakes before a delivery to spin until it is due
 SPIN = 500e-6
 #: an overall bound on every wait of the benchmark
@@ -62,21 +56,14 @@ class BenchError(HexoticaError):
     """The benchmark could not run (a child process failed, a reply never came)."""
 
 
-def frame(ctl: int, addr: int, seq: int, payload: bytes) -> bytes:
-    """``0x00 || COBS(ctl addr seq len payload crc_hi crc_lo) || 0x00``."""
-    raw = bytes((ctl, addr, seq, len(payload))) + payload
-    crc = binascii.crc_hqx(raw, 0xFFFF)
-    body: bytes = cobs.encode(raw + crc.to_bytes(2, "big"))
-    return b"\x00" + body + b"\x00"
-
-
 def request(seq: int) -> bytes:
-    """MOVE_LEG(leg 0, via 1, speed 100) to slave 1."""
-    return frame(CTL_REQUEST, 1, seq, bytes((MOVE_LEG, 0, 1, 100)))
+    """MOVE_LEG(leg 0, via 1, speed 100) to slave 1: 13 bytes on the wire."""
+    return encode(Frame(addr=1, seq=seq, message=MoveLeg(leg=0, via=1, speed=100)))
 
 
 def ack(seq: int) -> bytes:
-    return frame(CTL_REPLY, 1, seq, bytes((MOVE_LEG,)))
+    """Slave 1's ACK of MOVE_LEG: 10 bytes on the wire."""
+    return encode(Frame(addr=1, seq=seq, message=Ack(Instruction.MOVE_LEG), reply=True))
 
 
 def turnaround(baud: float) -> float:
@@ -84,39 +71,12 @@ def turnaround(baud: float) -> float:
     return max(1e-3, 3.5 * 10 / baud)
 
 
-Pending = list[tuple[int, int]]
+Pending = list[Frame]
 
 
-class Frames:
-    """Splits a byte stream at 0x00 and returns (ctl, seq) of each frame with a good CRC."""
-
-    def __init__(self) -> None:
-        self._buf = b""
-        self.bad = 0
-
-    def feed(self, data: bytes) -> list[tuple[int, int]]:
-        parts = (self._buf + data).split(b"\x00")
-        self._buf = parts.pop()
-        out = []
-        for part in parts:
-            if not part:
-                continue
-            try:
-                raw = cobs.decode(part)
-            except cobs.DecodeError:
-                self.bad += 1
-                continue
-            if len(raw) < 6 or binascii.crc_hqx(raw[:-2], 0xFFFF) != int.from_bytes(raw[-2:]):
-                self.bad += 1
-                continue
-            out.append((raw[0], raw[2]))
-        return out
-
-
-async def next_frame(stream: ByteStream, frames: Frames, queue: list[tuple[int, int]]) -> \
-        tuple[int, int]:
+async def next_frame(stream: ByteStream, decoder: Decoder, queue: Pending) -> Frame:
     while not queue:
-        queue.extend(frames.feed(await stream.read()))
+        queue.extend(decoder.feed(await stream.read()))
     return queue.pop(0)
 
 
@@ -138,17 +98,17 @@ async def _transactions(n: int, precise: bool) -> dict[str, float]:
             await asyncio.sleep(max(0.0, deadline - loop.time()))
 
     async def slave_node() -> None:
-        frames, queue = Frames(), Pending()
+        frames, queue = Decoder(), Pending()
         with contextlib.suppress(LinkClosed):
             while True:
-                ctl, seq = await next_frame(slave, frames, queue)
-                if ctl == CTL_REQUEST:
+                got = await next_frame(slave, frames, queue)
+                if not got.reply:
                     # turnaround from the request's last stop bit, as a UART interrupt sees it
                     await wait(slave.rx_time + gap)
-                    await slave.write(ack(seq))
+                    await slave.write(ack(got.seq))
 
     server = asyncio.create_task(slave_node())
-    frames, queue = Frames(), Pending()
+    frames, queue = Decoder(), Pending()
     start = loop.time()
     done = 0
     durations = []
@@ -157,8 +117,8 @@ async def _transactions(n: int, precise: bool) -> dict[str, float]:
         t0 = loop.time()
         await master.write(request(seq))
         while True:
-            ctl, got = await asyncio.wait_for(next_frame(master, frames, queue), TIMEOUT)
-            if ctl == CTL_REPLY and got == seq:
+            got = await asyncio.wait_for(next_frame(master, frames, queue), TIMEOUT)
+            if got.reply and got.seq == seq:
                 done += 1
                 break
         durations.append(loop.time() - t0)
@@ -198,12 +158,12 @@ def responder_main(url: str) -> None:
 
     async def main() -> None:
         stream = open_serial(url, BAUD)
-        frames, queue = Frames(), Pending()
+        frames, queue = Decoder(), Pending()
         with contextlib.suppress(LinkClosed, HexoticaError):
             while True:
-                ctl, seq = await next_frame(stream, frames, queue)
-                if ctl == CTL_REQUEST:
-                    await stream.write(ack(seq))
+                got = await next_frame(stream, frames, queue)
+                if not got.reply:
+                    await stream.write(ack(got.seq))
 
     asyncio.run(main())
 
@@ -232,7 +192,7 @@ def _responder(url: str) -> subprocess.Popen[str]:
 
 async def _round_trips(n: int, read: Callable[[], Coroutine[Any, Any, bytes]],
                        write: Callable[[bytes], Coroutine[Any, Any, None]]) -> list[float]:
-    frames, queue = Frames(), Pending()
+    frames, queue = Decoder(), Pending()
 
     class _Reader:
         async def read(self) -> bytes:
@@ -255,8 +215,8 @@ async def _round_trips(n: int, read: Callable[[], Coroutine[Any, Any, bytes]],
         t0 = time.perf_counter()
         await write(request(seq))
         while True:
-            ctl, got = await asyncio.wait_for(next_frame(reader, frames, queue), TIMEOUT)
-            if ctl == CTL_REPLY and got == seq:
+            got = await asyncio.wait_for(next_frame(reader, frames, queue), TIMEOUT)
+            if got.reply and got.seq == seq:
                 break
         times.append(time.perf_counter() - t0)
     return times

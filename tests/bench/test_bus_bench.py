@@ -1,30 +1,19 @@
-import binascii
 import json
 from pathlib import Path
 
 import pytest
-from cobs import cobs
 
 from hexotica.app import cli
 from hexotica.bench import bus
+from hexotica.proto import Ack, Decoder, Instruction, MoveLeg
 
 
-def test_hand_built_frames_follow_protocol_md() -> None:
-    assert binascii.crc_hqx(b"123456789", 0xFFFF) == 0x29B1
-    req = bus.request(7)
-    assert req[0] == 0
-    assert req[-1] == 0
-    assert 0 not in req[1:-1]
-    raw = cobs.decode(req[1:-1])
-    assert raw[:8] == bytes((0x40, 1, 7, 4, 0x01, 0, 1, 100))
-    assert int.from_bytes(raw[-2:], "big") == binascii.crc_hqx(raw[:-2], 0xFFFF)
-    assert len(req) == 13
-    assert len(bus.ack(7)) == 10
-    frames = bus.Frames()
-    stream = req + bus.ack(7) + b"\x00\x05junk\x00"
-    got = [f for i in range(len(stream)) for f in frames.feed(stream[i : i + 1])]
-    assert got == [(0x40, 7), (0x60, 7)]
-    assert frames.bad == 1
+def test_the_benchmarked_transaction_is_a_4_byte_move_leg_and_its_ack() -> None:
+    frames = Decoder().feed(bus.request(7) + bus.ack(7))
+    assert [f.message for f in frames] == [MoveLeg(leg=0, via=1, speed=100),
+                                           Ack(Instruction.MOVE_LEG)]
+    assert [(f.seq, f.reply) for f in frames] == [(7, False), (7, True)]
+    assert (len(bus.request(7)), len(bus.ack(7))) == (13, 10)
 
 
 def test_turnaround_is_the_protocol_default() -> None:
