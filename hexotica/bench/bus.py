@@ -47,7 +47,7 @@ HELP = "bus: transaction rate over SimBus vs the wire-time limit, and hub round-
 
 BAUD = 115200
 #: how early the precise run's bus wakes before a delivery to spin until it is due
-SPIN = 500e-6
+SPIN = 300e-6
 #: an overall bound on every wait of the benchmark
 TIMEOUT = 10.0
 
