@@ -198,8 +198,9 @@ async def serve(hub: Hub, host: str, port: int, out: Callable[[str], None]) -> N
         line = "unpaced" if hub.baud is None else f"{hub.baud} baud"
         if hub.bus is not None:
             line += f", faults {hub.bus.faults}"
-        out(f"hexotica bus: listening on {bound_host}:{bound_port} ({line}); "
-            f"join with --port socket://{bound_host}:{bound_port}")
+        shown = f"[{bound_host}]" if ":" in bound_host else bound_host  # IPv6 in brackets
+        where = f"{shown}:{bound_port}"
+        out(f"hexotica bus: listening on {where} ({line}); join with --port socket://{where}")
         if not is_loopback(bound_host):
             out("hexotica bus: warning: listening beyond loopback: anyone who can reach this "
                 "address can drive the line")

@@ -142,3 +142,17 @@ async def test_bus_command_serves_socket_urls_and_stops_cleanly_on_ctrl_c() -> N
         if proc.returncode is None:
             proc.kill()
             await proc.wait()
+
+
+def test_bus_command_exits_1_with_one_line_when_the_address_is_taken(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    import socket
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        assert cli.main(["bus", "--listen", f"127.0.0.1:{port}"]) == 1
+    err = capsys.readouterr().err
+    assert err == f"hexotica: cannot listen on 127.0.0.1:{port}: Address already in use\n"
