@@ -21,6 +21,7 @@ import argparse
 import asyncio
 import contextlib
 import ipaddress
+import os
 import random
 import signal
 import sys
@@ -93,7 +94,9 @@ class Hub:
         try:
             self._server = await asyncio.start_server(self._serve, host, port)
         except OSError as exc:
-            raise HubError(f"cannot listen on {host}:{port}: {exc.strerror or exc}") from None
+            # asyncio rewrites strerror into a long sentence; the errno's own text is the reason
+            reason = os.strerror(exc.errno) if exc.errno else str(exc)
+            raise HubError(f"cannot listen on {host}:{port}: {reason}") from None
         name = self._server.sockets[0].getsockname()
         self.address = (name[0], name[1])
         return self.address
