@@ -24,6 +24,7 @@ import ipaddress
 import os
 import random
 import signal
+import socket
 import sys
 from collections.abc import Callable
 
@@ -95,7 +96,10 @@ class Hub:
             self._server = await asyncio.start_server(self._serve, host, port)
         except OSError as exc:
             # asyncio rewrites strerror into a long sentence; the errno's own text is the reason
-            reason = os.strerror(exc.errno) if exc.errno else str(exc)
+            if isinstance(exc, socket.gaierror) or not exc.errno:
+                reason = exc.strerror or str(exc)
+            else:
+                reason = os.strerror(exc.errno)
             raise HubError(f"cannot listen on {host}:{port}: {reason}") from None
         name = self._server.sockets[0].getsockname()
         self.address = (name[0], name[1])
