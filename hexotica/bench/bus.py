@@ -115,12 +115,13 @@ async def _transactions(n: int, precise: bool) -> dict[str, float]:
     for i in range(n):
         seq = i & 0xFF
         t0 = loop.time()
-        await master.write(request(seq))
-        while True:
-            got = await asyncio.wait_for(next_frame(master, frames, queue), TIMEOUT)
-            if got.reply and got.seq == seq:
-                done += 1
-                break
+        async with asyncio.timeout(TIMEOUT):  # not wait_for: that adds a task per frame
+            await master.write(request(seq))
+            while True:
+                got = await next_frame(master, frames, queue)
+                if got.reply and got.seq == seq:
+                    done += 1
+                    break
         durations.append(loop.time() - t0)
     elapsed = loop.time() - start
     bus.close()
@@ -213,11 +214,12 @@ async def _round_trips(n: int, read: Callable[[], Coroutine[Any, Any, bytes]],
     for i in range(n):
         seq = i & 0xFF
         t0 = time.perf_counter()
-        await write(request(seq))
-        while True:
-            got = await asyncio.wait_for(next_frame(reader, frames, queue), TIMEOUT)
-            if got.reply and got.seq == seq:
-                break
+        async with asyncio.timeout(TIMEOUT):
+            await write(request(seq))
+            while True:
+                got = await next_frame(reader, frames, queue)
+                if got.reply and got.seq == seq:
+                    break
         times.append(time.perf_counter() - t0)
     return times
 
