@@ -26,11 +26,13 @@ from hexotica.errors import HexoticaError
 #: subcommand -> (module, one-line help). The module is imported only when chosen.
 COMMANDS: dict[str, tuple[str, str]] = {
     "fuzz": ("hexotica.app.fuzz", "fuzz the protocol decoder with random and mutated byte streams"),
+    "bus": ("hexotica.app.bus_hub", "run a bus hub: each TCP connection is a drop on one line"),
 }
 
 #: ``hexotica bench NAME`` -> (module, one-line help).
 BENCHES: dict[str, tuple[str, str]] = {
     "codec": ("hexotica.bench.codec", "frame encode/decode cost vs pymodbus RTU and pymavlink v2"),
+    "bus": ("hexotica.bench.bus", "transactions over SimBus vs the wire-time limit; hub latency"),
 }
 
 

@@ -1,0 +1,47 @@
+import json
+from pathlib import Path
+
+import pytest
+
+from hexotica.app import cli
+from hexotica.bench import bus
+from hexotica.proto import Ack, Decoder, Instruction, MoveLeg
+
+
+def test_the_benchmarked_transaction_is_a_4_byte_move_leg_and_its_ack() -> None:
+    frames = Decoder().feed(bus.request(7) + bus.ack(7))
+    assert [f.message for f in frames] == [MoveLeg(leg=0, via=1, speed=100),
+                                           Ack(Instruction.MOVE_LEG)]
+    assert [(f.seq, f.reply) for f in frames] == [(7, False), (7, True)]
+    assert (len(bus.request(7)), len(bus.ack(7))) == (13, 10)
+
+
+def test_turnaround_is_the_protocol_default() -> None:
+    assert bus.turnaround(115200) == pytest.approx(1e-3)
+    assert bus.turnaround(9600) == pytest.approx(3.5 * 10 / 9600)
+
+
+def test_on_virtual_time_the_bus_reaches_the_wire_time_limit_exactly() -> None:
+    r = bus.transaction_rate("virtual", 200)
+    assert r["transactions"] == 200
+    assert r["of_limit"] == pytest.approx(1.0, abs=1e-9)
+    assert r["collisions"] == 0
+    assert r["wire_s"] == pytest.approx(23 * 10 / 115200)
+
+
+def test_bench_command_runs_end_to_end_and_writes_json(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "bus.json"
+    argv = ["bench", "bus", "--transactions", "20", "--round-trips", "10", "--json", str(out)]
+    assert cli.main(argv) == 0
+    results = json.loads(out.read_text())
+    for key in ("rate_virtual", "rate_precise", "rate_default"):
+        assert results[key]["transactions"] == 20
+    for key in ("rtt_hub", "rtt_direct", "rtt_hub_115200"):
+        assert results[key]["median_us"] > 0
+    # the paced hub cannot beat the wire time of request + ACK
+    assert results["rtt_hub_115200"]["median_us"] >= results["rate_virtual"]["wire_s"] * 1e6
+    printed = capsys.readouterr().out
+    assert "of limit" in printed
+    assert "hexotica bus" in printed
