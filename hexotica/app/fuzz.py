@@ -250,16 +250,21 @@ class Fuzzer:
         rep = self.report
         for frame in frames:
             # An output frame is one of the damaged frames sent before the next intact one, or
-            # that intact one: intact frames come out in order and nothing overtakes them.
+            # that intact one: intact frames come out in order and nothing overtakes them. The
+            # same frame can be sent twice close together (there are only 768 broadcasts), so
+            # an output equal to the intact frame is taken to be it, not a damaged copy.
+            match = None
             for i, (sent, intact) in enumerate(self._pending):
-                if sent == frame:
-                    del self._pending[: i + 1]
-                    break
                 if intact:
-                    rep.accepted_corruptions += 1
+                    if sent == frame:
+                        match = i
                     break
-            else:
+                if sent == frame and match is None:
+                    match = i
+            if match is None:
                 rep.accepted_corruptions += 1
+            else:
+                del self._pending[: match + 1]
 
     def batch(self, cases: int = 200) -> None:
         """Generate ``cases`` cases and feed them, in random cuts, to the decoder."""

@@ -75,3 +75,14 @@ def test_bad_arguments_are_usage_errors(
         cli.main(["fuzz", *argv])
     assert exc.value.code == 2
     assert "error" in capsys.readouterr().err
+
+
+def test_an_output_equal_to_the_intact_frame_is_taken_as_it_not_as_a_damaged_copy() -> None:
+    from hexotica.proto import Quit
+
+    f = fuzz.Fuzzer(seed=0)
+    q, other = Frame(0, 136, Quit(), broadcast=True), Frame(1, 2, Quit())
+    f._pending = [(other, False), (q, False), (q, True), (other, True)]
+    f._account([q, other])
+    assert f._pending == []
+    assert f.report.accepted_corruptions == 0
