@@ -160,6 +160,7 @@ class ErrorRecord(WireStruct):
 
     def __post_init__(self) -> None:
         self._validate()
+        object.__setattr__(self, "num", int(self.num))  # an ErrorCode is stored as its int
         object.__setattr__(self, "severity", _SEVERITY[self.severity])
         object.__setattr__(self, "new", bool(self.new))
 
@@ -352,6 +353,7 @@ class Nak(WireStruct):
     """NAK: the slave rejects a request (any instruction byte, even unknown ones) for ``reason``.
 
     Sent with the ``ctl`` NAK bit set; that bit is set exactly when the message is a Nak.
+    ``instruction`` is an :class:`Instruction` when it is one, else the plain byte.
     """
 
     instruction: int
@@ -360,11 +362,14 @@ class Nak(WireStruct):
 
     def __post_init__(self) -> None:
         self._validate()
+        object.__setattr__(
+            self, "instruction", _INSTRUCTION.get(self.instruction, self.instruction)
+        )
         object.__setattr__(self, "reason", _REASON[self.reason])
 
     @classmethod
     def _args(cls, v: tuple[int, ...]) -> tuple[Any, ...]:
-        return (v[0], _REASON[v[1]])
+        return (_INSTRUCTION.get(v[0], v[0]), _REASON[v[1]])
 
 
 @dataclass(frozen=True, slots=True)

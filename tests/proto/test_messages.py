@@ -163,3 +163,17 @@ def test_request_classes_carry_their_instruction() -> None:
     assert [
         c.instruction for c in (MoveLeg, StartLeg, StopLeg, ReqStatus, SndStatus, Dirn, Quit)
     ] == [*Instruction]
+
+
+def test_known_instructions_and_error_codes_normalize_the_same_on_both_paths() -> None:
+    from hexotica.proto import ErrorCode
+
+    nak = Nak(1, NakReason.BAD_VALUE)
+    assert nak.instruction is Instruction.MOVE_LEG
+    assert Nak(0x42, NakReason.BAD_VALUE).instruction == 0x42
+    record = ErrorRecord(ErrorCode.MTR_SPD_LTD, 0, 0, Severity.WARNING, True)
+    assert type(record.num) is int
+    status = SndStatus(0, 0, True, True, record)
+    decoded = decode(encode(Frame(1, 0, status, reply=True))).message
+    assert type(decoded.error.num) is int  # type: ignore[union-attr]
+    assert decode(encode(Frame(1, 0, nak, reply=True))).message.instruction is Instruction.MOVE_LEG  # type: ignore[union-attr]
