@@ -35,6 +35,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
+from hexotica.errors import HexoticaError
 from hexotica.proto import (
     Ack,
     Decoder,
@@ -131,7 +132,8 @@ def bench_ours(n: int, repeat: int, rng: random.Random) -> tuple[Row, Row, dict[
     decoder = Decoder()
     feed = decoder.feed
     row = Row("hexotica", _per_item(encode, frames, repeat), _per_item(feed, wires, repeat))
-    assert decoder.stats.frames == n * repeat, "the benchmark traffic must all decode"
+    if decoder.stats.frames != n * repeat:  # a codec that drops its own traffic measures nothing
+        raise HexoticaError(f"only {decoder.stats.frames} of {n * repeat} benchmark frames decoded")
     chunks = _chunks(b"".join(wires), rng)
     stream_decoder = Decoder()
     seconds, got = _stream(lambda c: len(stream_decoder.feed(c)), chunks)
