@@ -86,3 +86,22 @@ def test_an_output_equal_to_the_intact_frame_is_taken_as_it_not_as_a_damaged_cop
     f._account([q, other])
     assert f._pending == []
     assert f.report.accepted_corruptions == 0
+
+
+def test_ctrl_c_stops_the_run_and_still_prints_the_report(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    real = fuzz.Fuzzer.batch
+    calls = []
+
+    def batch(self: fuzz.Fuzzer, cases: int = 200) -> None:
+        calls.append(cases)
+        if len(calls) > 1:
+            raise KeyboardInterrupt
+        real(self, cases)
+
+    monkeypatch.setattr(fuzz.Fuzzer, "batch", batch)
+    assert cli.main(["fuzz", "--seconds", "60", "--seed", "4"]) == 130
+    out = capsys.readouterr().out
+    assert "hexotica fuzz, seed 4" in out
+    assert "interrupted; replay with --seed 4" in out
