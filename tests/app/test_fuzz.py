@@ -75,3 +75,33 @@ def test_bad_arguments_are_usage_errors(
         cli.main(["fuzz", *argv])
     assert exc.value.code == 2
     assert "error" in capsys.readouterr().err
+
+
+def test_an_output_equal_to_the_intact_frame_is_taken_as_it_not_as_a_damaged_copy() -> None:
+    from hexotica.proto import Quit
+
+    f = fuzz.Fuzzer(seed=0)
+    q, other = Frame(0, 136, Quit(), broadcast=True), Frame(1, 2, Quit())
+    f._pending = [(other, False), (q, False), (q, True), (other, True)]
+    f._account([q, other])
+    assert f._pending == []
+    assert f.report.accepted_corruptions == 0
+
+
+def test_ctrl_c_stops_the_run_and_still_prints_the_report(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    real = fuzz.Fuzzer.batch
+    calls = []
+
+    def batch(self: fuzz.Fuzzer, cases: int = 200) -> None:
+        calls.append(cases)
+        if len(calls) > 1:
+            raise KeyboardInterrupt
+        real(self, cases)
+
+    monkeypatch.setattr(fuzz.Fuzzer, "batch", batch)
+    assert cli.main(["fuzz", "--seconds", "60", "--seed", "4"]) == 130
+    out = capsys.readouterr().out
+    assert "hexotica fuzz, seed 4" in out
+    assert "interrupted; replay with --seed 4" in out
