@@ -29,6 +29,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
 
 #: ``hexotica bench NAME`` -> (module, one-line help).
 BENCHES: dict[str, tuple[str, str]] = {
+    "kinematics": ("hexotica.bench.kinematics", "per-tick cost of leg kinematics, 1 and 6 legs"),
 }
 
 

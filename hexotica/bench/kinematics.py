@@ -1,0 +1,158 @@
+"""``hexotica bench kinematics``: the per-tick cost of the leg kinematics, one leg and six.
+
+One trajectory tick of a leg (``leg_handler``) needs the forward kinematics of the measured
+angles and the joint velocities for the desired foot velocity (Jacobian, damped solve). This
+measures that pair, per tick, three ways in the same run:
+
+- ``numpy``: the reference functions of :mod:`hexotica.control.kinematics`, one leg per call;
+- ``numpy-batched``: the same functions over a ``(6, 3)`` array, all six legs in one call
+  (only meaningful for six legs);
+- ``plain-float``: :class:`~hexotica.control.kinematics.LegKinematics`, which the controller runs.
+
+The headline is the ratio numpy / plain-float. Inverse kinematics and the Jacobian alone are
+timed too, for orientation. Postures are seeded random knee-up postures of the packaged robot.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import random
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hexotica.control import robot
+from hexotica.control.kinematics import (
+    LegKinematics,
+    damping,
+    forward,
+    inverse,
+    jacobian,
+    joint_velocities,
+)
+
+HELP = "per-tick cost of the leg kinematics (FK + joint velocities), one leg and six"
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--seconds", type=float, default=0.2, help="time per measurement (0.2)")
+    parser.add_argument("--json", type=Path, default=None, metavar="FILE", help="write results")
+    parser.add_argument("--seed", type=int, default=1)
+
+
+def _per_call(fn: Callable[[], object], seconds: float) -> float:
+    """Median over 5 rounds of the mean wall time of one call, in seconds."""
+    n = 1
+    while True:  # calibrate: enough calls for a round of ~seconds/5
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn()
+        dt = time.perf_counter() - t0
+        if dt > seconds / 10:
+            break
+        n *= 4
+    n = max(1, int(n * (seconds / 5) / dt))
+    rounds = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn()
+        rounds.append((time.perf_counter() - t0) / n)
+    return sorted(rounds)[2]
+
+
+def measure(seconds: float, seed: int) -> dict[str, Any]:
+    desc = robot.load()
+    geom = desc.leg.geometry
+    rng = random.Random(seed)
+    postures = [
+        np.array(inverse(geom, desc.leg.via_points[rng.randrange(4)]).q)
+        + np.array([rng.uniform(-0.05, 0.05) for _ in range(3)])
+        for _ in range(6)
+    ]
+    v = (0.05, -0.03, 0.02)
+    vs = np.tile(np.array(v), (6, 1))
+    fast = LegKinematics(geom)
+    tuples = [tuple(float(x) for x in q) for q in postures]
+    q6 = np.stack(postures)
+
+    def np_one() -> None:
+        forward(geom, postures[0])
+        joint_velocities(geom, postures[0], v)
+
+    def fast_one() -> None:
+        q0, q1, q2 = tuples[0]
+        fast.forward(q0, q1, q2)
+        fast.joint_velocities(q0, q1, q2, v)
+
+    def np_six() -> None:
+        for q in postures:
+            forward(geom, q)
+            joint_velocities(geom, q, v)
+
+    def np_batched() -> None:
+        forward(geom, q6)
+        jac = jacobian(geom, q6)
+        lam2 = np.array([damping(abs(d)) for d in np.linalg.det(jac)])
+        m = jac @ np.swapaxes(jac, -1, -2) + lam2[:, None, None] * np.eye(3)
+        np.einsum("nji,nj->ni", jac, np.linalg.solve(m, vs[..., None])[..., 0])
+
+    def fast_six() -> None:
+        for q0, q1, q2 in tuples:
+            fast.forward(q0, q1, q2)
+            fast.joint_velocities(q0, q1, q2, v)
+
+    target = desc.leg.via_points[0]
+    rows = [
+        ("tick, 1 leg", "numpy", _per_call(np_one, seconds)),
+        ("tick, 1 leg", "plain-float", _per_call(fast_one, seconds)),
+        ("tick, 6 legs", "numpy", _per_call(np_six, seconds)),
+        ("tick, 6 legs", "numpy-batched", _per_call(np_batched, seconds)),
+        ("tick, 6 legs", "plain-float", _per_call(fast_six, seconds)),
+        ("inverse, 1 leg", "closed-form", _per_call(lambda: inverse(geom, target), seconds)),
+        ("jacobian, 1 leg", "numpy", _per_call(lambda: jacobian(geom, postures[0]), seconds)),
+    ]
+    by = {(w, k): t for w, k, t in rows}
+    return {
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "rows": [{"work": w, "impl": k, "us_per_call": t * 1e6} for w, k, t in rows],
+        "ratio_numpy_over_plain_1leg": by[("tick, 1 leg", "numpy")]
+        / by[("tick, 1 leg", "plain-float")],
+        "ratio_numpy_over_plain_6legs": by[("tick, 6 legs", "numpy")]
+        / by[("tick, 6 legs", "plain-float")],
+        "ratio_batched_over_plain_6legs": by[("tick, 6 legs", "numpy-batched")]
+        / by[("tick, 6 legs", "plain-float")],
+        # CPU share of one core for six legs at the default trajectory rate
+        "cpu_pct_6legs_at_100hz_plain": by[("tick, 6 legs", "plain-float")] * 100 * 100,
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.table import Table
+
+    res = measure(args.seconds, args.seed)
+    table = Table(title="leg kinematics per tick (FK + joint velocities)")
+    for col in ("work", "implementation", "us per call"):
+        table.add_column(col, justify="right" if col.startswith("us") else "left")
+    for row in res["rows"]:
+        table.add_row(row["work"], row["impl"], f"{row['us_per_call']:.2f}")
+    console = Console()
+    console.print(table)
+    console.print(
+        f"numpy / plain-float: {res['ratio_numpy_over_plain_1leg']:.1f}x (1 leg), "
+        f"{res['ratio_numpy_over_plain_6legs']:.1f}x (6 legs); "
+        f"batched numpy / plain-float (6 legs): {res['ratio_batched_over_plain_6legs']:.1f}x; "
+        f"6 legs at 100 Hz cost {res['cpu_pct_6legs_at_100hz_plain']:.2f}% of a core"
+    )
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(res, indent=2) + "\n")
+        console.print(f"wrote {args.json}")
+    return 0

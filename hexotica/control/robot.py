@@ -1,0 +1,359 @@
+"""The robot description: one TOML file, loaded into frozen dataclasses and validated.
+
+Theory of operation
+-------------------
+The packaged ``hexotica/data/robot.toml`` is the default; a user's file replaces it whole (no
+merging, so what runs is what the file says). Loading checks every key against a schema: an
+unknown key, a missing key, a wrong type or a value out of range raises
+:class:`RobotDescriptionError` whose message names the key by its dotted path
+(``slaves[1].legs[0].side``) and says what is allowed. The topology must name each of the six
+(module, side) pairs exactly once, on slaves with distinct addresses 1..255.
+
+Hardware addressing is fixed by convention rather than by the file: a slave's local leg ``i`` is
+on chip select ``i``; joint ``j`` (0 coxa, 1 femur, 2 tibia) is ADC device ``j`` and motor device
+``j`` on that chip select.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from enum import Enum
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from hexotica.control.kinematics import LegGeometry
+from hexotica.errors import HexoticaError
+
+Vec3 = tuple[float, float, float]
+
+
+class RobotDescriptionError(HexoticaError):
+    """A robot description that cannot be used; the message names the key and what is allowed."""
+
+
+class Module(Enum):
+    """Where on the body a leg is (seed ``leg_struct.module``)."""
+
+    FRONT = "FRONT"
+    MID = "MID"
+    REAR = "REAR"
+
+
+class Side(Enum):
+    """Which side of the body a leg is on (seed ``leg_struct.side``)."""
+
+    RIGHT = "RIGHT"
+    LEFT = "LEFT"
+
+
+@dataclass(frozen=True, slots=True)
+class LegId:
+    module: Module
+    side: Side
+
+
+@dataclass(frozen=True, slots=True)
+class SlaveSpec:
+    address: int
+    legs: tuple[LegId, ...]
+
+
+@dataclass(frozen=True, slots=True)
+class LegParams:
+    geometry: LegGeometry
+    joint_min: Vec3
+    joint_max: Vec3
+    via_points: tuple[Vec3, Vec3, Vec3, Vec3]
+    in_position_tolerance: float
+    max_joint_speed: float
+    workspace_min: Vec3
+    workspace_max: Vec3
+
+
+@dataclass(frozen=True, slots=True)
+class ControlParams:
+    trajectory_hz: float
+    pd_hz: float
+    kp: float
+    kd: float
+    course_gain: float
+    pot_filter: float
+
+
+@dataclass(frozen=True, slots=True)
+class MonitorParams:
+    window: float
+    command_threshold: float
+    angle_change: float
+    settle: float
+
+
+@dataclass(frozen=True, slots=True)
+class RobotDescription:
+    """Everything the slaves (and later the master) need to know about the robot."""
+
+    body_length: float
+    body_width: float
+    leg: LegParams
+    control: ControlParams
+    monitor: MonitorParams
+    pot_k: Vec3
+    pot_offset: Vec3
+    motor_k: tuple[int, int, int]
+    motor_offset: tuple[int, int, int]
+    baud: int
+    turnaround: float
+    slaves: tuple[SlaveSpec, ...]
+    source: str = "<packaged>"
+
+    def slave(self, address: int) -> SlaveSpec | None:
+        """The topology entry for ``address``, or None."""
+        return next((s for s in self.slaves if s.address == address), None)
+
+    def turnaround_s(self) -> float:
+        """The slave's reply turnaround: the file's, or PROTOCOL.md's max(1 ms, 3.5 chars)."""
+        return self.turnaround if self.turnaround > 0 else max(1e-3, 3.5 * 10.0 / self.baud)
+
+
+# ---- validation helpers: each takes (value, path) and returns the checked value -------------
+
+_Check = Callable[[Any, str], Any]
+
+
+def _fail(path: str, allowed: str, got: Any) -> RobotDescriptionError:
+    return RobotDescriptionError(f"{path}: expected {allowed}, got {got!r}")
+
+
+def _number(lo: float | None = None, hi: float | None = None, *, open_lo: bool = False) -> _Check:
+    def check(v: Any, path: str) -> float:
+        lo_s = "" if lo is None else f"{'>' if open_lo else '>='} {lo}"
+        hi_s = "" if hi is None else f"<= {hi}"
+        allowed = "a number" + (f" {lo_s}" if lo_s else "") + (f" and {hi_s}" if hi_s else "")
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise _fail(path, allowed, v)
+        f = float(v)
+        if lo is not None and (f <= lo if open_lo else f < lo):
+            raise _fail(path, allowed, v)
+        if hi is not None and f > hi:
+            raise _fail(path, allowed, v)
+        return f
+
+    return check
+
+
+def _integer(lo: int, hi: int) -> _Check:
+    def check(v: Any, path: str) -> int:
+        if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+            raise _fail(path, f"an integer {lo}..{hi}", v)
+        return v
+
+    return check
+
+
+def _array(n: int, item: _Check) -> _Check:
+    def check(v: Any, path: str) -> tuple[Any, ...]:
+        if not isinstance(v, list) or len(v) != n:
+            raise _fail(path, f"an array of {n}", v)
+        return tuple(item(x, f"{path}[{i}]") for i, x in enumerate(v))
+
+    return check
+
+
+def _enum(cls: type[Enum]) -> _Check:
+    def check(v: Any, path: str) -> Enum:
+        names = [m.value for m in cls]
+        if v not in names:
+            raise _fail(path, "one of " + ", ".join(names), v)
+        return cls(v)
+
+    return check
+
+
+def _table(v: Any, path: str, schema: Mapping[str, _Check]) -> dict[str, Any]:
+    if not isinstance(v, dict):
+        raise _fail(path, "a table", v)
+    unknown = sorted(set(v) - set(schema))
+    if unknown:
+        key = f"{path}.{unknown[0]}" if path else unknown[0]
+        raise RobotDescriptionError(f"{key}: unknown key; allowed here: {', '.join(schema)}")
+    out = {}
+    for key, check in schema.items():
+        where = f"{path}.{key}" if path else key
+        if key not in v:
+            raise RobotDescriptionError(f"{where}: missing")
+        out[key] = check(v[key], where)
+    return out
+
+
+_POS = _number(0.0, open_lo=True)
+_VEC = _array(3, _number())
+_LEG = {
+    "coxa": _number(0.0),
+    "length_1": _POS,
+    "length_2": _POS,
+    "joint_min": _VEC,
+    "joint_max": _VEC,
+    "via_points": _array(4, _VEC),
+    "in_position_tolerance": _POS,
+    "max_joint_speed": _POS,
+    "workspace_min": _VEC,
+    "workspace_max": _VEC,
+}
+_CONTROL = {
+    "trajectory_hz": _number(1.0, 10_000.0),
+    "pd_hz": _number(1.0, 100_000.0),
+    "kp": _number(0.0),
+    "kd": _number(0.0),
+    "course_gain": _number(0.0),
+    "pot_filter": _number(0.0),
+}
+_MONITOR = {"window": _POS, "command_threshold": _POS, "angle_change": _POS, "settle": _number(0.0)}
+_POTS = {"k": _array(3, _number()), "offset": _array(3, _number())}
+_MOTORS = {"k": _array(3, _integer(-255, 255)), "offset": _array(3, _integer(0, 255))}
+_BUS = {"baud": _integer(300, 4_000_000), "turnaround": _number(0.0, 1.0)}
+_LEG_ID = {"module": _enum(Module), "side": _enum(Side)}
+
+
+def _slaves(v: Any, path: str) -> tuple[SlaveSpec, ...]:
+    if not isinstance(v, list) or not v:
+        raise _fail(path, "an array of tables [[slaves]] with address and legs", v)
+    out: list[SlaveSpec] = []
+    seen: dict[tuple[Module, Side], str] = {}
+    for i, s in enumerate(v):
+        where = f"{path}[{i}]"
+        t = _table(s, where, {"address": _integer(1, 255), "legs": lambda x, p: x})
+        legs = t["legs"]
+        if not isinstance(legs, list) or not 1 <= len(legs) <= 6:
+            raise _fail(f"{where}.legs", "an array of 1 to 6 {module, side} tables", legs)
+        ids = []
+        for j, leg in enumerate(legs):
+            lt = _table(leg, f"{where}.legs[{j}]", _LEG_ID)
+            key = (lt["module"], lt["side"])
+            if key in seen:
+                raise RobotDescriptionError(
+                    f"{where}.legs[{j}]: {key[0].value} {key[1].value} is already at {seen[key]};"
+                    " each (module, side) must appear exactly once"
+                )
+            seen[key] = f"{where}.legs[{j}]"
+            ids.append(LegId(*key))
+        if any(o.address == t["address"] for o in out):
+            raise RobotDescriptionError(f"{where}.address: {t['address']} is used twice")
+        out.append(SlaveSpec(t["address"], tuple(ids)))
+    missing = [f"{m.value} {s.value}" for m in Module for s in Side if (m, s) not in seen]
+    if missing:
+        raise RobotDescriptionError(f"{path}: no slave drives {', '.join(missing)}")
+    return tuple(out)
+
+
+def parse(doc: Mapping[str, Any], source: str = "<memory>") -> RobotDescription:
+    """Validate a TOML document (as ``tomllib`` returns it) into a :class:`RobotDescription`."""
+    try:
+        top = _table(
+            dict(doc),
+            "",
+            {
+                "body": lambda v, p: _table(v, p, {"length": _POS, "width": _POS}),
+                "leg": lambda v, p: _table(v, p, _LEG),
+                "control": lambda v, p: _table(v, p, _CONTROL),
+                "monitor": lambda v, p: _table(v, p, _MONITOR),
+                "pots": lambda v, p: _table(v, p, _POTS),
+                "motors": lambda v, p: _table(v, p, _MOTORS),
+                "bus": lambda v, p: _table(v, p, _BUS),
+                "slaves": _slaves,
+            },
+        )
+    except RobotDescriptionError as exc:
+        raise RobotDescriptionError(f"{source}: {exc}") from None
+    leg = top["leg"]
+    for j, name in enumerate(("coxa", "femur", "tibia")):
+        if not leg["joint_min"][j] < leg["joint_max"][j]:
+            raise RobotDescriptionError(
+                f"{source}: leg.joint_min[{j}]: the {name} minimum must be below leg.joint_max[{j}]"
+            )
+        if not leg["workspace_min"][j] < leg["workspace_max"][j]:
+            raise RobotDescriptionError(
+                f"{source}: leg.workspace_min[{j}]: must be below leg.workspace_max[{j}]"
+            )
+    lp = LegParams(
+        geometry=LegGeometry(leg["length_1"], leg["length_2"], leg["coxa"]),
+        **{k: v for k, v in leg.items() if k not in ("coxa", "length_1", "length_2")},
+    )
+    return RobotDescription(
+        body_length=top["body"]["length"],
+        body_width=top["body"]["width"],
+        leg=lp,
+        control=ControlParams(**top["control"]),
+        monitor=MonitorParams(**top["monitor"]),
+        pot_k=top["pots"]["k"],
+        pot_offset=top["pots"]["offset"],
+        motor_k=top["motors"]["k"],
+        motor_offset=top["motors"]["offset"],
+        baud=top["bus"]["baud"],
+        turnaround=top["bus"]["turnaround"],
+        slaves=top["slaves"],
+        source=source,
+    )
+
+
+def _check_reachable(desc: RobotDescription) -> None:
+    # Imported lazily to keep the dependency one-way and cheap; the check itself is cheap.
+    from hexotica.control.kinematics import inverse
+
+    limits = list(zip(desc.leg.joint_min, desc.leg.joint_max, strict=True))
+    for i, p in enumerate(desc.leg.via_points):
+        res = inverse(desc.leg.geometry, p, limits)
+        if not res.reachable:
+            raise RobotDescriptionError(
+                f"{desc.source}: leg.via_points[{i}]: not reachable by the leg ({res.reason})"
+            )
+        inside = all(
+            lo <= c <= hi
+            for c, lo, hi in zip(p, desc.leg.workspace_min, desc.leg.workspace_max, strict=True)
+        )
+        if not inside:
+            raise RobotDescriptionError(
+                f"{desc.source}: leg.via_points[{i}]: outside leg.workspace_min..workspace_max"
+            )
+
+
+def load(path: str | Path | None = None) -> RobotDescription:
+    """Load and validate a robot description file; ``None`` loads the packaged default."""
+    if path is None:
+        text = resources.files("hexotica").joinpath("data/robot.toml").read_text("utf-8")
+        source = "robot.toml (packaged)"
+    else:
+        try:
+            text = Path(path).read_text("utf-8")
+        except OSError as exc:
+            raise RobotDescriptionError(f"cannot read {path}: {exc.strerror}") from None
+        source = str(path)
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise RobotDescriptionError(f"{source}: not valid TOML: {exc}") from None
+    desc = parse(doc, source)
+    _check_reachable(desc)
+    return desc
+
+
+def leg_ids_for(desc: RobotDescription, address: int, count: int | None = None) -> list[LegId]:
+    """The identities of the legs a slave at ``address`` drives.
+
+    From the topology entry for ``address``; ``count`` (the ``--legs`` option) overrides how
+    many. Local legs beyond the entry's are RIGHT at even and LEFT at odd numbers, on the
+    entry's first module (MID when the address is not in the topology).
+    """
+    spec: Sequence[LegId] = () if (s := desc.slave(address)) is None else s.legs
+    n = len(spec) if count is None else count
+    if n < 1:
+        raise RobotDescriptionError(
+            f"{desc.source}: slaves: address {address} drives no legs; pass --legs K (1..6)"
+        )
+    module = spec[0].module if spec else Module.MID
+    return [
+        spec[i] if i < len(spec) else LegId(module, Side.RIGHT if i % 2 == 0 else Side.LEFT)
+        for i in range(n)
+    ]

@@ -1,0 +1,146 @@
+import copy
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from hexotica.control import robot
+from hexotica.control.robot import Module, RobotDescriptionError, Side
+
+
+def packaged() -> dict[str, Any]:
+    text = resources.files("hexotica").joinpath("data/robot.toml").read_text("utf-8")
+    return tomllib.loads(text)
+
+
+def test_packaged_description_loads_with_the_default_topology() -> None:
+    desc = robot.load()
+    assert [(s.address, [(leg.module, leg.side) for leg in s.legs]) for s in desc.slaves] == [
+        (1, [(Module.FRONT, Side.RIGHT), (Module.FRONT, Side.LEFT)]),
+        (2, [(Module.MID, Side.RIGHT), (Module.MID, Side.LEFT)]),
+        (3, [(Module.REAR, Side.RIGHT), (Module.REAR, Side.LEFT)]),
+    ]
+    assert desc.baud == 115200
+    assert desc.control.trajectory_hz == 100.0
+    assert desc.control.pd_hz == 1000.0
+    # 30 cm robot, legs reaching some 17 cm
+    assert desc.body_length == pytest.approx(0.30)
+
+
+def test_turnaround_defaults_to_protocol_rule() -> None:
+    desc = robot.load()
+    assert desc.turnaround_s() == pytest.approx(1e-3)  # 3.5 chars at 115200 is 0.3 ms
+    doc = packaged()
+    doc["bus"]["baud"] = 9600
+    assert robot.parse(doc).turnaround_s() == pytest.approx(3.5 * 10 / 9600)
+
+
+def six(slave_legs: list[list[tuple[str, str]]]) -> list[dict[str, Any]]:
+    return [
+        {"address": i + 1, "legs": [{"module": m, "side": s} for m, s in legs]}
+        for i, legs in enumerate(slave_legs)
+    ]
+
+
+ALL = [(m, s) for m in ("FRONT", "MID", "REAR") for s in ("RIGHT", "LEFT")]
+
+
+@pytest.mark.parametrize("layout", [[[p] for p in ALL], [ALL]], ids=["six-of-one", "one-of-six"])
+def test_other_valid_topologies(layout: list[list[tuple[str, str]]]) -> None:
+    doc = packaged()
+    doc["slaves"] = six(layout)
+    desc = robot.parse(doc)
+    assert sum(len(s.legs) for s in desc.slaves) == 6
+
+
+def mutate(path: list[str | int], value: Any) -> dict[str, Any]:
+    doc = copy.deepcopy(packaged())
+    node: Any = doc
+    for key in path[:-1]:
+        node = node[key]
+    if value is KeyError:
+        del node[path[-1]]
+    else:
+        node[path[-1]] = value
+    return doc
+
+
+@pytest.mark.parametrize(
+    ("path", "value", "message"),
+    [
+        (["leg", "length_1"], -0.1, "leg.length_1: expected a number > 0.0, got -0.1"),
+        (["leg", "length_2"], "long", "leg.length_2: expected a number > 0.0, got 'long'"),
+        (["leg", "via_points"], [[0, 0, 0]], "leg.via_points: expected an array of 4"),
+        (["control", "kp"], True, "control.kp: expected a number >= 0.0, got True"),
+        (["motors", "offset", 1], 300, "motors.offset[1]: expected an integer 0..255, got 300"),
+        (["bus", "baud"], KeyError, "bus.baud: missing"),
+        (["leg", "colour"], "red", "leg.colour: unknown key; allowed here: coxa, length_1"),
+        (
+            ["slaves", 0, "legs", 1, "side"],
+            "UP",
+            "slaves[0].legs[1].side: expected one of RIGHT, LEFT, got 'UP'",
+        ),
+        (
+            ["slaves", 2, "legs", 0, "module"],
+            "MIDDLE",
+            "slaves[2].legs[0].module: expected one of FRONT, MID, REAR, got 'MIDDLE'",
+        ),
+        (["slaves", 1, "address"], 1, "slaves[1].address: 1 is used twice"),
+        (["slaves", 1, "address"], 0, "slaves[1].address: expected an integer 1..255, got 0"),
+        (
+            ["slaves", 2, "legs", 1, "module"],
+            "FRONT",
+            "slaves[2].legs[1]: FRONT LEFT is already at slaves[0].legs[1]",
+        ),
+        (["leg", "joint_min", 2], 0.0, "leg.joint_min[2]: the tibia minimum must be below"),
+    ],
+)
+def test_bad_values_name_the_key_and_the_allowed_values(
+    path: list[str | int], value: Any, message: str
+) -> None:
+    with pytest.raises(RobotDescriptionError) as exc:
+        robot.parse(mutate(path, value), "my.toml")
+    assert f"my.toml: {message}" in str(exc.value)
+
+
+def test_a_missing_leg_in_the_topology_is_named() -> None:
+    doc = packaged()
+    doc["slaves"] = doc["slaves"][:2]
+    with pytest.raises(RobotDescriptionError, match="no slave drives REAR RIGHT, REAR LEFT"):
+        robot.parse(doc)
+
+
+def test_unreachable_via_point_is_rejected_on_load(tmp_path: Path) -> None:
+    text = resources.files("hexotica").joinpath("data/robot.toml").read_text("utf-8")
+    bad = tmp_path / "robot.toml"
+    bad.write_text(text.replace("[ 0.10,  0.03, -0.08 ]", "[ 0.30,  0.03, -0.08 ]", 1))
+    with pytest.raises(RobotDescriptionError, match=r"leg.via_points\[0\]: not reachable.*too far"):
+        robot.load(bad)
+
+
+def test_unreadable_and_malformed_files_are_one_line_errors(tmp_path: Path) -> None:
+    with pytest.raises(RobotDescriptionError, match="cannot read"):
+        robot.load(tmp_path / "nope.toml")
+    broken = tmp_path / "broken.toml"
+    broken.write_text("[leg\n")
+    with pytest.raises(RobotDescriptionError, match="not valid TOML"):
+        robot.load(broken)
+
+
+def test_leg_ids_for_a_slave_and_the_legs_override() -> None:
+    desc = robot.load()
+    assert [(i.module, i.side) for i in robot.leg_ids_for(desc, 3)] == [
+        (Module.REAR, Side.RIGHT),
+        (Module.REAR, Side.LEFT),
+    ]
+    ids = robot.leg_ids_for(desc, 2, 3)
+    assert [(i.module, i.side) for i in ids] == [
+        (Module.MID, Side.RIGHT),
+        (Module.MID, Side.LEFT),
+        (Module.MID, Side.RIGHT),
+    ]
+    assert len(robot.leg_ids_for(desc, 1, 1)) == 1
+    with pytest.raises(RobotDescriptionError, match="--legs"):
+        robot.leg_ids_for(desc, 42)
