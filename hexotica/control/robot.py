@@ -87,8 +87,23 @@ class ControlParams:
 class MonitorParams:
     window: float
     command_threshold: float
+    idle_threshold: float
     angle_change: float
     settle: float
+
+
+@dataclass(frozen=True, slots=True)
+class PlantParams:
+    """The simulated joints' motor and pot (see :class:`hexotica.devices.JointParams`)."""
+
+    dead_band: float
+    saturation: float
+    no_load_speed: float
+    time_constant: float
+    brake_time_constant: float
+    pot_noise_counts: float
+    runaway_duty: float
+    hard_stop_margin: float
 
 
 @dataclass(frozen=True, slots=True)
@@ -104,6 +119,7 @@ class RobotDescription:
     pot_offset: Vec3
     motor_k: tuple[int, int, int]
     motor_offset: tuple[int, int, int]
+    plant: PlantParams
     baud: int
     turnaround: float
     slaves: tuple[SlaveSpec, ...]
@@ -210,7 +226,23 @@ _CONTROL = {
     "course_gain": _number(0.0),
     "pot_filter": _number(0.0),
 }
-_MONITOR = {"window": _POS, "command_threshold": _POS, "angle_change": _POS, "settle": _number(0.0)}
+_MONITOR = {
+    "window": _POS,
+    "command_threshold": _POS,
+    "idle_threshold": _POS,
+    "angle_change": _POS,
+    "settle": _number(0.0),
+}
+_PLANT = {
+    "dead_band": _number(0.0, 0.5),
+    "saturation": _number(0.0, 1.0, open_lo=True),
+    "no_load_speed": _POS,
+    "time_constant": _POS,
+    "brake_time_constant": _POS,
+    "pot_noise_counts": _number(0.0, 10.0),
+    "runaway_duty": _number(-1.0, 1.0),
+    "hard_stop_margin": _number(0.0),
+}
 _POTS = {"k": _array(3, _number()), "offset": _array(3, _number())}
 _MOTORS = {"k": _array(3, _integer(-255, 255)), "offset": _array(3, _integer(0, 255))}
 _BUS = {"baud": _integer(300, 4_000_000), "turnaround": _number(0.0, 1.0)}
@@ -261,6 +293,7 @@ def parse(doc: Mapping[str, Any], source: str = "<memory>") -> RobotDescription:
                 "monitor": lambda v, p: _table(v, p, _MONITOR),
                 "pots": lambda v, p: _table(v, p, _POTS),
                 "motors": lambda v, p: _table(v, p, _MOTORS),
+                "plant": lambda v, p: _table(v, p, _PLANT),
                 "bus": lambda v, p: _table(v, p, _BUS),
                 "slaves": _slaves,
             },
@@ -277,6 +310,12 @@ def parse(doc: Mapping[str, Any], source: str = "<memory>") -> RobotDescription:
             raise RobotDescriptionError(
                 f"{source}: leg.workspace_min[{j}]: must be below leg.workspace_max[{j}]"
             )
+    if not top["monitor"]["idle_threshold"] < top["monitor"]["command_threshold"]:
+        raise RobotDescriptionError(
+            f"{source}: monitor.idle_threshold: must be below monitor.command_threshold"
+        )
+    if not top["plant"]["dead_band"] < top["plant"]["saturation"]:
+        raise RobotDescriptionError(f"{source}: plant.dead_band: must be below plant.saturation")
     lp = LegParams(
         geometry=LegGeometry(leg["length_1"], leg["length_2"], leg["coxa"]),
         **{k: v for k, v in leg.items() if k not in ("coxa", "length_1", "length_2")},
@@ -291,6 +330,7 @@ def parse(doc: Mapping[str, Any], source: str = "<memory>") -> RobotDescription:
         pot_offset=top["pots"]["offset"],
         motor_k=top["motors"]["k"],
         motor_offset=top["motors"]["offset"],
+        plant=PlantParams(**top["plant"]),
         baud=top["bus"]["baud"],
         turnaround=top["bus"]["turnaround"],
         slaves=top["slaves"],

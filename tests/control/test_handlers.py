@@ -1,0 +1,54 @@
+import asyncio
+import dataclasses
+
+import pytest
+
+from hexotica.control import robot
+from hexotica.runtime import run_virtual
+from tests.control.rig import make_rig
+
+
+@pytest.mark.parametrize(("traj_hz", "pd_hz"), [(100.0, 1000.0), (50.0, 400.0)])
+def test_handlers_run_at_the_configured_rates(traj_hz: float, pd_hz: float) -> None:
+    async def main() -> tuple[int, int, int, int]:
+        base = robot.load()
+        desc = dataclasses.replace(
+            base,
+            control=dataclasses.replace(base.control, trajectory_hz=traj_hz, pd_hz=pd_hz),
+        )
+        rig = make_rig(2, desc=desc)
+        assert rig.handlers.trajectory.rate_hz == traj_hz
+        assert rig.handlers.pd.rate_hz == pd_hz
+        calls = [0]
+        pd_tick = rig.legs[0].pd_tick
+
+        def counting() -> None:
+            calls[0] += 1
+            pd_tick()
+
+        rig.legs[0].pd_tick = counting  # type: ignore[method-assign]
+        rig.handlers.start()
+        rig.legs[0].start_stepping(100)
+        await asyncio.sleep(2.0)
+        await rig.handlers.stop()
+        return rig.handlers.trajectory.ticks, rig.handlers.pd.ticks, calls[0], 0
+
+    traj, pd, calls, _ = run_virtual(main())
+    # 2 s of virtual time, both ends of the interval possibly counted
+    assert traj in (int(2 * traj_hz), int(2 * traj_hz) + 1)
+    assert pd in (int(2 * pd_hz), int(2 * pd_hz) + 1)
+    assert calls == pd
+
+
+def test_stopping_the_handlers_brakes_the_legs_and_leaves_no_task() -> None:
+    async def main() -> bool:
+        rig = make_rig(2)
+        tasks = rig.handlers.start()
+        for leg in rig.legs:
+            leg.start_stepping(100)
+        await asyncio.sleep(0.5)
+        await rig.handlers.stop()
+        assert all(t.done() for t in tasks)
+        return all(j.braked for row in rig.joints for j in row)
+
+    assert run_virtual(main())
