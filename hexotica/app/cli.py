@@ -26,6 +26,7 @@ from hexotica.errors import HexoticaError
 #: subcommand -> (module, one-line help). The module is imported only when chosen.
 COMMANDS: dict[str, tuple[str, str]] = {
     "fuzz": ("hexotica.app.fuzz", "fuzz the protocol decoder with random and mutated byte streams"),
+    "slave": ("hexotica.app.slave", "run one leg slave on simulated joints until QUIT"),
 }
 
 #: ``hexotica bench NAME`` -> (module, one-line help).

@@ -11,6 +11,11 @@ measures that pair, per tick, three ways in the same run:
 
 The headline is the ratio numpy / plain-float. Inverse kinematics and the Jacobian alone are
 timed too, for orientation. Postures are seeded random knee-up postures of the packaged robot.
+
+For scale, the whole controller ticks are timed as well: ``leg_handler`` (trajectory) and
+``leg_handler_pid`` (PD) of walking legs on simulated joints, the clock advanced by one period
+per call. These include the plant's integration and the ADC/motor layers, so they are an upper
+bound of what the controller itself costs.
 """
 
 from __future__ import annotations
@@ -107,6 +112,8 @@ def measure(seconds: float, seed: int) -> dict[str, Any]:
             fast.forward(q0, q1, q2)
             fast.joint_velocities(q0, q1, q2, v)
 
+    traj6, pd6 = _controller_ticks(desc, 6)
+    traj1, pd1 = _controller_ticks(desc, 1)
     target = desc.leg.via_points[0]
     rows = [
         ("tick, 1 leg", "numpy", _per_call(np_one, seconds)),
@@ -116,6 +123,10 @@ def measure(seconds: float, seed: int) -> dict[str, Any]:
         ("tick, 6 legs", "plain-float", _per_call(fast_six, seconds)),
         ("inverse, 1 leg", "closed-form", _per_call(lambda: inverse(geom, target), seconds)),
         ("jacobian, 1 leg", "numpy", _per_call(lambda: jacobian(geom, postures[0]), seconds)),
+        ("leg_handler, 1 leg", "controller+plant", _per_call(traj1, seconds)),
+        ("leg_handler, 6 legs", "controller+plant", _per_call(traj6, seconds)),
+        ("leg_handler_pid, 1 leg", "controller+plant", _per_call(pd1, seconds)),
+        ("leg_handler_pid, 6 legs", "controller+plant", _per_call(pd6, seconds)),
     ]
     by = {(w, k): t for w, k, t in rows}
     return {
@@ -130,7 +141,47 @@ def measure(seconds: float, seed: int) -> dict[str, Any]:
         / by[("tick, 6 legs", "plain-float")],
         # CPU share of one core for six legs at the default trajectory rate
         "cpu_pct_6legs_at_100hz_plain": by[("tick, 6 legs", "plain-float")] * 100 * 100,
+        # ... and for the whole controller of six legs at the default rates, plant included
+        "cpu_pct_6legs_controller": (
+            by[("leg_handler, 6 legs", "controller+plant")] * desc.control.trajectory_hz
+            + by[("leg_handler_pid, 6 legs", "controller+plant")] * desc.control.pd_hz
+        )
+        * 100,
     }
+
+
+def _controller_ticks(
+    desc: robot.RobotDescription, n: int
+) -> tuple[Callable[[], None], Callable[[], None]]:
+    """Steps of ``leg_handler`` and ``leg_handler_pid`` for ``n`` walking legs on a manual
+    clock that each call advances by its own period (the legs keep walking throughout)."""
+    from hexotica.control.leg import Leg
+    from hexotica.control.simulated import simulated_backend
+
+    now = [0.0]
+
+    def clock() -> float:
+        return now[0]
+
+    backend, _ = simulated_backend(desc, n, clock)
+    ids = robot.leg_ids_for(desc, 1, n)
+    legs = [Leg(i, ids[i], desc, backend, clock) for i in range(n)]
+    for leg in legs:
+        leg.start_stepping(100)
+    dt_traj = 1.0 / desc.control.trajectory_hz
+    dt_pd = 1.0 / desc.control.pd_hz
+
+    def traj() -> None:
+        now[0] += dt_traj
+        for leg in legs:
+            leg.trajectory_tick()
+
+    def pd() -> None:
+        now[0] += dt_pd
+        for leg in legs:
+            leg.pd_tick()
+
+    return traj, pd
 
 
 def run(args: argparse.Namespace) -> int:
@@ -149,7 +200,9 @@ def run(args: argparse.Namespace) -> int:
         f"numpy / plain-float: {res['ratio_numpy_over_plain_1leg']:.1f}x (1 leg), "
         f"{res['ratio_numpy_over_plain_6legs']:.1f}x (6 legs); "
         f"batched numpy / plain-float (6 legs): {res['ratio_batched_over_plain_6legs']:.1f}x; "
-        f"6 legs at 100 Hz cost {res['cpu_pct_6legs_at_100hz_plain']:.2f}% of a core"
+        f"6 legs' kinematics at 100 Hz cost {res['cpu_pct_6legs_at_100hz_plain']:.2f}% of a "
+        f"core; 6 legs' whole controller at 100 Hz + 1 kHz, plant included, "
+        f"{res['cpu_pct_6legs_controller']:.1f}%"
     )
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)

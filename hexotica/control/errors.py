@@ -24,7 +24,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from hexotica.control._proto_compat import ErrorCode, ErrorRecord, Severity
+from hexotica.proto import ErrorCode, ErrorRecord, Severity
 
 #: seed Table 11: each error's severity
 SEVERITY: dict[ErrorCode, Severity] = {

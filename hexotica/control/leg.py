@@ -34,12 +34,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
-from hexotica.control._proto_compat import ErrorCode
 from hexotica.control.errors import ErrorLatch
 from hexotica.control.kinematics import LegKinematics, Vec3, inverse
 from hexotica.control.monitors import JointMonitor
 from hexotica.control.robot import LegId, RobotDescription, Side
 from hexotica.devices import Adc, Backend, Motor
+from hexotica.proto import ErrorCode
 
 #: number of ADC samples averaged when the pots are read at the trajectory rate
 IDLE_SAMPLES = 4

@@ -17,21 +17,41 @@ on chip select ``i``; joint ``j`` (0 coxa, 1 femur, 2 tibia) is ADC device ``j``
 from __future__ import annotations
 
 import tomllib
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from enum import Enum
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from hexotica.control.kinematics import LegGeometry
-from hexotica.errors import HexoticaError
+from hexotica.control.kinematics import LegGeometry, inverse
+from hexotica.control.validate import (
+    RobotDescriptionError,
+    array,
+    enum_of,
+    fail,
+    integer,
+    number,
+    table,
+)
+
+__all__ = [
+    "ControlParams",
+    "LegId",
+    "LegParams",
+    "Module",
+    "MonitorParams",
+    "PlantParams",
+    "RobotDescription",
+    "RobotDescriptionError",
+    "Side",
+    "SlaveSpec",
+    "leg_ids_for",
+    "load",
+    "parse",
+]
 
 Vec3 = tuple[float, float, float]
-
-
-class RobotDescriptionError(HexoticaError):
-    """A robot description that cannot be used; the message names the key and what is allowed."""
 
 
 class Module(Enum):
@@ -134,135 +154,65 @@ class RobotDescription:
         return self.turnaround if self.turnaround > 0 else max(1e-3, 3.5 * 10.0 / self.baud)
 
 
-# ---- validation helpers: each takes (value, path) and returns the checked value -------------
-
-_Check = Callable[[Any, str], Any]
-
-
-def _fail(path: str, allowed: str, got: Any) -> RobotDescriptionError:
-    return RobotDescriptionError(f"{path}: expected {allowed}, got {got!r}")
-
-
-def _number(lo: float | None = None, hi: float | None = None, *, open_lo: bool = False) -> _Check:
-    def check(v: Any, path: str) -> float:
-        lo_s = "" if lo is None else f"{'>' if open_lo else '>='} {lo}"
-        hi_s = "" if hi is None else f"<= {hi}"
-        allowed = "a number" + (f" {lo_s}" if lo_s else "") + (f" and {hi_s}" if hi_s else "")
-        if isinstance(v, bool) or not isinstance(v, int | float):
-            raise _fail(path, allowed, v)
-        f = float(v)
-        if lo is not None and (f <= lo if open_lo else f < lo):
-            raise _fail(path, allowed, v)
-        if hi is not None and f > hi:
-            raise _fail(path, allowed, v)
-        return f
-
-    return check
-
-
-def _integer(lo: int, hi: int) -> _Check:
-    def check(v: Any, path: str) -> int:
-        if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
-            raise _fail(path, f"an integer {lo}..{hi}", v)
-        return v
-
-    return check
-
-
-def _array(n: int, item: _Check) -> _Check:
-    def check(v: Any, path: str) -> tuple[Any, ...]:
-        if not isinstance(v, list) or len(v) != n:
-            raise _fail(path, f"an array of {n}", v)
-        return tuple(item(x, f"{path}[{i}]") for i, x in enumerate(v))
-
-    return check
-
-
-def _enum(cls: type[Enum]) -> _Check:
-    def check(v: Any, path: str) -> Enum:
-        names = [m.value for m in cls]
-        if v not in names:
-            raise _fail(path, "one of " + ", ".join(names), v)
-        return cls(v)
-
-    return check
-
-
-def _table(v: Any, path: str, schema: Mapping[str, _Check]) -> dict[str, Any]:
-    if not isinstance(v, dict):
-        raise _fail(path, "a table", v)
-    unknown = sorted(set(v) - set(schema))
-    if unknown:
-        key = f"{path}.{unknown[0]}" if path else unknown[0]
-        raise RobotDescriptionError(f"{key}: unknown key; allowed here: {', '.join(schema)}")
-    out = {}
-    for key, check in schema.items():
-        where = f"{path}.{key}" if path else key
-        if key not in v:
-            raise RobotDescriptionError(f"{where}: missing")
-        out[key] = check(v[key], where)
-    return out
-
-
-_POS = _number(0.0, open_lo=True)
-_VEC = _array(3, _number())
+_POS = number(0.0, open_lo=True)
+_VEC = array(3, number())
 _LEG = {
-    "coxa": _number(0.0),
+    "coxa": number(0.0),
     "length_1": _POS,
     "length_2": _POS,
     "joint_min": _VEC,
     "joint_max": _VEC,
-    "via_points": _array(4, _VEC),
+    "via_points": array(4, _VEC),
     "in_position_tolerance": _POS,
     "max_joint_speed": _POS,
     "workspace_min": _VEC,
     "workspace_max": _VEC,
 }
 _CONTROL = {
-    "trajectory_hz": _number(1.0, 10_000.0),
-    "pd_hz": _number(1.0, 100_000.0),
-    "kp": _number(0.0),
-    "kd": _number(0.0),
-    "course_gain": _number(0.0),
-    "pot_filter": _number(0.0),
+    "trajectory_hz": number(1.0, 10_000.0),
+    "pd_hz": number(1.0, 100_000.0),
+    "kp": number(0.0),
+    "kd": number(0.0),
+    "course_gain": number(0.0),
+    "pot_filter": number(0.0),
 }
 _MONITOR = {
     "window": _POS,
     "command_threshold": _POS,
     "idle_threshold": _POS,
     "angle_change": _POS,
-    "settle": _number(0.0),
+    "settle": number(0.0),
 }
 _PLANT = {
-    "dead_band": _number(0.0, 0.5),
-    "saturation": _number(0.0, 1.0, open_lo=True),
+    "dead_band": number(0.0, 0.5),
+    "saturation": number(0.0, 1.0, open_lo=True),
     "no_load_speed": _POS,
     "time_constant": _POS,
     "brake_time_constant": _POS,
-    "pot_noise_counts": _number(0.0, 10.0),
-    "runaway_duty": _number(-1.0, 1.0),
-    "hard_stop_margin": _number(0.0),
+    "pot_noise_counts": number(0.0, 10.0),
+    "runaway_duty": number(-1.0, 1.0),
+    "hard_stop_margin": number(0.0),
 }
-_POTS = {"k": _array(3, _number()), "offset": _array(3, _number())}
-_MOTORS = {"k": _array(3, _integer(-255, 255)), "offset": _array(3, _integer(0, 255))}
-_BUS = {"baud": _integer(300, 4_000_000), "turnaround": _number(0.0, 1.0)}
-_LEG_ID = {"module": _enum(Module), "side": _enum(Side)}
+_POTS = {"k": array(3, number()), "offset": array(3, number())}
+_MOTORS = {"k": array(3, integer(-255, 255)), "offset": array(3, integer(0, 255))}
+_BUS = {"baud": integer(300, 4_000_000), "turnaround": number(0.0, 1.0)}
+_LEG_ID = {"module": enum_of(Module), "side": enum_of(Side)}
 
 
 def _slaves(v: Any, path: str) -> tuple[SlaveSpec, ...]:
     if not isinstance(v, list) or not v:
-        raise _fail(path, "an array of tables [[slaves]] with address and legs", v)
+        raise fail(path, "an array of tables [[slaves]] with address and legs", v)
     out: list[SlaveSpec] = []
     seen: dict[tuple[Module, Side], str] = {}
     for i, s in enumerate(v):
         where = f"{path}[{i}]"
-        t = _table(s, where, {"address": _integer(1, 255), "legs": lambda x, p: x})
+        t = table(s, where, {"address": integer(1, 255), "legs": lambda x, p: x})
         legs = t["legs"]
         if not isinstance(legs, list) or not 1 <= len(legs) <= 6:
-            raise _fail(f"{where}.legs", "an array of 1 to 6 {module, side} tables", legs)
+            raise fail(f"{where}.legs", "an array of 1 to 6 {module, side} tables", legs)
         ids = []
         for j, leg in enumerate(legs):
-            lt = _table(leg, f"{where}.legs[{j}]", _LEG_ID)
+            lt = table(leg, f"{where}.legs[{j}]", _LEG_ID)
             key = (lt["module"], lt["side"])
             if key in seen:
                 raise RobotDescriptionError(
@@ -283,18 +233,18 @@ def _slaves(v: Any, path: str) -> tuple[SlaveSpec, ...]:
 def parse(doc: Mapping[str, Any], source: str = "<memory>") -> RobotDescription:
     """Validate a TOML document (as ``tomllib`` returns it) into a :class:`RobotDescription`."""
     try:
-        top = _table(
+        top = table(
             dict(doc),
             "",
             {
-                "body": lambda v, p: _table(v, p, {"length": _POS, "width": _POS}),
-                "leg": lambda v, p: _table(v, p, _LEG),
-                "control": lambda v, p: _table(v, p, _CONTROL),
-                "monitor": lambda v, p: _table(v, p, _MONITOR),
-                "pots": lambda v, p: _table(v, p, _POTS),
-                "motors": lambda v, p: _table(v, p, _MOTORS),
-                "plant": lambda v, p: _table(v, p, _PLANT),
-                "bus": lambda v, p: _table(v, p, _BUS),
+                "body": lambda v, p: table(v, p, {"length": _POS, "width": _POS}),
+                "leg": lambda v, p: table(v, p, _LEG),
+                "control": lambda v, p: table(v, p, _CONTROL),
+                "monitor": lambda v, p: table(v, p, _MONITOR),
+                "pots": lambda v, p: table(v, p, _POTS),
+                "motors": lambda v, p: table(v, p, _MOTORS),
+                "plant": lambda v, p: table(v, p, _PLANT),
+                "bus": lambda v, p: table(v, p, _BUS),
                 "slaves": _slaves,
             },
         )
@@ -320,7 +270,7 @@ def parse(doc: Mapping[str, Any], source: str = "<memory>") -> RobotDescription:
         geometry=LegGeometry(leg["length_1"], leg["length_2"], leg["coxa"]),
         **{k: v for k, v in leg.items() if k not in ("coxa", "length_1", "length_2")},
     )
-    return RobotDescription(
+    desc = RobotDescription(
         body_length=top["body"]["length"],
         body_width=top["body"]["width"],
         leg=lp,
@@ -336,12 +286,11 @@ def parse(doc: Mapping[str, Any], source: str = "<memory>") -> RobotDescription:
         slaves=top["slaves"],
         source=source,
     )
+    _check_reachable(desc)
+    return desc
 
 
 def _check_reachable(desc: RobotDescription) -> None:
-    # Imported lazily to keep the dependency one-way and cheap; the check itself is cheap.
-    from hexotica.control.kinematics import inverse
-
     limits = list(zip(desc.leg.joint_min, desc.leg.joint_max, strict=True))
     for i, p in enumerate(desc.leg.via_points):
         res = inverse(desc.leg.geometry, p, limits)
@@ -374,9 +323,7 @@ def load(path: str | Path | None = None) -> RobotDescription:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise RobotDescriptionError(f"{source}: not valid TOML: {exc}") from None
-    desc = parse(doc, source)
-    _check_reachable(desc)
-    return desc
+    return parse(doc, source)
 
 
 def leg_ids_for(desc: RobotDescription, address: int, count: int | None = None) -> list[LegId]:

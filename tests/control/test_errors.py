@@ -1,8 +1,8 @@
 from hypothesis import strategies as st
 from hypothesis.stateful import RuleBasedStateMachine, invariant, precondition, rule
 
-from hexotica.control._proto_compat import ErrorCode, ErrorRecord, Severity
 from hexotica.control.errors import SEVERITY, ErrorLatch, display
+from hexotica.proto import ErrorCode, ErrorRecord, Severity
 
 codes = st.sampled_from(list(ErrorCode))
 severities = st.sampled_from([Severity.WARNING, Severity.STOP, Severity.FATAL])

@@ -2,9 +2,9 @@ import math
 
 import pytest
 
-from hexotica.control._proto_compat import ErrorCode, Severity
 from hexotica.control.robot import Side
 from hexotica.devices import JointFault
+from hexotica.proto import ErrorCode, Severity
 from hexotica.runtime import run_virtual
 from tests.control.rig import make_rig
 

@@ -2,10 +2,10 @@ import asyncio
 
 import pytest
 
-from hexotica.control._proto_compat import ErrorCode, Severity
 from hexotica.control.monitors import JointMonitor
 from hexotica.control.robot import MonitorParams
 from hexotica.devices import JointFault
+from hexotica.proto import ErrorCode, Severity
 from hexotica.runtime import run_virtual
 from tests.control.rig import make_rig
 

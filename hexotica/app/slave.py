@@ -1,0 +1,91 @@
+"""``hexotica slave``: one leg slave on simulated joints, serving the bus until QUIT.
+
+It opens ``--port`` (a device path such as ``/dev/ttyUSB0`` or ``/dev/pts/5``, or a pyserial
+URL such as ``socket://127.0.0.1:7000`` for ``hexotica bus``), builds the legs that the robot
+description gives ``--address`` (or ``--legs K`` of them) on simulated joints, and answers
+PROTOCOL.md requests. QUIT (addressed or broadcast) makes it acknowledge, stop its legs and
+exit 0; Ctrl-C stops it the same way (exit 130).
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from hexotica.app.cli import UsageError
+
+if TYPE_CHECKING:
+    from hexotica.control.robot import RobotDescription
+
+HELP = "run one leg slave on simulated joints, serving the bus protocol until QUIT"
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--port",
+        required=True,
+        metavar="URL",
+        help="serial port path (/dev/ttyUSB0, /dev/pts/5) or pyserial URL (socket://HOST:PORT)",
+    )
+    parser.add_argument("--address", required=True, type=int, metavar="N", help="1..255")
+    parser.add_argument(
+        "--legs", type=int, metavar="K", help="legs to drive, 1..6 (default: the topology's)"
+    )
+    parser.add_argument(
+        "--robot", type=Path, metavar="FILE", help="robot description (default: packaged)"
+    )
+    parser.add_argument("--baud", type=int, metavar="B", help="default: the description's")
+    parser.add_argument("--rs485", action="store_true", help="kernel RS-485 mode if supported")
+    parser.add_argument(
+        "--echo", action="store_true", help="strip the local echo of a two-wire adapter"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of the simulated pots' noise")
+
+
+def run(args: argparse.Namespace) -> int:
+    if not 1 <= args.address <= 255:
+        raise UsageError(f"--address must be 1..255, got {args.address}")
+    if args.legs is not None and not 1 <= args.legs <= 6:
+        raise UsageError(f"--legs must be 1..6, got {args.legs}")
+    if args.baud is not None and args.baud <= 0:
+        raise UsageError(f"--baud must be positive, got {args.baud}")
+    from hexotica.control import robot
+
+    desc = robot.load(args.robot)
+    if args.legs is None and desc.slave(args.address) is None:
+        addresses = ", ".join(str(s.address) for s in desc.slaves)
+        raise UsageError(
+            f"--address {args.address} is not in {desc.source}'s topology (addresses "
+            f"{addresses}); pass --legs K to drive K legs anyway"
+        )
+    return asyncio.run(_serve(args, desc))
+
+
+async def _serve(args: argparse.Namespace, desc: RobotDescription) -> int:
+    from hexotica.app.slave_node import simulated_slave
+    from hexotica.devices import open_serial
+
+    baud = args.baud or desc.baud
+    stream = open_serial(args.port, baud, rs485=args.rs485, echo=args.echo)
+    try:
+        node, _ = simulated_slave(stream, desc, args.address, args.legs, seed=args.seed)
+        names = ", ".join(f"{leg.module.value} {leg.side.value}" for leg in node.legs)
+        print(
+            f"hexotica slave {args.address}: {len(node.legs)} legs ({names}) on {args.port} "
+            f"at {baud} baud; serving until QUIT",
+            file=sys.stderr,
+            flush=True,
+        )
+        await node.serve()
+        st = node.stats
+        print(
+            f"hexotica slave {args.address}: QUIT after {st.requests} requests "
+            f"({st.retries} retries, {st.naks} NAKs, {st.broadcasts} broadcasts); legs stopped",
+            file=sys.stderr,
+        )
+    finally:
+        await stream.close()
+    return 0

@@ -1,0 +1,232 @@
+"""The slave node: a leg controller serving PROTOCOL.md (sections 2-4) on any byte stream.
+
+Theory of operation
+-------------------
+One coroutine reads the stream and feeds a sans-IO :class:`~hexotica.proto.Decoder`; the legs
+run beside it on their own fixed-rate tasks (:class:`~hexotica.control.handlers.LegHandlers`).
+For each decoded frame, in order:
+
+- a reply (RSP set: another slave talking, or our own echo) is not for us: ignored;
+- a broadcast (BCAST) is executed if it is one of PROTOCOL.md's three (STOP_LEG and DIRN for
+  every leg, QUIT) and never answered; anything else broadcast is ignored;
+- a unicast request for another address is ignored;
+- a unicast request for us is answered after the turnaround: ACK, NAK or SND_STATUS.
+
+Framing failures never reach this module (the decoder drops and counts them), so silence for
+anything malformed is the decoder's; requests that frame correctly but carry no valid message
+arrive as ``Invalid`` and are answered with that NAK.
+
+Exactly once: the node keeps its last (seq, request, reply). A request with the same seq and
+the same message is a retry of a request whose reply was lost: the cached reply is sent again
+and nothing is executed. Any other request replaces the cache (even a NAKed one, so that a
+retried bad request gets the same NAK).
+
+Turnaround: PROTOCOL.md asks the slave to let the line settle after the last request byte
+before driving it. The node notes the loop time at which the chunk holding the frame's end
+arrived and sends the reply no earlier than that plus ``turnaround`` (an absolute deadline).
+
+Ours, where PROTOCOL.md is silent: a request for every leg (leg 0xFF) is refused as a whole
+with NAK 4 if any of its legs has a FATAL error latched (nothing is executed); STOP_LEG, DIRN
+and REQ_STATUS are served whatever is latched (stopping is always allowed; status is how the
+master learns of the error); a MOVE_LEG or START_LEG on a leg whose STOP the master has not
+read yet is ACKed but the leg stays stopped (the ACK says the command arrived; SND_STATUS says
+it is not moving, which is what the seed's ``leg_info_chk_pos`` checks, and its retry then
+clears the STOP and moves).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from hexotica.control import robot
+from hexotica.control.handlers import LegHandlers
+from hexotica.control.leg import Leg
+from hexotica.control.robot import RobotDescription
+from hexotica.control.simulated import simulated_backend
+from hexotica.devices import ByteStream, SimJoint
+from hexotica.proto import (
+    ALL_LEGS,
+    Ack,
+    Decoder,
+    Dirn,
+    Frame,
+    Instruction,
+    Invalid,
+    Message,
+    MoveLeg,
+    Nak,
+    NakReason,
+    Quit,
+    ReqStatus,
+    SndStatus,
+    StartLeg,
+    StopLeg,
+    encode,
+)
+
+
+@dataclass
+class SlaveStats:
+    """What the node has seen and done."""
+
+    requests: int = 0  # unicast requests for us, retries included
+    executed: int = 0
+    retries: int = 0  # duplicates answered from the cache
+    naks: int = 0
+    broadcasts: int = 0  # broadcasts executed
+    ignored: int = 0  # frames for others, replies, broadcasts not allowed
+
+
+class SlaveNode:
+    """Serve ``legs`` at ``address`` on ``stream`` until QUIT (see the module docstring)."""
+
+    def __init__(
+        self,
+        stream: ByteStream,
+        address: int,
+        legs: Sequence[Leg],
+        handlers: LegHandlers,
+        *,
+        turnaround: float = 1e-3,
+    ) -> None:
+        if not 1 <= address <= 255:
+            raise ValueError(f"a slave address is 1..255, got {address}")
+        self.stream = stream
+        self.address = address
+        self.legs = list(legs)
+        self.handlers = handlers
+        self.turnaround = turnaround
+        self.decoder = Decoder()
+        self.stats = SlaveStats()
+        self.quit = asyncio.Event()
+        self._cache: tuple[int, Message, Message] | None = None
+
+    async def serve(self) -> None:
+        """Run the legs and answer requests until QUIT; then stop the legs and return.
+
+        The stream is left open (its owner closes it). Cancellation stops the legs too.
+        """
+        self.handlers.start()
+        try:
+            while not self.quit.is_set():
+                data = await self.stream.read()
+                arrived = asyncio.get_running_loop().time()
+                for frame in self.decoder.feed(data):
+                    await self._handle(frame, arrived)
+                    if self.quit.is_set():
+                        break
+        finally:
+            await self.handlers.stop()
+
+    async def _handle(self, frame: Frame, arrived: float) -> None:
+        if frame.reply:
+            self.stats.ignored += 1
+            return
+        if frame.broadcast:
+            self._broadcast(frame.message)
+            return
+        if frame.addr != self.address:
+            self.stats.ignored += 1
+            return
+        self.stats.requests += 1
+        cache = self._cache
+        if cache is not None and cache[0] == frame.seq and cache[1] == frame.message:
+            self.stats.retries += 1
+            reply = cache[2]
+        else:
+            reply = self.execute(frame.message)
+            self._cache = (frame.seq, frame.message, reply)
+        if isinstance(reply, Nak):
+            self.stats.naks += 1
+        await self._sleep_until(arrived + self.turnaround)
+        await self.stream.write(
+            encode(Frame(addr=self.address, seq=frame.seq, message=reply, reply=True))
+        )
+
+    def _broadcast(self, message: Message) -> None:
+        if isinstance(message, StopLeg) and message.leg == ALL_LEGS:
+            for leg in self.legs:
+                leg.stop()
+        elif isinstance(message, Dirn) and message.leg == ALL_LEGS:
+            for leg in self.legs:
+                leg.adjust_via_points(message.alpha)
+        elif isinstance(message, Quit):
+            self.quit.set()
+        else:
+            self.stats.ignored += 1
+            return
+        self.stats.broadcasts += 1
+
+    def execute(self, message: Message) -> Message:
+        """Carry out one unicast request; the reply to send (ACK, NAK or SND_STATUS)."""
+        if isinstance(message, Invalid):
+            return message.nak()
+        if isinstance(message, Quit):
+            self.quit.set()
+            self.stats.executed += 1
+            return Ack(Instruction.QUIT)
+        if not isinstance(message, MoveLeg | StartLeg | StopLeg | ReqStatus | Dirn):
+            # A reply's message sent as a request (SND_STATUS, ACK, NAK): not a slave's to do.
+            return Nak(int(message.instruction), NakReason.UNKNOWN_INSTRUCTION)
+        instr = int(message.instruction)
+        if message.leg == ALL_LEGS:
+            legs = self.legs
+        elif message.leg < len(self.legs):
+            legs = [self.legs[message.leg]]
+        else:
+            return Nak(instr, NakReason.NO_SUCH_LEG)
+        if isinstance(message, ReqStatus):
+            leg = legs[0]
+            return SndStatus(
+                leg=message.leg,
+                via=leg.via_ndx,
+                in_pos=leg.in_pos,
+                moving=leg.moving,
+                error=leg.errors.report(),
+            )
+        if isinstance(message, MoveLeg | StartLeg) and any(leg.errors.fatal for leg in legs):
+            return Nak(instr, NakReason.FATAL_LATCHED)
+        for leg in legs:
+            if isinstance(message, StopLeg):
+                leg.stop()
+            elif isinstance(message, Dirn):
+                leg.adjust_via_points(message.alpha)
+            elif leg.errors.motion_command():
+                if isinstance(message, MoveLeg):
+                    leg.step_flag = False
+                    leg.start_move(message.via, message.speed)
+                else:
+                    leg.start_stepping(message.speed)
+        self.stats.executed += 1
+        return Ack(message.instruction)
+
+    async def _sleep_until(self, deadline: float) -> None:
+        loop = asyncio.get_running_loop()
+        delay = deadline - loop.time()
+        if delay > 0 and math.isfinite(delay):
+            await asyncio.sleep(delay)
+
+
+def simulated_slave(
+    stream: ByteStream,
+    desc: RobotDescription,
+    address: int,
+    legs: int | None = None,
+    *,
+    seed: int = 0,
+) -> tuple[SlaveNode, list[list[SimJoint]]]:
+    """A slave at ``address`` on simulated joints, per ``desc``; call inside the running loop.
+
+    ``legs`` overrides how many legs it drives (default: its entry in the topology). Returns
+    the node (not yet serving) and its joints, by leg, for fault injection.
+    """
+    loop = asyncio.get_running_loop()
+    ids = robot.leg_ids_for(desc, address, legs)
+    backend, joints = simulated_backend(desc, len(ids), loop.time, seed)
+    leg_objs = [Leg(i, ident, desc, backend, loop.time) for i, ident in enumerate(ids)]
+    handlers = LegHandlers(leg_objs, desc.control.trajectory_hz, desc.control.pd_hz)
+    node = SlaveNode(stream, address, leg_objs, handlers, turnaround=desc.turnaround_s())
+    return node, joints

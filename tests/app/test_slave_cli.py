@@ -1,0 +1,148 @@
+"""``hexotica slave`` as a user runs it: a real process on a pseudo-terminal.
+
+These run on the real clock (a separate process cannot share virtual time); they wait for
+replies with generous timeouts and assert no durations.
+"""
+
+import os
+import select
+import signal
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from hexotica.app import cli
+from hexotica.proto import (
+    Ack,
+    Decoder,
+    Frame,
+    Instruction,
+    Message,
+    Quit,
+    ReqStatus,
+    SndStatus,
+    encode,
+)
+
+TIMEOUT = 30.0  # generous: the machine is shared and slow; nothing asserts how long it took
+
+
+class Pty:
+    def __init__(self) -> None:
+        self.master, self.slave = os.openpty()
+        self.path = os.ttyname(self.slave)
+        self.decoder = Decoder()
+
+    def request(self, addr: int, seq: int, message: Message) -> Frame:
+        os.write(self.master, encode(Frame(addr=addr, seq=seq, message=message)))
+        while True:
+            ready, _, _ = select.select([self.master], [], [], TIMEOUT)
+            assert ready, f"no reply to {message} within {TIMEOUT} s"
+            for frame in self.decoder.feed(os.read(self.master, 4096)):
+                if frame.reply:
+                    return frame
+
+    def close(self) -> None:
+        os.close(self.master)
+        os.close(self.slave)
+
+
+@pytest.fixture
+def pty() -> Iterator[Pty]:
+    p = Pty()
+    yield p
+    p.close()
+
+
+def spawn(*args: str) -> subprocess.Popen[str]:
+    return subprocess.Popen(
+        [sys.executable, "-m", "hexotica", "slave", *args],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def stop(proc: subprocess.Popen[str]) -> None:
+    proc.kill()
+    proc.wait()
+    if proc.stderr is not None:
+        proc.stderr.close()
+
+
+def wait_banner(proc: subprocess.Popen[str]) -> str:
+    assert proc.stderr is not None
+    line = proc.stderr.readline()
+    assert "serving until QUIT" in line, line
+    return line
+
+
+def test_slave_on_a_pts_path_serves_until_quit_then_exits_0(pty: Pty) -> None:
+    proc = spawn("--port", pty.path, "--address", "3")
+    try:
+        banner = wait_banner(proc)
+        assert "2 legs (REAR RIGHT, REAR LEFT)" in banner
+        status = pty.request(3, 1, ReqStatus(1))
+        assert isinstance(status.message, SndStatus)
+        assert (status.addr, status.seq, status.message.leg) == (3, 1, 1)
+        quit_reply = pty.request(3, 2, Quit())
+        assert quit_reply.message == Ack(Instruction.QUIT)
+        assert proc.wait(TIMEOUT) == 0
+        assert proc.stderr is not None
+        assert "legs stopped" in proc.stderr.read()
+    finally:
+        stop(proc)
+
+
+def test_ctrl_c_stops_the_slave_cleanly(pty: Pty) -> None:
+    proc = spawn("--port", pty.path, "--address", "1", "--legs", "3")
+    try:
+        assert "3 legs" in wait_banner(proc)
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(TIMEOUT) == 130
+        assert proc.stderr is not None
+        err = proc.stderr.read()
+        assert "Traceback" not in err
+        assert "interrupted" in err
+    finally:
+        stop(proc)
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--port", "loop://", "--address", "0"], "--address must be 1..255, got 0"),
+        (["--port", "loop://", "--address", "1", "--legs", "7"], "--legs must be 1..6, got 7"),
+        (["--port", "loop://", "--address", "9"], "--address 9 is not in"),
+        (["--address", "1"], "the following arguments are required: --port"),
+    ],
+)
+def test_bad_command_lines_exit_2_saying_what_is_wrong(
+    argv: list[str], message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["slave", *argv])
+    assert exc.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+def test_a_port_that_cannot_be_opened_is_one_line_exit_1(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    assert cli.main(["slave", "--port", "/dev/nonexistent-hexotica", "--address", "1"]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("hexotica: cannot open /dev/nonexistent-hexotica")
+    assert err.count("\n") == 1
+
+
+def test_a_bad_robot_file_is_one_line_exit_1(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bad = tmp_path / "robot.toml"
+    bad.write_text("[leg]\nlength_1 = -1\n")
+    assert cli.main(["slave", "--port", "loop://", "--address", "1", "--robot", str(bad)]) == 1
+    err = capsys.readouterr().err
+    assert str(bad) in err
+    assert err.count("\n") == 1

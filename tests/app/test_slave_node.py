@@ -1,0 +1,381 @@
+import asyncio
+import binascii
+import math
+from collections.abc import Awaitable, Callable
+from typing import Any
+
+import pytest
+from cobs import cobs
+
+from hexotica.app.slave_node import SlaveNode, simulated_slave
+from hexotica.control import robot
+from hexotica.devices import JointFault, SimJoint, stream_pair
+from hexotica.proto import (
+    ALL_LEGS,
+    Ack,
+    Decoder,
+    Dirn,
+    ErrorCode,
+    ErrorRecord,
+    Frame,
+    Instruction,
+    Message,
+    MoveLeg,
+    Nak,
+    NakReason,
+    Quit,
+    ReqStatus,
+    Severity,
+    SndStatus,
+    StartLeg,
+    StopLeg,
+    encode,
+)
+from hexotica.runtime import run_virtual
+
+ADDR = 2
+QUIET = 0.05  # virtual seconds of silence that count as "no reply"
+
+
+class Master:
+    """An in-memory master exchanging real frames with the slave under test."""
+
+    def __init__(self, node: SlaveNode, joints: list[list[SimJoint]], stream: Any) -> None:
+        self.node = node
+        self.joints = joints
+        self.stream = stream
+        self.decoder = Decoder()
+        self.frames: asyncio.Queue[Frame] = asyncio.Queue()
+        self.seq = 0
+        self.wire: list[bytes] = []  # raw replies as received
+
+    async def _reader(self) -> None:
+        while True:
+            data = await self.stream.read()
+            self.wire.append(data)
+            for f in self.decoder.feed(data):
+                self.frames.put_nowait(f)
+
+    async def send_raw(self, data: bytes) -> Frame | None:
+        await self.stream.write(data)
+        try:
+            return await asyncio.wait_for(self.frames.get(), QUIET)
+        except TimeoutError:
+            return None
+
+    async def send(
+        self, message: Message, *, addr: int = ADDR, seq: int | None = None, bcast: bool = False
+    ) -> Frame | None:
+        if seq is None:
+            self.seq = (self.seq + 1) % 256
+            seq = self.seq
+        frame = Frame(addr=0 if bcast else addr, seq=seq, message=message, broadcast=bcast)
+        return await self.send_raw(encode(frame))
+
+    async def reply(self, message: Message, **kw: Any) -> Message:
+        frame = await self.send(message, **kw)
+        assert frame is not None, f"no reply to {message}"
+        assert frame.reply
+        assert frame.addr == ADDR
+        return frame.message
+
+    async def status(self, leg: int = 0) -> SndStatus:
+        msg = await self.reply(ReqStatus(leg))
+        assert isinstance(msg, SndStatus)
+        return msg
+
+
+def raw_frame(payload: bytes, *, addr: int = ADDR, seq: int = 200, ctl: int = 0x40) -> bytes:
+    """A frame built by hand from PROTOCOL.md section 1, for payloads the API refuses."""
+    body = bytes([ctl, addr, seq, len(payload)]) + payload
+    crc = binascii.crc_hqx(body, 0xFFFF)
+    return b"\0" + cobs.encode(body + crc.to_bytes(2, "big")) + b"\0"
+
+
+def with_slave(test: Callable[[Master], Awaitable[None]], legs: int | None = None) -> None:
+    async def main() -> None:
+        ours, theirs = stream_pair(("slave", "master"))
+        node, joints = simulated_slave(ours, robot.load(), ADDR, legs)
+        serving = asyncio.create_task(node.serve())
+        master = Master(node, joints, theirs)
+        reader = asyncio.create_task(master._reader())
+        try:
+            await test(master)
+        finally:
+            reader.cancel()
+            if not serving.done():
+                serving.cancel()
+            await asyncio.gather(serving, reader, return_exceptions=True)
+
+    run_virtual(main())
+
+
+async def wait_status(m: Master, cond: Callable[[SndStatus], bool], within: float) -> SndStatus:
+    loop = asyncio.get_running_loop()
+    t0 = loop.time()
+    while True:
+        st = await m.status()
+        if cond(st) or loop.time() - t0 > within:
+            return st
+        await asyncio.sleep(0.05)
+
+
+def test_move_leg_is_acked_and_the_leg_reaches_the_via_point() -> None:
+    async def t(m: Master) -> None:
+        assert await m.reply(MoveLeg(0, 2, 100)) == Ack(Instruction.MOVE_LEG)
+        st = await m.status()
+        assert (st.via, st.moving, st.in_pos) == (2, True, False)
+        st = await wait_status(m, lambda s: s.in_pos, 2.0)
+        assert (st.via, st.moving, st.in_pos) == (2, False, True)
+        assert st.error == ErrorRecord.NONE
+
+    with_slave(t)
+
+
+def test_start_and_stop_leg_for_one_leg_and_for_every_leg() -> None:
+    async def t(m: Master) -> None:
+        assert await m.reply(StartLeg(1, 100)) == Ack(Instruction.START_LEG)
+        assert (await m.status(1)).moving
+        assert not (await m.status(0)).moving
+        assert await m.reply(StartLeg(ALL_LEGS, 100)) == Ack(Instruction.START_LEG)
+        await asyncio.sleep(1.0)
+        vias = {(await m.status(0)).via, (await m.status(1)).via}
+        assert all(leg.moving for leg in m.node.legs)
+        assert await m.reply(StopLeg(0)) == Ack(Instruction.STOP_LEG)
+        assert not (await m.status(0)).moving
+        assert (await m.status(1)).moving
+        assert await m.reply(StopLeg(ALL_LEGS)) == Ack(Instruction.STOP_LEG)
+        assert not any(leg.moving for leg in m.node.legs)
+        assert all(j.braked for row in m.joints for j in row)
+        assert vias <= {0, 1, 2, 3}
+
+    with_slave(t)
+
+
+def test_dirn_turns_the_via_points() -> None:
+    async def t(m: Master) -> None:
+        before = list(m.node.legs[1].adj_via_pts)
+        assert await m.reply(Dirn(1, 0.7)) == Ack(Instruction.DIRN)
+        assert m.node.legs[1].alpha == pytest.approx(0.7)
+        assert m.node.legs[1].adj_via_pts != before
+        assert m.node.legs[0].alpha == 0.0
+        assert await m.reply(Dirn(ALL_LEGS, -0.3)) == Ack(Instruction.DIRN)
+        assert [leg.alpha for leg in m.node.legs] == pytest.approx([-0.3, -0.3])
+
+    with_slave(t)
+
+
+def test_quit_is_acked_then_the_legs_stop_and_serving_ends() -> None:
+    async def t(m: Master) -> None:
+        await m.reply(StartLeg(ALL_LEGS, 100))
+        await asyncio.sleep(0.2)
+        assert await m.reply(Quit()) == Ack(Instruction.QUIT)
+        await asyncio.sleep(0.01)
+        assert m.node.quit.is_set()
+        assert not any(leg.moving for leg in m.node.legs)
+        assert all(j.braked for row in m.joints for j in row)
+        assert m.node.handlers.trajectory.state.value == "stopped"
+
+    with_slave(t)
+
+
+def test_no_such_leg() -> None:
+    async def t(m: Master) -> None:
+        for msg in (MoveLeg(2, 0, 50), StartLeg(7, 50), StopLeg(2), ReqStatus(2), Dirn(3, 0.1)):
+            reply = await m.reply(msg)
+            assert reply == Nak(int(msg.instruction), NakReason.NO_SUCH_LEG)
+
+    with_slave(t)
+
+
+def test_unknown_instruction_and_bad_values_are_naked() -> None:
+    async def t(m: Master) -> None:
+        f = await m.send_raw(raw_frame(bytes([0x42, 0])))
+        assert f is not None
+        assert f.message == Nak(0x42, NakReason.UNKNOWN_INSTRUCTION)
+        f = await m.send_raw(raw_frame(bytes([0x01, 0, 4, 100]), seq=201))  # via 4
+        assert f is not None
+        assert f.message == Nak(0x01, NakReason.BAD_VALUE)
+        f = await m.send_raw(raw_frame(bytes([0x03, 0, 0]), seq=202))  # STOP_LEG, len 3
+        assert f is not None
+        assert f.message == Nak(0x03, NakReason.BAD_VALUE)
+        f = await m.send_raw(raw_frame(bytes([0x01, ALL_LEGS, 0, 100]), seq=203))
+        assert f is not None
+        assert f.message == Nak(0x01, NakReason.BAD_VALUE)
+        # a slave-to-master message sent as a request is not an instruction for a slave
+        f = await m.send_raw(raw_frame(bytes([0x05, 0, 0, 0, 0, 0, 0, 0, 0, 0]), seq=204))
+        assert f is not None
+        assert f.message == Nak(0x05, NakReason.UNKNOWN_INSTRUCTION)
+        assert m.node.stats.executed == 0
+
+    with_slave(t)
+
+
+def test_fatal_error_refuses_motion_with_nak_4_but_not_stop_or_status() -> None:
+    async def t(m: Master) -> None:
+        m.node.legs[1].errors.notify(ErrorCode.ANG_NO_CHG, 1, 2, Severity.FATAL)
+        assert await m.reply(MoveLeg(1, 0, 50)) == Nak(1, NakReason.FATAL_LATCHED)
+        assert await m.reply(StartLeg(1, 50)) == Nak(2, NakReason.FATAL_LATCHED)
+        # every-leg requests are refused as a whole
+        assert await m.reply(StartLeg(ALL_LEGS, 50)) == Nak(2, NakReason.FATAL_LATCHED)
+        assert not m.node.legs[0].moving
+        assert await m.reply(StopLeg(1)) == Ack(Instruction.STOP_LEG)
+        st = await m.status(1)
+        assert st.error == ErrorRecord(int(ErrorCode.ANG_NO_CHG), 1, 2, Severity.FATAL, True)
+        assert not (await m.status(1)).error.new
+        # reported, still never cleared over the bus
+        assert await m.reply(MoveLeg(1, 0, 50)) == Nak(1, NakReason.FATAL_LATCHED)
+        # the other leg is unaffected
+        assert await m.reply(MoveLeg(0, 0, 50)) == Ack(Instruction.MOVE_LEG)
+
+    with_slave(t)
+
+
+def test_a_stop_error_reaches_the_master_and_the_next_move_after_it_clears_it() -> None:
+    async def t(m: Master) -> None:
+        await m.reply(StartLeg(0, 100))
+        await asyncio.sleep(0.5)
+        m.joints[0][1].inject(JointFault.BLOCKED)
+        await asyncio.sleep(1.0)
+        assert not m.node.legs[0].moving  # STOP stopped it
+        # a MOVE before the master has seen the error: ACKed, leg stays stopped
+        assert await m.reply(MoveLeg(0, 0, 100)) == Ack(Instruction.MOVE_LEG)
+        st = await m.status()
+        assert not st.moving
+        assert (st.error.num, st.error.severity, st.error.new) == (0, Severity.STOP, True)
+        st = await m.status()
+        assert st.error.new is False  # reporting cleared the flag
+        m.joints[0][1].clear()
+        assert await m.reply(MoveLeg(0, 0, 100)) == Ack(Instruction.MOVE_LEG)
+        st = await m.status()
+        assert st.moving
+        assert st.error == ErrorRecord.NONE
+
+    with_slave(t)
+
+
+def test_a_retried_request_is_answered_from_the_cache_and_executed_once() -> None:
+    async def t(m: Master) -> None:
+        first = await m.send(MoveLeg(0, 1, 100), seq=9)
+        executed = m.node.stats.executed
+        await asyncio.sleep(2.0)  # the move completes
+        m.node.legs[0].stop()
+        again = await m.send(MoveLeg(0, 1, 100), seq=9)
+        assert first == again
+        assert m.node.stats.executed == executed
+        assert m.node.stats.retries == 1
+        assert not m.node.legs[0].moving  # not moved again
+        # same seq, different request: a new request
+        assert await m.send(MoveLeg(0, 2, 100), seq=9) is not None
+        assert m.node.stats.executed == executed + 1
+        # a status retry gets the very same status, not a second report
+        m.node.legs[0].errors.notify(ErrorCode.MTR_SPD_LTD, 0, 1)
+        s1 = await m.send(ReqStatus(0), seq=10)
+        s2 = await m.send(ReqStatus(0), seq=10)
+        assert s1 is not None
+        assert s1 == s2
+        assert isinstance(s1.message, SndStatus)
+        assert s1.message.error.new
+        s3 = await m.send(ReqStatus(0), seq=11)
+        assert s3 is not None
+        assert isinstance(s3.message, SndStatus)
+        assert not s3.message.error.new
+
+    with_slave(t)
+
+
+def test_a_retried_bad_request_gets_the_same_nak() -> None:
+    async def t(m: Master) -> None:
+        a = await m.send(ReqStatus(5), seq=77)
+        b = await m.send(ReqStatus(5), seq=77)
+        assert a is not None
+        assert a == b
+        assert isinstance(a.message, Nak)
+        assert m.node.stats.retries == 1
+
+    with_slave(t)
+
+
+def test_silent_for_other_addresses_replies_and_malformed_frames() -> None:
+    async def t(m: Master) -> None:
+        assert await m.send(StartLeg(0, 100), addr=ADDR + 1) is None
+        assert await m.send(ReqStatus(0), addr=1) is None
+        # another slave's reply on the line
+        other = encode(Frame(addr=3, seq=4, message=Ack(Instruction.STOP_LEG), reply=True))
+        assert await m.send_raw(other) is None
+        # a frame for us with a bad CRC, a truncated one, and garbage
+        good = encode(Frame(addr=ADDR, seq=50, message=StartLeg(0, 100)))
+        bad_crc = bytearray(good)
+        bad_crc[-3] ^= 0x01
+        assert await m.send_raw(bytes(bad_crc)) is None
+        assert await m.send_raw(good[:-4] + b"\0") is None
+        assert await m.send_raw(b"\x13\x37garbage\xff\0\0\x05") is None
+        # a unicast to addr 0 is malformed framing too
+        assert await m.send_raw(raw_frame(bytes([0x04, 0]), addr=0)) is None
+        assert not any(leg.moving for leg in m.node.legs)
+        assert m.node.stats.executed == 0
+        # and the slave still answers the next good request
+        assert await m.reply(ReqStatus(0)) is not None
+
+    with_slave(t)
+
+
+def test_broadcasts_execute_without_a_reply() -> None:
+    async def t(m: Master) -> None:
+        await m.reply(StartLeg(ALL_LEGS, 100))
+        assert await m.send(Dirn(ALL_LEGS, 0.5), bcast=True) is None
+        assert [leg.alpha for leg in m.node.legs] == pytest.approx([0.5, 0.5])
+        assert await m.send(StopLeg(ALL_LEGS), bcast=True) is None
+        assert not any(leg.moving for leg in m.node.legs)
+        # a broadcast PROTOCOL.md does not allow (START_LEG) is ignored
+        assert await m.send_raw(raw_frame(bytes([0x02, 0xFF, 100, 0]), addr=0, ctl=0x50)) is None
+        assert not any(leg.moving for leg in m.node.legs)
+        assert m.node.stats.broadcasts == 2
+        assert await m.send(Quit(), bcast=True) is None
+        await asyncio.sleep(0.01)
+        assert m.node.quit.is_set()
+
+    with_slave(t)
+
+
+def test_the_reply_waits_the_turnaround_after_the_request() -> None:
+    async def t(m: Master) -> None:
+        loop = asyncio.get_running_loop()
+        turnaround = m.node.turnaround
+        assert turnaround == pytest.approx(1e-3)
+        for msg in (ReqStatus(0), StopLeg(1)):
+            t0 = loop.time()
+            frame = await m.send(msg)
+            assert frame is not None
+            assert loop.time() - t0 >= turnaround
+        t0 = loop.time()
+        frame = await m.send_raw(raw_frame(bytes([0x42])))
+        assert frame is not None
+        assert isinstance(frame.message, Nak)
+        assert loop.time() - t0 >= turnaround
+
+    with_slave(t)
+
+
+def test_a_six_leg_slave_serves_every_leg() -> None:
+    async def t(m: Master) -> None:
+        assert len(m.node.legs) == 6
+        assert await m.reply(StartLeg(ALL_LEGS, 100)) == Ack(Instruction.START_LEG)
+        await asyncio.sleep(1.5)
+        for leg in range(6):
+            st = await m.status(leg)
+            assert st.moving
+            assert st.error == ErrorRecord.NONE
+        assert await m.reply(ReqStatus(6)) == Nak(4, NakReason.NO_SUCH_LEG)
+
+    with_slave(t, legs=6)
+
+
+def test_nothing_is_sent_for_a_broadcast_even_when_its_leg_is_invalid() -> None:
+    async def t(m: Master) -> None:
+        # DIRN for leg 0 as a broadcast: not an allowed broadcast, so silence
+        assert await m.send_raw(raw_frame(bytes([0x06, 0, 0, 10]), addr=0, ctl=0x50)) is None
+        assert m.node.legs[0].alpha == 0.0
+        assert not math.isnan(m.node.legs[0].alpha)
+
+    with_slave(t)
