@@ -22,8 +22,10 @@ and nothing is executed. Any other request replaces the cache (even a NAKed one,
 retried bad request gets the same NAK).
 
 Turnaround: PROTOCOL.md asks the slave to let the line settle after the last request byte
-before driving it. The node notes the loop time at which the chunk holding the frame's end
-arrived and sends the reply no earlier than that plus ``turnaround`` (an absolute deadline).
+before driving it. The node notes when the chunk holding the frame's end arrived (the stream's
+``rx_time`` if it keeps one, as the simulated bus's drops do: the line time of the last stop
+bit; otherwise the loop time at which the read returned) and sends the reply no earlier than
+that plus ``turnaround`` (an absolute deadline on the loop's clock).
 
 Ours, where PROTOCOL.md is silent: a request for every leg (leg 0xFF) is refused as a whole
 with NAK 4 if any of its legs has a FATAL error latched (nothing is executed); STOP_LEG, DIRN
@@ -113,7 +115,7 @@ class SlaveNode:
         try:
             while not self.quit.is_set():
                 data = await self.stream.read()
-                arrived = asyncio.get_running_loop().time()
+                arrived = self._arrival_time()
                 for frame in self.decoder.feed(data):
                     await self._handle(frame, arrived)
                     if self.quit.is_set():
@@ -202,6 +204,13 @@ class SlaveNode:
                     leg.start_stepping(message.speed)
         self.stats.executed += 1
         return Ack(message.instruction)
+
+    def _arrival_time(self) -> float:
+        now = asyncio.get_running_loop().time()
+        stamp = getattr(self.stream, "rx_time", None)
+        if isinstance(stamp, float) and math.isfinite(stamp) and stamp <= now:
+            return stamp
+        return now
 
     async def _sleep_until(self, deadline: float) -> None:
         loop = asyncio.get_running_loop()
