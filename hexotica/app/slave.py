@@ -4,7 +4,8 @@ It opens ``--port`` (a device path such as ``/dev/ttyUSB0`` or ``/dev/pts/5``, o
 URL such as ``socket://127.0.0.1:7000`` for ``hexotica bus``), builds the legs that the robot
 description gives ``--address`` (or ``--legs K`` of them) on simulated joints, and answers
 PROTOCOL.md requests. QUIT (addressed or broadcast) makes it acknowledge, stop its legs and
-exit 0; Ctrl-C stops it the same way (exit 130).
+exit 0; Ctrl-C stops it the same way (exit 130). On a terminal a status line shows what it
+has served and what each leg is doing.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from typing import TYPE_CHECKING
 from hexotica.app.cli import UsageError
 
 if TYPE_CHECKING:
+    from hexotica.app.slave_node import SlaveNode
     from hexotica.control.robot import RobotDescription
 
 HELP = "run one leg slave on simulated joints, serving the bus protocol until QUIT"
@@ -79,7 +81,10 @@ async def _serve(args: argparse.Namespace, desc: RobotDescription) -> int:
             file=sys.stderr,
             flush=True,
         )
-        await node.serve()
+        if sys.stderr.isatty():
+            await _serve_with_status(node)
+        else:
+            await node.serve()
         st = node.stats
         print(
             f"hexotica slave {args.address}: QUIT after {st.requests} requests "
@@ -89,3 +94,21 @@ async def _serve(args: argparse.Namespace, desc: RobotDescription) -> int:
     finally:
         await stream.close()
     return 0
+
+
+async def _serve_with_status(node: SlaveNode) -> None:
+    """Serve, with a live status line on the terminal (refreshed by us: no thread)."""
+    from rich.console import Console
+    from rich.live import Live
+    from rich.text import Text
+
+    with Live(console=Console(stderr=True), transient=True, auto_refresh=False) as live:
+        serving = asyncio.create_task(node.serve())
+        try:
+            while not serving.done():
+                live.update(Text(node.status_line(), no_wrap=True), refresh=True)
+                await asyncio.wait([serving], timeout=0.5)
+        finally:
+            serving.cancel()
+            await asyncio.gather(serving, return_exceptions=True)
+        serving.result()

@@ -205,6 +205,20 @@ class SlaveNode:
         self.stats.executed += 1
         return Ack(message.instruction)
 
+    def status_line(self) -> str:
+        """One short line on what the node has served and what each leg is doing."""
+        st = self.stats
+        legs = " | ".join(
+            f"L{leg.number} via {leg.via_ndx} "
+            + ("moving" if leg.moving else "in pos" if leg.in_pos else "stopped")
+            + ("" if leg.errors.severity == 0 else f" {leg.errors.severity.name}")
+            for leg in self.legs
+        )
+        return (
+            f"slave {self.address}: {st.requests} req, {st.retries} retries, {st.naks} NAK, "
+            f"{st.broadcasts} bcast | {legs}"
+        )
+
     def _arrival_time(self) -> float:
         now = asyncio.get_running_loop().time()
         stamp = getattr(self.stream, "rx_time", None)

@@ -379,3 +379,15 @@ def test_nothing_is_sent_for_a_broadcast_even_when_its_leg_is_invalid() -> None:
         assert not math.isnan(m.node.legs[0].alpha)
 
     with_slave(t)
+
+
+def test_status_line_says_what_was_served_and_what_each_leg_does() -> None:
+    async def t(m: Master) -> None:
+        await m.reply(StartLeg(1, 100))
+        await m.reply(ReqStatus(7))
+        m.node.legs[0].errors.notify(ErrorCode.ANG_NO_CHG, 0, 1)
+        assert m.node.status_line() == (
+            "slave 2: 2 req, 0 retries, 1 NAK, 0 bcast | L0 via 0 stopped STOP | L1 via 0 moving"
+        )
+
+    with_slave(t)
