@@ -6,6 +6,8 @@ from typing import Any
 
 import pytest
 from cobs import cobs
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from hexotica.app.slave_node import SlaveNode, simulated_slave
 from hexotica.control import robot
@@ -391,3 +393,45 @@ def test_status_line_says_what_was_served_and_what_each_leg_does() -> None:
         )
 
     with_slave(t)
+
+
+legs_any = st.integers(0, 255)
+requests = st.one_of(
+    st.builds(MoveLeg, st.integers(0, 254), st.integers(0, 3), st.integers(0, 255)),
+    st.builds(StartLeg, legs_any, st.integers(0, 255)),
+    st.builds(StopLeg, legs_any),
+    st.builds(ReqStatus, st.integers(0, 254)),
+    st.builds(Dirn, legs_any, st.floats(-3.1416, 3.1416)),
+)
+
+
+@settings(max_examples=40)
+@given(st.lists(requests, max_size=25))
+def test_any_sequence_of_valid_requests_gets_the_reply_its_instruction_calls_for(
+    msgs: list[Message],
+) -> None:
+    async def main() -> None:
+        ours, _ = stream_pair()
+        node, _ = simulated_slave(ours, robot.load(), ADDR)
+        n = len(node.legs)
+        for msg in msgs:
+            reply = node.execute(msg)
+            leg = msg.leg  # type: ignore[union-attr]
+            if leg != ALL_LEGS and leg >= n:
+                assert reply == Nak(int(msg.instruction), NakReason.NO_SUCH_LEG)  # type: ignore[union-attr]
+            elif isinstance(msg, ReqStatus):
+                assert isinstance(reply, SndStatus)
+                assert reply.leg == leg
+                assert reply.moving == node.legs[leg].moving
+            else:
+                assert reply == Ack(msg.instruction)  # type: ignore[union-attr]
+                targets = node.legs if leg == ALL_LEGS else [node.legs[leg]]
+                if isinstance(msg, StopLeg):
+                    assert not any(t.moving for t in targets)
+                elif isinstance(msg, MoveLeg | StartLeg):
+                    assert all(t.moving for t in targets)
+                elif isinstance(msg, Dirn):
+                    assert all(t.alpha == msg.alpha for t in targets)
+        assert node.stats.requests == 0  # execute() alone does not touch the wire
+
+    run_virtual(main())
