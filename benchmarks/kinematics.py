@@ -1,4 +1,4 @@
-"""Runner: ``python benchmarks/kinematics.py`` = ``hexotica bench kinematics --json ...``."""
+"""Thin runner: ``hexotica bench kinematics``, writing benchmarks/results/kinematics.json."""
 
 import sys
 from pathlib import Path
@@ -6,5 +6,5 @@ from pathlib import Path
 from hexotica.app.cli import main
 
 if __name__ == "__main__":
-    out = Path(__file__).with_name("kinematics.json")
+    out = Path(__file__).parent / "results" / "kinematics.json"
     sys.exit(main(["bench", "kinematics", "--json", str(out), *sys.argv[1:]]))
