@@ -7,6 +7,7 @@ replies with generous timeouts and assert no durations.
 import os
 import select
 import signal
+import socket
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -146,3 +147,39 @@ def test_a_bad_robot_file_is_one_line_exit_1(
     err = capsys.readouterr().err
     assert str(bad) in err
     assert err.count("\n") == 1
+
+
+def test_slaves_in_separate_processes_share_the_bus_hub_and_quit_on_broadcast() -> None:
+    hub = subprocess.Popen(
+        [sys.executable, "-m", "hexotica", "bus", "--listen", "127.0.0.1:0"],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    slaves: list[subprocess.Popen[str]] = []
+    try:
+        assert hub.stdout is not None
+        url = hub.stdout.readline().rsplit("--port ", 1)[1].strip()
+        assert url.startswith("socket://127.0.0.1:")
+        slaves = [spawn("--port", url, "--address", str(a)) for a in (1, 2)]
+        for s in slaves:
+            wait_banner(s)
+        host, port = url.removeprefix("socket://").split(":")
+        with socket.create_connection((host, int(port)), timeout=TIMEOUT) as master:
+            master.settimeout(TIMEOUT)
+            decoder = Decoder()
+            for addr in (1, 2):
+                master.sendall(encode(Frame(addr=addr, seq=addr, message=ReqStatus(0))))
+                frames: list[Frame] = []
+                while not frames:
+                    frames = [f for f in decoder.feed(master.recv(4096)) if f.reply]
+                assert frames[0].addr == addr
+                assert isinstance(frames[0].message, SndStatus)
+            master.sendall(encode(Frame(addr=0, seq=9, message=Quit(), broadcast=True)))
+            assert [s.wait(TIMEOUT) for s in slaves] == [0, 0]
+    finally:
+        for s in slaves:
+            stop(s)
+        hub.terminate()
+        hub.wait()
+        if hub.stdout is not None:
+            hub.stdout.close()
