@@ -121,11 +121,14 @@ def test_damped_solution_stays_bounded_at_the_stretched_singularity(
     geom: LegGeometry, q0: float, q1: float, q2: float
 ) -> None:
     # Straight leg: J is singular; a velocity along the leg cannot be produced and must not
-    # blow up the joint speeds.
+    # blow up the joint speeds. Damped least squares bounds |qdot| by |v| / (2 lambda).
+    q = (q0, q1, q2)
     v = forward(geom, (q0, q1, 0.0)) / (geom.length_1 + geom.length_2) * 0.1
-    qd = joint_velocities(geom, (q0, q1, q2), v)
+    lam2 = damping(abs(float(np.linalg.det(jacobian(geom, q)))))
+    assert lam2 > 0
+    qd = joint_velocities(geom, q, v)
     assert np.all(np.isfinite(qd))
-    assert np.linalg.norm(qd) < 0.1 * 0.1 / damping(0.0) * 10
+    assert np.linalg.norm(qd) <= np.linalg.norm(v) / (2 * math.sqrt(lam2)) + 1e-9
 
 
 def test_damping_is_zero_above_threshold_and_grows_below() -> None:
