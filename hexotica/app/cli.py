@@ -27,12 +27,14 @@ from hexotica.errors import HexoticaError
 COMMANDS: dict[str, tuple[str, str]] = {
     "fuzz": ("hexotica.app.fuzz", "fuzz the protocol decoder with random and mutated byte streams"),
     "bus": ("hexotica.app.bus_hub", "run a bus hub: each TCP connection is a drop on one line"),
+    "slave": ("hexotica.app.slave", "run one leg slave on simulated joints until QUIT"),
 }
 
 #: ``hexotica bench NAME`` -> (module, one-line help).
 BENCHES: dict[str, tuple[str, str]] = {
     "codec": ("hexotica.bench.codec", "frame encode/decode cost vs pymodbus RTU and pymavlink v2"),
     "bus": ("hexotica.bench.bus", "transactions over SimBus vs the wire-time limit; hub latency"),
+    "kinematics": ("hexotica.bench.kinematics", "per-tick cost of leg kinematics, 1 and 6 legs"),
 }
 
 

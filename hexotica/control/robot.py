@@ -1,0 +1,346 @@
+"""The robot description: one TOML file, loaded into frozen dataclasses and validated.
+
+Theory of operation
+-------------------
+The packaged ``hexotica/data/robot.toml`` is the default; a user's file replaces it whole (no
+merging, so what runs is what the file says). Loading checks every key against a schema: an
+unknown key, a missing key, a wrong type or a value out of range raises
+:class:`RobotDescriptionError` whose message names the key by its dotted path
+(``slaves[1].legs[0].side``) and says what is allowed. The topology must name each of the six
+(module, side) pairs exactly once, on slaves with distinct addresses 1..255.
+
+Hardware addressing is fixed by convention rather than by the file: a slave's local leg ``i`` is
+on chip select ``i``; joint ``j`` (0 coxa, 1 femur, 2 tibia) is ADC device ``j`` and motor device
+``j`` on that chip select.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from enum import Enum
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from hexotica.control.kinematics import LegGeometry, inverse
+from hexotica.control.validate import (
+    RobotDescriptionError,
+    array,
+    enum_of,
+    fail,
+    integer,
+    number,
+    table,
+)
+
+__all__ = [
+    "ControlParams",
+    "LegId",
+    "LegParams",
+    "Module",
+    "MonitorParams",
+    "PlantParams",
+    "RobotDescription",
+    "RobotDescriptionError",
+    "Side",
+    "SlaveSpec",
+    "leg_ids_for",
+    "load",
+    "parse",
+]
+
+Vec3 = tuple[float, float, float]
+
+
+class Module(Enum):
+    """Where on the body a leg is (seed ``leg_struct.module``)."""
+
+    FRONT = "FRONT"
+    MID = "MID"
+    REAR = "REAR"
+
+
+class Side(Enum):
+    """Which side of the body a leg is on (seed ``leg_struct.side``)."""
+
+    RIGHT = "RIGHT"
+    LEFT = "LEFT"
+
+
+@dataclass(frozen=True, slots=True)
+class LegId:
+    module: Module
+    side: Side
+
+
+@dataclass(frozen=True, slots=True)
+class SlaveSpec:
+    address: int
+    legs: tuple[LegId, ...]
+
+
+@dataclass(frozen=True, slots=True)
+class LegParams:
+    geometry: LegGeometry
+    joint_min: Vec3
+    joint_max: Vec3
+    via_points: tuple[Vec3, Vec3, Vec3, Vec3]
+    in_position_tolerance: float
+    max_joint_speed: float
+    workspace_min: Vec3
+    workspace_max: Vec3
+
+
+@dataclass(frozen=True, slots=True)
+class ControlParams:
+    trajectory_hz: float
+    pd_hz: float
+    kp: float
+    kd: float
+    course_gain: float
+    pot_filter: float
+
+
+@dataclass(frozen=True, slots=True)
+class MonitorParams:
+    window: float
+    command_threshold: float
+    idle_threshold: float
+    angle_change: float
+    settle: float
+
+
+@dataclass(frozen=True, slots=True)
+class PlantParams:
+    """The simulated joints' motor and pot (see :class:`hexotica.devices.JointParams`)."""
+
+    dead_band: float
+    saturation: float
+    no_load_speed: float
+    time_constant: float
+    brake_time_constant: float
+    pot_noise_counts: float
+    runaway_duty: float
+    hard_stop_margin: float
+
+
+@dataclass(frozen=True, slots=True)
+class RobotDescription:
+    """Everything the slaves (and later the master) need to know about the robot."""
+
+    body_length: float
+    body_width: float
+    leg: LegParams
+    control: ControlParams
+    monitor: MonitorParams
+    pot_k: Vec3
+    pot_offset: Vec3
+    motor_k: tuple[int, int, int]
+    motor_offset: tuple[int, int, int]
+    plant: PlantParams
+    baud: int
+    turnaround: float
+    slaves: tuple[SlaveSpec, ...]
+    source: str = "<packaged>"
+
+    def slave(self, address: int) -> SlaveSpec | None:
+        """The topology entry for ``address``, or None."""
+        return next((s for s in self.slaves if s.address == address), None)
+
+    def turnaround_s(self) -> float:
+        """The slave's reply turnaround: the file's, or PROTOCOL.md's max(1 ms, 3.5 chars)."""
+        return self.turnaround if self.turnaround > 0 else max(1e-3, 3.5 * 10.0 / self.baud)
+
+
+_POS = number(0.0, open_lo=True)
+_VEC = array(3, number())
+_LEG = {
+    "coxa": number(0.0),
+    "length_1": _POS,
+    "length_2": _POS,
+    "joint_min": _VEC,
+    "joint_max": _VEC,
+    "via_points": array(4, _VEC),
+    "in_position_tolerance": _POS,
+    "max_joint_speed": _POS,
+    "workspace_min": _VEC,
+    "workspace_max": _VEC,
+}
+_CONTROL = {
+    "trajectory_hz": number(1.0, 10_000.0),
+    "pd_hz": number(1.0, 100_000.0),
+    "kp": number(0.0),
+    "kd": number(0.0),
+    "course_gain": number(0.0),
+    "pot_filter": number(0.0),
+}
+_MONITOR = {
+    "window": _POS,
+    "command_threshold": _POS,
+    "idle_threshold": _POS,
+    "angle_change": _POS,
+    "settle": number(0.0),
+}
+_PLANT = {
+    "dead_band": number(0.0, 0.5),
+    "saturation": number(0.0, 1.0, open_lo=True),
+    "no_load_speed": _POS,
+    "time_constant": _POS,
+    "brake_time_constant": _POS,
+    "pot_noise_counts": number(0.0, 10.0),
+    "runaway_duty": number(-1.0, 1.0),
+    "hard_stop_margin": number(0.0),
+}
+_POTS = {"k": array(3, number()), "offset": array(3, number())}
+_MOTORS = {"k": array(3, integer(-255, 255)), "offset": array(3, integer(0, 255))}
+_BUS = {"baud": integer(300, 4_000_000), "turnaround": number(0.0, 1.0)}
+_LEG_ID = {"module": enum_of(Module), "side": enum_of(Side)}
+
+
+def _slaves(v: Any, path: str) -> tuple[SlaveSpec, ...]:
+    if not isinstance(v, list) or not v:
+        raise fail(path, "an array of tables [[slaves]] with address and legs", v)
+    out: list[SlaveSpec] = []
+    seen: dict[tuple[Module, Side], str] = {}
+    for i, s in enumerate(v):
+        where = f"{path}[{i}]"
+        t = table(s, where, {"address": integer(1, 255), "legs": lambda x, p: x})
+        legs = t["legs"]
+        if not isinstance(legs, list) or not 1 <= len(legs) <= 6:
+            raise fail(f"{where}.legs", "an array of 1 to 6 {module, side} tables", legs)
+        ids = []
+        for j, leg in enumerate(legs):
+            lt = table(leg, f"{where}.legs[{j}]", _LEG_ID)
+            key = (lt["module"], lt["side"])
+            if key in seen:
+                raise RobotDescriptionError(
+                    f"{where}.legs[{j}]: {key[0].value} {key[1].value} is already at {seen[key]};"
+                    " each (module, side) must appear exactly once"
+                )
+            seen[key] = f"{where}.legs[{j}]"
+            ids.append(LegId(*key))
+        if any(o.address == t["address"] for o in out):
+            raise RobotDescriptionError(f"{where}.address: {t['address']} is used twice")
+        out.append(SlaveSpec(t["address"], tuple(ids)))
+    missing = [f"{m.value} {s.value}" for m in Module for s in Side if (m, s) not in seen]
+    if missing:
+        raise RobotDescriptionError(f"{path}: no slave drives {', '.join(missing)}")
+    return tuple(out)
+
+
+def parse(doc: Mapping[str, Any], source: str = "<memory>") -> RobotDescription:
+    """Validate a TOML document (as ``tomllib`` returns it) into a :class:`RobotDescription`."""
+    try:
+        top = table(
+            dict(doc),
+            "",
+            {
+                "body": lambda v, p: table(v, p, {"length": _POS, "width": _POS}),
+                "leg": lambda v, p: table(v, p, _LEG),
+                "control": lambda v, p: table(v, p, _CONTROL),
+                "monitor": lambda v, p: table(v, p, _MONITOR),
+                "pots": lambda v, p: table(v, p, _POTS),
+                "motors": lambda v, p: table(v, p, _MOTORS),
+                "plant": lambda v, p: table(v, p, _PLANT),
+                "bus": lambda v, p: table(v, p, _BUS),
+                "slaves": _slaves,
+            },
+        )
+    except RobotDescriptionError as exc:
+        raise RobotDescriptionError(f"{source}: {exc}") from None
+    leg = top["leg"]
+    for j, name in enumerate(("coxa", "femur", "tibia")):
+        if not leg["joint_min"][j] < leg["joint_max"][j]:
+            raise RobotDescriptionError(
+                f"{source}: leg.joint_min[{j}]: the {name} minimum must be below leg.joint_max[{j}]"
+            )
+        if not leg["workspace_min"][j] < leg["workspace_max"][j]:
+            raise RobotDescriptionError(
+                f"{source}: leg.workspace_min[{j}]: must be below leg.workspace_max[{j}]"
+            )
+    if not top["monitor"]["idle_threshold"] < top["monitor"]["command_threshold"]:
+        raise RobotDescriptionError(
+            f"{source}: monitor.idle_threshold: must be below monitor.command_threshold"
+        )
+    if not top["plant"]["dead_band"] < top["plant"]["saturation"]:
+        raise RobotDescriptionError(f"{source}: plant.dead_band: must be below plant.saturation")
+    lp = LegParams(
+        geometry=LegGeometry(leg["length_1"], leg["length_2"], leg["coxa"]),
+        **{k: v for k, v in leg.items() if k not in ("coxa", "length_1", "length_2")},
+    )
+    desc = RobotDescription(
+        body_length=top["body"]["length"],
+        body_width=top["body"]["width"],
+        leg=lp,
+        control=ControlParams(**top["control"]),
+        monitor=MonitorParams(**top["monitor"]),
+        pot_k=top["pots"]["k"],
+        pot_offset=top["pots"]["offset"],
+        motor_k=top["motors"]["k"],
+        motor_offset=top["motors"]["offset"],
+        plant=PlantParams(**top["plant"]),
+        baud=top["bus"]["baud"],
+        turnaround=top["bus"]["turnaround"],
+        slaves=top["slaves"],
+        source=source,
+    )
+    _check_reachable(desc)
+    return desc
+
+
+def _check_reachable(desc: RobotDescription) -> None:
+    limits = list(zip(desc.leg.joint_min, desc.leg.joint_max, strict=True))
+    for i, p in enumerate(desc.leg.via_points):
+        res = inverse(desc.leg.geometry, p, limits)
+        if not res.reachable:
+            raise RobotDescriptionError(
+                f"{desc.source}: leg.via_points[{i}]: not reachable by the leg ({res.reason})"
+            )
+        inside = all(
+            lo <= c <= hi
+            for c, lo, hi in zip(p, desc.leg.workspace_min, desc.leg.workspace_max, strict=True)
+        )
+        if not inside:
+            raise RobotDescriptionError(
+                f"{desc.source}: leg.via_points[{i}]: outside leg.workspace_min..workspace_max"
+            )
+
+
+def load(path: str | Path | None = None) -> RobotDescription:
+    """Load and validate a robot description file; ``None`` loads the packaged default."""
+    if path is None:
+        text = resources.files("hexotica").joinpath("data/robot.toml").read_text("utf-8")
+        source = "robot.toml (packaged)"
+    else:
+        try:
+            text = Path(path).read_text("utf-8")
+        except OSError as exc:
+            raise RobotDescriptionError(f"cannot read {path}: {exc.strerror}") from None
+        source = str(path)
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise RobotDescriptionError(f"{source}: not valid TOML: {exc}") from None
+    return parse(doc, source)
+
+
+def leg_ids_for(desc: RobotDescription, address: int, count: int | None = None) -> list[LegId]:
+    """The identities of the legs a slave at ``address`` drives.
+
+    From the topology entry for ``address``; ``count`` (the ``--legs`` option) overrides how
+    many. Local legs beyond the entry's are RIGHT at even and LEFT at odd numbers, on the
+    entry's first module (MID when the address is not in the topology).
+    """
+    spec: Sequence[LegId] = () if (s := desc.slave(address)) is None else s.legs
+    n = len(spec) if count is None else count
+    if n < 1:
+        raise RobotDescriptionError(
+            f"{desc.source}: slaves: address {address} drives no legs; pass --legs K (1..6)"
+        )
+    module = spec[0].module if spec else Module.MID
+    return [
+        spec[i] if i < len(spec) else LegId(module, Side.RIGHT if i % 2 == 0 else Side.LEFT)
+        for i in range(n)
+    ]
