@@ -1,0 +1,449 @@
+"""The bus master: PROTOCOL.md section 3 (transactions) over any byte stream.
+
+Theory of operation
+-------------------
+One request is outstanding at a time (an ``asyncio.Lock``): on a half-duplex line a second
+request would collide with the first one's reply. A reader task feeds every byte that arrives
+to a sans-IO :class:`~hexotica.proto.Decoder` and hands a reply to the request in flight only
+if it carries RSP and the request's ``addr`` and ``seq``. Everything else is counted and
+dropped: frames without RSP (our own echo on a two-wire adapter, another master), replies for
+another transaction (a late answer to an earlier attempt that already gave up, a confused
+slave), and whatever the decoder could not frame.
+
+Reply deadline, absolute on the loop's monotonic clock, fixed when the request is written::
+
+    deadline = t_write + wire(request) + turnaround + wire(SND_STATUS) + margin
+    wire(n bytes) = n * bits_per_byte / baud              (8N1: 10 bits a byte)
+
+SND_STATUS (19 bytes on the wire) is the longest reply, so the deadline does not depend on what
+the slave answers. Bytes that arrive never move it: garbage on the line cannot keep a dead
+slave's transaction alive. ``turnaround`` defaults to PROTOCOL.md's max(1 ms, 3.5 character
+times); ``margin`` covers what the wire formula cannot see (a USB adapter's latency timer, the
+slave's and our own scheduling).
+
+On a missed deadline the same frame (same seq) is sent again, after a quiet gap: at least
+``wire(SND_STATUS)`` after the deadline (a late reply that had started by the deadline has
+finished), and at least ``turnaround`` after the last byte heard, but never more than
+``2 * (wire(SND_STATUS) + turnaround)`` after the deadline (a babbling line must not stall us).
+A slave that missed the first copy executes the retry; one whose reply was lost answers it from
+its seq cache without executing again. A late reply to an earlier attempt of the same
+transaction has the same seq and is accepted: it is the same answer.
+
+After ``retries`` retries without a reply, :class:`SlaveUnreachable` is raised and the slave is
+*marked unreachable*: later requests to it make a single attempt (no retries), so a dead slave
+costs one deadline per request instead of ``retries + 1``; the first reply it gives (to any
+request, :meth:`BusMaster.probe` included) clears the mark.
+
+Sequence numbers are kept per slave, so the next request to a slave always differs in seq from
+the last one it cached (a global counter would repeat a slave's cached seq after 256 requests
+to others, and a repeated identical request would then be answered from the cache, unexecuted).
+They start at a random value unless ``seq_start`` is given, so a restarted master does not
+repeat the last request a still-running slave cached.
+
+Broadcasts (STOP_LEG and DIRN for every leg, QUIT) get no reply: the master waits out their
+wire time plus a turnaround before the next request, so it cannot collide with them.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import math
+import random
+from array import array
+from dataclasses import dataclass, field
+from types import TracebackType
+
+import numpy as np
+
+from hexotica.control.leg_info import NoAnswer
+from hexotica.devices import ByteStream, LinkClosed
+from hexotica.proto import (
+    Ack,
+    Decoder,
+    Frame,
+    Invalid,
+    Message,
+    Nak,
+    RemoteProtocolError,
+    ReqStatus,
+    SndStatus,
+    encode,
+)
+
+#: bits one byte takes on the line (8N1: start, 8 data, stop)
+BITS_PER_BYTE = 10
+#: wire bytes of the longest reply, SND_STATUS: 2 delimiters + COBS(16 raw bytes) = 1 + 17 + 1
+MAX_REPLY_BYTES = 19
+#: default allowance for what the wire formula does not see (USB latency timer: FTDI's is 16 ms)
+DEFAULT_MARGIN = 0.020
+#: retries after the first attempt (PROTOCOL.md section 3)
+DEFAULT_RETRIES = 3
+#: round trips kept for the percentiles
+RTT_WINDOW = 4096
+
+
+class SlaveUnreachable(NoAnswer):
+    """A slave gave no reply to ``attempts`` copies of a request (see the module docstring)."""
+
+    def __init__(self, address: int, attempts: int, message: Message) -> None:
+        self.address = address
+        self.attempts = attempts
+        self.message = message
+        what = type(message).__name__
+        super().__init__(
+            f"slave {address} did not answer {what} ({attempts} attempt"
+            f"{'' if attempts == 1 else 's'}); marked unreachable"
+        )
+
+
+def default_turnaround(baud: float) -> float:
+    """PROTOCOL.md's slave turnaround: max(1 ms, 3.5 character times)."""
+    return max(1e-3, 3.5 * BITS_PER_BYTE / baud)
+
+
+@dataclass
+class SlaveCounts:
+    """Per-slave counters."""
+
+    requests: int = 0  # transactions (not attempts)
+    replies: int = 0
+    retries: int = 0
+    timeouts: int = 0  # attempts whose deadline passed
+    naks: int = 0
+    unreachable: int = 0  # transactions that ended in SlaveUnreachable
+
+
+@dataclass
+class MasterStats:
+    """What the master has done and heard; round trips in seconds of the loop's clock."""
+
+    requests: int = 0
+    replies: int = 0
+    retries: int = 0
+    timeouts: int = 0
+    unreachable: int = 0
+    naks: int = 0
+    broadcasts: int = 0
+    #: frames without RSP (our echo among them), and replies that were not for the request
+    #: in flight (wrong addr or seq, or heard while nothing was in flight)
+    not_replies: int = 0
+    stray_replies: int = 0
+    #: replies for the request in flight whose payload was no valid message (kept waiting)
+    invalid_replies: int = 0
+    per_slave: dict[int, SlaveCounts] = field(default_factory=dict)
+    _rtt: array[float] = field(default_factory=lambda: array("d"), repr=False)
+
+    def slave(self, addr: int) -> SlaveCounts:
+        return self.per_slave.setdefault(addr, SlaveCounts())
+
+    def record_rtt(self, seconds: float) -> None:
+        if len(self._rtt) >= RTT_WINDOW:
+            del self._rtt[: RTT_WINDOW // 2]
+        self._rtt.append(seconds)
+
+    def rtt(self, q: float) -> float:
+        """The ``q``-th percentile (0..100) of the last round trips (write to reply), or nan.
+
+        A round trip is timed from the transaction's first write, so retried ones count with
+        their retries.
+        """
+        if not self._rtt:
+            return math.nan
+        return float(np.percentile(np.frombuffer(self._rtt, dtype=np.float64), q))
+
+    def summary(self) -> dict[str, float | int]:
+        return {
+            "requests": self.requests,
+            "replies": self.replies,
+            "retries": self.retries,
+            "timeouts": self.timeouts,
+            "unreachable": self.unreachable,
+            "naks": self.naks,
+            "broadcasts": self.broadcasts,
+            "not_replies": self.not_replies,
+            "stray_replies": self.stray_replies,
+            "rtt_p50_s": self.rtt(50),
+            "rtt_p99_s": self.rtt(99),
+            "rtt_max_s": self.rtt(100),
+        }
+
+
+class _InFlight:
+    __slots__ = ("addr", "future", "seq")
+
+    def __init__(self, addr: int, seq: int, future: asyncio.Future[Message]) -> None:
+        self.addr = addr
+        self.seq = seq
+        self.future = future
+
+
+class BusMaster:
+    """The master end of the bus (see the module docstring). Use ``async with`` or
+    :meth:`start` / :meth:`close`; :meth:`request` and :meth:`broadcast` start the reader on
+    first use if needed. The stream is closed by its owner, not here."""
+
+    def __init__(
+        self,
+        stream: ByteStream,
+        *,
+        baud: int,
+        turnaround: float | None = None,
+        margin: float = DEFAULT_MARGIN,
+        retries: int = DEFAULT_RETRIES,
+        seq_start: int | None = None,
+        bits_per_byte: int = BITS_PER_BYTE,
+    ) -> None:
+        if baud <= 0:
+            raise ValueError(f"baud must be positive, got {baud}")
+        if retries < 0 or margin < 0 or (turnaround is not None and turnaround < 0):
+            raise ValueError("retries, margin and turnaround must not be negative")
+        self.stream = stream
+        self.baud = baud
+        self.byte_time = bits_per_byte / baud
+        self.turnaround = default_turnaround(baud) if turnaround is None else turnaround
+        self.margin = margin
+        self.retries = retries
+        self.stats = MasterStats()
+        self.decoder = Decoder()
+        self._seq_start = seq_start
+        self._seqs: dict[int, int] = {}
+        self._bcast_seq = 0 if seq_start is None else seq_start
+        self._unreachable: set[int] = set()
+        self._lock = asyncio.Lock()
+        self._inflight: _InFlight | None = None
+        self._reader: asyncio.Task[None] | None = None
+        self._link_error: BaseException | None = None
+        #: loop time of the last bytes heard (for the quiet gap before a retry)
+        self.last_rx = -math.inf
+
+    # -- timing ------------------------------------------------------------------------------
+
+    def wire_time(self, nbytes: int) -> float:
+        """Seconds ``nbytes`` occupy the line at the baud rate."""
+        return nbytes * self.byte_time
+
+    def reply_window(self, request_bytes: int) -> float:
+        """Seconds from writing a request of ``request_bytes`` to its reply deadline."""
+        return (
+            self.wire_time(request_bytes)
+            + self.turnaround
+            + self.wire_time(MAX_REPLY_BYTES)
+            + self.margin
+        )
+
+    @property
+    def quiet_gap(self) -> float:
+        """The shortest wait between a missed deadline and the retry."""
+        return self.wire_time(MAX_REPLY_BYTES)
+
+    # -- lifecycle ---------------------------------------------------------------------------
+
+    def start(self) -> asyncio.Task[None]:
+        """Start the reader task on the running loop (idempotent)."""
+        if self._reader is None or self._reader.done():
+            self._link_error = None
+            self._reader = asyncio.get_running_loop().create_task(self.run(), name="bus master")
+        return self._reader
+
+    async def run(self) -> None:
+        """The reader: decode everything that arrives and hand replies to the request in
+        flight. Returns when the stream closes (a waiting request then fails with it)."""
+        loop = asyncio.get_running_loop()
+        try:
+            while True:
+                data = await self.stream.read()
+                self.last_rx = loop.time()
+                for frame in self.decoder.feed(data):
+                    self._dispatch(frame)
+        except LinkClosed as exc:
+            self._link_error = exc
+        except Exception as exc:  # a failing port: fail the waiter rather than hang it
+            self._link_error = exc
+            raise
+        finally:
+            flight = self._inflight
+            if flight is not None and not flight.future.done():
+                flight.future.set_exception(self._link_error or LinkClosed("reader stopped"))
+
+    async def close(self) -> None:
+        """Stop the reader task."""
+        if self._reader is not None:
+            self._reader.cancel()
+            with contextlib.suppress(asyncio.CancelledError, LinkClosed):
+                await self._reader
+            self._reader = None
+
+    async def __aenter__(self) -> BusMaster:
+        self.start()
+        return self
+
+    async def __aexit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        await self.close()
+
+    def _dispatch(self, frame: Frame) -> None:
+        st = self.stats
+        if not frame.reply:
+            st.not_replies += 1
+            return
+        flight = self._inflight
+        if flight is None or frame.addr != flight.addr or frame.seq != flight.seq:
+            st.stray_replies += 1
+            return
+        if isinstance(frame.message, Invalid):
+            st.invalid_replies += 1
+            return
+        if not flight.future.done():
+            flight.future.set_result(frame.message)
+
+    # -- reachability ------------------------------------------------------------------------
+
+    def reachable(self, addr: int) -> bool:
+        """False while ``addr`` is marked unreachable (its last transaction got no reply)."""
+        return addr not in self._unreachable
+
+    @property
+    def unreachable(self) -> frozenset[int]:
+        return frozenset(self._unreachable)
+
+    async def probe(self, addr: int, leg: int = 0) -> bool:
+        """Ask ``addr`` for ``leg``'s status, retries as for any request; True if it answered
+        (any answer, NAK included, clears the unreachable mark)."""
+        try:
+            await self.request(addr, ReqStatus(leg))
+        except SlaveUnreachable:
+            return False
+        return True
+
+    # -- transactions ------------------------------------------------------------------------
+
+    def _next_seq(self, addr: int) -> int:
+        seq = self._seqs.get(addr)
+        if seq is None:
+            seq = random.randrange(256) if self._seq_start is None else self._seq_start
+        else:
+            seq = (seq + 1) % 256
+        self._seqs[addr] = seq
+        return seq
+
+    async def request(self, addr: int, message: Message) -> Message:
+        """Send ``message`` to slave ``addr`` and return its reply: Ack, Nak or SndStatus.
+
+        A Nak is returned (it is an answer). Raises :class:`SlaveUnreachable` when no attempt
+        got a reply, :class:`~hexotica.proto.RemoteProtocolError` when the reply does not
+        answer the request (an Ack for another instruction, a status for another leg), and
+        :class:`~hexotica.devices.LinkClosed` if the stream closes meanwhile.
+        """
+        if not 1 <= addr <= 255:
+            raise ValueError(f"a slave address is 1..255, got {addr}")
+        self.start()
+        async with self._lock:
+            return await self._transact(addr, message)
+
+    async def _transact(self, addr: int, message: Message) -> Message:
+        loop = asyncio.get_running_loop()
+        st, per = self.stats, self.stats.slave(addr)
+        st.requests += 1
+        per.requests += 1
+        seq = self._next_seq(addr)
+        wire = encode(Frame(addr=addr, seq=seq, message=message))
+        window = self.reply_window(len(wire))
+        attempts = 1 if addr in self._unreachable else 1 + self.retries
+        future: asyncio.Future[Message] = loop.create_future()
+        self._inflight = _InFlight(addr, seq, future)
+        first = loop.time()
+        try:
+            for attempt in range(attempts):
+                if attempt:
+                    st.retries += 1
+                    per.retries += 1
+                if self._link_error is not None:
+                    raise self._link_error
+                sent = loop.time()
+                await self.stream.write(wire)
+                deadline = sent + window
+                try:
+                    async with asyncio.timeout_at(deadline):
+                        reply = await asyncio.shield(future)
+                except TimeoutError:
+                    st.timeouts += 1
+                    per.timeouts += 1
+                    if attempt + 1 < attempts and await self._quiet_gap(deadline, future):
+                        return self._accept(addr, message, future.result(), loop.time() - first)
+                    continue
+                return self._accept(addr, message, reply, loop.time() - first)
+            # (a reply is only waited for until the last deadline: no gap after it)
+        finally:
+            self._inflight = None
+            if not future.done():
+                future.cancel()
+        st.unreachable += 1
+        per.unreachable += 1
+        self._unreachable.add(addr)
+        raise SlaveUnreachable(addr, attempts, message)
+
+    async def _quiet_gap(self, deadline: float, future: asyncio.Future[Message]) -> bool:
+        """Wait out the gap before a retry; True if the reply came meanwhile (it is late, but it
+        is the answer: a retry would only fetch the same one from the slave's cache)."""
+        loop = asyncio.get_running_loop()
+        earliest = deadline + self.quiet_gap
+        latest = deadline + 2 * (self.quiet_gap + self.turnaround)
+        while True:
+            at = min(latest, max(earliest, self.last_rx + self.turnaround))
+            if at <= loop.time():
+                return future.done()
+            try:
+                async with asyncio.timeout_at(at):
+                    await asyncio.shield(future)
+            except TimeoutError:
+                continue
+            return True
+
+    def _accept(self, addr: int, request: Message, reply: Message, rtt: float) -> Message:
+        st, per = self.stats, self.stats.slave(addr)
+        instr = int(request.instruction)
+        if isinstance(reply, Nak):
+            ok = int(reply.instruction) == instr
+        elif isinstance(request, ReqStatus):
+            ok = isinstance(reply, SndStatus) and reply.leg == request.leg
+        else:
+            ok = isinstance(reply, Ack) and int(reply.instruction) == instr
+        if not ok:
+            raise RemoteProtocolError(
+                f"slave {addr} answered {request!r} with {reply!r}, which does not answer it"
+            )
+        st.replies += 1
+        per.replies += 1
+        if isinstance(reply, Nak):
+            st.naks += 1
+            per.naks += 1
+        st.record_rtt(rtt)
+        self._unreachable.discard(addr)
+        return reply
+
+    async def broadcast(self, message: Message) -> None:
+        """Send ``message`` to every slave (STOP_LEG or DIRN for ALL_LEGS, or QUIT); no reply.
+
+        Returns once its wire time plus a turnaround has passed, so the next request cannot
+        collide with it. Raises :class:`~hexotica.proto.LocalProtocolError` for a message that
+        may not be broadcast.
+        """
+        self.start()
+        loop = asyncio.get_running_loop()
+        async with self._lock:
+            seq = self._bcast_seq
+            self._bcast_seq = (seq + 1) % 256
+            wire = encode(Frame(addr=0, seq=seq, message=message, broadcast=True))
+            if self._link_error is not None:
+                raise self._link_error
+            sent = loop.time()
+            await self.stream.write(wire)
+            self.stats.broadcasts += 1
+            delay = sent + self.wire_time(len(wire)) + self.turnaround - loop.time()
+            if delay > 0:
+                await asyncio.sleep(delay)

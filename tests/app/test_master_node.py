@@ -1,0 +1,401 @@
+import asyncio
+import random
+
+import pytest
+
+from hexotica.app.master_node import (
+    DEFAULT_MARGIN,
+    MAX_REPLY_BYTES,
+    BusMaster,
+    SlaveUnreachable,
+    default_turnaround,
+)
+from hexotica.control.leg_info import NoAnswer
+from hexotica.devices import BusFaults, LinkClosed, MemoryStream, stream_pair
+from hexotica.proto import (
+    ALL_LEGS,
+    Ack,
+    Decoder,
+    Dirn,
+    ErrorRecord,
+    Frame,
+    Instruction,
+    LocalProtocolError,
+    MoveLeg,
+    Nak,
+    NakReason,
+    Quit,
+    RemoteProtocolError,
+    ReqStatus,
+    Severity,
+    SndStatus,
+    StopLeg,
+    encode,
+)
+from hexotica.runtime import run_virtual
+from tests.app.master_rig import BAUD, MARGIN, Rig, on_bus
+
+BYTE = 10 / BAUD
+TURNAROUND = 1e-3  # max(1 ms, 3.5 * 10 / 115200 = 0.30 ms)
+EPS = 1e-9
+
+
+def test_the_longest_reply_is_snd_status_at_19_bytes_whatever_it_holds() -> None:
+    rng = random.Random(1)
+    for _ in range(200):
+        err = ErrorRecord(rng.randrange(256), rng.randrange(256), rng.randrange(256),
+                          Severity(rng.randrange(4)), rng.random() < 0.5)
+        msg = SndStatus(rng.randrange(255), rng.randrange(4), rng.random() < 0.5,
+                        rng.random() < 0.5, err)
+        frame = Frame(addr=rng.randrange(1, 256), seq=rng.randrange(256), message=msg, reply=True)
+        assert len(encode(frame)) == MAX_REPLY_BYTES
+    assert len(encode(Frame(addr=1, seq=0, message=Ack(Instruction.MOVE_LEG), reply=True))) < 19
+
+
+def test_the_reply_window_at_115200_baud_is_wire_times_plus_turnaround_plus_margin() -> None:
+    a, _ = stream_pair()
+    m = BusMaster(a, baud=BAUD)
+    assert m.turnaround == TURNAROUND == default_turnaround(BAUD)
+    assert default_turnaround(9600) == pytest.approx(3.5 * 10 / 9600)
+    assert m.margin == DEFAULT_MARGIN
+    move = len(encode(Frame(addr=1, seq=0, message=MoveLeg(0, 1, 100))))
+    assert move == 13
+    # 13 + 19 bytes of 86.8 us, a 1 ms turnaround and the 20 ms margin: 23.78 ms
+    assert m.reply_window(move) == pytest.approx(32 * BYTE + 1e-3 + 0.020, abs=1e-12)
+    assert m.reply_window(move) == pytest.approx(0.0237778, abs=1e-6)
+    assert m.quiet_gap == pytest.approx(19 * BYTE)
+
+
+def test_a_silent_slave_gets_the_same_frame_four_times_on_exact_deadlines() -> None:
+    async def t(rig: Rig) -> None:
+        loop = asyncio.get_running_loop()
+        rig.silence(2)
+        m = rig.master
+        wire = encode(Frame(addr=2, seq=0, message=MoveLeg(0, 1, 100)))
+        window = m.reply_window(len(wire))
+        t0 = loop.time()
+        with pytest.raises(SlaveUnreachable) as exc:
+            await m.request(2, MoveLeg(0, 1, 100))
+        assert (exc.value.address, exc.value.attempts) == (2, 4)
+        assert isinstance(exc.value, NoAnswer)
+        # it gives up exactly at the fourth deadline, the quiet gaps between
+        assert loop.time() - t0 == pytest.approx(4 * window + 3 * m.quiet_gap, abs=EPS)
+        copies = rig.line.requests(2)
+        assert [f.seq for _, f in copies] == [0, 0, 0, 0]
+        assert {f.message for _, f in copies} == {MoveLeg(0, 1, 100)}
+        for k, (end, _) in enumerate(copies):
+            start = t0 + k * (window + m.quiet_gap)
+            assert end == pytest.approx(start + len(wire) * BYTE, abs=EPS)
+        assert rig.nodes[2].stats.requests == 0
+        st = m.stats
+        assert (st.requests, st.retries, st.timeouts, st.unreachable) == (1, 3, 4, 1)
+        assert st.slave(2).unreachable == 1
+        assert not m.reachable(2)
+
+    on_bus(t)
+
+
+def test_a_lost_reply_is_retried_with_the_same_seq_and_the_slave_executes_once() -> None:
+    async def t(rig: Rig) -> None:
+        rig.links[1].mute = 1  # the slave hears the request; its ACK never reaches the line
+        reply = await rig.master.request(1, MoveLeg(1, 2, 80))
+        assert reply == Ack(Instruction.MOVE_LEG)
+        copies = rig.line.requests(1)
+        assert len(copies) == 2
+        assert copies[0][1] == copies[1][1]  # same seq, same message: a retry
+        node = rig.nodes[1]
+        assert (node.stats.requests, node.stats.executed, node.stats.retries) == (2, 1, 1)
+        assert rig.links[1].silenced_writes == 1
+        assert node.legs[1].moving
+        assert (rig.master.stats.retries, rig.master.stats.timeouts) == (1, 1)
+        # the next request takes the next seq
+        await rig.master.request(1, ReqStatus(1))
+        assert rig.line.requests(1)[-1][1].seq == 1
+
+    on_bus(t)
+
+
+def test_under_line_noise_retries_recover_and_every_move_executes_exactly_once() -> None:
+    async def t(rig: Rig) -> None:
+        for i in range(40):
+            reply = await rig.master.request(1 + i % 3, MoveLeg(i % 2, i % 4, 50))
+            assert reply == Ack(Instruction.MOVE_LEG)
+        st = rig.master.stats
+        assert st.retries > 0
+        assert st.replies == 40
+        assert sum(n.stats.executed for n in rig.nodes.values()) == 40
+        # some replies were lost after the slave had executed: those were served from the cache
+        assert sum(n.stats.retries for n in rig.nodes.values()) > 0
+        assert rig.bus.stats.dropped_bytes > 0
+
+    on_bus(t, faults=BusFaults(drop=0.01))
+
+
+def test_an_unreachable_slave_fails_fast_until_it_answers_again() -> None:
+    async def t(rig: Rig) -> None:
+        loop = asyncio.get_running_loop()
+        m = rig.master
+        rig.silence(3)
+        with pytest.raises(SlaveUnreachable) as first:
+            await m.request(3, ReqStatus(0))
+        assert first.value.attempts == 2  # retries=1
+        assert m.unreachable == {3}
+        # the mark costs the next request one attempt, not two
+        t0 = loop.time()
+        with pytest.raises(SlaveUnreachable) as second:
+            await m.request(3, StopLeg(0))
+        assert second.value.attempts == 1
+        wire = len(encode(Frame(addr=3, seq=0, message=StopLeg(0))))
+        assert loop.time() - t0 == pytest.approx(m.reply_window(wire), abs=EPS)
+        assert await m.probe(3) is False
+        # the other slaves are not affected
+        assert isinstance(await m.request(1, ReqStatus(0)), SndStatus)
+        rig.silence(3, False)
+        assert await m.probe(3) is True
+        assert m.reachable(3)
+        assert m.stats.slave(3).unreachable == 3
+        assert await m.request(3, MoveLeg(0, 3, 90)) == Ack(Instruction.MOVE_LEG)
+
+    on_bus(t, retries=1)
+
+
+def test_garbage_on_the_line_does_not_extend_the_deadline() -> None:
+    async def t(rig: Rig) -> None:
+        loop = asyncio.get_running_loop()
+        m = rig.master
+        rig.silence(1)
+        noise = rig.bus.attach("noise")
+        rng = random.Random(5)
+
+        async def babble(every: float) -> None:
+            while True:  # a few random bytes (some of them delimiters)
+                await noise.write(bytes(rng.randrange(256) for _ in range(3)))
+                await asyncio.sleep(every)
+
+        task = asyncio.create_task(babble(0.0004))
+        try:
+            wire = len(encode(Frame(addr=1, seq=0, message=ReqStatus(0))))
+            t0 = loop.time()
+            with pytest.raises(SlaveUnreachable):
+                await m.request(1, ReqStatus(0))
+            window = m.reply_window(wire)
+            # the line never goes quiet, so each gap runs to its cap; deadlines stay put
+            gap = 2 * (m.quiet_gap + m.turnaround)
+            assert loop.time() - t0 == pytest.approx(4 * window + 3 * gap, abs=EPS)
+            assert m.decoder.stats.total_dropped > 0  # the master did hear the garbage
+        finally:
+            task.cancel()
+            await asyncio.gather(task, return_exceptions=True)
+        # and with the slave back, garbage between frames does not lose them
+        rig.silence(1, False)
+        task = asyncio.create_task(babble(0.011))
+        try:
+            while not await m.probe(1):  # marked: one attempt each, until one gets through
+                pass
+            answered = 0
+            for _ in range(10):
+                try:
+                    await m.request(1, ReqStatus(1))
+                    answered += 1
+                except SlaveUnreachable:
+                    pass
+            assert answered == 10
+            assert m.stats.retries > 3  # collisions with the noise were retried
+        finally:
+            task.cancel()
+            await asyncio.gather(task, return_exceptions=True)
+
+    on_bus(t)
+
+
+def test_own_echo_is_ignored_on_a_two_wire_line() -> None:
+    async def t(rig: Rig) -> None:
+        m = rig.master
+        assert await m.request(2, MoveLeg(0, 2, 100)) == Ack(Instruction.MOVE_LEG)
+        await m.broadcast(StopLeg(ALL_LEGS))
+        assert m.stats.not_replies == 2  # our request and our broadcast, heard back
+        assert m.stats.retries == 0
+
+    on_bus(t, echo=True)
+
+
+def test_a_broadcast_waits_out_its_wire_time_and_reaches_every_slave() -> None:
+    async def t(rig: Rig) -> None:
+        loop = asyncio.get_running_loop()
+        m = rig.master
+        for addr in (1, 2, 3):
+            await m.request(addr, MoveLeg(0, 1, 50))
+        t0 = loop.time()
+        await m.broadcast(StopLeg(ALL_LEGS))
+        wire = len(encode(Frame(addr=0, seq=0, message=StopLeg(ALL_LEGS), broadcast=True)))
+        assert loop.time() - t0 == pytest.approx(wire * BYTE + TURNAROUND, abs=EPS)
+        assert not any(leg.moving for n in rig.nodes.values() for leg in n.legs)
+        await m.broadcast(Dirn(ALL_LEGS, 0.5))
+        assert all(leg.alpha == 0.5 for n in rig.nodes.values() for leg in n.legs)
+        with pytest.raises(LocalProtocolError):
+            await m.broadcast(MoveLeg(0, 1, 50))
+        await m.broadcast(Quit())
+        assert all(n.quit.is_set() for n in rig.nodes.values())
+        assert rig.bus.stats.collisions == 0
+        assert m.stats.broadcasts == 3
+
+    on_bus(t)
+
+
+def test_a_nak_is_returned_as_the_answer() -> None:
+    async def t(rig: Rig) -> None:
+        m = rig.master
+        reply = await m.request(1, MoveLeg(5, 1, 50))
+        assert reply == Nak(Instruction.MOVE_LEG, NakReason.NO_SUCH_LEG)
+        assert (m.stats.naks, m.stats.slave(1).naks, m.stats.retries) == (1, 1, 0)
+
+    on_bus(t)
+
+
+def test_stats_count_per_slave_and_time_round_trips() -> None:
+    async def t(rig: Rig) -> None:
+        m = rig.master
+        for addr in (1, 2, 3):
+            for leg in (0, 1):
+                await m.request(addr, ReqStatus(leg))
+        assert m.stats.requests == m.stats.replies == 6
+        assert all(m.stats.slave(a).requests == 2 for a in (1, 2, 3))
+        # a status round trip: request wire + turnaround + reply wire, nothing else on SimBus
+        status = len(encode(Frame(addr=1, seq=0, message=ReqStatus(0))))
+        rtt = status * BYTE + TURNAROUND + MAX_REPLY_BYTES * BYTE
+        assert m.stats.rtt(50) == pytest.approx(rtt, abs=1e-6)
+        assert m.stats.rtt(99) == pytest.approx(rtt, abs=1e-6)
+        summary = m.stats.summary()
+        assert summary["requests"] == 6
+        assert summary["rtt_p50_s"] == pytest.approx(rtt, abs=1e-6)
+
+    on_bus(t)
+
+
+# -- over an in-memory pair, with a scripted slave ------------------------------------------
+
+
+class Scripted:
+    """The far end of a stream_pair, answering each request with what a script says."""
+
+    def __init__(self, end: MemoryStream) -> None:
+        self.end = end
+        self.decoder = Decoder()
+        self.got: list[tuple[float, Frame]] = []
+
+    async def next_request(self) -> Frame:
+        loop = asyncio.get_running_loop()
+        while True:
+            for f in self.decoder.feed(await self.end.read()):
+                self.got.append((loop.time(), f))
+                return f
+
+
+def on_pair(test: object, **kw: object) -> None:
+    async def main() -> None:
+        a, b = stream_pair()
+        master = BusMaster(a, baud=BAUD, margin=MARGIN, seq_start=7, **kw)  # type: ignore[arg-type]
+        async with master:
+            await test(master, Scripted(b))  # type: ignore[operator]
+
+    run_virtual(main())
+
+
+def test_replies_for_another_addr_or_seq_and_frames_without_rsp_are_ignored() -> None:
+    async def t(m: BusMaster, s: Scripted) -> None:
+        async def slave() -> None:
+            f = await s.next_request()
+            assert f.seq == 7
+            await s.end.write(encode(f))  # the echo: no RSP
+            ack = Ack(Instruction.MOVE_LEG)
+            await s.end.write(encode(Frame(addr=4, seq=f.seq, message=ack, reply=True)))
+            await s.end.write(encode(Frame(addr=f.addr, seq=6, message=ack, reply=True)))
+            await s.end.write(b"\x00\x05garbage\x00")
+            await s.end.write(encode(Frame(addr=f.addr, seq=f.seq, message=ack, reply=True)))
+
+        task = asyncio.create_task(slave())
+        assert await m.request(3, MoveLeg(0, 0, 10)) == Ack(Instruction.MOVE_LEG)
+        await task
+        assert (m.stats.not_replies, m.stats.stray_replies, m.stats.retries) == (1, 2, 0)
+
+    on_pair(t)
+
+
+def test_a_late_reply_heard_during_the_quiet_gap_is_the_answer() -> None:
+    async def t(m: BusMaster, s: Scripted) -> None:
+        loop = asyncio.get_running_loop()
+        wire = len(encode(Frame(addr=3, seq=7, message=ReqStatus(0))))
+        window = m.reply_window(wire)
+
+        async def slave() -> None:
+            f = await s.next_request()
+            # answer the first copy just after its deadline: during the quiet gap
+            await asyncio.sleep(window + m.quiet_gap / 2)
+            status = SndStatus(0, 0, False, False, ErrorRecord.NONE)
+            await s.end.write(encode(Frame(addr=3, seq=f.seq, message=status, reply=True)))
+
+        t0 = loop.time()
+        task = asyncio.create_task(slave())
+        reply = await m.request(3, ReqStatus(0))
+        await task
+        assert isinstance(reply, SndStatus)
+        # the late reply, heard during the quiet gap, is the answer: no retry is sent
+        assert m.stats.timeouts == 1
+        assert m.stats.retries == 0
+        assert loop.time() - t0 == pytest.approx(window + m.quiet_gap / 2, abs=EPS)
+        assert len(s.got) == 1  # the slave heard one copy
+
+    on_pair(t)
+
+
+def test_a_reply_that_does_not_answer_the_request_is_a_remote_protocol_error() -> None:
+    async def t(m: BusMaster, s: Scripted) -> None:
+        async def slave() -> None:
+            f = await s.next_request()
+            wrong = Ack(Instruction.STOP_LEG)
+            await s.end.write(encode(Frame(addr=f.addr, seq=f.seq, message=wrong, reply=True)))
+
+        task = asyncio.create_task(slave())
+        with pytest.raises(RemoteProtocolError, match="slave 9 answered"):
+            await m.request(9, MoveLeg(0, 0, 10))
+        await task
+
+    on_pair(t)
+
+
+def test_a_closed_link_fails_the_request_instead_of_timing_out() -> None:
+    async def t(m: BusMaster, s: Scripted) -> None:
+        async def slave() -> None:
+            await s.next_request()
+            await s.end.close()
+
+        task = asyncio.create_task(slave())
+        with pytest.raises(LinkClosed):
+            await m.request(1, ReqStatus(0))
+        await task
+        assert m.stats.timeouts == 0
+
+    on_pair(t)
+
+
+def test_seq_numbers_are_per_slave_and_wrap() -> None:
+    async def t(m: BusMaster, s: Scripted) -> None:
+        async def slave() -> None:
+            while True:
+                f = await s.next_request()
+                ack = Ack(Instruction.STOP_LEG)
+                await s.end.write(encode(Frame(addr=f.addr, seq=f.seq, message=ack, reply=True)))
+
+        task = asyncio.create_task(slave())
+        for _ in range(250):
+            await m.request(1, StopLeg(0))
+        await m.request(2, StopLeg(0))
+        await m.request(1, StopLeg(0))
+        task.cancel()
+        seqs = [(f.addr, f.seq) for _, f in s.got]
+        assert seqs[0] == (1, 7)
+        assert seqs[249] == (1, (7 + 249) % 256)
+        assert seqs[250] == (2, 7)  # slave 2's first request: its own counter
+        assert seqs[251] == (1, (7 + 250) % 256)
+
+    on_pair(t)
