@@ -29,6 +29,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
 
 #: ``hexotica bench NAME`` -> (module, one-line help).
 BENCHES: dict[str, tuple[str, str]] = {
+    "jitter": ("hexotica.bench.jitter", "fixed-rate timer lateness vs asyncio, uvloop, cyclictest"),
 }
 
 

@@ -65,7 +65,7 @@ class HybridWait:
 
     ``margin=None`` (default) adapts the margin as the module docstring says, starting from
     ``initial_margin``; a number fixes it. ``spin_budget`` is the fraction of one core that the
-    adaptive margin may spend spinning (0.15 = 15%); ``max_margin`` bounds it in any case.
+    adaptive margin may spend spinning (0.12 = 12%); ``max_margin`` bounds it in any case.
 
     One instance serves one periodic waiter (its statistics assume a single sequence of waits);
     give each :class:`~hexotica.runtime.FixedRateTask` its own.
@@ -94,7 +94,7 @@ class HybridWait:
         margin: float | None = None,
         *,
         initial_margin: float = 150e-6,
-        spin_budget: float = 0.15,
+        spin_budget: float = 0.12,
         quantile: float = 0.99,
         guard: float = 10e-6,
         max_margin: float = 2e-3,

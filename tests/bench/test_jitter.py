@@ -1,0 +1,118 @@
+import argparse
+
+import numpy as np
+import pytest
+
+from hexotica.app import cli
+from hexotica.bench import jitter
+from hexotica.bench._jitter_report import print_report
+
+CYCLICTEST_OUTPUT = """\
+# /dev/cpu_dma_latency set to 0us
+# Histogram
+000068 000001
+000069 000026
+000070 000003
+000412 000002
+# Total: 000000032
+# Min Latencies: 00068
+# Avg Latencies: 00170
+# Max Latencies: 33547
+# Histogram Overflows: 00003
+# Histogram Overflow at cycle number:
+# Thread 0: 00403 00406 00407
+"""
+
+
+def test_cyclictest_histogram_becomes_samples_with_overflows_at_the_max() -> None:
+    samples, max_s = jitter.parse_cyclictest(CYCLICTEST_OUTPUT)
+    expected_us = [68] + [69] * 26 + [70] * 3 + [412] * 2 + [33547] * 3
+    np.testing.assert_allclose(samples * 1e6, expected_us)
+    assert max_s == pytest.approx(0.033547)
+
+
+def test_cyclictest_without_histogram_is_an_error() -> None:
+    with pytest.raises(jitter.BenchError, match="no histogram"):
+        jitter.parse_cyclictest("# /dev/cpu_dma_latency set to 0us\n")
+
+
+def test_recorder_drift_is_the_lateness_trend_not_one_late_tick() -> None:
+    rec = jitter._Recorder(1000)
+    for i in range(1000):  # a loop that slips 1 us per tick, with one very late tick
+        deadline = i * 1e-3
+        rec.add(deadline + i * 1e-6 + (5e-3 if i == 999 else 0.0), deadline)
+    result = rec.result("slipping", cpu=0.1, missed=0)
+    assert result.drift == pytest.approx(999e-6, rel=0.02)
+    row = result.as_dict()
+    assert row["max_us"] == pytest.approx(999 + 5000)
+    assert set(row) >= {
+        "name",
+        "p50_us",
+        "p99_us",
+        "p999_us",
+        "max_us",
+        "drift_us",
+        "missed",
+        "cpu_pct",
+    }
+
+
+def test_report_checks_the_targets_against_cyclictest_of_the_same_run() -> None:
+    from rich.console import Console
+
+    doc = {
+        "rate_hz": 1000.0,
+        "seconds": 3.0,
+        "strategies": [
+            {
+                "name": "hexotica-precise",
+                "p50_us": 4.0,
+                "p99_us": 120.0,
+                "p999_us": 300.0,
+                "max_us": 900.0,
+                "drift_us": -3.0,
+                "missed": 0,
+                "cpu_pct": 21.0,
+                "note": "",
+            },
+            {
+                "name": "cyclictest",
+                "p50_us": 70.0,
+                "p99_us": 100.0,
+                "p999_us": 400.0,
+                "max_us": 800.0,
+                "drift_us": None,
+                "missed": None,
+                "cpu_pct": 1.0,
+                "note": "",
+            },
+        ],
+        "virtual_time": [],
+    }
+    console = Console(record=True, width=140)
+    targets = print_report(console, doc)
+    assert [t["ok"] for t in targets.values()] == [True, False, True, True]
+    assert "MISSED" in console.export_text()
+
+
+@pytest.mark.parametrize("argv", [["--rate", "0"], ["--seconds", "-1"], ["--rate", "fast"]])
+def test_bad_arguments_exit_2_with_a_message(
+    argv: list[str], capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["bench", "jitter", *argv])
+    assert exc.value.code == 2
+    assert "--" in capsys.readouterr().err
+
+
+def test_virtual_section_counts_every_simulated_tick_of_each_case() -> None:
+    rows = jitter._virtual_throughput(0.2)
+    assert [r["ticks"] for r in rows] == [200, 200, 200]
+    assert all(r["ticks_per_s"] > 0 for r in rows)
+
+
+def test_configure_defaults() -> None:
+    parser = argparse.ArgumentParser()
+    jitter.configure(parser)
+    args = parser.parse_args([])
+    assert (args.rate, args.seconds, args.json, args.plot) == (1000.0, 3.0, None, None)
