@@ -27,7 +27,8 @@ def _fmt(value: float | int | None, digits: int = 1) -> str:
 def print_report(console: Console, doc: dict[str, Any]) -> dict[str, Any]:
     """Print the tables and the target checks; return the checks (for the JSON)."""
     rate = doc["rate_hz"]
-    table = Table(title=f"lateness at {rate:g} Hz, {doc['seconds']:g} s per strategy (us)")
+    title = f"lateness at {rate:g} Hz, {doc['seconds']:g} s per strategy, {doc['scheduler']} (us)"
+    table = Table(title=title)
     for col in ("strategy", "p50", "p99", "p99.9", "max", "drift", "missed", "CPU %", "note"):
         table.add_column(col, justify="left" if col in ("strategy", "note") else "right")
     rows = {row["name"]: row for row in doc["strategies"]}

@@ -26,8 +26,10 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import json
 import math
+import os
 import platform
 import re
 import resource
@@ -35,7 +37,7 @@ import shutil
 import subprocess
 import time
 from array import array
-from collections.abc import Callable, Coroutine
+from collections.abc import Callable, Coroutine, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -124,6 +126,10 @@ def _drift(deadline: Floats, lateness: Floats) -> float:
     return float(slope * (deadline[-1] - deadline[0]))
 
 
+#: a strategy: (rate_hz, seconds, SCHED_FIFO priority or None) -> its result, None if absent
+Plan = Callable[[float, float, int | None], Result | None]
+
+
 # -- the strategies ------------------------------------------------------------------------------
 
 
@@ -158,20 +164,38 @@ def _fixed_rate(wait: WaitArg) -> Callable[[_Recorder, int, float], Any]:
     return main
 
 
+@contextlib.contextmanager
+def _scheduled(fifo: int | None) -> Iterator[None]:
+    """Run the block under SCHED_FIFO at priority ``fifo`` (None: as is), then SCHED_OTHER."""
+    if fifo is None:
+        yield
+        return
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(fifo))
+    except OSError as exc:
+        raise BenchError(f"--fifo needs root or CAP_SYS_NICE: {exc.strerror}") from exc
+    try:
+        yield
+    finally:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+
+
 def _measure(
     name: str,
     factory: Callable[[], asyncio.AbstractEventLoop] | None,
     body: Callable[[_Recorder, int, float], Coroutine[Any, Any, Any]],
     rate: float,
     seconds: float,
+    fifo: int | None,
 ) -> Result:
     n = max(2, round(rate * seconds))
     rec = _Recorder(n)
     with asyncio.Runner(loop_factory=factory) as runner:
         runner.run(asyncio.sleep(0))  # create the loop outside the measured interval
-        cpu0, wall0 = time.process_time(), time.monotonic()
-        out = runner.run(body(rec, n, 1 / rate))
-        cpu = (time.process_time() - cpu0) / (time.monotonic() - wall0)
+        with _scheduled(fifo):
+            cpu0, wall0 = time.process_time(), time.monotonic()
+            out = runner.run(body(rec, n, 1 / rate))
+            cpu = (time.process_time() - cpu0) / (time.monotonic() - wall0)
     missed, note = None, ""
     if isinstance(out, FixedRateTask):
         missed = out.stats.missed
@@ -217,13 +241,15 @@ def parse_cyclictest(output: str) -> tuple[Floats, float]:
     return samples * 1e-6, max_us * 1e-6
 
 
-def _cyclictest(rate: float, seconds: float) -> Result | None:
+def _cyclictest(rate: float, seconds: float, fifo: int | None) -> Result | None:
     exe = shutil.which("cyclictest")
     if exe is None:
         return None
     period_us = max(1, round(1e6 / rate))
     loops = max(2, round(rate * seconds))
     cmd = [exe, "-m", "-q", "-t1", f"-i{period_us}", f"-l{loops}", "-h10000"]
+    if fifo is not None:
+        cmd.append(f"-p{fifo}")
     before, wall0 = resource.getrusage(resource.RUSAGE_CHILDREN), time.monotonic()
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=3 * seconds + 30)
     if proc.returncode != 0 and "-m" in cmd:  # mlockall needs privileges: try without
@@ -237,13 +263,13 @@ def _cyclictest(rate: float, seconds: float) -> Result | None:
     return Result("cyclictest", samples, None, None, cpu, "C reference (rt-tests)")
 
 
-def _strategies() -> list[tuple[str, Callable[[float, float], Result | None]]]:
+def _strategies() -> list[tuple[str, Plan]]:
     def plan(
         name: str,
         factory: Callable[[], asyncio.AbstractEventLoop] | None,
         body: Callable[[_Recorder, int, float], Coroutine[Any, Any, Any]],
-    ) -> tuple[str, Callable[[float, float], Result | None]]:
-        return name, lambda rate, seconds: _measure(name, factory, body, rate, seconds)
+    ) -> tuple[str, Plan]:
+        return name, lambda rate, seconds, fifo: _measure(name, factory, body, rate, seconds, fifo)
 
     plans = [
         plan("naive-sleep", None, _naive),
@@ -324,6 +350,12 @@ def _positive(text: str) -> float:
     return value
 
 
+def _priority(text: str) -> int:
+    if not (text.isdigit() and 1 <= int(text) <= 99):
+        raise argparse.ArgumentTypeError(f"a SCHED_FIFO priority is 1..99, got {text!r}")
+    return int(text)
+
+
 def _non_negative(text: str) -> float:
     if text.strip() in ("0", "0.0"):
         return 0.0
@@ -342,6 +374,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
     add("--json", type=Path, metavar="FILE", help="write the results as JSON")
     add("--plot", type=Path, metavar="FILE", help="write the lateness CDFs (PNG)")
+    add(
+        "--fifo",
+        type=_priority,
+        metavar="PRIO",
+        help="measure under SCHED_FIFO at this priority (1-99), cyclictest too; needs root",
+    )
     add(
         "--virtual-seconds",
         type=_non_negative,
@@ -365,7 +403,7 @@ def run(args: argparse.Namespace) -> int:
         for name, plan in plans:
             progress.update(job, description=f"{name} ({args.seconds:g} s)")
             progress.refresh()
-            result = plan(args.rate, args.seconds)
+            result = plan(args.rate, args.seconds, args.fifo)
             if result is not None:
                 results.append(result)
             progress.advance(job)
@@ -379,6 +417,7 @@ def run(args: argparse.Namespace) -> int:
     doc: dict[str, Any] = {
         "rate_hz": args.rate,
         "seconds": args.seconds,
+        "scheduler": "SCHED_OTHER" if args.fifo is None else f"SCHED_FIFO {args.fifo}",
         "strategies": [r.as_dict() for r in results],
         "virtual_time": virtual,
         "machine": {"python": platform.python_version(), "platform": platform.platform()},

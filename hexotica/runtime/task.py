@@ -125,7 +125,15 @@ class FixedRateTask:
         loop = asyncio.get_running_loop()
         if self.state is not TaskState.RUNNING:
             self.state = TaskState.STARTING
-        return loop.create_task(self.run(), name=self.name)
+        task = loop.create_task(self.run(), name=self.name)
+        task.add_done_callback(self._start_done)
+        return task
+
+    def _start_done(self, _: asyncio.Task[None]) -> None:
+        # Cancelled before run() began: nothing ran, so nothing else would leave STARTING.
+        if self.state is TaskState.STARTING:
+            self.state = TaskState.STOPPED
+            self._stop_requested = False
 
     def stop(self) -> None:
         """Let the running step finish, run no further tick, make :meth:`run` return."""

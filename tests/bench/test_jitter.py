@@ -63,6 +63,7 @@ def test_report_checks_the_targets_against_cyclictest_of_the_same_run() -> None:
     doc = {
         "rate_hz": 1000.0,
         "seconds": 3.0,
+        "scheduler": "SCHED_OTHER",
         "strategies": [
             {
                 "name": "hexotica-precise",
@@ -95,7 +96,9 @@ def test_report_checks_the_targets_against_cyclictest_of_the_same_run() -> None:
     assert "MISSED" in console.export_text()
 
 
-@pytest.mark.parametrize("argv", [["--rate", "0"], ["--seconds", "-1"], ["--rate", "fast"]])
+@pytest.mark.parametrize(
+    "argv", [["--rate", "0"], ["--seconds", "-1"], ["--rate", "fast"], ["--fifo", "200"]]
+)
 def test_bad_arguments_exit_2_with_a_message(
     argv: list[str], capsys: pytest.CaptureFixture[str]
 ) -> None:

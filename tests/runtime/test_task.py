@@ -178,6 +178,24 @@ def test_stop_before_the_task_started_runs_nothing() -> None:
     assert task.state is TaskState.STOPPED
 
 
+def test_cancelled_before_it_began_the_task_is_stopped_and_can_run_later() -> None:
+    task = FixedRateTask(lambda: None, 100.0)
+
+    async def main() -> None:
+        running = task.start()
+        running.cancel()
+        with pytest.raises(asyncio.CancelledError):
+            await running
+        assert task.state is TaskState.STOPPED
+        again = task.start()
+        await asyncio.sleep(0.095)
+        task.stop()
+        await again
+
+    run_virtual(main())
+    assert task.ticks == 10
+
+
 def test_a_stopped_task_can_run_again_and_keeps_its_statistics() -> None:
     task = FixedRateTask(lambda: None, 1000.0)
     _run_for(task, 0.0095)
