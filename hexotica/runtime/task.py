@@ -99,7 +99,7 @@ class FixedRateTask:
         self._wait_arg = wait
         self._wait: HybridWait | None = None
         self._is_coroutine = inspect.iscoroutinefunction(step)
-        self._loop: asyncio.AbstractEventLoop | None = None
+        self._loop: asyncio.AbstractEventLoop  # set by run()
         self._start = 0.0
         self._k = 0
         self._stop_requested = False
@@ -211,46 +211,49 @@ class FixedRateTask:
     # -- callback engine (plain callables) -----------------------------------------------------
 
     def _arm(self, deadline: float) -> None:
-        loop = cast(asyncio.AbstractEventLoop, self._loop)
         wait = self._wait
         if wait is None:
-            self._handle = loop.call_at(deadline, self._fire)
+            self._handle = self._loop.call_at(deadline, self._fire)
         else:
             self._coarse_at = wait.coarse_time(deadline)
-            self._handle = loop.call_at(self._coarse_at, self._coarse_wake)
+            self._handle = self._loop.call_at(self._coarse_at, self._coarse_wake)
 
     def _coarse_wake(self) -> None:
-        loop = cast(asyncio.AbstractEventLoop, self._loop)
-        wait = cast(HybridWait, self._wait)
-        now = loop.time()
+        wait = self._wait
+        assert wait is not None
+        now = self._loop.time()
         deadline = self._deadline_of(self._k)
         wait.woke(self._coarse_at, now, deadline)
         if now >= deadline:
             self._fire()
         else:
             self._spin_from = now
-            self._handle = loop.call_soon(self._spin)
+            self._handle = self._loop.call_soon(self._spin)
 
     def _spin(self) -> None:
-        loop = cast(asyncio.AbstractEventLoop, self._loop)
-        now = loop.time()
+        now = self._loop.time()
         if now >= self._deadline_of(self._k):
-            cast(HybridWait, self._wait).spun(now - self._spin_from)
+            assert self._wait is not None
+            self._wait.spun(now - self._spin_from)
             self._fire()
         else:
-            self._handle = loop.call_soon(self._spin)
+            self._handle = self._loop.call_soon(self._spin)
 
     def _fire(self) -> None:
-        loop = cast(asyncio.AbstractEventLoop, self._loop)
+        # The hot path of the whole runtime: keep it to plain arithmetic and attribute access.
         self._handle = None
-        now = loop.time()
-        k = self._due_tick(self._k, now)
-        deadline = self._deadline_of(k)
+        time = self._loop.time
+        now = time()
+        start, rate = self._start, self.rate_hz
+        k = self._k
+        if now >= start + (k + 1) / rate:
+            k = self._due_tick(k, now)
+        deadline = start + k / rate
         self.deadline = deadline
         t0 = perf_counter()
         try:
             result = self.step()
-            if inspect.isawaitable(result):
+            if result is not None and inspect.isawaitable(result):
                 if inspect.iscoroutine(result):
                     result.close()
                 raise TypeError(
@@ -265,13 +268,13 @@ class FixedRateTask:
         self.stats.record(now - deadline, perf_counter() - t0)
         if self._stop_requested:
             return
-        end = loop.time()
+        end = time()
         k += 1
-        if end > self._deadline_of(k):
+        if end > start + k / rate:
             self.stats.overruns += 1
             k = self._due_tick(k, end)
         self._k = k
-        self._arm(self._deadline_of(k))
+        self._arm(start + k / rate)
 
     # -- coroutine engine ----------------------------------------------------------------------
 

@@ -314,3 +314,22 @@ def test_statistics_agree_with_numpy_on_the_same_samples() -> None:
     assert summary.lateness_max == pytest.approx(lateness.max(), abs=1e-12)  # over every tick
     assert summary.ticks == 2500
     assert summary.exec_mean > 0
+
+
+def test_same_seed_same_lateness_samples() -> None:
+    def once(seed: int) -> list[float]:
+        rng = random.Random(seed)
+        task = FixedRateTask(lambda: None, 1000.0)
+
+        async def main() -> None:
+            running = task.start()
+            await asyncio.sleep(0.5)
+            task.stop()
+            await running
+
+        run_virtual(main(), wake_latency=lambda: rng.uniform(0, 2.5e-3))
+        assert task.stats.missed > 0  # latencies beyond a period: skipping is part of the replay
+        return [*task.stats.lateness_samples(), task.stats.missed, task.stats.overruns]
+
+    assert once(11) == once(11)
+    assert once(11) != once(12)
