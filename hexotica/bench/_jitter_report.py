@@ -24,6 +24,13 @@ def _fmt(value: float | int | None, digits: int = 1) -> str:
     return f"{value:,.{digits}f}"
 
 
+def _note(row: dict[str, Any]) -> str:
+    parts = [row["note"]] if row["note"] else []
+    if row.get("early_pct"):
+        parts.append(f"{row['early_pct']:g}% woke early")
+    return "; ".join(parts)
+
+
 def print_report(console: Console, doc: dict[str, Any]) -> dict[str, Any]:
     """Print the tables and the target checks; return the checks (for the JSON)."""
     rate = doc["rate_hz"]
@@ -42,7 +49,7 @@ def print_report(console: Console, doc: dict[str, Any]) -> dict[str, Any]:
             _fmt(row["drift_us"]),
             _fmt(row["missed"]),
             _fmt(row["cpu_pct"]),
-            row["note"],
+            _note(row),
         )
     console.print(table)
     targets = _check_targets(rows, 1e6 / rate)
@@ -114,10 +121,10 @@ def write_plot(path: Path, results: list[Result], rate: float, seconds: float) -
         tail = 1.0 - y + 1.0 / x.size  # the last sample stays visible on a log axis
         tail_ax.step(x, tail, where="post", color=line.get_color(), linewidth=1.4)
     cdf_ax.axvline(20, color="grey", linestyle=":", linewidth=1)
-    cdf_ax.text(21, 0.02, "20 us", color="grey")
+    cdf_ax.text(21, 0.95, "20 us", color="grey")
     cdf_ax.set(
         xscale="log",
-        xlabel="lateness (us, log)",
+        xlabel=f"lateness (us, log; early or < {PLOT_FLOOR_US:g} us drawn at {PLOT_FLOOR_US:g})",
         ylabel="fraction of ticks <= x",
         ylim=(0, 1.01),
         title="lateness CDF",
@@ -131,7 +138,7 @@ def write_plot(path: Path, results: list[Result], rate: float, seconds: float) -
     )
     for ax in (cdf_ax, tail_ax):
         ax.grid(True, which="both", alpha=0.3)
-    cdf_ax.legend(loc="upper left", fontsize=8)
+    tail_ax.legend(handles=cdf_ax.get_lines()[: len(results)], loc="lower left", fontsize=8)
     fig.suptitle(f"hexotica bench jitter: {rate:g} Hz, {seconds:g} s per strategy, one run")
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -93,6 +93,7 @@ class Result:
             "missed": self.missed,
             "cpu_pct": round(self.cpu * 100, 1),
             "ticks": int(self.lateness.size),
+            "early_pct": round(float(np.mean(self.lateness < 0)) * 100, 2),
             "note": self.note,
         }
 
