@@ -10,7 +10,7 @@ Two engines, picked from the step:
 
 - a plain callable runs straight from a timer callback that re-arms itself with
   ``loop.call_at``: no coroutine, no Task, no Future per tick (the cheap path, ~3x faster on
-  virtual time, and the one the leg controllers use);
+  virtual time, and the one meant for control steps);
 - a coroutine function runs inside :meth:`FixedRateTask.run`'s own task, awaited once per tick.
 
 Waiting for a deadline is a plain timer, or a :class:`~hexotica.runtime.HybridWait` (sleep to a
@@ -23,7 +23,8 @@ Overrun (the step ended after the next deadline, or the loop woke after it): wit
 in ``stats.missed``; there is never a burst. With ``Overrun.CATCH_UP`` every tick runs, in order,
 as fast as possible until the schedule is met again.
 
-Lifecycle: IDLE -> RUNNING (inside :meth:`run`) -> STOPPED. :meth:`stop` lets a running step finish
+Lifecycle: IDLE -> (STARTING, after :meth:`start`) -> RUNNING (inside :meth:`run`) -> STOPPED.
+:meth:`stop` lets a running step finish
 and then makes :meth:`run` return; cancelling the task running :meth:`run` cancels the pending
 timer (and, for a coroutine step, the step itself) and leaves nothing scheduled. An exception
 from the step stops the task and propagates out of :meth:`run`. A stopped task may run again.
