@@ -10,10 +10,19 @@ from rich.console import Console
 from rich.table import Table
 
 if TYPE_CHECKING:
-    from hexotica.bench.jitter import Result
+    from hexotica.bench._jitter_samples import Result
+
+#: issue 3's targets for hexotica-precise at 1 kHz, checked against figures of the same run
+TARGET_P50_US = 20.0
+TARGET_CPU_PCT = 25.0
+#: virtual time: simulated ticks of an empty 1 kHz task per wall second
+VIRTUAL_TARGET_TICKS_PER_S = 100_000
 
 #: lateness below this is drawn at it: a log axis has no zero (the hybrid wait often hits 0.x us)
 PLOT_FLOOR_US = 0.1
+
+
+_VERDICT = {True: "[green]met[/]", False: "[red]MISSED[/]", None: "[yellow]n/a[/]"}
 
 
 def _fmt(value: float | int | None, digits: int = 1) -> str:
@@ -54,19 +63,19 @@ def print_report(console: Console, doc: dict[str, Any]) -> dict[str, Any]:
     console.print(table)
     targets = _check_targets(rows, 1e6 / rate)
     for name, check in targets.items():
-        verdict = {True: "[green]met[/]", False: "[red]MISSED[/]", None: "[yellow]n/a[/]"}
         console.print(
             f"hexotica-precise {name}: {_fmt(check['value'])} vs {_fmt(check['limit'])} "
-            f"-> {verdict[check['ok']]}"
+            f"-> {_VERDICT[check['ok']]}"
         )
-    precise, ref = rows.get("hexotica-precise"), rows.get("absolute-default-loop")
-    if precise and ref and precise["p50_us"] > 0:
-        console.print(
-            f"headline: p50 absolute-default-loop / hexotica-precise = "
-            f"{ref['p50_us'] / precise['p50_us']:.1f}x"
-        )
+    precise = rows.get("hexotica-precise")
+    for peer, q in (("absolute-default-loop", "p50_us"), ("cyclictest", "p99_us")):
+        if precise and peer in rows and precise[q] > 0:
+            ratio = rows[peer][q] / precise[q]
+            console.print(f"headline: {q[:3]} {peer} / hexotica-precise = {ratio:.2f}x")
     if doc["virtual_time"]:
-        _print_virtual(console, doc["virtual_time"])
+        targets[f"virtual ticks_per_s >= {VIRTUAL_TARGET_TICKS_PER_S}"] = _print_virtual(
+            console, doc["virtual_time"]
+        )
     return targets
 
 
@@ -81,14 +90,14 @@ def _check_targets(rows: dict[str, dict[str, Any]], period_us: float) -> dict[st
         return {"value": value, "limit": limit, "ok": None if limit is None else value <= limit}
 
     return {
-        "p50_us <= 20": check(precise["p50_us"], 20.0),
+        f"p50_us <= {TARGET_P50_US:g}": check(precise["p50_us"], TARGET_P50_US),
         "p99_us <= cyclictest p99_us": check(precise["p99_us"], cyclic_p99),
         "|drift_us| <= one period": check(abs(precise["drift_us"]), period_us),
-        "cpu_pct <= 25": check(precise["cpu_pct"], 25.0),
+        f"cpu_pct <= {TARGET_CPU_PCT:g}": check(precise["cpu_pct"], TARGET_CPU_PCT),
     }
 
 
-def _print_virtual(console: Console, rows: list[dict[str, Any]]) -> None:
+def _print_virtual(console: Console, rows: list[dict[str, Any]]) -> dict[str, Any]:
     peer = rows[0]["ticks_per_s"]
     table = Table(title="virtual time: empty 1 kHz task, simulated ticks per wall second")
     for col in ("step", "ticks", "wall s", "ticks/s", "us/tick", "vs peer"):
@@ -104,6 +113,18 @@ def _print_virtual(console: Console, rows: list[dict[str, Any]]) -> None:
             f"{tps / peer:.2f}x",
         )
     console.print(table)
+    callable_row = next(r for r in rows if r["name"].endswith("callable step"))
+    ok = callable_row["ticks_per_s"] >= VIRTUAL_TARGET_TICKS_PER_S
+    console.print(
+        f"virtual time, callable step: {_fmt(callable_row['ticks_per_s'])} ticks/s vs "
+        f"{_fmt(VIRTUAL_TARGET_TICKS_PER_S)} -> {_VERDICT[ok]}"
+    )
+    return {
+        "value": callable_row["ticks_per_s"],
+        "limit": VIRTUAL_TARGET_TICKS_PER_S,
+        "ok": ok,
+        "at_least": True,
+    }
 
 
 def write_plot(path: Path, results: list[Result], rate: float, seconds: float) -> None:

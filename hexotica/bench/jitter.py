@@ -31,23 +31,17 @@ import json
 import math
 import os
 import platform
-import re
-import resource
 import shutil
-import subprocess
 import time
-from array import array
 from collections.abc import Callable, Coroutine, Iterator
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-import numpy.typing as npt
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
-from hexotica.errors import HexoticaError
+from hexotica.bench._cyclictest import run_cyclictest
+from hexotica.bench._jitter_samples import BenchError, Recorder, Result
 from hexotica.runtime import (
     FixedRateTask,
     HybridWait,
@@ -60,88 +54,20 @@ HELP = (
     "timer lateness at a fixed rate: naive, absolute, hexotica default/precise, uvloop, cyclictest"
 )
 
-#: the targets of issue 3 for hexotica-precise, checked in the same run
-TARGET_P50_US = 20.0
-TARGET_CPU_PCT = 25.0
-VIRTUAL_TARGET_TICKS_PER_S = 100_000
-
-Floats = npt.NDArray[np.float64]
-
-
-class BenchError(HexoticaError):
-    """The benchmark could not run (a peer failed, an output could not be written)."""
-
-
-@dataclass
-class Result:
-    name: str
-    lateness: Floats  # seconds, one per tick
-    drift: float | None  # seconds
-    missed: int | None
-    cpu: float  # fraction of one core
-    note: str = ""
-
-    def as_dict(self) -> dict[str, Any]:
-        p50, p99, p999 = np.percentile(self.lateness, [50, 99, 99.9]).tolist()
-        return {
-            "name": self.name,
-            "p50_us": round(p50 * 1e6, 2),
-            "p99_us": round(p99 * 1e6, 2),
-            "p999_us": round(p999 * 1e6, 2),
-            "max_us": round(float(self.lateness.max()) * 1e6, 2),
-            "drift_us": None if self.drift is None else round(self.drift * 1e6, 2),
-            "missed": self.missed,
-            "cpu_pct": round(self.cpu * 100, 1),
-            "ticks": int(self.lateness.size),
-            "early_pct": round(float(np.mean(self.lateness < 0)) * 100, 2),
-            "note": self.note,
-        }
-
-
-class _Recorder:
-    """Wake times and deadlines in preallocated arrays (the hot path appends two floats)."""
-
-    def __init__(self, n: int) -> None:
-        self.wake = array("d", bytes(8 * n))
-        self.deadline = array("d", bytes(8 * n))
-        self.n = 0
-
-    def add(self, wake: float, deadline: float) -> None:
-        self.wake[self.n] = wake
-        self.deadline[self.n] = deadline
-        self.n += 1
-
-    def result(self, name: str, cpu: float, missed: int | None, note: str = "") -> Result:
-        wake = np.frombuffer(self.wake, dtype=np.float64)[: self.n]
-        deadline = np.frombuffer(self.deadline, dtype=np.float64)[: self.n]
-        lateness = wake - deadline
-        return Result(name, lateness, _drift(deadline, lateness), missed, cpu, note)
-
-
-def _drift(deadline: Floats, lateness: Floats) -> float:
-    m = max(1, lateness.size // 10)
-    x0, x1 = np.median(deadline[:m]), np.median(deadline[-m:])
-    if x1 <= x0:
-        return 0.0
-    slope = (np.median(lateness[-m:]) - np.median(lateness[:m])) / (x1 - x0)
-    return float(slope * (deadline[-1] - deadline[0]))
-
-
-#: a strategy: (rate_hz, seconds, SCHED_FIFO priority or None) -> its result, None if absent
 Plan = Callable[[float, float, int | None], Result | None]
 
 
 # -- the strategies ------------------------------------------------------------------------------
 
 
-async def _naive(rec: _Recorder, n: int, period: float) -> None:
+async def _naive(rec: Recorder, n: int, period: float) -> None:
     start = time.monotonic()
     for i in range(n):
         rec.add(time.monotonic(), start + i * period)
         await asyncio.sleep(period)
 
 
-async def _absolute(rec: _Recorder, n: int, period: float) -> None:
+async def _absolute(rec: Recorder, n: int, period: float) -> None:
     start = time.monotonic() + period
     for k in range(n):
         deadline = start + k * period
@@ -149,8 +75,8 @@ async def _absolute(rec: _Recorder, n: int, period: float) -> None:
         rec.add(time.monotonic(), deadline)
 
 
-def _fixed_rate(wait: WaitArg) -> Callable[[_Recorder, int, float], Any]:
-    async def main(rec: _Recorder, n: int, period: float) -> FixedRateTask:
+def _fixed_rate(wait: WaitArg) -> Callable[[Recorder, int, float], Any]:
+    async def main(rec: Recorder, n: int, period: float) -> FixedRateTask:
         task: FixedRateTask
 
         def step() -> None:
@@ -184,13 +110,13 @@ def _scheduled(fifo: int | None) -> Iterator[None]:
 def _measure(
     name: str,
     factory: Callable[[], asyncio.AbstractEventLoop] | None,
-    body: Callable[[_Recorder, int, float], Coroutine[Any, Any, Any]],
+    body: Callable[[Recorder, int, float], Coroutine[Any, Any, Any]],
     rate: float,
     seconds: float,
     fifo: int | None,
 ) -> Result:
     n = max(2, round(rate * seconds))
-    rec = _Recorder(n)
+    rec = Recorder(n)
     with asyncio.Runner(loop_factory=factory) as runner:
         runner.run(asyncio.sleep(0))  # create the loop outside the measured interval
         with _scheduled(fifo):
@@ -216,59 +142,11 @@ def _uvloop_factory() -> Callable[[], asyncio.AbstractEventLoop] | None:
     return factory
 
 
-_HIST_LINE = re.compile(r"^(\d+)\s+(\d+)\s*$")
-
-
-def parse_cyclictest(output: str) -> tuple[Floats, float]:
-    """Samples (seconds, 1 us resolution) from ``cyclictest -q -h MAX`` output, and its max.
-
-    Overflows (latencies beyond the histogram) are counted at the reported maximum, an upper
-    bound, so percentiles above the histogram's range read high, never low.
-    """
-    buckets, counts = [], []
-    max_us = overflows = 0
-    for line in output.splitlines():
-        if m := _HIST_LINE.match(line):
-            buckets.append(int(m[1]))
-            counts.append(int(m[2]))
-        elif line.startswith("# Max Latencies:"):
-            max_us = max(int(v) for v in line.split(":")[1].split())
-        elif line.startswith("# Histogram Overflows:"):
-            overflows = sum(int(v) for v in line.split(":")[1].split())
-    if not buckets or sum(counts) + overflows == 0:
-        raise BenchError("cyclictest printed no histogram")
-    samples = np.repeat(np.array(buckets, dtype=np.float64), counts)
-    samples = np.concatenate((samples, np.full(overflows, float(max_us))))
-    return samples * 1e-6, max_us * 1e-6
-
-
-def _cyclictest(rate: float, seconds: float, fifo: int | None) -> Result | None:
-    exe = shutil.which("cyclictest")
-    if exe is None:
-        return None
-    period_us = max(1, round(1e6 / rate))
-    loops = max(2, round(rate * seconds))
-    cmd = [exe, "-m", "-q", "-t1", f"-i{period_us}", f"-l{loops}", "-h10000"]
-    if fifo is not None:
-        cmd.append(f"-p{fifo}")
-    before, wall0 = resource.getrusage(resource.RUSAGE_CHILDREN), time.monotonic()
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=3 * seconds + 30)
-    if proc.returncode != 0 and "-m" in cmd:  # mlockall needs privileges: try without
-        cmd.remove("-m")
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=3 * seconds + 30)
-    if proc.returncode != 0:
-        raise BenchError(f"cyclictest failed ({proc.returncode}): {proc.stderr.strip()[:200]}")
-    after, wall = resource.getrusage(resource.RUSAGE_CHILDREN), time.monotonic() - wall0
-    cpu = (after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime) / wall
-    samples, _ = parse_cyclictest(proc.stdout)
-    return Result("cyclictest", samples, None, None, cpu, "C reference (rt-tests)")
-
-
 def _strategies() -> list[tuple[str, Plan]]:
     def plan(
         name: str,
         factory: Callable[[], asyncio.AbstractEventLoop] | None,
-        body: Callable[[_Recorder, int, float], Coroutine[Any, Any, Any]],
+        body: Callable[[Recorder, int, float], Coroutine[Any, Any, Any]],
     ) -> tuple[str, Plan]:
         return name, lambda rate, seconds, fifo: _measure(name, factory, body, rate, seconds, fifo)
 
@@ -284,7 +162,7 @@ def _strategies() -> list[tuple[str, Plan]]:
     if uv is not None:
         plans.append(plan("uvloop", uv, _absolute))
     if shutil.which("cyclictest"):
-        plans.append(("cyclictest", _cyclictest))
+        plans.append(("cyclictest", run_cyclictest))
     return plans
 
 

@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 
 from hexotica.app import cli
-from hexotica.bench import jitter
+from hexotica.bench import _cyclictest, jitter
 from hexotica.bench._jitter_report import print_report
+from hexotica.bench._jitter_samples import BenchError, Recorder
 
 CYCLICTEST_OUTPUT = """\
 # /dev/cpu_dma_latency set to 0us
@@ -25,19 +26,19 @@ CYCLICTEST_OUTPUT = """\
 
 
 def test_cyclictest_histogram_becomes_samples_with_overflows_at_the_max() -> None:
-    samples, max_s = jitter.parse_cyclictest(CYCLICTEST_OUTPUT)
+    samples, max_s = _cyclictest.parse_cyclictest(CYCLICTEST_OUTPUT)
     expected_us = [68] + [69] * 26 + [70] * 3 + [412] * 2 + [33547] * 3
     np.testing.assert_allclose(samples * 1e6, expected_us)
     assert max_s == pytest.approx(0.033547)
 
 
 def test_cyclictest_without_histogram_is_an_error() -> None:
-    with pytest.raises(jitter.BenchError, match="no histogram"):
-        jitter.parse_cyclictest("# /dev/cpu_dma_latency set to 0us\n")
+    with pytest.raises(BenchError, match="no histogram"):
+        _cyclictest.parse_cyclictest("# /dev/cpu_dma_latency set to 0us\n")
 
 
 def test_recorder_drift_is_the_lateness_trend_not_one_late_tick() -> None:
-    rec = jitter._Recorder(1000)
+    rec = Recorder(1000)
     for i in range(1000):  # a loop that slips 1 us per tick, with one very late tick
         deadline = i * 1e-3
         rec.add(deadline + i * 1e-6 + (5e-3 if i == 999 else 0.0), deadline)
