@@ -179,15 +179,16 @@ class HybridWait:
             await asyncio.sleep(max(0.0, deadline - loop.time()))
             return
         coarse = self.coarse_time(deadline)
-        if coarse > loop.time():
+        now = loop.time()
+        if coarse > now:
             fut: asyncio.Future[None] = loop.create_future()
             handle = loop.call_at(coarse, _resolve, fut)
             try:
                 await fut
             finally:
                 handle.cancel()
-        now = loop.time()
-        self.woke(coarse, now, deadline)
+            now = loop.time()
+            self.woke(coarse, now, deadline)
         start = now
         while now < deadline:
             await asyncio.sleep(0)

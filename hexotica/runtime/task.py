@@ -216,8 +216,13 @@ class FixedRateTask:
         if wait is None:
             self._handle = self._loop.call_at(deadline, self._fire)
         else:
-            self._coarse_at = wait.coarse_time(deadline)
-            self._handle = self._loop.call_at(self._coarse_at, self._coarse_wake)
+            self._coarse_at = coarse = wait.coarse_time(deadline)
+            now = self._loop.time()
+            if coarse > now:
+                self._handle = self._loop.call_at(coarse, self._coarse_wake)
+            else:  # already within the margin (tick 0, or after an overrun): no sleep to measure
+                self._spin_from = now
+                self._handle = self._loop.call_soon(self._spin)
 
     def _coarse_wake(self) -> None:
         wait = self._wait
@@ -305,7 +310,8 @@ class FixedRateTask:
     async def _sleep_until(self, loop: asyncio.AbstractEventLoop, deadline: float) -> None:
         wait = self._wait
         coarse = deadline if wait is None else wait.coarse_time(deadline)
-        if coarse > loop.time():
+        slept = coarse > loop.time()
+        if slept:
             fut: asyncio.Future[None] = loop.create_future()
             handle = loop.call_at(coarse, _resolve, fut)
             self._done, self._handle = fut, handle
@@ -317,7 +323,8 @@ class FixedRateTask:
         if wait is None or self._stop_requested:
             return
         now = loop.time()
-        wait.woke(coarse, now, deadline)
+        if slept:  # only a real sleep tells how late the OS wakes us
+            wait.woke(coarse, now, deadline)
         start = now
         while now < deadline and not self._stop_requested:
             await asyncio.sleep(0)

@@ -167,3 +167,56 @@ def test_auto_uses_plain_timers_on_an_ordinary_loop() -> None:
         return task.wait
 
     assert asyncio.run(main()) is None
+
+
+def test_coroutine_step_with_a_hybrid_wait_runs_on_time() -> None:
+    wait = HybridWait(margin=400e-6)
+
+    async def step() -> None:
+        await asyncio.sleep(0)
+
+    task = FixedRateTask(step, 1000.0, wait=wait)
+
+    async def main() -> None:
+        running = task.start()
+        await asyncio.sleep(0.5)
+        task.stop()
+        await running
+
+    _run_busy(main)
+    assert task.ticks >= 495
+    assert np.percentile(task.stats.lateness_samples(), 50) <= POLL_COST
+    assert wait.waits == task.ticks - 1  # tick 0 is due at once
+    assert wait.spin_time > 0
+
+
+@pytest.mark.parametrize("coroutine", [False, True])
+def test_stop_while_spinning_cancels_the_spin(coroutine: bool) -> None:
+    calls = 0
+
+    def sync_step() -> None:
+        nonlocal calls
+        calls += 1
+
+    async def async_step() -> None:
+        sync_step()
+
+    task = FixedRateTask(
+        async_step if coroutine else sync_step, 1000.0, wait=HybridWait(margin=400e-6)
+    )
+
+    async def main() -> None:
+        running = task.start()
+        await asyncio.sleep(0.0107)  # inside tick 11's spin window (10.6 .. 11.0 ms)
+        task.stop()
+        await running
+        assert task.wait is not None
+        spun = task.wait.spin_time
+        await asyncio.sleep(0.01)
+        assert task.wait.spin_time == spun
+        loop = asyncio.get_running_loop()
+        assert not [h for h in loop._scheduled if not h.cancelled()]  # type: ignore[attr-defined]
+
+    with asyncio.Runner(loop_factory=lambda: _BusyClockLoop(poll_cost=POLL_COST)) as runner:
+        runner.run(main())
+    assert calls == 11  # ticks 0..10; tick 11 never ran
