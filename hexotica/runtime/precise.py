@@ -130,6 +130,13 @@ class HybridWait:
     def adaptive(self) -> bool:
         return self._adaptive
 
+    def __repr__(self) -> str:
+        mode = "adaptive" if self._adaptive else "fixed"
+        return (
+            f"<HybridWait {mode} margin={self.margin * 1e6:.0f}us waits={self.waits} "
+            f"late={self.late_wakes} spin={self.spin_fraction:.1%}>"
+        )
+
     @property
     def spin_fraction(self) -> float:
         """Time spent spinning / time since the first coarse wake: the CPU this wait costs."""

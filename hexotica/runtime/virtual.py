@@ -8,8 +8,8 @@ there is nothing at all. :class:`VirtualEventLoop` keeps the standard loop and s
 for one that, instead of sleeping, first polls the real file descriptors with timeout 0 and, if
 none is ready, advances the loop's virtual clock to that earliest timer and returns at once. The
 loop then finds the timer due and runs it. Nothing else of asyncio is replaced, so ``sleep``,
-``wait_for``/``timeout``, queues, events, locks, subprocess-free streams over socketpairs or
-in-memory transports all work, at the CPU's speed.
+``wait_for``/``timeout``, queues, events, locks, and streams over socketpairs or in-memory
+transports all work, at the CPU's speed.
 
 Rules kept:
 
@@ -21,7 +21,10 @@ Rules kept:
   thread or a real file descriptor can end it, exactly as on a real loop. Threads
   (``run_in_executor``, ``to_thread``) run in real time; virtual time does not wait for them.
 - ``wake_latency`` (optional, seeded by the caller) is added to every jump, to replay an OS that
-  wakes late, deterministically.
+  wakes late, deterministically; ``poll_cost`` makes busy loop iterations cost time, so that a
+  busy-wait can be tested too.
+- Real I/O is data the kernel already holds (a socketpair's peer wrote it): it is seen by the
+  zero-timeout poll before any jump, so it arrives at the same virtual instant on every run.
 """
 
 from __future__ import annotations
