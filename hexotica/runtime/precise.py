@@ -7,7 +7,8 @@ Two things make an asyncio timer late on Linux:
 1. CPython's epoll and poll selectors round every timeout *up* to whole milliseconds, so a timer
    on the default loop fires 0..1 ms late before the OS even starts waking the thread.
    ``select()`` takes a ``timeval``: :class:`PreciseEventLoop` is the standard selector loop on
-   ``selectors.SelectSelector``, which removes that rounding (measured here: p50 565 us -> 110 us).
+   ``selectors.SelectSelector``, which removes that rounding (measured here: p50 565 us -> 110 us),
+   and it lowers the thread's timer slack, the up-to-50 us by which Linux defers wake-ups.
 2. The OS (a shared VM here) wakes a sleeping thread 60-100 us late at the median, with a long
    tail. No timeout fixes that; only being awake already does. :class:`HybridWait` sleeps until a
    *margin* before the deadline, then yields to the loop (``sleep(0)``, or ``call_soon`` in a
@@ -26,8 +27,11 @@ On a virtual loop a hybrid wait is a plain timer wait: spinning would never see 
 from __future__ import annotations
 
 import asyncio
+import ctypes
 import math
 import selectors
+import sys
+import threading
 from collections.abc import Coroutine
 from typing import Any, TypeVar, final
 
@@ -37,6 +41,11 @@ T = TypeVar("T")
 class PreciseEventLoop(asyncio.SelectorEventLoop):
     """The standard selector event loop on ``select()``, whose timeouts have microsecond resolution.
 
+    ``timer_slack_ns`` (Linux; default 1 ns, None leaves it alone): the kernel may defer a
+    sleeping thread's wake-up by its *timer slack* (50 us by default) to batch wake-ups; the loop
+    sets the slack of the thread that creates it while it is open and restores it on
+    :meth:`close`. Measured here it halves the median oversleep of a 500 us sleep (95 -> 45 us).
+
     ``select()`` handles file descriptors below ``FD_SETSIZE`` (1024) only: fine for a robot's few
     serial ports and sockets, not for a server with thousands of connections.
     """
@@ -44,13 +53,53 @@ class PreciseEventLoop(asyncio.SelectorEventLoop):
     #: FixedRateTask reads this: its default wait here is an adaptive :class:`HybridWait`.
     prefers_hybrid_wait = True
 
-    def __init__(self) -> None:
+    def __init__(self, *, timer_slack_ns: int | None = 1) -> None:
         super().__init__(selectors.SelectSelector())
+        self._slack_thread = threading.get_ident()
+        self._slack_before = None if timer_slack_ns is None else _set_timer_slack(timer_slack_ns)
+
+    @property
+    def timer_slack_ns(self) -> int | None:
+        """The calling thread's timer slack now (Linux), None where it cannot be read."""
+        return _get_timer_slack()
+
+    def close(self) -> None:
+        if self._slack_before is not None and threading.get_ident() == self._slack_thread:
+            _set_timer_slack(self._slack_before)
+            self._slack_before = None
+        super().close()
 
 
-def precise_loop_factory() -> PreciseEventLoop:
+_PR_SET_TIMERSLACK, _PR_GET_TIMERSLACK = 29, 30
+
+
+def _prctl() -> Any:
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        return ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+
+
+def _get_timer_slack() -> int | None:
+    prctl = _prctl()
+    value = -1 if prctl is None else int(prctl(_PR_GET_TIMERSLACK, 0, 0, 0, 0))
+    return value if value >= 0 else None
+
+
+def _set_timer_slack(ns: int) -> int | None:
+    """Set this thread's timer slack; return the previous value (None: not supported here)."""
+    before = _get_timer_slack()
+    prctl = _prctl()
+    if before is None or prctl is None or prctl(_PR_SET_TIMERSLACK, max(1, ns), 0, 0, 0) != 0:
+        return None
+    return before
+
+
+def precise_loop_factory(*, timer_slack_ns: int | None = 1) -> PreciseEventLoop:
     """A new :class:`PreciseEventLoop`; usable as ``asyncio.Runner(loop_factory=...)``."""
-    return PreciseEventLoop()
+    return PreciseEventLoop(timer_slack_ns=timer_slack_ns)
 
 
 def run_precise(main: Coroutine[Any, Any, T], *, debug: bool = False) -> T:
@@ -73,16 +122,20 @@ class HybridWait:
 
     __slots__ = (
         "_adaptive",
+        "_first_deadline",
         "_guard",
+        "_last_deadline",
         "_max_margin",
+        "_min_gap",
         "_oversleep",
         "_quantile",
+        "_scale",
         "_since_update",
+        "_span_at_update",
+        "_spin_at_update",
         "_spin_budget",
         "_update_every",
         "_window",
-        "first_wake",
-        "last_wake",
         "late_wakes",
         "margin",
         "spin_time",
@@ -118,13 +171,19 @@ class HybridWait:
         self._update_every = update_every
         self._oversleep: list[float] = []
         self._since_update = 0
-        #: coarse wakes so far, and those that woke after the deadline already
+        #: the schedule seen through coarse_time(): its span, and its period (smallest gap)
+        self._first_deadline = math.nan
+        self._last_deadline = math.nan
+        self._min_gap = math.inf
+        #: feedback on the measured spin: < 1 while spinning exceeded the budget
+        self._scale = 1.0
+        self._spin_at_update = 0.0
+        self._span_at_update = 0.0
+        #: coarse sleeps so far, and those that woke after the deadline already
         self.waits = 0
         self.late_wakes = 0
-        #: seconds spent yielding between the coarse wake and the deadline
+        #: seconds spent yielding until deadlines
         self.spin_time = 0.0
-        self.first_wake = math.nan
-        self.last_wake = math.nan
 
     @property
     def adaptive(self) -> bool:
@@ -138,46 +197,68 @@ class HybridWait:
         )
 
     @property
+    def _span(self) -> float:
+        return self._last_deadline - self._first_deadline
+
+    @property
     def spin_fraction(self) -> float:
-        """Time spent spinning / time since the first coarse wake: the CPU this wait costs."""
-        elapsed = self.last_wake - self.first_wake
-        return self.spin_time / elapsed if elapsed > 0 else math.nan
+        """Time spent spinning / time covered by the deadlines so far: the CPU this wait costs."""
+        span = self._span
+        return self.spin_time / span if span > 0 else math.nan
 
     def coarse_time(self, deadline: float) -> float:
-        """When to set the coarse timer for ``deadline``."""
+        """When to set the coarse timer for ``deadline`` (called once per deadline; hot path)."""
+        last = self._last_deadline
+        if last != last:  # nan: the first deadline
+            self._first_deadline = deadline
+        elif 0 < deadline - last < self._min_gap:
+            self._min_gap = deadline - last
+        self._last_deadline = deadline
+        if self._adaptive:
+            # Updating here, not on wakes, so that a margin too wide to ever sleep still adapts.
+            self._since_update += 1
+            if self._since_update >= self._update_every:
+                self._since_update = 0
+                self._update_margin()
         return deadline - self.margin
 
     def woke(self, armed_at: float, now: float, deadline: float) -> None:
-        """Account a coarse wake at ``now`` of a timer set for ``armed_at`` (hot path)."""
+        """Account a coarse sleep, set for ``armed_at``, that woke at ``now`` (hot path)."""
         self.waits += 1
-        if self.waits == 1:
-            self.first_wake = now
-        self.last_wake = now
         if now >= deadline:
             self.late_wakes += 1
-        if not self._adaptive:
-            return
-        samples = self._oversleep
-        samples.append(now - armed_at)
-        if len(samples) > self._window:
-            del samples[0]
-        self._since_update += 1
-        if self._since_update >= self._update_every:
-            self._since_update = 0
-            self._update_margin()
+        if self._adaptive:
+            samples = self._oversleep
+            samples.append(now - armed_at)
+            if len(samples) > self._window:
+                del samples[0]
 
     def spun(self, seconds: float) -> None:
         """Account ``seconds`` spent yielding until the deadline."""
         self.spin_time += seconds
 
     def _update_margin(self) -> None:
+        interval = self._min_gap
+        if not self._oversleep or interval == math.inf:
+            return
+        budget = self._spin_budget
+        # Feedback: ticks that found the deadline already within the margin spin without a
+        # sleep sample, so the prediction below can undershoot; measured spin corrects it.
+        span, spin = self._span, self.spin_time
+        window_span = span - self._span_at_update
+        if window_span > 0:
+            measured = (spin - self._spin_at_update) / window_span
+            if measured > budget:
+                self._scale *= budget / measured
+            else:
+                self._scale = min(1.0, self._scale * 1.05)
+        self._span_at_update, self._spin_at_update = span, spin
         samples = sorted(self._oversleep)
         n = len(samples)
         wanted = samples[min(n - 1, math.ceil(self._quantile * n) - 1)] + self._guard
-        wanted = min(wanted, self._max_margin)
-        interval = (self.last_wake - self.first_wake) / max(1, self.waits - 1)
-        allowed = _margin_for_spin(samples, self._spin_budget * interval)
-        self.margin = max(0.0, min(wanted, allowed))
+        allowed = _margin_for_spin(samples, budget * interval)
+        target = min(wanted, allowed, self._max_margin, 0.9 * interval)
+        self.margin = max(0.0, target * self._scale)
 
     async def sleep_until(self, deadline: float) -> None:
         """Return at the first loop iteration at or after ``deadline`` (loop time)."""

@@ -220,3 +220,22 @@ def test_stop_while_spinning_cancels_the_spin(coroutine: bool) -> None:
     with asyncio.Runner(loop_factory=lambda: _BusyClockLoop(poll_cost=POLL_COST)) as runner:
         runner.run(main())
     assert calls == 11  # ticks 0..10; tick 11 never ran
+
+
+def test_precise_loop_lowers_the_timer_slack_while_open_and_restores_it() -> None:
+    from hexotica.runtime.precise import _get_timer_slack
+
+    before = _get_timer_slack()
+    if before is None:
+        pytest.skip("timer slack is a Linux prctl")
+    loop = PreciseEventLoop()
+    try:
+        assert loop.timer_slack_ns == 1
+    finally:
+        loop.close()
+    assert _get_timer_slack() == before
+    untouched = PreciseEventLoop(timer_slack_ns=None)
+    try:
+        assert untouched.timer_slack_ns == before
+    finally:
+        untouched.close()
