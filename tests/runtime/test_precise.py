@@ -239,3 +239,26 @@ def test_precise_loop_lowers_the_timer_slack_while_open_and_restores_it() -> Non
         assert untouched.timer_slack_ns == before
     finally:
         untouched.close()
+
+
+def test_adaptive_margin_stays_within_budget_when_wakes_are_late_by_up_to_a_period() -> None:
+    """Like epoll's whole-millisecond rounding: the margin must not grow past the period."""
+    rng = random.Random(5)
+    wait = HybridWait()
+    task = FixedRateTask(lambda: None, 1000.0, wait=wait)
+
+    async def main() -> None:
+        running = task.start()
+        await asyncio.sleep(3.0)
+        task.stop()
+        await running
+
+    with asyncio.Runner(
+        loop_factory=lambda: _BusyClockLoop(
+            wake_latency=lambda: rng.uniform(0, 1e-3), poll_cost=POLL_COST
+        )
+    ) as runner:
+        runner.run(main())
+    assert wait.margin < 0.9e-3
+    assert wait.spin_fraction < 0.12 * 1.5
+    assert wait.waits > task.ticks / 3  # it still sleeps, so it keeps learning
