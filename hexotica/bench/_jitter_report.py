@@ -142,7 +142,7 @@ def write_plot(path: Path, results: list[Result], rate: float, seconds: float) -
         tail = 1.0 - y + 1.0 / x.size  # the last sample stays visible on a log axis
         tail_ax.step(x, tail, where="post", color=line.get_color(), linewidth=1.4)
     cdf_ax.axvline(20, color="grey", linestyle=":", linewidth=1)
-    cdf_ax.text(21, 0.95, "20 us", color="grey")
+    cdf_ax.text(22, 0.5, "20 us target (p50)", color="grey", rotation=90, va="center")
     cdf_ax.set(
         xscale="log",
         xlabel=f"lateness (us, log; early or < {PLOT_FLOOR_US:g} us drawn at {PLOT_FLOOR_US:g})",
