@@ -9,7 +9,7 @@ drift (the seed's ``leg_handler`` interrupt had a hardware timer for that; we ha
 Two engines, picked from the step:
 
 - a plain callable runs straight from a timer callback that re-arms itself with
-  ``loop.call_at``: no coroutine, no Task, no Future per tick (the cheap path, ~3x faster on
+  ``loop.call_at``: no coroutine, no Task, no Future per tick (the cheap path, 2-4x faster on
   virtual time, and the one meant for control steps);
 - a coroutine function runs inside :meth:`FixedRateTask.run`'s own task, awaited once per tick.
 
