@@ -24,7 +24,8 @@ from hexotica import __version__
 from hexotica.errors import HexoticaError
 
 #: subcommand -> (module, one-line help). The module is imported only when chosen.
-COMMANDS: dict[str, tuple[str, str]] = {}
+COMMANDS: dict[str, tuple[str, str]] = {
+}
 
 #: ``hexotica bench NAME`` -> (module, one-line help).
 BENCHES: dict[str, tuple[str, str]] = {
