@@ -17,8 +17,10 @@ Two things make an asyncio timer late on Linux:
 
 The margin trades CPU for precision. Adaptive mode (the default) keeps the last ``window``
 *oversleeps* (how late the coarse sleep woke) and picks the margin that covers their
-``quantile`` (p99 by default), lowered if needed so that the predicted spinning, from the same
-samples and the observed interval between waits, stays within ``spin_budget`` of one core. The
+``quantile`` (p99 by default), lowered if needed so that the spinning predicted from the same
+samples stays within ``spin_budget`` of the schedule's period; the spin actually measured feeds
+back (a tick that finds its deadline already inside the margin spins without a sleep sample).
+It adapts on every deadline, not on wakes, so a margin too wide to sleep still comes down. The
 cost is reported beside the precision: :attr:`HybridWait.spin_fraction`.
 
 On a virtual loop a hybrid wait is a plain timer wait: spinning would never see the clock move.
