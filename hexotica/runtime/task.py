@@ -9,8 +9,8 @@ drift (the seed's ``leg_handler`` interrupt had a hardware timer for that; we ha
 Two engines, picked from the step:
 
 - a plain callable runs straight from a timer callback that re-arms itself with
-  ``loop.call_at``: no coroutine, no Task, no Future per tick (the cheap path, ~3x faster on
-  virtual time, and the one the leg controllers use);
+  ``loop.call_at``: no coroutine, no Task, no Future per tick (the cheap path, 2-4x faster on
+  virtual time, and the one meant for control steps);
 - a coroutine function runs inside :meth:`FixedRateTask.run`'s own task, awaited once per tick.
 
 Waiting for a deadline is a plain timer, or a :class:`~hexotica.runtime.HybridWait` (sleep to a
@@ -23,7 +23,8 @@ Overrun (the step ended after the next deadline, or the loop woke after it): wit
 in ``stats.missed``; there is never a burst. With ``Overrun.CATCH_UP`` every tick runs, in order,
 as fast as possible until the schedule is met again.
 
-Lifecycle: IDLE -> RUNNING (inside :meth:`run`) -> STOPPED. :meth:`stop` lets a running step finish
+Lifecycle: IDLE -> (STARTING, after :meth:`start`) -> RUNNING (inside :meth:`run`) -> STOPPED.
+:meth:`stop` lets a running step finish
 and then makes :meth:`run` return; cancelling the task running :meth:`run` cancels the pending
 timer (and, for a coroutine step, the step itself) and leaves nothing scheduled. An exception
 from the step stops the task and propagates out of :meth:`run`. A stopped task may run again.
@@ -99,7 +100,7 @@ class FixedRateTask:
         self._wait_arg = wait
         self._wait: HybridWait | None = None
         self._is_coroutine = inspect.iscoroutinefunction(step)
-        self._loop: asyncio.AbstractEventLoop | None = None
+        self._loop: asyncio.AbstractEventLoop  # set by run()
         self._start = 0.0
         self._k = 0
         self._stop_requested = False
@@ -125,7 +126,15 @@ class FixedRateTask:
         loop = asyncio.get_running_loop()
         if self.state is not TaskState.RUNNING:
             self.state = TaskState.STARTING
-        return loop.create_task(self.run(), name=self.name)
+        task = loop.create_task(self.run(), name=self.name)
+        task.add_done_callback(self._start_done)
+        return task
+
+    def _start_done(self, _: asyncio.Task[None]) -> None:
+        # Cancelled before run() began: nothing ran, so nothing else would leave STARTING.
+        if self.state is TaskState.STARTING:
+            self.state = TaskState.STOPPED
+            self._stop_requested = False
 
     def stop(self) -> None:
         """Let the running step finish, run no further tick, make :meth:`run` return."""
@@ -203,46 +212,54 @@ class FixedRateTask:
     # -- callback engine (plain callables) -----------------------------------------------------
 
     def _arm(self, deadline: float) -> None:
-        loop = cast(asyncio.AbstractEventLoop, self._loop)
         wait = self._wait
         if wait is None:
-            self._handle = loop.call_at(deadline, self._fire)
+            self._handle = self._loop.call_at(deadline, self._fire)
         else:
-            self._coarse_at = wait.coarse_time(deadline)
-            self._handle = loop.call_at(self._coarse_at, self._coarse_wake)
+            self._coarse_at = coarse = wait.coarse_time(deadline)
+            now = self._loop.time()
+            if coarse > now:
+                self._handle = self._loop.call_at(coarse, self._coarse_wake)
+            else:  # already within the margin (tick 0, or after an overrun): no sleep to measure
+                self._spin_from = now
+                self._handle = self._loop.call_soon(self._spin)
 
     def _coarse_wake(self) -> None:
-        loop = cast(asyncio.AbstractEventLoop, self._loop)
-        wait = cast(HybridWait, self._wait)
-        now = loop.time()
+        wait = self._wait
+        assert wait is not None
+        now = self._loop.time()
         deadline = self._deadline_of(self._k)
         wait.woke(self._coarse_at, now, deadline)
         if now >= deadline:
             self._fire()
         else:
             self._spin_from = now
-            self._handle = loop.call_soon(self._spin)
+            self._handle = self._loop.call_soon(self._spin)
 
     def _spin(self) -> None:
-        loop = cast(asyncio.AbstractEventLoop, self._loop)
-        now = loop.time()
+        now = self._loop.time()
         if now >= self._deadline_of(self._k):
-            cast(HybridWait, self._wait).spun(now - self._spin_from)
+            assert self._wait is not None
+            self._wait.spun(now - self._spin_from)
             self._fire()
         else:
-            self._handle = loop.call_soon(self._spin)
+            self._handle = self._loop.call_soon(self._spin)
 
     def _fire(self) -> None:
-        loop = cast(asyncio.AbstractEventLoop, self._loop)
+        # The hot path of the whole runtime: keep it to plain arithmetic and attribute access.
         self._handle = None
-        now = loop.time()
-        k = self._due_tick(self._k, now)
-        deadline = self._deadline_of(k)
+        time = self._loop.time
+        now = time()
+        start, rate = self._start, self.rate_hz
+        k = self._k
+        if now >= start + (k + 1) / rate:
+            k = self._due_tick(k, now)
+        deadline = start + k / rate
         self.deadline = deadline
         t0 = perf_counter()
         try:
             result = self.step()
-            if inspect.isawaitable(result):
+            if result is not None and inspect.isawaitable(result):
                 if inspect.iscoroutine(result):
                     result.close()
                 raise TypeError(
@@ -257,13 +274,13 @@ class FixedRateTask:
         self.stats.record(now - deadline, perf_counter() - t0)
         if self._stop_requested:
             return
-        end = loop.time()
+        end = time()
         k += 1
-        if end > self._deadline_of(k):
+        if end > start + k / rate:
             self.stats.overruns += 1
             k = self._due_tick(k, end)
         self._k = k
-        self._arm(self._deadline_of(k))
+        self._arm(start + k / rate)
 
     # -- coroutine engine ----------------------------------------------------------------------
 
@@ -293,7 +310,8 @@ class FixedRateTask:
     async def _sleep_until(self, loop: asyncio.AbstractEventLoop, deadline: float) -> None:
         wait = self._wait
         coarse = deadline if wait is None else wait.coarse_time(deadline)
-        if coarse > loop.time():
+        slept = coarse > loop.time()
+        if slept:
             fut: asyncio.Future[None] = loop.create_future()
             handle = loop.call_at(coarse, _resolve, fut)
             self._done, self._handle = fut, handle
@@ -305,7 +323,8 @@ class FixedRateTask:
         if wait is None or self._stop_requested:
             return
         now = loop.time()
-        wait.woke(coarse, now, deadline)
+        if slept:  # only a real sleep tells how late the OS wakes us
+            wait.woke(coarse, now, deadline)
         start = now
         while now < deadline and not self._stop_requested:
             await asyncio.sleep(0)
