@@ -6,6 +6,10 @@ description gives ``--address`` (or ``--legs K`` of them) on simulated joints, a
 PROTOCOL.md requests. QUIT (addressed or broadcast) makes it acknowledge, stop its legs and
 exit 0; Ctrl-C stops it the same way (exit 130). On a terminal a status line shows what it
 has served and what each leg is doing.
+
+It runs on the precise loop by default: the stock epoll loop rounds every timer up to whole
+milliseconds, which makes a 1 kHz ``leg_handler_pid`` skip about one tick in eight
+(``hexotica bench jitter`` shows it); ``--loop default`` is there for comparison.
 """
 
 from __future__ import annotations
@@ -45,6 +49,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--echo", action="store_true", help="strip the local echo of a two-wire adapter"
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of the simulated pots' noise")
+    parser.add_argument(
+        "--loop",
+        choices=("precise", "default"),
+        default="precise",
+        help="event loop: precise (us timers + sleep-then-yield, holds 1 kHz; ~20%% of a core) "
+        "or default (asyncio's own; epoll rounds timers to whole ms, so the 1 kHz PD task "
+        "skips ticks)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -63,6 +75,10 @@ def run(args: argparse.Namespace) -> int:
             f"--address {args.address} is not in {desc.source}'s topology (addresses "
             f"{addresses}); pass --legs K to drive K legs anyway"
         )
+    if args.loop == "precise":
+        from hexotica.runtime import run_precise
+
+        return run_precise(_serve(args, desc))
     return asyncio.run(_serve(args, desc))
 
 
