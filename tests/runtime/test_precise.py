@@ -167,3 +167,98 @@ def test_auto_uses_plain_timers_on_an_ordinary_loop() -> None:
         return task.wait
 
     assert asyncio.run(main()) is None
+
+
+def test_coroutine_step_with_a_hybrid_wait_runs_on_time() -> None:
+    wait = HybridWait(margin=400e-6)
+
+    async def step() -> None:
+        await asyncio.sleep(0)
+
+    task = FixedRateTask(step, 1000.0, wait=wait)
+
+    async def main() -> None:
+        running = task.start()
+        await asyncio.sleep(0.5)
+        task.stop()
+        await running
+
+    _run_busy(main)
+    assert task.ticks >= 495
+    assert np.percentile(task.stats.lateness_samples(), 50) <= POLL_COST
+    assert wait.waits == task.ticks - 1  # tick 0 is due at once
+    assert wait.spin_time > 0
+
+
+@pytest.mark.parametrize("coroutine", [False, True])
+def test_stop_while_spinning_cancels_the_spin(coroutine: bool) -> None:
+    calls = 0
+
+    def sync_step() -> None:
+        nonlocal calls
+        calls += 1
+
+    async def async_step() -> None:
+        sync_step()
+
+    task = FixedRateTask(
+        async_step if coroutine else sync_step, 1000.0, wait=HybridWait(margin=400e-6)
+    )
+
+    async def main() -> None:
+        running = task.start()
+        await asyncio.sleep(0.0107)  # inside tick 11's spin window (10.6 .. 11.0 ms)
+        task.stop()
+        await running
+        assert task.wait is not None
+        spun = task.wait.spin_time
+        await asyncio.sleep(0.01)
+        assert task.wait.spin_time == spun
+        loop = asyncio.get_running_loop()
+        assert not [h for h in loop._scheduled if not h.cancelled()]  # type: ignore[attr-defined]
+
+    with asyncio.Runner(loop_factory=lambda: _BusyClockLoop(poll_cost=POLL_COST)) as runner:
+        runner.run(main())
+    assert calls == 11  # ticks 0..10; tick 11 never ran
+
+
+def test_precise_loop_lowers_the_timer_slack_while_open_and_restores_it() -> None:
+    from hexotica.runtime.precise import _get_timer_slack
+
+    before = _get_timer_slack()
+    if before is None:
+        pytest.skip("timer slack is a Linux prctl")
+    loop = PreciseEventLoop()
+    try:
+        assert loop.timer_slack_ns == 1
+    finally:
+        loop.close()
+    assert _get_timer_slack() == before
+    untouched = PreciseEventLoop(timer_slack_ns=None)
+    try:
+        assert untouched.timer_slack_ns == before
+    finally:
+        untouched.close()
+
+
+def test_adaptive_margin_stays_within_budget_when_wakes_are_late_by_up_to_a_period() -> None:
+    """Like epoll's whole-millisecond rounding: the margin must not grow past the period."""
+    rng = random.Random(5)
+    wait = HybridWait()
+    task = FixedRateTask(lambda: None, 1000.0, wait=wait)
+
+    async def main() -> None:
+        running = task.start()
+        await asyncio.sleep(3.0)
+        task.stop()
+        await running
+
+    with asyncio.Runner(
+        loop_factory=lambda: _BusyClockLoop(
+            wake_latency=lambda: rng.uniform(0, 1e-3), poll_cost=POLL_COST
+        )
+    ) as runner:
+        runner.run(main())
+    assert wait.margin < 0.9e-3
+    assert wait.spin_fraction < 0.12 * 1.5
+    assert wait.waits > task.ticks / 3  # it still sleeps, so it keeps learning
