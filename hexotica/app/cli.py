@@ -28,6 +28,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "fuzz": ("hexotica.app.fuzz", "fuzz the protocol decoder with random and mutated byte streams"),
     "bus": ("hexotica.app.bus_hub", "run a bus hub: each TCP connection is a drop on one line"),
     "slave": ("hexotica.app.slave", "run one leg slave on simulated joints until QUIT"),
+    "master": ("hexotica.app.master", "walk the robot: drive slaves in other processes"),
 }
 
 #: ``hexotica bench NAME`` -> (module, one-line help).
