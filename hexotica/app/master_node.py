@@ -212,6 +212,7 @@ class BusMaster:
         self._unreachable: set[int] = set()
         self._lock = asyncio.Lock()
         self._inflight: _InFlight | None = None
+        self._abandoned: tuple[asyncio.Future[Message], float] | None = None
         self._reader: asyncio.Task[None] | None = None
         self._link_error: BaseException | None = None
         #: loop time of the last bytes heard (for the quiet gap before a retry)
@@ -355,8 +356,10 @@ class BusMaster:
         window = self.reply_window(len(wire))
         attempts = 1 if addr in self._unreachable else 1 + self.retries
         future: asyncio.Future[Message] = loop.create_future()
+        await self._settle()
         self._inflight = _InFlight(addr, seq, future)
         first = loop.time()
+        deadline = math.inf  # until the first write
         try:
             for attempt in range(attempts):
                 if attempt:
@@ -365,8 +368,8 @@ class BusMaster:
                 if self._link_error is not None:
                     raise self._link_error
                 sent = loop.time()
-                await self.stream.write(wire)
                 deadline = sent + window
+                await self.stream.write(wire)
                 try:
                     async with asyncio.timeout_at(deadline):
                         reply = await asyncio.shield(future)
@@ -378,14 +381,41 @@ class BusMaster:
                     continue
                 return self._accept(addr, message, reply, loop.time() - first)
             # (a reply is only waited for until the last deadline: no gap after it)
+        except asyncio.CancelledError:
+            # Abandoned with a reply possibly on its way: the next request or broadcast must
+            # not drive the line into it, so it waits for it first (:meth:`_settle`).
+            if not future.done() and math.isfinite(deadline):
+                self._abandoned = (future, deadline)
+            raise
         finally:
-            self._inflight = None
-            if not future.done():
-                future.cancel()
+            if self._abandoned is None or self._abandoned[0] is not future:
+                self._inflight = None
+                if not future.done():
+                    future.cancel()
         st.unreachable += 1
         per.unreachable += 1
         self._unreachable.add(addr)
         raise SlaveUnreachable(addr, attempts, message)
+
+    async def _settle(self) -> None:
+        """After a cancelled transaction: wait for its reply (or its deadline), then a
+        turnaround of quiet, so that what we send next does not collide with that reply."""
+        abandoned, self._abandoned = self._abandoned, None
+        if abandoned is None:
+            return
+        future, deadline = abandoned
+        try:
+            with contextlib.suppress(TimeoutError, Exception):
+                async with asyncio.timeout_at(deadline):
+                    await asyncio.shield(future)
+        finally:
+            self._inflight = None
+            if not future.done():
+                future.cancel()
+        loop = asyncio.get_running_loop()
+        delay = self.last_rx + self.turnaround - loop.time()
+        if delay > 0:
+            await asyncio.sleep(delay)
 
     async def _quiet_gap(self, deadline: float, future: asyncio.Future[Message]) -> bool:
         """Wait out the gap before a retry; True if the reply came meanwhile (it is late, but it
@@ -436,6 +466,7 @@ class BusMaster:
         self.start()
         loop = asyncio.get_running_loop()
         async with self._lock:
+            await self._settle()
             seq = self._bcast_seq
             self._bcast_seq = (seq + 1) % 256
             wire = encode(Frame(addr=0, seq=seq, message=message, broadcast=True))

@@ -242,6 +242,29 @@ def test_a_broadcast_waits_out_its_wire_time_and_reaches_every_slave() -> None:
     on_bus(t)
 
 
+def test_a_request_cancelled_in_flight_lets_its_reply_pass_before_the_next_frame() -> None:
+    async def t(rig: Rig) -> None:
+        m = rig.master
+        await m.request(1, MoveLeg(0, 1, 50))
+        pending = asyncio.create_task(m.request(2, ReqStatus(0)))
+        await asyncio.sleep(0.0015)  # the request is on the line; the reply not yet
+        pending.cancel()
+        with pytest.raises(asyncio.CancelledError):
+            await pending
+        await m.broadcast(StopLeg(ALL_LEGS))  # Ctrl-C's emergency stop
+        assert rig.bus.stats.collisions == 0
+        assert not rig.nodes[1].legs[0].moving
+        (reply_end, _), = rig.line.replies()[1:]
+        (bcast_end, _), = [(t, f) for t, f in rig.line.heard if f.broadcast]
+        bcast_len = len(encode(Frame(addr=0, seq=0, message=StopLeg(ALL_LEGS), broadcast=True)))
+        # it went out a turnaround after the reply's last byte
+        assert bcast_end - bcast_len * BYTE == pytest.approx(reply_end + TURNAROUND, abs=EPS)
+        assert m.stats.stray_replies == 0
+        assert isinstance(await m.request(2, ReqStatus(1)), SndStatus)
+
+    on_bus(t)
+
+
 def test_a_nak_is_returned_as_the_answer() -> None:
     async def t(rig: Rig) -> None:
         m = rig.master

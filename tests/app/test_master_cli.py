@@ -1,0 +1,243 @@
+"""``hexotica master``: its main coroutine on virtual time, its command line, and one run with
+real processes (a hub, two slaves and the master) on the real clock.
+
+The real-process test waits with generous timeouts and asserts no durations.
+"""
+
+import asyncio
+import json
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from hexotica.app import cli
+from hexotica.app.master import drive, run_robot
+from hexotica.control import robot
+from hexotica.control.exercise import Exercise
+from hexotica.control.leg_info import LegErrorLatched, LegUnreachable, RemoteLegs
+from hexotica.proto import ErrorCode, Quit, Severity, StopLeg
+from tests.app.master_rig import Rig, on_bus
+
+TIMEOUT = 60.0
+
+
+def test_the_exercise_takes_every_leg_through_its_via_points_then_quits() -> None:
+    async def t(rig: Rig) -> None:
+        seen: list[int] = []
+        result = await run_robot(rig.master, rig.desc, steps=5, alpha=0.3,
+                                 on_step=lambda done, took: seen.append(done))
+        assert result.steps == 5
+        assert result.quit_sent
+        assert seen[-1] == 5
+        assert seen == sorted(seen)
+        assert all(n.quit.is_set() for n in rig.nodes.values())
+        # five via points: 0, 1, 2, 3, then 0 again, where every leg now stands
+        for node in rig.nodes.values():
+            for leg in node.legs:
+                assert leg.via_ndx == 0
+                assert leg.in_pos
+                assert leg.alpha == pytest.approx(0.3, abs=1e-4)
+        broadcasts = [f.message for _, f in rig.line.heard if f.broadcast]
+        assert broadcasts == [Quit()]
+        assert rig.master.stats.retries == 0
+
+    on_bus(t)
+
+
+def test_a_slave_restarted_during_the_exercise_is_recovered_and_the_run_completes() -> None:
+    async def t(rig: Rig) -> None:
+        legs = RemoteLegs(rig.master, rig.desc)
+        gait = Exercise(legs, 100)
+
+        async def crash() -> None:
+            await asyncio.sleep(0.5)
+            await rig.restart(2)
+
+        crasher = asyncio.create_task(crash())
+        done, _ = await drive(gait, rate=50, steps=4, seconds=None)
+        await crasher
+        assert done == 4
+        assert sum(leg.recoveries for leg in legs.of_slave(2)) >= 1
+        assert all(leg.in_pos and leg.via_ndx == 3 for leg in rig.nodes[2].legs)
+
+    on_bus(t)
+
+
+def test_cancelling_the_run_brakes_every_leg_with_a_broadcast_and_leaves_the_slaves() -> None:
+    async def t(rig: Rig) -> None:
+        run = asyncio.create_task(run_robot(rig.master, rig.desc, seconds=60.0))
+        await asyncio.sleep(0.3)
+        assert any(leg.moving for n in rig.nodes.values() for leg in n.legs)
+        run.cancel()
+        with pytest.raises(asyncio.CancelledError):
+            await run
+        assert not any(leg.moving for n in rig.nodes.values() for leg in n.legs)
+        assert not any(n.quit.is_set() for n in rig.nodes.values())
+        assert [f.message for _, f in rig.line.heard if f.broadcast] == [StopLeg(0xFF)]
+
+    on_bus(t)
+
+
+def test_a_fatal_error_ends_the_run_with_the_leg_fault_and_the_legs_braked() -> None:
+    async def t(rig: Rig) -> None:
+        async def fatal() -> None:
+            await asyncio.sleep(0.3)
+            rig.nodes[3].legs[1].errors.notify(ErrorCode.ANG_NO_CHG, 1, 0, Severity.FATAL)
+
+        task = asyncio.create_task(fatal())
+        with pytest.raises(LegErrorLatched) as exc:
+            await run_robot(rig.master, rig.desc, steps=20)
+        await task
+        assert (exc.value.slave, exc.value.leg, exc.value.severity) == (3, 1, Severity.FATAL)
+        assert not any(leg.moving for n in rig.nodes.values() for leg in n.legs)
+
+    on_bus(t)
+
+
+def test_a_missing_slave_is_found_by_the_survey_before_anything_moves() -> None:
+    async def t(rig: Rig) -> None:
+        with pytest.raises(LegUnreachable, match="slave 3 leg 0"):
+            await run_robot(rig.master, rig.desc, steps=2)
+        assert not any(leg.moving for n in rig.nodes.values() for leg in n.legs)
+
+    on_bus(t, addresses=(1, 2), retries=1)
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--steps", "0"], "--steps must be at least 1, got 0"),
+        (["--seconds", "-1"], "--seconds must be positive"),
+        (["--speed", "300"], "--speed must be 1..255 mm/s, got 300"),
+        (["--alpha", "4"], "--alpha must be within -3.1416..3.1416 rad"),
+        (["--steps", "2", "--seconds", "3"], "not allowed with argument"),
+        (["--gait", "canter"], "invalid choice: 'canter'"),
+        (["--retries", "-1"], "--retries must not be negative"),
+    ],
+)
+def test_bad_command_lines_exit_2_saying_what_is_wrong(
+    argv: list[str], message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["master", "--port", "loop://", *argv])
+    assert exc.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+def test_a_gait_that_is_not_built_yet_is_a_usage_error(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    try:
+        __import__("hexotica.control.ripple")
+    except ImportError:
+        pass
+    else:
+        pytest.skip("the ripple gait is installed")
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["master", "--port", "loop://", "--gait", "ripple", "--steps", "1"])
+    assert exc.value.code == 2
+    assert "--gait ripple" in capsys.readouterr().err
+
+
+def test_no_slave_on_the_line_is_one_line_and_exit_1(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    # loop:// hears only our own requests: no slave answers (on the real clock: two attempts
+    # of about 3 ms each, nothing asserted about time)
+    out = tmp_path / "stats.json"
+    argv = ["master", "--port", "loop://", "--retries", "1", "--margin", "0.001", "--json",
+            str(out)]
+    assert cli.main(argv) == 1
+    captured = capsys.readouterr()
+    last = captured.err.strip().splitlines()[-1]
+    assert last.startswith("hexotica: slave 1 leg 0: slave 1 did not answer ReqStatus")
+    assert "transactions: 1 requests, 0 replies, 1 retries" in captured.out
+    data = json.loads(out.read_text())
+    assert data["summary"]["unreachable"] == 1
+    assert data["per_slave"]["1"]["timeouts"] == 2
+
+
+# -- real processes -----------------------------------------------------------------------------
+
+
+def two_slave_robot(tmp_path: Path) -> Path:
+    """The packaged description with two slaves of three legs each."""
+    text = (Path(robot.__file__).parent.parent / "data" / "robot.toml").read_text()
+    head = text[: text.index("[[slaves]]")]
+    path = tmp_path / "robot.toml"
+    path.write_text(
+        head
+        + '[[slaves]]\naddress = 1\nlegs = [ { module = "FRONT", side = "RIGHT" }, '
+        '{ module = "FRONT", side = "LEFT" }, { module = "MID", side = "RIGHT" } ]\n\n'
+        '[[slaves]]\naddress = 2\nlegs = [ { module = "MID", side = "LEFT" }, '
+        '{ module = "REAR", side = "RIGHT" }, { module = "REAR", side = "LEFT" } ]\n'
+    )
+    robot.load(path)  # valid
+    return path
+
+
+def hexotica(*args: str, **kw: object) -> subprocess.Popen[str]:
+    return subprocess.Popen(
+        [sys.executable, "-m", "hexotica", *args], text=True, **kw  # type: ignore[call-overload]
+    )
+
+
+def test_master_walks_two_slave_processes_over_the_hub_then_quits_them(tmp_path: Path) -> None:
+    desc = two_slave_robot(tmp_path)
+    procs: list[subprocess.Popen[str]] = []
+    hub = hexotica("bus", "--listen", "127.0.0.1:0", stdout=subprocess.PIPE)
+    procs.append(hub)
+    try:
+        assert hub.stdout is not None
+        url = hub.stdout.readline().rsplit("--port ", 1)[1].strip()
+        slaves = [
+            hexotica("slave", "--port", url, "--address", str(a), "--robot", str(desc),
+                     stderr=subprocess.PIPE)
+            for a in (1, 2)
+        ]
+        procs += slaves
+        for s in slaves:
+            assert s.stderr is not None
+            assert "serving until QUIT" in s.stderr.readline()
+        common = ["master", "--port", url, "--robot", str(desc), "--margin", "0.05"]
+        # first a run that Ctrl-C ends: the legs are braked, the slaves keep serving
+        first = hexotica(*common, "--seconds", "60", "--keep-slaves", stderr=subprocess.PIPE,
+                         stdout=subprocess.PIPE)
+        procs.append(first)
+        assert first.stderr is not None
+        assert "hexotica master: exercise for 60 s" in first.stderr.readline()
+        assert "2 slaves answer for 6 legs; walking" in first.stderr.readline()
+        first.send_signal(signal.SIGINT)
+        out, err = first.communicate(timeout=TIMEOUT)
+        assert first.returncode == 130
+        assert "interrupted" in err
+        assert "Traceback" not in err
+        assert "broadcasts" in out
+        assert all(s.poll() is None for s in slaves)
+        # then a bounded run to its end: QUIT, and both slaves exit 0
+        json_path = tmp_path / "run.json"
+        second = hexotica(*common, "--steps", "3", "--alpha", "0.5", "--json", str(json_path),
+                          stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        procs.append(second)
+        out, err = second.communicate(timeout=TIMEOUT)
+        assert second.returncode == 0, err
+        assert "hexotica master: 3 steps in" in out
+        assert "QUIT sent" in out
+        assert [s.wait(TIMEOUT) for s in slaves] == [0, 0]
+        stats = json.loads(json_path.read_text())
+        assert stats["summary"]["replies"] == stats["summary"]["requests"] > 6
+        assert stats["summary"]["unreachable"] == 0
+        for s in slaves:
+            assert s.stderr is not None
+            assert "legs stopped" in s.stderr.read()
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+            p.wait()
+            for f in (p.stdout, p.stderr):
+                if f is not None:
+                    f.close()
