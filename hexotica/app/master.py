@@ -15,7 +15,8 @@ prints the transaction statistics; exit 0.
 
 Gaits: anything with ``async def step(self) -> int`` (one handler call, returning the steps
 completed so far; see :class:`Gait`). ``exercise`` (every leg through its via points together)
-is built in; ``tripod`` and ``ripple`` come from ``hexotica.control.tripod`` / ``.ripple``.
+is built in; ``tripod`` and ``ripple`` are ``hexotica.control.tripod`` / ``.ripple``'s gaits
+(their ``handler()`` is the step, their ``steps`` the progress: :class:`HandlerGait`).
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 from hexotica.app.cli import UsageError
 
@@ -107,24 +108,42 @@ def _check(args: argparse.Namespace) -> None:
         raise UsageError(f"--retries must not be negative, got {args.retries}")
 
 
-def make_gait(name: str, legs: RemoteLegs, speed: int) -> Gait:
-    """The gait called ``name`` over ``legs``; :class:`UsageError` if it is not installed."""
+class HandlerGait:
+    """A TRIPOD.LIB/RIPPLE.LIB-shaped gait (``async handler()``, ``steps``) as a :class:`Gait`."""
+
+    def __init__(self, gait: Any) -> None:
+        self.gait = gait
+        self.name: str = getattr(gait, "name", type(gait).__name__)
+
+    async def step(self) -> int:
+        await self.gait.handler()
+        steps: int = self.gait.steps
+        return steps
+
+
+def make_gait(
+    name: str, legs: RemoteLegs, speed: int, desc: RobotDescription | None = None
+) -> Gait:
+    """The gait called ``name`` over ``legs``; :class:`UsageError` if it is not installed.
+
+    ``tripod`` and ``ripple`` are ``hexotica.control.tripod.Tripod`` and
+    ``hexotica.control.ripple.Ripple``, given the via points' path lengths from ``desc``.
+    """
     if name == "exercise":
         from hexotica.control.exercise import Exercise
 
         return Exercise(legs, speed)
     try:
         module = importlib.import_module(f"hexotica.control.{name}")
+        shared = importlib.import_module("hexotica.control.gait")
     except ImportError:
         raise UsageError(
             f"--gait {name}: not in this build yet (no hexotica.control.{name}); "
             "use --gait exercise"
         ) from None
-    factory = getattr(module, "make_gait", None)
-    if factory is None:
-        raise UsageError(f"--gait {name}: hexotica.control.{name} has no make_gait(legs, speed)")
-    gait: Gait = factory(legs, speed)
-    return gait
+    cls = getattr(module, name.capitalize())
+    kw = {} if desc is None else {"paths": shared.Paths.of(desc.leg.via_points)}
+    return HandlerGait(cls(list(legs), float(speed), **kw))
 
 
 @dataclass
@@ -188,7 +207,7 @@ async def run_robot(
     from hexotica.control.leg_info import RemoteLegs, survey
 
     legs = RemoteLegs(bus, desc)
-    walking = make_gait(gait, legs, speed)
+    walking = make_gait(gait, legs, speed, desc)
     await survey(legs)
     say(f"{len(legs.slaves)} slaves answer for {len(legs)} legs")
     try:

@@ -106,6 +106,19 @@ def test_a_missing_slave_is_found_by_the_survey_before_anything_moves() -> None:
     on_bus(t, addresses=(1, 2), retries=1)
 
 
+@pytest.mark.parametrize("gait", ["tripod", "ripple"])
+def test_the_walk_gaits_drive_the_slaves_when_they_are_installed(gait: str) -> None:
+    pytest.importorskip(f"hexotica.control.{gait}")
+
+    async def t(rig: Rig) -> None:
+        result = await run_robot(rig.master, rig.desc, gait=gait, steps=4, speed=80)
+        assert result.steps >= 4
+        assert all(n.quit.is_set() for n in rig.nodes.values())
+        assert rig.master.stats.unreachable == 0
+
+    on_bus(t)
+
+
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
