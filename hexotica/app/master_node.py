@@ -249,7 +249,8 @@ class BusMaster:
 
     async def run(self) -> None:
         """The reader: decode everything that arrives and hand replies to the request in
-        flight. Returns when the stream closes (a waiting request then fails with it)."""
+        flight. Returns when the stream closes or fails (a waiting request, and the next
+        one, then raise that error)."""
         loop = asyncio.get_running_loop()
         try:
             while True:
@@ -257,15 +258,15 @@ class BusMaster:
                 self.last_rx = loop.time()
                 for frame in self.decoder.feed(data):
                     self._dispatch(frame)
-        except LinkClosed as exc:
+        except Exception as exc:  # closed, or a failing port: the next request raises it
             self._link_error = exc
-        except Exception as exc:  # a failing port: fail the waiter rather than hang it
-            self._link_error = exc
-            raise
         finally:
             flight = self._inflight
             if flight is not None and not flight.future.done():
-                flight.future.set_exception(self._link_error or LinkClosed("reader stopped"))
+                if self._abandoned is not None and self._abandoned[0] is flight.future:
+                    flight.future.cancel()  # nobody waits for it any more
+                else:
+                    flight.future.set_exception(self._link_error or LinkClosed("reader stopped"))
 
     async def close(self) -> None:
         """Stop the reader task."""
