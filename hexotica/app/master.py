@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import importlib
+import importlib.util
 import json
 import math
 import sys
@@ -63,9 +64,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--robot", type=Path, metavar="FILE",
                         help="robot description (default: packaged); must match the slaves'")
     parser.add_argument("--baud", type=int, metavar="B", help="default: the description's")
-    parser.add_argument("--gait", choices=GAITS, default="exercise",
-                        help="exercise (default: every leg through its via points), tripod, "
-                        "ripple")
+    parser.add_argument("--gait", choices=GAITS,
+                        help="tripod (the default when installed), ripple, or exercise (every "
+                        "leg through its via points together; the default otherwise)")
     how_long = parser.add_mutually_exclusive_group()
     how_long.add_argument("--steps", type=int, metavar="N",
                           help=f"stop after N gait steps (default {DEFAULT_STEPS})")
@@ -224,8 +225,15 @@ async def run_robot(
     return RunResult(done, took, quit)
 
 
+def default_gait() -> str:
+    """``tripod`` when ``hexotica.control.tripod`` is installed, else ``exercise``."""
+    return "tripod" if importlib.util.find_spec("hexotica.control.tripod") else "exercise"
+
+
 def run(args: argparse.Namespace) -> int:
     _check(args)
+    if args.gait is None:
+        args.gait = default_gait()
     from hexotica.control import robot
 
     desc = robot.load(args.robot)

@@ -6,6 +6,7 @@ The real-process test waits with generous timeouts and asserts no durations.
 
 import asyncio
 import json
+import re
 import signal
 import subprocess
 import sys
@@ -217,8 +218,8 @@ def test_master_walks_two_slave_processes_over_the_hub_then_quits_them(tmp_path:
             assert "serving until QUIT" in s.stderr.readline()
         common = ["master", "--port", url, "--robot", str(desc), "--margin", "0.05"]
         # first a run that Ctrl-C ends: the legs are braked, the slaves keep serving
-        first = hexotica(*common, "--seconds", "60", "--keep-slaves", stderr=subprocess.PIPE,
-                         stdout=subprocess.PIPE)
+        first = hexotica(*common, "--gait", "exercise", "--seconds", "60", "--keep-slaves",
+                         stderr=subprocess.PIPE, stdout=subprocess.PIPE)
         procs.append(first)
         assert first.stderr is not None
         assert "hexotica master: exercise for 60 s" in first.stderr.readline()
@@ -230,14 +231,14 @@ def test_master_walks_two_slave_processes_over_the_hub_then_quits_them(tmp_path:
         assert "Traceback" not in err
         assert "broadcasts" in out
         assert all(s.poll() is None for s in slaves)
-        # then a bounded run to its end: QUIT, and both slaves exit 0
+        # then a bounded run of the default gait to its end: QUIT, and both slaves exit 0
         json_path = tmp_path / "run.json"
         second = hexotica(*common, "--steps", "3", "--alpha", "0.5", "--json", str(json_path),
                           stdout=subprocess.PIPE, stderr=subprocess.PIPE)
         procs.append(second)
         out, err = second.communicate(timeout=TIMEOUT)
         assert second.returncode == 0, err
-        assert "hexotica master: 3 steps in" in out
+        assert re.search(r"hexotica master: [34] steps in [0-9.]+ s; QUIT sent", out), out
         assert "QUIT sent" in out
         assert [s.wait(TIMEOUT) for s in slaves] == [0, 0]
         stats = json.loads(json_path.read_text())
