@@ -422,3 +422,34 @@ def test_seq_numbers_are_per_slave_and_wrap() -> None:
         assert seqs[251] == (1, (7 + 250) % 256)
 
     on_pair(t)
+
+
+def test_a_real_slave_over_an_in_memory_pair_answers_after_its_turnaround() -> None:
+    async def main() -> None:
+        from hexotica.app.slave_node import simulated_slave
+        from hexotica.control import robot
+
+        a, b = stream_pair()
+        node, _ = simulated_slave(b, robot.load(), 2)
+        serving = asyncio.create_task(node.serve())
+        loop = asyncio.get_running_loop()
+        try:
+            async with BusMaster(a, baud=BAUD, margin=MARGIN, seq_start=200) as m:
+                t0 = loop.time()
+                assert await m.request(2, MoveLeg(1, 0, 100)) == Ack(Instruction.MOVE_LEG)
+                # a pair has no wire time: the round trip is the slave's turnaround
+                assert loop.time() - t0 == pytest.approx(node.turnaround, abs=EPS)
+                status = await m.request(2, ReqStatus(1))
+                assert isinstance(status, SndStatus)
+                assert status.moving
+                assert status.via == 0
+                assert await m.request(2, ReqStatus(4)) == Nak(
+                    Instruction.REQ_STATUS, NakReason.NO_SUCH_LEG)
+                await m.broadcast(Quit())
+                await asyncio.wait_for(serving, 1.0)
+                assert m.stats.retries == 0
+        finally:
+            serving.cancel()
+            await asyncio.gather(serving, return_exceptions=True)
+
+    run_virtual(main())
