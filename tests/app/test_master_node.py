@@ -2,6 +2,8 @@ import asyncio
 import random
 
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from hexotica.app.master_node import (
     DEFAULT_MARGIN,
@@ -448,6 +450,60 @@ def test_a_real_slave_over_an_in_memory_pair_answers_after_its_turnaround() -> N
                 await m.broadcast(Quit())
                 await asyncio.wait_for(serving, 1.0)
                 assert m.stats.retries == 0
+        finally:
+            serving.cancel()
+            await asyncio.gather(serving, return_exceptions=True)
+
+    run_virtual(main())
+
+
+class Lossy:
+    """A slave's end of a pair that loses whole requests or replies as a script says."""
+
+    def __init__(self, inner: MemoryStream, script: list[str]) -> None:
+        self.inner = inner
+        self.script = list(script)
+        self.fate = "ok"
+
+    async def read(self) -> bytes:
+        while True:
+            data = await self.inner.read()  # one copy of the request per read: they are spaced
+            self.fate = self.script.pop(0) if self.script else "ok"
+            if self.fate != "lost request":
+                return data
+
+    async def write(self, data: bytes) -> None:
+        if self.fate != "lost reply":
+            await self.inner.write(data)
+
+    async def close(self) -> None:
+        await self.inner.close()
+
+
+@given(st.lists(st.sampled_from(["ok", "lost request", "lost reply"]), max_size=6))
+def test_any_pattern_of_losses_ends_in_one_execution_or_unreachable(script: list[str]) -> None:
+    async def main() -> None:
+        from hexotica.app.slave_node import simulated_slave
+        from hexotica.control import robot
+
+        a, b = stream_pair()
+        node, _ = simulated_slave(Lossy(b, script), robot.load(), 1)
+        serving = asyncio.create_task(node.serve())
+        fates = (script + ["ok"] * 4)[:4]
+        try:
+            async with BusMaster(a, baud=BAUD, margin=MARGIN, seq_start=0) as m:
+                if "ok" in fates:
+                    reply = await m.request(1, MoveLeg(0, 2, 100))
+                    assert reply == Ack(Instruction.MOVE_LEG)
+                    assert m.stats.retries == fates.index("ok")
+                else:
+                    with pytest.raises(SlaveUnreachable):
+                        await m.request(1, MoveLeg(0, 2, 100))
+                    assert m.stats.retries == 3
+                tried = fates[: m.stats.retries + 1]
+                executed = any(f != "lost request" for f in tried)
+                assert node.stats.executed == int(executed)
+                assert node.legs[0].moving is executed
         finally:
             serving.cancel()
             await asyncio.gather(serving, return_exceptions=True)
