@@ -36,6 +36,7 @@ BENCHES: dict[str, tuple[str, str]] = {
     "codec": ("hexotica.bench.codec", "frame encode/decode cost vs pymodbus RTU and pymavlink v2"),
     "bus": ("hexotica.bench.bus", "transactions over SimBus vs the wire-time limit; hub latency"),
     "kinematics": ("hexotica.bench.kinematics", "per-tick cost of leg kinematics, 1 and 6 legs"),
+    "master": ("hexotica.bench.master", "BusMaster transactions vs the wire-time limit, 3 slaves"),
     "jitter": ("hexotica.bench.jitter", "fixed-rate timer lateness vs asyncio, uvloop, cyclictest"),
 }
 

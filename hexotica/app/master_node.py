@@ -131,6 +131,9 @@ class MasterStats:
     stray_replies: int = 0
     #: replies for the request in flight whose payload was no valid message (kept waiting)
     invalid_replies: int = 0
+    #: transactions answered by a late reply to an earlier copy after a retry was sent: the
+    #: next frame waited for the retry's answer too
+    duplicates_expected: int = 0
     per_slave: dict[int, SlaveCounts] = field(default_factory=dict)
     _rtt: array[float] = field(default_factory=lambda: array("d"), repr=False)
 
@@ -361,6 +364,7 @@ class BusMaster:
         self._inflight = _InFlight(addr, seq, future)
         first = loop.time()
         deadline = math.inf  # until the first write
+        keep = False  # leave _inflight to _settle: a reply is still expected
         try:
             for attempt in range(attempts):
                 if attempt:
@@ -380,16 +384,23 @@ class BusMaster:
                     if attempt + 1 < attempts and await self._quiet_gap(deadline, future):
                         return self._accept(addr, message, future.result(), loop.time() - first)
                     continue
+                if attempt and loop.time() < sent + self.wire_time(len(wire)) + self.turnaround:
+                    # Too soon to answer the copy just sent: this answers an earlier one, and
+                    # the slave's (cached) answer to the last copy is still to come. The next
+                    # frame waits for it (:meth:`_settle`) rather than collide with it.
+                    keep = True
+                    self._expect_duplicate(addr, seq, deadline)
                 return self._accept(addr, message, reply, loop.time() - first)
             # (a reply is only waited for until the last deadline: no gap after it)
         except asyncio.CancelledError:
             # Abandoned with a reply possibly on its way: the next request or broadcast must
             # not drive the line into it, so it waits for it first (:meth:`_settle`).
             if not future.done() and math.isfinite(deadline):
+                keep = True
                 self._abandoned = (future, deadline)
             raise
         finally:
-            if self._abandoned is None or self._abandoned[0] is not future:
+            if not keep:
                 self._inflight = None
                 if not future.done():
                     future.cancel()
@@ -397,6 +408,12 @@ class BusMaster:
         per.unreachable += 1
         self._unreachable.add(addr)
         raise SlaveUnreachable(addr, attempts, message)
+
+    def _expect_duplicate(self, addr: int, seq: int, deadline: float) -> None:
+        future: asyncio.Future[Message] = asyncio.get_running_loop().create_future()
+        self._inflight = _InFlight(addr, seq, future)
+        self._abandoned = (future, deadline)
+        self.stats.duplicates_expected += 1
 
     async def _settle(self) -> None:
         """After a cancelled transaction: wait for its reply (or its deadline), then a

@@ -373,6 +373,38 @@ def test_a_late_reply_heard_during_the_quiet_gap_is_the_answer() -> None:
     on_pair(t)
 
 
+def test_after_a_late_answer_to_the_first_copy_the_next_frame_waits_for_the_retrys() -> None:
+    async def t(m: BusMaster, s: Scripted) -> None:
+        loop = asyncio.get_running_loop()
+        wire = len(encode(Frame(addr=3, seq=7, message=MoveLeg(0, 1, 50))))
+        window = m.reply_window(wire)
+        ack = Ack(Instruction.MOVE_LEG)
+        t0 = loop.time()
+        answered: list[float] = []
+
+        async def slave() -> None:
+            f = await s.next_request()
+            await asyncio.sleep(window + m.quiet_gap + 0.0003 - (loop.time() - t0))
+            await s.end.write(encode(Frame(addr=3, seq=f.seq, message=ack, reply=True)))
+            await s.next_request()  # the retry, sent 0.3 ms before that late answer
+            await asyncio.sleep(TURNAROUND)
+            answered.append(loop.time())
+            await s.end.write(encode(Frame(addr=3, seq=f.seq, message=ack, reply=True)))
+            await s.next_request()  # what the master sends next
+
+        task = asyncio.create_task(slave())
+        assert await m.request(3, MoveLeg(0, 1, 50)) == ack
+        assert loop.time() - t0 == pytest.approx(window + m.quiet_gap + 0.0003, abs=EPS)
+        await m.broadcast(StopLeg(ALL_LEGS))
+        await task
+        (sent_next, frame), = s.got[2:]
+        assert frame.broadcast
+        assert sent_next == pytest.approx(answered[0] + TURNAROUND, abs=EPS)
+        assert (m.stats.duplicates_expected, m.stats.stray_replies) == (1, 0)
+
+    on_pair(t)
+
+
 def test_a_reply_that_does_not_answer_the_request_is_a_remote_protocol_error() -> None:
     async def t(m: BusMaster, s: Scripted) -> None:
         async def slave() -> None:
