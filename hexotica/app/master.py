@@ -85,6 +85,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="do not broadcast QUIT at the end")
     parser.add_argument("--json", type=Path, metavar="FILE",
                         help="write the run's transaction statistics as JSON")
+    parser.add_argument("--loop", choices=("precise", "default"), default="precise",
+                        help="event loop: precise (us timers; default) or asyncio's own (epoll "
+                        "rounds timers up to whole ms: slower transactions)")
     parser.add_argument("--rs485", action="store_true", help="kernel RS-485 mode if supported")
     parser.add_argument("--echo", action="store_true",
                         help="strip the local echo of a two-wire adapter")
@@ -237,6 +240,10 @@ def run(args: argparse.Namespace) -> int:
     from hexotica.control import robot
 
     desc = robot.load(args.robot)
+    if args.loop == "precise":
+        from hexotica.runtime import run_precise
+
+        return run_precise(_main(args, desc))
     return asyncio.run(_main(args, desc))
 
 
