@@ -28,6 +28,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "fuzz": ("hexotica.app.fuzz", "fuzz the protocol decoder with random and mutated byte streams"),
     "bus": ("hexotica.app.bus_hub", "run a bus hub: each TCP connection is a drop on one line"),
     "slave": ("hexotica.app.slave", "run one leg slave on simulated joints until QUIT"),
+    "walk": ("hexotica.app.walk", "walk the simulated robot: bus, slaves, master and gait"),
 }
 
 #: ``hexotica bench NAME`` -> (module, one-line help).

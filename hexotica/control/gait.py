@@ -2,13 +2,17 @@
 
 Theory of operation
 -------------------
-A gait runs on the master and sees the legs only through proxies with the LEG_INFO.LIB
-surface (:class:`LegProxy`: ``move``, ``start``, ``stop``, ``status``, ``in_position``); it knows
-nothing of the bus. Its handler is one coroutine *step* that the master's main loop calls again
-and again (a :class:`~hexotica.runtime.FixedRateTask`, 50 Hz by default). A step never waits for
+A gait runs on the master and sees the legs only through proxies with the LEG_INFO.LIB surface
+(:class:`LegProxy`: ``move``, ``stop``, ``in_position``, ...; the real ones are
+:class:`~hexotica.control.leg_info.LegInfo`); it knows nothing of the bus. Its handler is one
+coroutine *step* that the master's main loop calls again and again (a
+:class:`~hexotica.runtime.FixedRateTask`, 50 Hz by default). A step never waits for
 a leg: it sends the moves that are due, asks the legs it is waiting for whether they are in
 position (``leg_info_chk_pos``, which also re-sends a move a crashed slave forgot), and returns.
 Each proxy call is bounded by the master's reply deadline and retries, so a step is bounded too.
+A leg that reports a STOP error (``LegErrorLatched``) is resumed with a fresh move, which clears
+it, and the fault is kept in ``faults``; anything else a proxy raises (a NAK, an unreachable
+slave, a FATAL error) ends the step and is the master's to handle.
 
 Each leg has a :class:`LegTrack`: the via point it was last sent, and whether (and when) it
 reported being there; a new via point is only ever sent to a leg that reported the last one.
@@ -35,9 +39,10 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
+from hexotica.control.leg_info import LegErrorLatched
 from hexotica.control.robot import Module, Side
 from hexotica.errors import HexoticaError
-from hexotica.proto import SndStatus
+from hexotica.proto import ErrorRecord, Severity, SndStatus
 
 #: the via points (docs/control.md): 0 touch-down ahead, 1 lift-off behind, 2 raised behind,
 #: 3 raised ahead. The stance stroke is 0 -> 1; the swing is 1 -> 2 -> 3 -> 0.
@@ -93,6 +98,8 @@ class LegProxy(Protocol):
     async def status(self) -> SndStatus: ...
 
     async def in_position(self) -> bool: ...
+
+    async def resume(self) -> None: ...
 
 
 class StepTimeout(HexoticaError):
@@ -175,8 +182,12 @@ class GaitLog:
         at any time the body's speed is the sum of the pushing feet's speeds (each stroke of
         length ``stroke`` spread evenly over its sent..reported interval) divided by the
         number of feet on the ground (a rigid body's least-squares fit when some feet stand
-        still). Integrated piecewise over the log.
+        still). Integrated piecewise over the log up to ``end``.
         """
+        return self.odometry_series(stroke, end)[-1][1]
+
+    def odometry_series(self, stroke: float, end: float) -> list[tuple[float, float]]:
+        """:meth:`odometry` as ``(time, distance so far)`` at every change of speed."""
         changes: list[tuple[float, float, int]] = []  # (time, d(push speed sum), d(on ground))
         for _, t0, t1 in self.strokes():
             if t1 > t0:
@@ -187,12 +198,14 @@ class GaitLog:
                 if state == "stance":
                     changes += [(a, 0.0, 1), (b, 0.0, -1)]
         changes.sort(key=lambda c: c[0])
+        out = [(changes[0][0] if changes else 0.0, 0.0)]
         dist, push, ground, prev = 0.0, 0.0, 0, None
         for t, dv, dg in changes:
             if prev is not None and ground > 0 and t > prev:
                 dist += push / ground * (t - prev)
+                out.append((t, dist))
             push, ground, prev = push + dv, ground + dg, t
-        return dist
+        return out
 
 
 def _state_after(state: str, ev: GaitEvent) -> str:
@@ -246,6 +259,8 @@ class GaitBase:
         #: handler calls so far, phases completed (the start-up phase excluded)
         self.calls = 0
         self.steps = 0
+        #: STOP errors the legs reported, and were resumed from: (time, leg name, record)
+        self.faults: list[tuple[float, str, ErrorRecord]] = []
         self._phase_started: float | None = None
 
     @property
@@ -277,7 +292,17 @@ class GaitBase:
         re-sends the move if the slave forgot it); log the arrival. True if it has arrived."""
         if track.reached:
             return True
-        if not await track.leg.in_position():
+        try:
+            arrived = await track.leg.in_position()
+        except LegErrorLatched as exc:
+            if exc.severity is not Severity.STOP:
+                raise
+            # The leg stopped on a STOP error, which this very status reported: a fresh move
+            # clears it (PROTOCOL.md section 4). If the fault persists the phase times out.
+            self.faults.append((self.now(), track.name, exc.error))
+            await track.leg.resume()
+            return False
+        if not arrived:
             return False
         via = track.via if track.via is not None else 0
         track.reached, track.reported, track.reported_at = True, via, self.now()

@@ -62,6 +62,11 @@ class FakeLeg:
             error=ErrorRecord.NONE,
         )
 
+    async def resume(self) -> None:
+        self.calls.append((self._now(), "resume", self.via))
+        if self.via is not None:
+            await self.move(self.via, self.speed)
+
     async def in_position(self) -> bool:
         self.calls.append((self._now(), "poll", self.via))
         return self.arrived()

@@ -1,0 +1,180 @@
+"""``hexotica walk``: the whole simulated robot walks, in one process, on embedded defaults.
+
+SimBus at the robot description's baud, one simulated slave per ``[[slaves]]`` entry, the
+master (BusMaster + LegInfo) and the gait (:mod:`hexotica.app.simulation`), on virtual time by
+default, so ten simulated seconds take a few wall seconds; ``--realtime`` runs the same on the
+precise loop, in real time. A progress line shows simulated time, gait steps and cycles. At the
+end it prints a summary, writes the picture (``--plot``, default ``walk.png``) and, with
+``--json``, the summary as JSON. Same ``--seed``, same walk.
+
+Exit status: 0 when the walk completed; 1 when it failed (a phase timed out, a leg fault, a slave
+unreachable: the summary says which, and the picture is still written); 2 for bad options.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import math
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from hexotica.app.cli import UsageError
+
+if TYPE_CHECKING:
+    from rich.progress import Progress, TaskID
+
+    from hexotica.app.simulation import RobotSim, WalkConfig, WalkResult
+    from hexotica.control.robot import RobotDescription
+
+HELP = "walk the simulated robot: bus, slaves, master and a gait in one process"
+#: longest walk the command accepts (simulated seconds); the picture keeps every sample
+MAX_SECONDS = 3600.0
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--gait", choices=("tripod", "ripple"), default="tripod",
+                        help="the gait (default: tripod)")
+    parser.add_argument("--seconds", type=float, default=10.0, metavar="S",
+                        help="simulated seconds to walk (default: 10)")
+    parser.add_argument("--alpha", type=float, default=0.0, metavar="RAD",
+                        help="direction of travel, rad counter-clockwise from forward (default 0)")
+    parser.add_argument("--speed", type=float, metavar="MM_S",
+                        help="stance foot speed = nominal body speed, mm/s "
+                             "(default: tripod 50, ripple 25)")
+    parser.add_argument("--robot", type=Path, metavar="FILE",
+                        help="robot description (default: the packaged one)")
+    parser.add_argument("--seed", type=int, default=0, metavar="N",
+                        help="seed of the pots' noise, the bus faults, the master's seq")
+    parser.add_argument("--realtime", action="store_true",
+                        help="run in real time on the precise loop instead of virtual time")
+    parser.add_argument("--faults", metavar="SPEC", default="",
+                        help="bus faults, e.g. ber=1e-5,drop=1e-4,garbage=2 (see hexotica bus)")
+    parser.add_argument("--plot", type=Path, default=Path("walk.png"), metavar="FILE",
+                        help="the picture to write (default: walk.png)")
+    parser.add_argument("--json", type=Path, metavar="FILE", help="write the summary as JSON")
+
+
+def _config(args: argparse.Namespace) -> WalkConfig:
+    from hexotica.app.simulation import WalkConfig
+    from hexotica.devices import BusFaults
+
+    if not (math.isfinite(args.seconds) and 0 < args.seconds <= MAX_SECONDS):
+        raise UsageError(f"--seconds must be in (0, {MAX_SECONDS:g}], got {args.seconds}")
+    if not (math.isfinite(args.alpha) and abs(args.alpha) <= 3.1416):
+        raise UsageError(f"--alpha must be within -3.1416..3.1416 rad, got {args.alpha}")
+    if args.speed is not None and not (math.isfinite(args.speed) and 1 <= args.speed <= 255):
+        raise UsageError(f"--speed must be 1..255 mm/s, got {args.speed}")
+    try:
+        faults = BusFaults.parse(args.faults)
+    except ValueError as exc:
+        raise UsageError(f"--faults: {exc}") from None
+    return WalkConfig(gait=args.gait, seconds=args.seconds, alpha=args.alpha, speed=args.speed,
+                      seed=args.seed, faults=faults)
+
+
+def run(args: argparse.Namespace) -> int:
+    cfg = _config(args)
+    from hexotica.control import robot
+
+    desc = robot.load(args.robot)
+    result = _walk(desc, cfg, realtime=args.realtime)
+    from rich.console import Console
+
+    console = Console()
+    print_summary(result, console, realtime=args.realtime)
+    from hexotica.app.walk_plot import write_plot
+
+    plot = write_plot(result, args.plot)
+    console.print(f"picture: {plot}")
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        doc = {**result.summary(), "wall_seconds": round(result.wall_seconds, 3)}
+        args.json.write_text(json.dumps(doc, indent=2) + "\n")
+        console.print(f"summary: {args.json}")
+    if result.failure is not None:
+        print(f"hexotica: walk failed: {result.failure}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _walk(desc: RobotDescription, cfg: WalkConfig, *, realtime: bool) -> WalkResult:
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from hexotica.app.simulation import RobotSim
+    from hexotica.runtime import run_precise, run_virtual
+
+    console = Console(stderr=True)
+    progress = Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed:6.2f}/{task.total:g} s simulated"),
+        TextColumn("{task.fields[info]}"),
+        TimeElapsedColumn(),
+        console=console,
+        transient=True,
+        disable=not console.is_terminal,
+    )
+    sim = RobotSim(desc, cfg)
+    with progress:
+        task = progress.add_task(f"walk {cfg.gait}", total=cfg.seconds, info="starting")
+        main = sim.run(lambda s: _tick(s, progress, task))
+        return run_precise(main) if realtime else run_virtual(main)
+
+
+def _tick(sim: RobotSim, progress: Progress, task: TaskID) -> None:
+    gait = sim.gait
+    if gait is None:
+        return
+    done = asyncio.get_running_loop().time()
+    info = f"steps {gait.steps}  cycles {gait.cycles}  handler calls {gait.calls}"
+    progress.update(task, completed=min(done, sim.config.seconds), info=info)
+
+
+def print_summary(result: WalkResult, console: object, *, realtime: bool = False) -> None:
+    """The short summary table (on ``console``, a rich Console)."""
+    from rich.console import Console
+    from rich.table import Table
+
+    assert isinstance(console, Console)
+    s = result.summary()
+    bus = result.bus
+    table = Table(title=f"hexotica walk: {s['gait']}", show_header=False, title_justify="left")
+    table.add_column("what", style="bold")
+    table.add_column("value")
+    speedup = result.sim_seconds / result.wall_seconds if result.wall_seconds > 0 else math.inf
+    clock = "precise loop" if realtime else "virtual time"
+    table.add_row("time", f"{result.sim_seconds:.2f} s simulated in {result.wall_seconds:.2f} s "
+                          f"wall ({speedup:.1f}x real time, {clock})")
+    table.add_row("gait", f"{s['steps']} steps (phases), {s['cycles']} full cycles, "
+                          f"{s['handler_calls']} handler calls; stance "
+                          f"{result.config.stance_speed:g} mm/s, alpha {result.config.alpha:+.3f}")
+    table.add_row("distance", f"{result.distance * 100:.1f} cm odometry (stance strokes the "
+                              f"master saw, rigid body over the feet on the ground); "
+                              f"{result.plant_distance() * 100:.1f} cm from the simulated feet")
+    table.add_row("bus", f"{bus.utilisation * 100:.1f}% utilised at {result.desc.baud} baud, "
+                         f"{s['transactions']} transactions + {s['broadcasts']} broadcasts, "
+                         f"round trip p50 {s['rtt_p50_ms']} ms p99 {s['rtt_p99_ms']} ms")
+    table.add_row("faults", f"{s['retries']} retries, {s['timeouts']} timeouts, "
+                            f"{s['unreachable']} unreachable, {s['naks']} NAKs, "
+                            f"{bus.collisions} collisions ({bus.collided_bytes} bytes garbled); "
+                            f"injected: {s['faults']}")
+    errors = result.observation.errors
+    if errors:
+        text = "; ".join(f"{t:.2f} s {name}: {rec.severity.name} {rec.num}"
+                         for t, name, rec in errors[:6])
+        more = f" (+{len(errors) - 6} more)" if len(errors) > 6 else ""
+        table.add_row("errors latched", f"[red]{len(errors)}: {text}{more}")
+    else:
+        table.add_row("errors latched", "none")
+    table.add_row("recoveries", f"{s['recoveries']} moves re-sent by chk_pos, "
+                                f"{s['stop_errors_resumed']} STOP errors resumed, "
+                                f"{s['warnings_heard']} warnings heard")
+    if result.failure is not None:
+        table.add_row("result", f"[red]FAILED: {result.failure}")
+    else:
+        table.add_row("result", "walked")
+    console.print(table)
