@@ -37,6 +37,7 @@ def write_plot(result: WalkResult, path: str | Path) -> Path:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
 
     path = Path(path)
     names = result.names
@@ -91,7 +92,7 @@ def write_plot(result: WalkResult, path: str | Path) -> Path:
     # -- top view ---------------------------------------------------------------------------
     ax = fig.add_subplot(grid[1, 1])
     length, width = result.desc.body_length, result.desc.body_width
-    ax.add_patch(plt.Rectangle((-width / 2 * 100, -length / 2 * 100), width * 100,
+    ax.add_patch(Rectangle((-width / 2 * 100, -length / 2 * 100), width * 100,
                                length * 100, fill=False, lw=1.5))
     for i, name in enumerate(names):
         hx, hy, sx = _hip(name, length, width)
