@@ -198,7 +198,8 @@ class RobotSim:
         self.observation = Observation()
         self.gait: GaitBase | None = None
         self.bus: SimBus | None = None
-        self._joints: list[list[SimJoint]] = []  # in the master's leg order
+        #: the simulated joints by leg, in the master's leg order (for fault injection)
+        self.joints: list[list[SimJoint]] = []
         self._nodes: list[SlaveNode] = []
         self._kin = LegKinematics(desc.leg.geometry)
         self._last_error: list[tuple[int, int]] = []
@@ -219,7 +220,7 @@ class RobotSim:
                 bus.attach(f"slave{spec.address}"), desc, spec.address, seed=cfg.seed
             )
             self._nodes.append(node)
-            self._joints += joints
+            self.joints += joints
         master = BusMaster(bus.attach("master"), baud=desc.baud, seq_start=cfg.seed % 256)
         legs = RemoteLegs(master, desc)
         names = [f"{leg.module.value} {leg.side.value}" for leg in legs]
@@ -285,7 +286,7 @@ class RobotSim:
     def _observe(self, names: list[str]) -> None:
         obs = self.observation
         obs.t.append(self.now)
-        obs.feet.append([self._kin.forward(*(j.angle for j in leg)) for leg in self._joints])
+        obs.feet.append([self._kin.forward(*(j.angle for j in leg)) for leg in self.joints])
         i = 0
         for node in self._nodes:
             for leg in node.legs:

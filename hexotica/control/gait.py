@@ -127,6 +127,7 @@ class GaitEvent:
     leg: int
     kind: str
     via: int
+    speed: int = 0  # mm/s, of a move
 
 
 @dataclass
@@ -136,8 +137,8 @@ class GaitLog:
     names: list[str]
     events: list[GaitEvent] = field(default_factory=list)
 
-    def add(self, t: float, leg: int, kind: str, via: int) -> None:
-        self.events.append(GaitEvent(t, leg, kind, via))
+    def add(self, t: float, leg: int, kind: str, via: int, speed: int = 0) -> None:
+        self.events.append(GaitEvent(t, leg, kind, via, speed))
 
     def segments(self, end: float) -> list[list[tuple[float, float, str]]]:
         """Per leg, the intervals ``(start, stop, state)`` up to ``end``; ``state`` is
@@ -160,20 +161,23 @@ class GaitLog:
     def strokes(self) -> list[tuple[int, float, float]]:
         """Completed stance strokes ``(leg, sent, reported)``: a move to via 1 sent to a leg
         that had reported being at via 0, and the time it reported being at via 1."""
-        out: list[tuple[int, float, float]] = []
+        return self._strokes()[0]
+
+    def _strokes(self) -> tuple[list[tuple[int, float, float]], dict[int, tuple[float, int]]]:
+        done: list[tuple[int, float, float]] = []
         last: dict[int, int] = {}
-        pending: dict[int, float] = {}
+        pending: dict[int, tuple[float, int]] = {}  # leg -> (sent, speed mm/s)
         for ev in self.events:
             if ev.kind == "move":
                 if ev.via == LIFT_OFF and last.get(ev.leg) == TOUCH_DOWN:
-                    pending[ev.leg] = ev.t
+                    pending[ev.leg] = (ev.t, ev.speed)
                 else:
                     pending.pop(ev.leg, None)
             else:
                 last[ev.leg] = ev.via
                 if ev.via == LIFT_OFF and ev.leg in pending:
-                    out.append((ev.leg, pending.pop(ev.leg), ev.t))
-        return out
+                    done.append((ev.leg, pending.pop(ev.leg)[0], ev.t))
+        return done, pending
 
     def odometry(self, stroke: float, end: float) -> float:
         """Body distance along the direction of travel, estimated from the stance strokes.
@@ -182,14 +186,18 @@ class GaitLog:
         at any time the body's speed is the sum of the pushing feet's speeds (each stroke of
         length ``stroke`` spread evenly over its sent..reported interval) divided by the
         number of feet on the ground (a rigid body's least-squares fit when some feet stand
-        still). Integrated piecewise over the log up to ``end``.
+        still). Integrated piecewise over the log up to ``end``. A stroke still under way at
+        ``end`` counts at its commanded speed (or, if it is overdue, spread up to ``end``).
         """
         return self.odometry_series(stroke, end)[-1][1]
 
     def odometry_series(self, stroke: float, end: float) -> list[tuple[float, float]]:
         """:meth:`odometry` as ``(time, distance so far)`` at every change of speed."""
         changes: list[tuple[float, float, int]] = []  # (time, d(push speed sum), d(on ground))
-        for _, t0, t1 in self.strokes():
+        done, open_ = self._strokes()
+        spans = [(t0, t1) for _, t0, t1 in done]
+        spans += [(t0, max(end, t0 + stroke / (v / 1000.0))) for t0, v in open_.values() if v > 0]
+        for t0, t1 in spans:
             if t1 > t0:
                 v = stroke / (t1 - t0)
                 changes += [(t0, v, 0), (t1, -v, 0)]
@@ -198,10 +206,12 @@ class GaitLog:
                 if state == "stance":
                     changes += [(a, 0.0, 1), (b, 0.0, -1)]
         changes.sort(key=lambda c: c[0])
+        changes = [c for c in changes if c[0] < end]
         out = [(changes[0][0] if changes else 0.0, 0.0)]
-        dist, push, ground, prev = 0.0, 0.0, 0, None
-        for t, dv, dg in changes:
-            if prev is not None and ground > 0 and t > prev:
+        dist, push, ground = 0.0, 0.0, 0
+        prev = out[0][0]
+        for t, dv, dg in [*changes, (end, 0.0, 0)]:
+            if ground > 0 and t > prev:
                 dist += push / ground * (t - prev)
                 out.append((t, dist))
             push, ground, prev = push + dv, ground + dg, t
@@ -285,7 +295,7 @@ class GaitBase:
         await track.leg.move(via, speed)
         track.via, track.speed, track.reached = via, speed, False
         track.sent_at = self.now()
-        self.log.add(track.sent_at, track.index, "move", via)
+        self.log.add(track.sent_at, track.index, "move", via, speed)
 
     async def poll(self, track: LegTrack) -> bool:
         """Ask a travelling leg whether it is in position (``leg_info_chk_pos``: the proxy

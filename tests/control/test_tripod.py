@@ -115,9 +115,9 @@ def test_odometry_counts_one_stroke_per_tripod_stance() -> None:
     end = max(e.t for e in gait.log.events)
     dist = gait.log.odometry(0.06, end)
     strokes = len(gait.log.strokes())
-    # three legs per stroke phase, each stroke pushing the body 6 cm: strokes/3 * 6 cm,
-    # a little less where both tripods stand on the ground together
-    assert 0.8 * strokes / 3 * 0.06 <= dist <= strokes / 3 * 0.06 + 1e-9
+    # three legs per stroke phase, each stroke pushing the body 6 cm: strokes/3 * 6 cm, a
+    # little less where both tripods stand on the ground together, plus the stroke under way
+    assert 0.8 * strokes / 3 * 0.06 <= dist <= (strokes + 3) / 3 * 0.06 + 1e-9
     assert strokes >= 3 * gait.steps - 3
 
 

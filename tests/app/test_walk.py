@@ -1,0 +1,141 @@
+"""The whole robot walking on virtual time: gait, master, bus and simulated slaves."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from hexotica.app.cli import main
+from hexotica.app.simulation import RobotSim, WalkConfig, WalkResult
+from hexotica.control import robot
+from hexotica.devices import BusFaults, JointFault
+from hexotica.runtime import run_virtual
+
+
+def walk(config: WalkConfig, inject: tuple[float, int, int, JointFault] | None = None,
+         ) -> WalkResult:
+    """Walk ``config``; ``inject`` = (at time, leg, joint, fault) breaks a joint on the way."""
+    async def go() -> WalkResult:
+        sim = RobotSim(robot.load(), config)
+
+        def tick(s: RobotSim) -> None:
+            if inject is not None and s.gait is not None:
+                at, leg, joint, fault = inject
+                import asyncio
+
+                if asyncio.get_running_loop().time() >= at:
+                    s.joints[leg][joint].inject(fault)
+
+        return await sim.run(tick)
+
+    return run_virtual(go())
+
+
+def healthy(r: WalkResult) -> None:
+    assert r.failure is None
+    assert r.observation.errors == []
+    assert r.latched_at_end == []
+    assert r.master.unreachable == 0
+    assert r.bus.collided_bytes == 0
+
+
+def test_a_tripod_walk_completes_cycles_healthy_and_goes_forward() -> None:
+    r = walk(WalkConfig(gait="tripod", seconds=6.0))
+    healthy(r)
+    assert r.gait.cycles >= 2
+    assert r.distance > 0.15  # two cycles of two 6 cm strokes at least
+    # the master's estimate agrees with what the simulated feet did
+    assert r.plant_distance() == pytest.approx(r.distance, rel=0.2)
+    assert 0.05 < r.bus.utilisation < 0.6
+    assert r.master.retries == 0
+
+
+def test_a_ripple_walk_completes_a_cycle_healthy_and_goes_forward() -> None:
+    r = walk(WalkConfig(gait="ripple", seconds=7.0))
+    healthy(r)
+    assert r.gait.cycles >= 1
+    assert r.distance > 0.06
+    assert r.plant_distance() == pytest.approx(r.distance, rel=0.25)
+
+
+def test_a_turned_walk_goes_along_alpha() -> None:
+    r = walk(WalkConfig(gait="tripod", seconds=4.0, alpha=0.8))
+    healthy(r)
+    assert r.distance > 0.08
+    assert r.plant_distance() == pytest.approx(r.distance, rel=0.25)
+
+
+def test_the_same_seed_replays_the_same_walk() -> None:
+    cfg = WalkConfig(gait="tripod", seconds=3.0, seed=7, faults=BusFaults(ber=2e-4))
+    a, b = walk(cfg), walk(cfg)
+    assert a.summary() == b.summary()
+    assert a.observation.feet == b.observation.feet
+    assert a.master.retries > 0  # the faults were there, and replayed too
+    c = walk(WalkConfig(gait="tripod", seconds=3.0, seed=8, faults=BusFaults(ber=2e-4)))
+    assert c.observation.feet != a.observation.feet
+
+
+def test_bus_faults_cost_retries_not_the_walk() -> None:
+    r = walk(WalkConfig(gait="tripod", seconds=5.0, faults=BusFaults(ber=3e-4, garbage=5)))
+    assert r.failure is None
+    assert r.master.retries > 0
+    assert r.gait.cycles >= 1
+
+
+def test_a_blocked_joint_stops_the_walk_and_names_the_leg() -> None:
+    # REAR LEFT's femur jams at 2 s: its slave latches a STOP, the gait resumes it (the STOP
+    # comes back), and the phase times out naming the leg
+    r = walk(WalkConfig(gait="tripod", seconds=15.0), inject=(2.0, 5, 1, JointFault.BLOCKED))
+    assert r.failure is not None
+    assert "REAR LEFT" in r.failure
+    assert r.sim_seconds < 15.0
+    assert any(name == "REAR LEFT" and rec.num == 0 for _, name, rec in r.observation.errors)
+    assert len(r.gait.faults) >= 1
+
+
+def test_the_command_writes_the_picture_and_the_json(tmp_path: Path,
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    png, js = tmp_path / "out" / "w.png", tmp_path / "w.json"
+    status = main(["walk", "--gait", "ripple", "--seconds", "2", "--seed", "3",
+                   "--plot", str(png), "--json", str(js)])
+    assert status == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    doc = json.loads(js.read_text())
+    assert doc["gait"] == "ripple"
+    assert doc["seed"] == 3
+    assert doc["errors_latched"] == []
+    assert doc["failure"] is None
+    assert doc["sim_seconds"] == pytest.approx(2.0, abs=0.05)
+    out = capsys.readouterr().out
+    assert "hexotica walk: ripple" in out
+    assert "errors latched" in out
+
+
+@pytest.mark.parametrize(
+    ("argv", "complaint"),
+    [
+        (["--seconds", "0"], "--seconds"),
+        (["--seconds", "nan"], "--seconds"),
+        (["--speed", "300"], "--speed"),
+        (["--alpha", "4"], "--alpha"),
+        (["--faults", "bogus=1"], "--faults"),
+        (["--gait", "crawl"], "--gait"),
+        (["--seed", "x"], "--seed"),
+    ],
+)
+def test_bad_options_exit_2(argv: list[str], complaint: str,
+                            capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as info:
+        main(["walk", *argv])
+    assert info.value.code == 2
+    assert complaint in capsys.readouterr().err
+
+
+def test_a_bad_robot_file_is_one_line_and_exit_1(tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "r.toml"
+    bad.write_text("[body]\nlength = -1\n")
+    assert main(["walk", "--robot", str(bad), "--plot", str(tmp_path / "p.png")]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("hexotica: ")
+    assert err.count("\n") == 1
