@@ -85,7 +85,8 @@ class Observation:
 
 @dataclass
 class WalkResult:
-    """Everything a walk produced; :meth:`summary` is the part that replays exactly."""
+    """Everything a walk produced; :meth:`summary` is the part that replays exactly. Times
+    count from the start of the walk, whatever the loop's clock."""
 
     config: WalkConfig
     desc: RobotDescription
@@ -203,17 +204,23 @@ class RobotSim:
         self._nodes: list[SlaveNode] = []
         self._kin = LegKinematics(desc.leg.geometry)
         self._last_error: list[tuple[int, int]] = []
+        self._t0 = 0.0
 
     @property
     def now(self) -> float:
         return asyncio.get_running_loop().time()
+
+    @property
+    def elapsed(self) -> float:
+        """Loop seconds since the walk began (every time in the result counts from there)."""
+        return self.now - self._t0
 
     async def run(self, progress: Callable[[RobotSim], None] | None = None) -> WalkResult:
         """Walk for ``config.seconds`` of loop time; ``progress(self)`` is called at 10 Hz."""
         cfg, desc = self.config, self.desc
         wall0 = time.perf_counter()
         loop = asyncio.get_running_loop()
-        t0 = loop.time()
+        self._t0 = t0 = loop.time()
         self.bus = bus = SimBus(desc.baud, faults=cfg.faults, rng=random.Random(cfg.seed))
         for spec in desc.slaves:
             node, joints = simulated_slave(
@@ -268,6 +275,8 @@ class RobotSim:
             await asyncio.gather(*tasks, *serving, return_exceptions=True)
             await master.close()
             bus.close()
+        gait.log.rebase(t0)
+        gait.faults = [(t - t0, name, rec) for t, name, rec in gait.faults]
         return WalkResult(
             config=cfg,
             desc=desc,
@@ -285,7 +294,7 @@ class RobotSim:
 
     def _observe(self, names: list[str]) -> None:
         obs = self.observation
-        obs.t.append(self.now)
+        obs.t.append(self.elapsed)
         obs.feet.append([self._kin.forward(*(j.angle for j in leg)) for leg in self.joints])
         i = 0
         for node in self._nodes:
@@ -293,6 +302,6 @@ class RobotSim:
                 rec = leg.errors.record
                 key = (rec.num, int(rec.severity))
                 if rec.severity != Severity.NONE and key != self._last_error[i]:
-                    obs.errors.append((self.now, names[i], rec))
+                    obs.errors.append((self.elapsed, names[i], rec))
                 self._last_error[i] = key
                 i += 1

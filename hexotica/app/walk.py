@@ -14,7 +14,6 @@ unreachable: the summary says which, and the picture is still written); 2 for ba
 from __future__ import annotations
 
 import argparse
-import asyncio
 import json
 import math
 import sys
@@ -129,7 +128,7 @@ def _tick(sim: RobotSim, progress: Progress, task: TaskID) -> None:
     gait = sim.gait
     if gait is None:
         return
-    done = asyncio.get_running_loop().time()
+    done = sim.elapsed
     info = f"steps {gait.steps}  cycles {gait.cycles}  handler calls {gait.calls}"
     progress.update(task, completed=min(done, sim.config.seconds), info=info)
 

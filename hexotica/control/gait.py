@@ -140,6 +140,11 @@ class GaitLog:
     def add(self, t: float, leg: int, kind: str, via: int, speed: int = 0) -> None:
         self.events.append(GaitEvent(t, leg, kind, via, speed))
 
+    def rebase(self, origin: float) -> None:
+        """Count every time from ``origin`` (a loop time) instead of the loop's zero."""
+        self.events = [GaitEvent(e.t - origin, e.leg, e.kind, e.via, e.speed)
+                       for e in self.events]
+
     def segments(self, end: float) -> list[list[tuple[float, float, str]]]:
         """Per leg, the intervals ``(start, stop, state)`` up to ``end``; ``state`` is
         ``"stance"`` (on the ground: pushing 0 -> 1 or standing at 0 or 1), ``"swing"``

@@ -13,7 +13,7 @@ from hexotica.runtime import run_virtual
 
 
 def walk(config: WalkConfig, inject: tuple[float, int, int, JointFault] | None = None,
-         ) -> WalkResult:
+         start: float = 0.0) -> WalkResult:
     """Walk ``config``; ``inject`` = (at time, leg, joint, fault) breaks a joint on the way."""
     async def go() -> WalkResult:
         sim = RobotSim(robot.load(), config)
@@ -28,7 +28,7 @@ def walk(config: WalkConfig, inject: tuple[float, int, int, JointFault] | None =
 
         return await sim.run(tick)
 
-    return run_virtual(go())
+    return run_virtual(go(), start=start)
 
 
 def healthy(r: WalkResult) -> None:
@@ -73,6 +73,16 @@ def test_the_same_seed_replays_the_same_walk() -> None:
     assert a.master.retries > 0  # the faults were there, and replayed too
     c = walk(WalkConfig(gait="tripod", seconds=3.0, seed=8, faults=BusFaults(ber=2e-4)))
     assert c.observation.feet != a.observation.feet
+
+
+def test_times_count_from_the_start_of_the_walk_whatever_the_clock() -> None:
+    a = walk(WalkConfig(gait="tripod", seconds=3.0))
+    b = walk(WalkConfig(gait="tripod", seconds=3.0), start=12345.0)  # as a real clock would
+    assert b.gait.log.events[0].t == pytest.approx(a.gait.log.events[0].t)
+    assert b.observation.t[0] == pytest.approx(0.0, abs=0.03)
+    assert b.gait.steps == a.gait.steps
+    assert b.distance == pytest.approx(a.distance, rel=0.02)
+    assert b.distance > 0.05
 
 
 def test_bus_faults_cost_retries_not_the_walk() -> None:
