@@ -162,6 +162,7 @@ class WalkResult:
             "bus_bytes": bus.bytes_sent,
             "bus_frames": bus.frames,
             "collisions": bus.collisions,
+            "collided_bytes": bus.collided_bytes,
             "transactions": ms.requests,
             "broadcasts": ms.broadcasts,
             "retries": ms.retries,

@@ -109,7 +109,7 @@ def _walk(desc: RobotDescription, cfg: WalkConfig, *, realtime: bool) -> WalkRes
     console = Console(stderr=True)
     progress = Progress(
         TextColumn("[bold]{task.description}"),
-        BarColumn(),
+        BarColumn(bar_width=24),
         TextColumn("{task.completed:6.2f}/{task.total:g} s simulated"),
         TextColumn("{task.fields[info]}"),
         TimeElapsedColumn(),
@@ -129,7 +129,7 @@ def _tick(sim: RobotSim, progress: Progress, task: TaskID) -> None:
     if gait is None:
         return
     done = sim.elapsed
-    info = f"steps {gait.steps}  cycles {gait.cycles}  handler calls {gait.calls}"
+    info = f"steps {gait.steps}, cycles {gait.cycles}, {gait.calls} handler calls"
     progress.update(task, completed=min(done, sim.config.seconds), info=info)
 
 
