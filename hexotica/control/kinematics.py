@@ -151,7 +151,9 @@ def _planar(geom: LegGeometry, r: float, z: float) -> tuple[float, float, str]:
         reason = f"too close: {d:.4f} m from the femur axis, the leg folds to {abs(l1 - l2):.4f} m"
     q2 = -math.acos(min(1.0, max(-1.0, c2)))
     q1 = math.atan2(z, r) - math.atan2(l2 * math.sin(q2), l1 + l2 * math.cos(q2))
-    return q1, q2, reason
+    # The difference of two atan2s spans (-2 pi, 2 pi): bring it back to [-pi, pi], the range a
+    # joint-limit check and the knee-up posture are stated in.
+    return math.remainder(q1, math.tau), q2, reason
 
 
 def jacobian(geom: LegGeometry, q: npt.ArrayLike) -> FloatArray:

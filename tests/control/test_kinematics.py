@@ -2,7 +2,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import assume, given
+from hypothesis import assume, example, given
 from hypothesis import strategies as st
 
 from hexotica.control.kinematics import (
@@ -40,6 +40,8 @@ def test_fk_after_ik_returns_the_point(geom: LegGeometry, q: tuple[float, float,
 
 
 @given(geometries, postures)
+# A folded knee with the tibia longer than the femur: the femur came out as -1 + 2 pi.
+@example(LegGeometry(length_1=0.02, length_2=0.05, coxa=0.03125), (0.0, -1.0, -3.0625))
 def test_ik_recovers_the_knee_up_posture(geom: LegGeometry, q: tuple[float, float, float]) -> None:
     p = forward(geom, q)
     r = geom.coxa + geom.length_1 * math.cos(q[1]) + geom.length_2 * math.cos(q[1] + q[2])
