@@ -255,9 +255,14 @@ class SimBus:
     def _collide(self, a: _Burst, b: _Burst) -> None:
         """Garble the bytes of ``a`` and ``b`` that were on the line at the same time."""
         start, end = max(a.start, b.start), min(a.end, b.end)
+        hit = [(burst, self._overlap(burst, start, end)) for burst in (a, b)]
+        if not hit[0][1] and not hit[1][1]:
+            # Bursts that touch within float rounding (a timer that fired a femtosecond early)
+            # share no byte: not a collision.
+            return
         self._stats.collisions += 1
-        for burst in (a, b):
-            for i in self._overlap(burst, start, end):
+        for burst, overlap in hit:
+            for i in overlap:
                 burst.data[i] = self.rng.randrange(256)
                 self._stats.collided_bytes += 1
 

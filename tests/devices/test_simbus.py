@@ -255,3 +255,22 @@ def test_echo_suppression_on_a_two_wire_drop_leaves_only_the_others() -> None:
         assert master.echo.stripped == 9
 
     run_virtual(main())
+
+
+def test_bursts_that_touch_within_float_rounding_share_no_byte_and_do_not_collide() -> None:
+    async def main() -> None:
+        bus = SimBus(BAUD)
+        m, s = bus.attach("m"), bus.attach("s")
+        loop = asyncio.get_running_loop()
+        await m.write(b"req")
+        end = loop.time() + 3 * bus.byte_time
+        # A timer fired a hair before the request's last stop bit (asyncio runs timers up to
+        # its clock resolution early): the reply starts 1e-12 s too soon.
+        await asyncio.sleep(end - loop.time() - 1e-12)
+        await s.write(b"ack")
+        assert await s.read() == b"req"
+        assert await m.read() == b"ack"
+        assert bus.stats.collisions == 0
+        assert bus.stats.collided_bytes == 0
+
+    run_virtual(main())
