@@ -14,35 +14,36 @@ prints the transaction statistics; exit 0.
   says what happened, exit 1. The slaves keep serving.
 
 Gaits: anything with ``async def step(self) -> int`` (one handler call, returning the steps
-completed so far; see :class:`Gait`). ``exercise`` (every leg through its via points together)
-is built in; ``tripod`` and ``ripple`` are ``hexotica.control.tripod`` / ``.ripple``'s gaits
-(their ``handler()`` is the step, their ``steps`` the progress: :class:`HandlerGait`).
+completed so far; see :class:`Gait`): ``tripod`` (default) and ``ripple`` are
+:mod:`hexotica.control.tripod` / :mod:`~hexotica.control.ripple` (their ``handler()`` is the
+step, their ``steps`` the progress: :class:`HandlerGait`); ``exercise``
+(:mod:`hexotica.control.exercise`) moves every leg through its via points together.
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
-import importlib
-import importlib.util
 import json
 import math
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import TYPE_CHECKING, Protocol
 
 from hexotica.app.cli import UsageError
 
 if TYPE_CHECKING:
     from hexotica.app.master_node import BusMaster
     from hexotica.control.leg_info import RemoteLegs
+    from hexotica.control.ripple import Ripple
     from hexotica.control.robot import RobotDescription
+    from hexotica.control.tripod import Tripod
 
 HELP = "walk the robot: drive slaves in other processes over the bus (master controller)"
 
-GAITS = ("exercise", "tripod", "ripple")
+GAITS = ("tripod", "ripple", "exercise")
 DEFAULT_STEPS = 8
 DEFAULT_SPEED = 100  # mm/s
 DEFAULT_RATE = 50.0  # Hz, gait handler calls
@@ -64,9 +65,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--robot", type=Path, metavar="FILE",
                         help="robot description (default: packaged); must match the slaves'")
     parser.add_argument("--baud", type=int, metavar="B", help="default: the description's")
-    parser.add_argument("--gait", choices=GAITS,
-                        help="tripod (the default when installed), ripple, or exercise (every "
-                        "leg through its via points together; the default otherwise)")
+    parser.add_argument("--gait", choices=GAITS, default="tripod",
+                        help="tripod (default), ripple, or exercise (every leg through its via "
+                        "points together: a bring-up routine)")
     how_long = parser.add_mutually_exclusive_group()
     how_long.add_argument("--steps", type=int, metavar="N",
                           help=f"stop after N gait steps (default {DEFAULT_STEPS})")
@@ -113,41 +114,40 @@ def _check(args: argparse.Namespace) -> None:
 
 
 class HandlerGait:
-    """A TRIPOD.LIB/RIPPLE.LIB-shaped gait (``async handler()``, ``steps``) as a :class:`Gait`."""
+    """A TRIPOD.LIB/RIPPLE.LIB gait (its ``handler()`` and ``steps``) as a :class:`Gait`."""
 
-    def __init__(self, gait: Any) -> None:
+    def __init__(self, gait: Tripod | Ripple) -> None:
         self.gait = gait
-        self.name: str = getattr(gait, "name", type(gait).__name__)
+        self.name = gait.name
 
     async def step(self) -> int:
         await self.gait.handler()
-        steps: int = self.gait.steps
-        return steps
+        return self.gait.steps
 
 
 def make_gait(
     name: str, legs: RemoteLegs, speed: int, desc: RobotDescription | None = None
 ) -> Gait:
-    """The gait called ``name`` over ``legs``; :class:`UsageError` if it is not installed.
+    """The gait called ``name`` (``exercise``, ``tripod``, ``ripple``) over ``legs``.
 
-    ``tripod`` and ``ripple`` are ``hexotica.control.tripod.Tripod`` and
-    ``hexotica.control.ripple.Ripple``, given the via points' path lengths from ``desc``.
+    Tripod and ripple get the via points' path lengths from ``desc`` (their speed ratios).
     """
+    from hexotica.control.gait import Paths
+
     if name == "exercise":
         from hexotica.control.exercise import Exercise
 
         return Exercise(legs, speed)
-    try:
-        module = importlib.import_module(f"hexotica.control.{name}")
-        shared = importlib.import_module("hexotica.control.gait")
-    except ImportError:
-        raise UsageError(
-            f"--gait {name}: not in this build yet (no hexotica.control.{name}); "
-            "use --gait exercise"
-        ) from None
-    cls = getattr(module, name.capitalize())
-    kw = {} if desc is None else {"paths": shared.Paths.of(desc.leg.via_points)}
-    return HandlerGait(cls(list(legs), float(speed), **kw))
+    paths = None if desc is None else Paths.of(desc.leg.via_points)
+    if name == "tripod":
+        from hexotica.control.tripod import Tripod
+
+        return HandlerGait(Tripod(list(legs), float(speed), paths=paths))
+    if name == "ripple":
+        from hexotica.control.ripple import Ripple
+
+        return HandlerGait(Ripple(list(legs), float(speed), paths=paths))
+    raise UsageError(f"--gait {name!r}: expected one of {', '.join(GAITS)}")
 
 
 @dataclass
@@ -194,7 +194,7 @@ async def run_robot(
     bus: BusMaster,
     desc: RobotDescription,
     *,
-    gait: str = "exercise",
+    gait: str = "tripod",
     speed: int = DEFAULT_SPEED,
     alpha: float = 0.0,
     steps: int | None = DEFAULT_STEPS,
@@ -228,15 +228,8 @@ async def run_robot(
     return RunResult(done, took, quit)
 
 
-def default_gait() -> str:
-    """``tripod`` when ``hexotica.control.tripod`` is installed, else ``exercise``."""
-    return "tripod" if importlib.util.find_spec("hexotica.control.tripod") else "exercise"
-
-
 def run(args: argparse.Namespace) -> int:
     _check(args)
-    if args.gait is None:
-        args.gait = default_gait()
     from hexotica.control import robot
 
     desc = robot.load(args.robot)

@@ -28,7 +28,7 @@ TIMEOUT = 60.0
 def test_the_exercise_takes_every_leg_through_its_via_points_then_quits() -> None:
     async def t(rig: Rig) -> None:
         seen: list[int] = []
-        result = await run_robot(rig.master, rig.desc, steps=5, alpha=0.3,
+        result = await run_robot(rig.master, rig.desc, gait="exercise", steps=5, alpha=0.3,
                                  on_step=lambda done, took: seen.append(done))
         assert result.steps == 5
         assert result.quit_sent
@@ -69,7 +69,7 @@ def test_a_slave_restarted_during_the_exercise_is_recovered_and_the_run_complete
 
 def test_cancelling_the_run_brakes_every_leg_with_a_broadcast_and_leaves_the_slaves() -> None:
     async def t(rig: Rig) -> None:
-        run = asyncio.create_task(run_robot(rig.master, rig.desc, seconds=60.0))
+        run = asyncio.create_task(run_robot(rig.master, rig.desc, gait="exercise", seconds=60.0))
         await asyncio.sleep(0.3)
         assert any(leg.moving for n in rig.nodes.values() for leg in n.legs)
         run.cancel()
@@ -90,7 +90,7 @@ def test_a_fatal_error_ends_the_run_with_the_leg_fault_and_the_legs_braked() -> 
 
         task = asyncio.create_task(fatal())
         with pytest.raises(LegErrorLatched) as exc:
-            await run_robot(rig.master, rig.desc, steps=20)
+            await run_robot(rig.master, rig.desc, gait="exercise", steps=20)
         await task
         assert (exc.value.slave, exc.value.leg, exc.value.severity) == (3, 1, Severity.FATAL)
         assert not any(leg.moving for n in rig.nodes.values() for leg in n.legs)
@@ -108,9 +108,7 @@ def test_a_missing_slave_is_found_by_the_survey_before_anything_moves() -> None:
 
 
 @pytest.mark.parametrize("gait", ["tripod", "ripple"])
-def test_the_walk_gaits_drive_the_slaves_when_they_are_installed(gait: str) -> None:
-    pytest.importorskip(f"hexotica.control.{gait}")
-
+def test_the_walk_gaits_drive_the_slaves(gait: str) -> None:
     async def t(rig: Rig) -> None:
         result = await run_robot(rig.master, rig.desc, gait=gait, steps=4, speed=80)
         assert result.steps >= 4
@@ -139,21 +137,6 @@ def test_bad_command_lines_exit_2_saying_what_is_wrong(
         cli.main(["master", "--port", "loop://", *argv])
     assert exc.value.code == 2
     assert message in capsys.readouterr().err
-
-
-def test_a_gait_that_is_not_built_yet_is_a_usage_error(
-    capsys: pytest.CaptureFixture[str],
-) -> None:
-    try:
-        __import__("hexotica.control.ripple")
-    except ImportError:
-        pass
-    else:
-        pytest.skip("the ripple gait is installed")
-    with pytest.raises(SystemExit) as exc:
-        cli.main(["master", "--port", "loop://", "--gait", "ripple", "--steps", "1"])
-    assert exc.value.code == 2
-    assert "--gait ripple" in capsys.readouterr().err
 
 
 def test_no_slave_on_the_line_is_one_line_and_exit_1(
