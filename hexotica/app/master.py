@@ -45,7 +45,6 @@ HELP = "walk the robot: drive slaves in other processes over the bus (master con
 
 GAITS = ("tripod", "ripple", "exercise")
 DEFAULT_STEPS = 8
-DEFAULT_SPEED = 100  # mm/s
 DEFAULT_RATE = 50.0  # Hz, gait handler calls
 
 
@@ -74,8 +73,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     how_long.add_argument("--seconds", type=float, metavar="S", help="stop after S seconds")
     parser.add_argument("--alpha", type=float, default=0.0, metavar="RAD",
                         help="direction of travel, rad, counter-clockwise from forward")
-    parser.add_argument("--speed", type=int, default=DEFAULT_SPEED, metavar="MM_S",
-                        help=f"foot speed, mm/s, 1..255 (default {DEFAULT_SPEED})")
+    parser.add_argument("--speed", type=int, metavar="MM_S",
+                        help="stance foot speed, mm/s, 1..255 (default: the gait's, "
+                        + ", ".join(f"{g} {default_speed(g)}" for g in GAITS) + ")")
     parser.add_argument("--rate", type=float, default=DEFAULT_RATE, metavar="HZ",
                         help=f"gait handler calls per second (default {DEFAULT_RATE:g})")
     parser.add_argument("--margin", type=float, metavar="S",
@@ -94,11 +94,21 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="strip the local echo of a two-wire adapter")
 
 
+def default_speed(gait: str) -> int:
+    """The stance foot speed (mm/s) a gait walks at unless told: the gait module's own."""
+    from hexotica.control import ripple, tripod
+
+    # the exercise moves every leg like a tripod's stance
+    return int(ripple.DEFAULT_SPEED if gait == "ripple" else tripod.DEFAULT_SPEED)
+
+
 def _check(args: argparse.Namespace) -> None:
     if args.steps is not None and args.steps < 1:
         raise UsageError(f"--steps must be at least 1, got {args.steps}")
     if args.seconds is not None and not args.seconds > 0:
         raise UsageError(f"--seconds must be positive, got {args.seconds}")
+    if args.speed is None:
+        args.speed = default_speed(args.gait)
     if not 1 <= args.speed <= 255:
         raise UsageError(f"--speed must be 1..255 mm/s, got {args.speed}")
     if not abs(args.alpha) <= 3.1416:
@@ -195,7 +205,7 @@ async def run_robot(
     desc: RobotDescription,
     *,
     gait: str = "tripod",
-    speed: int = DEFAULT_SPEED,
+    speed: int | None = None,
     alpha: float = 0.0,
     steps: int | None = DEFAULT_STEPS,
     seconds: float | None = None,
@@ -211,7 +221,7 @@ async def run_robot(
     from hexotica.control.leg_info import RemoteLegs, survey
 
     legs = RemoteLegs(bus, desc)
-    walking = make_gait(gait, legs, speed, desc)
+    walking = make_gait(gait, legs, default_speed(gait) if speed is None else speed, desc)
     await survey(legs)
     say(f"{len(legs.slaves)} slaves answer for {len(legs)} legs")
     try:

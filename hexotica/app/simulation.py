@@ -38,6 +38,7 @@ from dataclasses import dataclass, field
 
 from hexotica.app.master_node import BusMaster, MasterStats
 from hexotica.app.slave_node import SlaveNode, simulated_slave
+from hexotica.control import ripple, tripod
 from hexotica.control.errors import display
 from hexotica.control.gait import GaitBase, Paths
 from hexotica.control.kinematics import LegKinematics
@@ -52,7 +53,7 @@ from hexotica.runtime import FixedRateTask
 
 GAITS: dict[str, type[Tripod] | type[Ripple]] = {"tripod": Tripod, "ripple": Ripple}
 #: the stance (body) speed each gait walks at unless told otherwise, mm/s
-DEFAULT_SPEED = {"tripod": 50.0, "ripple": 25.0}
+DEFAULT_SPEED = {"tripod": tripod.DEFAULT_SPEED, "ripple": ripple.DEFAULT_SPEED}
 
 
 @dataclass(frozen=True)

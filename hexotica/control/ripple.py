@@ -77,6 +77,10 @@ RIPPLE_START: dict[tuple[Module, Side], int] = {
 ORDER = (Module.REAR, Module.MID, Module.FRONT)
 
 
+#: the stance foot speed (= the body's nominal speed), mm/s, unless told otherwise: the
+#: its lift at six times that stays under the joints' speed limit
+DEFAULT_SPEED = 25.0
+
 class RippleSide:
     """One side of the ripple (seed ``ripple_struct``): its three legs rear to front, the
     rippling leg, the via point and speed it is moving to, and its sequence (``seq``,
@@ -118,7 +122,7 @@ class Ripple(GaitBase):
     def __init__(
         self,
         legs: Sequence[LegProxy],
-        speed: float = 25.0,
+        speed: float = DEFAULT_SPEED,
         *,
         paths: Paths | None = None,
         step_timeout: float | None = None,

@@ -58,6 +58,10 @@ def _other(side: Side) -> Side:
     return Side.LEFT if side is Side.RIGHT else Side.RIGHT
 
 
+#: the stance foot speed (= the body's nominal speed), mm/s, unless told otherwise: the
+#: swing at twice that stays under the joints' speed limit
+DEFAULT_SPEED = 50.0
+
 class TripodLegs:
     """One tripod (seed ``tripod_struct``): its three legs, the via point they are moving to
     (``position``), the speed, and the via sequence of the current phase (``seq``, ``ndx``)."""
@@ -90,7 +94,7 @@ class Tripod(GaitBase):
     def __init__(
         self,
         legs: Sequence[LegProxy],
-        speed: float = 50.0,
+        speed: float = DEFAULT_SPEED,
         *,
         paths: Paths | None = None,
         step_timeout: float | None = None,
