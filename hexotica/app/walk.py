@@ -14,6 +14,7 @@ unreachable: the summary says which, and the picture is still written); 2 for ba
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import math
 import sys
@@ -29,6 +30,7 @@ if TYPE_CHECKING:
     from hexotica.control.robot import RobotDescription
 
 HELP = "walk the simulated robot: bus, slaves, master and a gait in one process"
+NO_MATPLOTLIB = "matplotlib is not installed: pip install 'hexotica[plots]'"
 #: longest walk the command accepts (simulated seconds); the picture keeps every sample
 MAX_SECONDS = 3600.0
 
@@ -84,10 +86,12 @@ def run(args: argparse.Namespace) -> int:
 
     console = Console()
     print_summary(result, console, realtime=args.realtime)
-    from hexotica.app.walk_plot import write_plot
+    if importlib.util.find_spec("matplotlib") is None:
+        console.print(f"picture: not drawn ({NO_MATPLOTLIB})", markup=False)
+    else:
+        from hexotica.app.walk_plot import write_plot
 
-    plot = write_plot(result, args.plot)
-    console.print(f"picture: {plot}")
+        console.print(f"picture: {write_plot(result, args.plot)}")
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         doc = {**result.summary(), "wall_seconds": round(result.wall_seconds, 3)}

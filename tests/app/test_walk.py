@@ -1,6 +1,7 @@
 """The whole robot walking on virtual time: gait, master, bus and simulated slaves."""
 
 import json
+import sys
 from pathlib import Path
 
 import pytest
@@ -119,6 +120,16 @@ def test_the_command_writes_the_picture_and_the_json(tmp_path: Path,
     out = capsys.readouterr().out
     assert "hexotica walk: ripple" in out
     assert "errors latched" in out
+
+
+def test_without_matplotlib_the_walk_still_runs_and_says_why_there_is_no_picture(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib -> ImportError
+    png = tmp_path / "w.png"
+    assert main(["walk", "--seconds", "1", "--plot", str(png)]) == 0
+    assert not png.exists()
+    assert "hexotica[plots]" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize(
