@@ -106,6 +106,9 @@ class FixedRateTask:
         self._stop_requested = False
         self._handle: asyncio.Handle | None = None
         self._done: asyncio.Future[None] | None = None
+        # The callable engine's step error, kept apart from _done: a step that calls stop()
+        # and then raises has already resolved _done, and the error must not be lost.
+        self._error: BaseException | None = None
         self._coarse_at = 0.0
         self._spin_from = 0.0
 
@@ -161,6 +164,7 @@ class FixedRateTask:
         self._wait = self._choose_wait(loop)
         self._start = loop.time() if self.start_at is None else self.start_at
         self._k = 0
+        self._error = None
         try:
             if self._is_coroutine:
                 await self._run_coroutine(loop)
@@ -168,7 +172,10 @@ class FixedRateTask:
                 self._done = loop.create_future()
                 self._arm(self._start)
                 await self._done
+                if self._error is not None:
+                    raise self._error
         finally:
+            self._error = None
             if self._handle is not None:
                 self._handle.cancel()
                 self._handle = None
@@ -267,6 +274,7 @@ class FixedRateTask:
                     "(async def) so that the task can await it"
                 )
         except Exception as exc:  # the step's error ends run(), like an exception in a task
+            self._error = exc
             done = self._done
             if done is not None and not done.done():
                 done.set_exception(exc)

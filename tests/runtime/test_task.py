@@ -333,3 +333,52 @@ def test_same_seed_same_lateness_samples() -> None:
 
     assert once(11) == once(11)
     assert once(11) != once(12)
+
+
+def test_step_error_after_stop_in_the_same_step_still_propagates() -> None:
+    task: FixedRateTask
+
+    def step() -> None:
+        if task.ticks == 2:
+            task.stop()
+            raise ValueError("leg 4 lost its pot after stop")
+
+    task = FixedRateTask(step, 1000.0)
+
+    with pytest.raises(ValueError, match="after stop"):
+        run_virtual(task.run())
+    assert task.state is TaskState.STOPPED
+
+
+def _clock_advancing_step(times: list[float], at_tick: int, seconds: float) -> object:
+    def step() -> None:
+        loop = asyncio.get_running_loop()
+        times.append(loop.time())
+        if len(times) == at_tick + 1:  # the step "runs" for `seconds` of virtual time
+            loop._clock.now += seconds  # type: ignore[attr-defined]
+
+    return step
+
+
+def test_callable_step_overrun_skips_missed_ticks_on_virtual_time() -> None:
+    times: list[float] = []
+    task = FixedRateTask(_clock_advancing_step(times, 2, 0.0035), 1000.0)  # type: ignore[arg-type]
+    _run_for(task, 0.0095)
+    # tick 2 ends at 5.5 ms: tick 5 runs at once, 3 and 4 are skipped and counted
+    assert times == pytest.approx([0.0, 0.001, 0.002, 0.0055, 0.006, 0.007, 0.008, 0.009])
+    assert task.stats.missed == 2
+    assert task.stats.overruns == 1
+    assert task.ticks == 8
+
+
+def test_callable_step_overrun_catch_up_runs_every_tick_on_virtual_time() -> None:
+    times: list[float] = []
+    step = _clock_advancing_step(times, 2, 0.0035)
+    task = FixedRateTask(step, 1000.0, overrun=Overrun.CATCH_UP)  # type: ignore[arg-type]
+    _run_for(task, 0.0095)
+    assert times == pytest.approx(
+        [0.0, 0.001, 0.002, 0.0055, 0.0055, 0.0055, 0.006, 0.007, 0.008, 0.009]
+    )
+    assert task.stats.missed == 0
+    assert task.stats.overruns == 3  # ticks 2, 3 and 4 each end after the next deadline
+    assert task.ticks == 10
