@@ -35,6 +35,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
+from hexotica.app.options import integer
 from hexotica.errors import HexoticaError
 from hexotica.proto import (
     Ack,
@@ -52,6 +53,12 @@ from hexotica.proto import (
 
 HELP = "frame encode/decode cost vs pymodbus RTU and pymavlink v2"
 T = TypeVar("T")
+
+#: traffic per codec is built up front, three codecs' worth of objects and wire bytes: a
+#: million frames is about a gigabyte, the most a benchmark run should ask of this machine
+MAX_FRAMES = 1_000_000
+#: passes per figure; more only makes "best of" less noisy, and the run longer
+MAX_REPEAT = 100
 
 
 @dataclass
@@ -259,20 +266,21 @@ PEERS: dict[str, tuple[str, Callable[[int, int, random.Random], Row]]] = {
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--frames",
-        type=int,
+        type=integer(4, MAX_FRAMES),
         default=100_000,
         metavar="N",
-        help="frames of traffic per codec (default: 100000)",
+        help=f"frames of traffic per codec, 4 (one of each message) to {MAX_FRAMES:,}"
+        " (default: 100000)",
     )
     parser.add_argument(
         "--repeat",
-        type=int,
+        type=integer(1, MAX_REPEAT),
         default=3,
         metavar="R",
-        help="passes per figure, the best one counts (default: 3)",
+        help=f"passes per figure, the best one counts, 1 to {MAX_REPEAT} (default: 3)",
     )
     parser.add_argument(
-        "--seed", type=int, default=1, metavar="N", help="traffic seed (default: 1)"
+        "--seed", type=integer(), default=1, metavar="N", help="traffic seed (default: 1)"
     )
     parser.add_argument(
         "--json",
@@ -380,12 +388,6 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.progress import Progress, SpinnerColumn, TextColumn
 
-    from hexotica.app.cli import UsageError
-
-    if args.frames < 4:
-        raise UsageError(f"--frames must be at least 4 (one of each message), got {args.frames}")
-    if args.repeat < 1:
-        raise UsageError(f"--repeat must be at least 1, got {args.repeat}")
     console = Console()
     with Progress(
         SpinnerColumn(), TextColumn("measuring {task.description}"), console=console, transient=True

@@ -28,7 +28,6 @@ import argparse
 import asyncio
 import contextlib
 import json
-import math
 import os
 import platform
 import shutil
@@ -40,6 +39,8 @@ from typing import Any
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
+from hexotica.app.cli import UsageError
+from hexotica.app.options import integer, real
 from hexotica.bench._cyclictest import run_cyclictest
 from hexotica.bench._jitter_samples import BenchError, Recorder, Result
 from hexotica.runtime import (
@@ -219,34 +220,26 @@ def _virtual_throughput(sim_seconds: float) -> list[dict[str, Any]]:
 # -- command line ------------------------------------------------------------------------------
 
 
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (value > 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
-    return value
-
-
-def _priority(text: str) -> int:
-    if not (text.isdigit() and 1 <= int(text) <= 99):
-        raise argparse.ArgumentTypeError(f"a SCHED_FIFO priority is 1..99, got {text!r}")
-    return int(text)
-
-
-def _non_negative(text: str) -> float:
-    if text.strip() in ("0", "0.0"):
-        return 0.0
-    return _positive(text)
+#: the fastest rate an asyncio loop can time at all; beyond it every strategy only overruns
+MAX_RATE = 20_000.0
+#: ticks per strategy: the Recorder preallocates two doubles per tick (32 MB at the cap)
+MAX_TICKS = 2_000_000
+#: simulated seconds of the virtual-time section (1 kHz, three cases)
+MAX_VIRTUAL_SECONDS = 1000.0
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add = parser.add_argument
-    add("--rate", type=_positive, default=1000.0, metavar="HZ", help="tick rate (default 1000)")
+    add(
+        "--rate",
+        type=real(0, MAX_RATE, lo_open=True),
+        default=1000.0,
+        metavar="HZ",
+        help=f"tick rate, > 0 and <= {MAX_RATE:g} (default 1000)",
+    )
     add(
         "--seconds",
-        type=_positive,
+        type=real(0, lo_open=True),
         default=3.0,
         metavar="S",
         help="run time of each strategy (default 3)",
@@ -255,24 +248,34 @@ def configure(parser: argparse.ArgumentParser) -> None:
     add("--plot", type=Path, metavar="FILE", help="write the lateness CDFs (PNG)")
     add(
         "--fifo",
-        type=_priority,
+        type=integer(1, 99),
         metavar="PRIO",
         help="measure under SCHED_FIFO at this priority (1-99), cyclictest too; needs root",
     )
     add(
         "--virtual-seconds",
-        type=_non_negative,
+        type=real(0, MAX_VIRTUAL_SECONDS),
         default=20.0,
         metavar="S",
-        help="simulated seconds for the virtual-time section (default 20; 0 skips it)",
+        help="simulated seconds for the virtual-time section, 0 to "
+        f"{MAX_VIRTUAL_SECONDS:g} (default 20; 0 skips it)",
     )
 
 
 def run(args: argparse.Namespace) -> int:
     from hexotica.bench._jitter_report import print_report, write_plot
 
-    if args.rate > 20_000:
-        raise BenchError(f"--rate {args.rate:g} Hz is beyond what an asyncio loop can time")
+    ticks = args.rate * args.seconds
+    if ticks > MAX_TICKS:
+        raise UsageError(
+            f"--rate {args.rate:g} --seconds {args.seconds:g} is {ticks:,.0f} ticks per strategy; "
+            f"at most {MAX_TICKS:,} are recorded (lower --rate or --seconds)"
+        )
+    if round(ticks) < 2:
+        raise UsageError(
+            f"--rate {args.rate:g} --seconds {args.seconds:g} is {ticks:g} ticks per strategy; "
+            "at least 2 are needed (raise --rate or --seconds)"
+        )
     console = Console() if Console().is_terminal else Console(width=132)
     plans = _strategies()
     results: list[Result] = []

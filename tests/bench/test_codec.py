@@ -48,8 +48,20 @@ def test_a_missing_peer_is_skipped_and_said(
     assert "skipped pymavlink v2: pymavlink is not installed" in capsys.readouterr().out
 
 
-def test_too_few_frames_is_a_usage_error(capsys: pytest.CaptureFixture[str]) -> None:
+@pytest.mark.parametrize(
+    ("argv", "said"),
+    [
+        (["--frames", "2"], "--frames: expected an integer >= 4 and <= 1000000, got 2"),
+        (["--frames", "1e9"], "--frames: expected an integer >= 4"),
+        (["--frames", "2000000000"], "--frames: expected an integer >= 4 and <= 1000000"),
+        (["--repeat", "0"], "--repeat: expected an integer >= 1 and <= 100, got 0"),
+        (["--seed", "x"], "--seed: expected an integer, got 'x'"),
+    ],
+)
+def test_bad_arguments_exit_2_saying_what_is_allowed(
+    argv: list[str], said: str, capsys: pytest.CaptureFixture[str]
+) -> None:
     with pytest.raises(SystemExit) as exc:
-        cli.main(["bench", "codec", "--frames", "2"])
+        cli.main(["bench", "codec", *argv])
     assert exc.value.code == 2
-    assert "--frames must be at least 4" in capsys.readouterr().err
+    assert said in capsys.readouterr().err

@@ -109,6 +109,36 @@ def test_bad_arguments_exit_2_with_a_message(
     assert "--" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize(
+    ("argv", "said"),
+    [
+        (["--rate", "30000"], "--rate: expected a finite number > 0 and <= 20000, got 30000"),
+        (["--rate", "nan"], "--rate: expected a finite number > 0"),
+        (["--seconds", "inf"], "--seconds: expected a finite number > 0, got inf"),
+        (["--seconds", "1e8"], "at most 2,000,000 are recorded"),
+        (["--rate", "0.5", "--seconds", "0.01"], "at least 2 are needed"),
+        (["--virtual-seconds", "-0.5"], "--virtual-seconds: expected a finite number >= 0"),
+        (["--virtual-seconds", "nan"], "--virtual-seconds: expected a finite number >= 0"),
+        (["--fifo", "0"], "--fifo: expected an integer >= 1 and <= 99, got 0"),
+    ],
+)
+def test_every_option_is_checked_before_measuring_and_exits_2(
+    argv: list[str], said: str, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(jitter, "_strategies", lambda: pytest.fail("measured anyway"))
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["bench", "jitter", *argv])
+    assert exc.value.code == 2
+    assert said in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("text", ["0", "0.00", "0e0", "0.5"])
+def test_virtual_seconds_accepts_zero_in_any_spelling(text: str) -> None:
+    parser = argparse.ArgumentParser()
+    jitter.configure(parser)
+    assert parser.parse_args(["--virtual-seconds", text]).virtual_seconds == float(text)
+
+
 def test_virtual_section_counts_every_simulated_tick_of_each_case() -> None:
     rows = jitter._virtual_throughput(0.2)
     assert [r["ticks"] for r in rows] == [200, 200, 200]

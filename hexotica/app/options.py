@@ -1,0 +1,111 @@
+"""Command-line value checks and output files shared by the subcommands and benchmarks.
+
+Theory of operation
+-------------------
+Bad command-line use exits 2 with a message that says what is allowed, before anything runs:
+
+- :func:`real` and :func:`integer` build argparse ``type=`` callables for a bounded number.
+  A float option is always finite (``nan`` passes every ``<`` test by failing it, and ``inf``
+  turns a time limit into none), so ``math.isfinite`` is checked first, then the bounds;
+  the message names the allowed range, the same words for every option.
+- :func:`check_output` is called for every output path before the measuring starts: a run of
+  minutes must not end in a traceback because ``--json`` named a directory. The parent
+  directory must exist and be writable, and the path must not be a directory; otherwise
+  :class:`~hexotica.app.cli.UsageError` (exit 2).
+- :func:`write_output` writes at the end; an ``OSError`` then (disk full, permissions changed
+  meanwhile) becomes one :class:`OutputError` line, exit 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+from collections.abc import Callable
+from pathlib import Path
+
+from hexotica.errors import HexoticaError
+
+
+class OutputError(HexoticaError):
+    """An output file could not be written at the end of a run."""
+
+
+def _num(x: float) -> str:
+    return str(int(x)) if float(x).is_integer() else f"{x:g}"
+
+
+def _range_text(lo: float | None, hi: float | None, lo_open: bool) -> str:
+    parts = [] if lo is None else [f"{'>' if lo_open else '>='} {_num(lo)}"]
+    if hi is not None:
+        parts.append(f"<= {_num(hi)}")
+    return " and ".join(parts)
+
+
+def real(
+    lo: float | None = None, hi: float | None = None, *, lo_open: bool = False
+) -> Callable[[str], float]:
+    """An argparse type: a finite float in ``[lo, hi]`` (``(lo, hi]`` with ``lo_open``)."""
+    allowed = f"a finite number {_range_text(lo, hi, lo_open)}"
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {allowed}, got {text!r}") from None
+        ok = math.isfinite(value)
+        if ok and lo is not None:
+            ok = value > lo if lo_open else value >= lo
+        if ok and hi is not None:
+            ok = value <= hi
+        if not ok:
+            raise argparse.ArgumentTypeError(f"expected {allowed}, got {text}")
+        return value
+
+    return parse
+
+
+def integer(lo: int | None = None, hi: int | None = None) -> Callable[[str], int]:
+    """An argparse type: an integer in ``[lo, hi]``."""
+    bounded = lo is not None or hi is not None
+    allowed = f"an integer {_range_text(lo, hi, False)}" if bounded else "an integer"
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {allowed}, got {text!r}") from None
+        if (lo is not None and value < lo) or (hi is not None and value > hi):
+            raise argparse.ArgumentTypeError(f"expected {allowed}, got {text}")
+        return value
+
+    return parse
+
+
+def check_output(path: Path | None, option: str) -> None:
+    """Exit 2 now (UsageError) if ``path`` cannot be written later; ``None`` is no output."""
+    from hexotica.app.cli import UsageError
+
+    if path is None:
+        return
+    if path.is_dir():
+        raise UsageError(f"{option} {path}: is a directory, expected a file name")
+    parent = path.parent
+    if not parent.is_dir():
+        raise UsageError(f"{option} {path}: directory {parent} does not exist")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise UsageError(f"{option} {path}: cannot write in {parent}")
+
+
+def write_output(path: Path, write: str | Callable[[Path], object]) -> None:
+    """Write ``write`` (text, or a callable given the path) to ``path``.
+
+    An ``OSError`` becomes one :class:`OutputError` line.
+    """
+    try:
+        if isinstance(write, str):
+            path.write_text(write)
+        else:
+            write(path)
+    except OSError as exc:
+        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from exc
