@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import binascii
+import math
 import random
 import time
 import traceback
@@ -33,6 +34,7 @@ from dataclasses import dataclass, field
 
 from cobs import cobs as _cobs
 
+from hexotica.app.options import integer, real
 from hexotica.errors import HexoticaError
 from hexotica.proto import (
     ALL_LEGS,
@@ -299,23 +301,32 @@ class Fuzzer:
         rep.dropped = Counter({k: v for k, v in stats.dropped.items() if v})
 
 
+#: the time limit when neither --seconds nor --frames is given
+DEFAULT_SECONDS = 10.0
+
+
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "--seconds", type=float, default=10.0, metavar="S", help="how long to run (default: 10)"
+        "--seconds",
+        type=real(0, lo_open=True),
+        default=None,
+        metavar="S",
+        help=f"time limit, a finite number > 0 (default: {DEFAULT_SECONDS:g}, or none with"
+        " --frames); for an open-ended run give a large one and stop with Ctrl-C",
     )
     parser.add_argument(
         "--seed",
-        type=int,
+        type=integer(),
         default=None,
         metavar="N",
         help="seed of the generator (default: a random one, printed)",
     )
     parser.add_argument(
         "--frames",
-        type=int,
+        type=integer(1),
         default=None,
         metavar="N",
-        help="stop after sending about N frames, whatever the time",
+        help="stop after sending about N frames; alone, whatever the time (no time limit)",
     )
 
 
@@ -348,18 +359,17 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
-    from hexotica.app.cli import UsageError
-
-    if args.seconds <= 0:
-        raise UsageError(f"--seconds must be positive, got {args.seconds}")
-    if args.frames is not None and args.frames <= 0:
-        raise UsageError(f"--frames must be positive, got {args.frames}")
+    seconds: float | None = args.seconds
+    if seconds is None and args.frames is None:
+        seconds = DEFAULT_SECONDS
     seed = args.seed if args.seed is not None else random.SystemRandom().randrange(2**32)
     console = Console()
     fuzzer = Fuzzer(seed)
     report = fuzzer.report
-    deadline = time.monotonic() + args.seconds
+    started = time.monotonic()
+    deadline = math.inf if seconds is None else started + seconds
     interrupted = False
+    ended = ""
     columns = (
         TextColumn("[bold]fuzzing[/] seed {task.fields[seed]}"),
         BarColumn(),
@@ -370,24 +380,36 @@ def run(args: argparse.Namespace) -> int:
         TimeRemainingColumn(),
     )
     with Progress(*columns, console=console, transient=True) as progress:
+        # The bar follows the limit that binds: time, or frames when there is no time limit.
+        total = seconds if seconds is not None else float(args.frames)
         task = progress.add_task(
-            "fuzz", total=args.seconds, seed=seed, frames=0, rate=0.0, exceptions=0
+            "fuzz", total=total, seed=seed, frames=0, rate=0.0, exceptions=0
         )
         try:
-            while time.monotonic() < deadline:
+            while True:
                 if args.frames is not None and report.frames_sent >= args.frames:
+                    ended = f"--frames {args.frames:,} reached ({report.frames_sent:,} sent)"
+                    break
+                if time.monotonic() >= deadline:
+                    assert seconds is not None
+                    ended = f"--seconds {seconds:g} elapsed ({report.frames_sent:,} frames sent)"
                     break
                 fuzzer.batch()
+                now = time.monotonic()
                 progress.update(
                     task,
-                    completed=args.seconds - max(0.0, deadline - time.monotonic()),
+                    completed=min(now - started, total)
+                    if seconds is not None
+                    else min(report.frames_sent, total),
                     frames=report.frames_sent,
                     rate=report.frames_per_second,
                     exceptions=len(report.exceptions),
                 )
         except KeyboardInterrupt:
             interrupted = True
+            ended = f"Ctrl-C ({report.frames_sent:,} frames sent)"
     console.print(_table(report))
+    console.print(f"stopped by {ended}", markup=False, highlight=False)
     for text in report.exceptions[:3]:
         console.print(text, markup=False, highlight=False)
     for text in report.reference_disagreements:

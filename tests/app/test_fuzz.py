@@ -11,6 +11,26 @@ def test_fuzz_command_runs_a_frame_budget_and_reports(capsys: pytest.CaptureFixt
     assert "dropped: crc" in out
     assert "frames/s" in out
     assert "no exceptions and no violations; replay with --seed 3" in out
+    assert "stopped by --frames 300 reached" in out
+
+
+def test_frames_alone_drops_the_default_time_limit(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    clock = iter(range(0, 10**6, 100))  # every reading of the clock is 100 s later
+    monkeypatch.setattr(fuzz.time, "monotonic", lambda: float(next(clock)))
+    assert cli.main(["fuzz", "--frames", "500", "--seed", "5"]) == 0
+    out = capsys.readouterr().out
+    assert "stopped by --frames 500 reached" in out
+
+
+def test_the_default_time_limit_ends_a_run_and_says_so(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    clock = iter(range(0, 10**6, 4))  # 4 s per reading: the 10 s default ends after 2 batches
+    monkeypatch.setattr(fuzz.time, "monotonic", lambda: float(next(clock)))
+    assert cli.main(["fuzz", "--seed", "6"]) == 0
+    assert "stopped by --seconds 10 elapsed" in capsys.readouterr().out
 
 
 def test_fuzzer_counts_every_case_and_finds_nothing_wrong_with_the_real_decoder() -> None:
@@ -67,14 +87,25 @@ def test_a_decoder_that_loses_intact_frames_is_caught(monkeypatch: pytest.Monkey
     assert f.report.failed
 
 
-@pytest.mark.parametrize("argv", [["--seconds", "0"], ["--frames", "-1"], ["--seed", "x"]])
+@pytest.mark.parametrize(
+    ("argv", "said"),
+    [
+        (["--seconds", "0"], "--seconds: expected a finite number > 0, got 0"),
+        (["--seconds", "nan"], "--seconds: expected a finite number > 0, got nan"),
+        (["--seconds", "inf"], "--seconds: expected a finite number > 0, got inf"),
+        (["--frames", "-1"], "--frames: expected an integer >= 1, got -1"),
+        (["--frames", "0"], "--frames: expected an integer >= 1, got 0"),
+        (["--seed", "x"], "--seed: expected an integer, got 'x'"),
+    ],
+)
 def test_bad_arguments_are_usage_errors(
-    argv: list[str], capsys: pytest.CaptureFixture[str]
+    argv: list[str], said: str, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    monkeypatch.setattr(fuzz.Fuzzer, "batch", lambda *_: pytest.fail("fuzzed anyway"))
     with pytest.raises(SystemExit) as exc:
         cli.main(["fuzz", *argv])
     assert exc.value.code == 2
-    assert "error" in capsys.readouterr().err
+    assert said in capsys.readouterr().err
 
 
 def test_an_output_equal_to_the_intact_frame_is_taken_as_it_not_as_a_damaged_copy() -> None:
@@ -105,3 +136,4 @@ def test_ctrl_c_stops_the_run_and_still_prints_the_report(
     out = capsys.readouterr().out
     assert "hexotica fuzz, seed 4" in out
     assert "interrupted; replay with --seed 4" in out
+    assert "stopped by Ctrl-C" in out
