@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from array import array
 from dataclasses import dataclass
 from typing import Any
@@ -64,13 +65,34 @@ class Recorder:
         return Result(name, lateness, _drift(deadline, lateness), missed, cpu, note)
 
 
+#: the drift fit's bins: enough points for a median of slopes, enough ticks per bin to median
+DRIFT_BINS = 20
+
+
 def _drift(deadline: Floats, lateness: Floats) -> float:
-    m = max(1, lateness.size // 10)
-    x0, x1 = np.median(deadline[:m]), np.median(deadline[-m:])
-    if x1 <= x0:
+    """The run's slip: a robust slope of lateness vs deadline, times the run's length.
+
+    Ticks are cut into :data:`DRIFT_BINS` bins in order; each bin is reduced to its median
+    deadline and median lateness, and the slope is the Theil-Sen estimate over those points
+    (the median of the slopes of every pair). A stall, early or late, moves at most a few
+    bins' medians, and the median of the pairwise slopes ignores them: only a trend shared by
+    the whole run counts. (Comparing the first and last tenth alone was fooled by one stall.)
+    """
+    n = lateness.size
+    if n < 2:
         return 0.0
-    slope = (np.median(lateness[-m:]) - np.median(lateness[:m])) / (x1 - x0)
-    return float(slope * (deadline[-1] - deadline[0]))
+    bins = min(DRIFT_BINS, n)
+    edges = np.linspace(0, n, bins + 1).astype(int)
+    cuts = list(itertools.pairwise(edges.tolist()))
+    x = np.array([np.median(deadline[a:b]) for a, b in cuts])
+    y = np.array([np.median(lateness[a:b]) for a, b in cuts])
+    i, j = np.triu_indices(bins, k=1)
+    dx = x[j] - x[i]
+    ok = dx > 0
+    if not ok.any():
+        return 0.0
+    slope = float(np.median((y[j] - y[i])[ok] / dx[ok]))
+    return slope * float(deadline[-1] - deadline[0])
 
 
 #: a strategy: (rate_hz, seconds, SCHED_FIFO priority or None) -> its result, None if absent

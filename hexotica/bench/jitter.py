@@ -7,10 +7,10 @@ one after the other, and records for each tick the wake time (``time.monotonic``
 every loop here except uvloop's cached millisecond clock) and the tick's deadline. From those:
 
 - lateness = wake - deadline (percentiles, and the CDF in the plot);
-- drift = the trend of lateness over the run (the slope between the median lateness of its
-  first and of its last tenth, times the run's length): how far the run slipped from its own
-  schedule, insensitive to a late tick at either end (the naive loop's deadlines are the ideal
-  grid ``start + i * period``, so its slip shows);
+- drift = the trend of lateness over the run (a Theil-Sen slope of per-bin median lateness vs
+  deadline over all ticks, times the run's length): how far the run slipped from its own
+  schedule, insensitive to a stall or a late tick anywhere (the naive loop's deadlines are the
+  ideal grid ``start + i * period``, so its slip shows);
 - missed = ticks skipped by the overrun policy; CPU = process time / wall time of the run.
 
 cyclictest (rt-tests, C) runs the same period as a subprocess, as the reference for this

@@ -58,6 +58,33 @@ def test_recorder_drift_is_the_lateness_trend_not_one_late_tick() -> None:
     }
 
 
+def _recorded(lateness: np.ndarray, rate: float = 1000.0) -> Recorder:
+    rec = Recorder(lateness.size)
+    for i, late in enumerate(lateness.tolist()):
+        rec.add(i / rate + late, i / rate)
+    return rec
+
+
+def test_one_early_stall_is_not_drift() -> None:
+    # a 0.5 s absolute-deadline run: 40 us of noise, and a 35 ms stall at tick 3 that the loop
+    # catches up from (lateness falls by one period per tick until it is on time again): most
+    # of the first tenth is late, which fooled a first-tenth vs last-tenth comparison
+    rng = np.random.default_rng(7)
+    lateness = rng.uniform(20e-6, 60e-6, 500)
+    lateness[3:38] += 35e-3 - np.arange(35) * 1e-3
+    drift = _recorded(lateness).result("stalled", cpu=0.1, missed=0).drift
+    assert drift is not None
+    assert abs(drift) < 20e-6
+
+
+def test_a_steady_slip_is_measured_over_the_whole_run_despite_a_stall() -> None:
+    rng = np.random.default_rng(8)
+    lateness = np.arange(2000) * 0.5e-6 + rng.uniform(0, 50e-6, 2000)  # 0.5 us per tick
+    lateness[10:150] += 8e-3  # and a long stall early on, most of the first tenth
+    drift = _recorded(lateness).result("slipping", cpu=0.1, missed=0).drift
+    assert drift == pytest.approx(1999 * 0.5e-6, rel=0.05)
+
+
 def test_report_checks_the_targets_against_cyclictest_of_the_same_run() -> None:
     from rich.console import Console
 
