@@ -63,6 +63,8 @@ _crc = binascii.crc_hqx
 _HEADER = sc.HEADER_LAYOUT
 _ADDRS = _HEADER.fields[_HEADER.index("addr")].valids
 _SEQS = _HEADER.fields[_HEADER.index("seq")].valids
+#: what Frame.message may be: a message class (Invalid only comes from the decoder)
+_MESSAGE_CLASSES = frozenset((*REQUESTS.values(), *REPLIES, Invalid))
 _LENGTHS = _HEADER.fields[_HEADER.index("length")].valids
 _OVERHEAD = _HEADER.size + sc.CRC_STRUCT.size
 #: Longest run of non-zero bytes a valid frame can produce: COBS adds one byte per 254.
@@ -116,11 +118,21 @@ class Frame:
     broadcast: bool = False
 
     def __post_init__(self) -> None:
-        if self.addr not in _ADDRS or self.seq not in _SEQS:
-            raise LocalProtocolError(
-                f"Frame.addr and Frame.seq must be in 0..255, got {self.addr!r}, {self.seq!r}"
-            )
+        # type() first: 1.0 and True are "in range(256)", and would fail in struct.pack later.
+        for name, value in (("addr", self.addr), ("seq", self.seq)):
+            if not isinstance(value, int) or type(value) is bool:
+                raise LocalProtocolError(
+                    f"Frame.{name} must be an integer 0..255, got {type(value).__name__} {value!r}"
+                )
+            if value not in (_ADDRS if name == "addr" else _SEQS):
+                raise LocalProtocolError(f"Frame.{name} must be in 0..255, got {value!r}")
         kind = type(self.message)
+        if kind not in _MESSAGE_CLASSES:
+            raise LocalProtocolError(
+                "Frame.message must be a message (MoveLeg, StartLeg, StopLeg, ReqStatus, Dirn,"
+                f" Quit, SndStatus, Ack, Nak or Invalid), got {type(self.message).__name__}"
+                f" {self.message!r}"
+            )
         if self.reply and self.broadcast:
             raise LocalProtocolError("a frame cannot be both a reply and a broadcast")
         if self.broadcast:

@@ -63,6 +63,7 @@ class WireStruct:
     _valids: ClassVar[tuple[Collection[int], ...]]
     _names: ClassVar[tuple[str, ...]]  # the dataclass fields that _args fills, in order
     _build: ClassVar[Callable[[tuple[Any, ...], tuple[int, ...]], Any]]
+    _numbers: ClassVar[tuple[int, ...]]  # indices of the wire values that are numbers, not flags
     _wire: tuple[int, ...]
 
     def _validate(self) -> None:
@@ -77,6 +78,15 @@ class WireStruct:
             i = self.LAYOUT.first_invalid(values)
             assert i is not None
             raise LocalProtocolError(self._complaint(self.LAYOUT.fields[i], values[i]))
+        # A bool is an int to isinstance, and True is in range(256): refuse it where a number is
+        # meant (MoveLeg(True, 0, 0) is a bug in the caller, not leg 1). Flags may be bools.
+        for i in self._numbers:
+            if type(values[i]) is bool:
+                f = self.LAYOUT.fields[i]
+                raise LocalProtocolError(
+                    f"{type(self).__name__}.{f.name} must be an integer, not a bool,"
+                    f" got {values[i]!r}"
+                )
         object.__setattr__(self, "_wire", values)
 
     def _complaint(self, f: sc.Field, value: object) -> str:
@@ -123,9 +133,19 @@ def _bind(schema: Any) -> Callable[[type[Any]], type[Any]]:
         cls._read = staticmethod(getter if len(names) > 1 else lambda o: (getter(o),))
         cls._names = tuple(f.name for f in fields(cls) if f.name != "_wire")
         cls._build = staticmethod(_builder(cls))
+        cls._numbers = tuple(i for i, n in enumerate(names) if not _is_flag(cls, n))
         return cls
 
     return bind
+
+
+def _is_flag(cls: type[Any], name: str) -> bool:
+    """Whether schema field ``name`` (``"error.new"`` for a nested one) is a bool attribute."""
+    head, _, rest = name.partition(".")
+    annotation = cls.__annotations__.get(head)
+    if rest:
+        return _is_flag(globals()[annotation], rest) if isinstance(annotation, str) else False
+    return annotation == "bool"
 
 
 def _check_inverse(cls: type[WireStruct]) -> None:
@@ -289,6 +309,8 @@ class Dirn(WireStruct):
     instruction: ClassVar[Instruction] = Instruction.DIRN
 
     def __post_init__(self) -> None:
+        if type(self.alpha) is bool:
+            raise LocalProtocolError(f"Dirn.alpha must be a number, not a bool, got {self.alpha!r}")
         try:
             units = round(self.alpha * ALPHA_UNITS_PER_RAD)
         except (TypeError, ValueError, OverflowError):  # not a number, NaN, infinite
