@@ -5,8 +5,10 @@ Results go to benchmarks/results/bus.json.
 """
 
 import sys
+from pathlib import Path
 
 from hexotica.app.cli import main
 
 if __name__ == "__main__":
-    sys.exit(main(["bench", "bus", *sys.argv[1:]]))
+    out = Path(__file__).resolve().parent / "results" / "bus.json"
+    sys.exit(main(["bench", "bus", "--json", str(out), *sys.argv[1:]]))

@@ -6,5 +6,5 @@ from pathlib import Path
 from hexotica.bench.codec import main
 
 if __name__ == "__main__":
-    args = sys.argv[1:] or ["--json", str(Path(__file__).parent / "results" / "codec.json")]
-    sys.exit(main(args))
+    out = Path(__file__).resolve().parent / "results" / "codec.json"
+    sys.exit(main(["--json", str(out), *sys.argv[1:]]))  # a later --json wins

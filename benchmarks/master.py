@@ -5,8 +5,10 @@ Results go to benchmarks/results/master.json.
 """
 
 import sys
+from pathlib import Path
 
 from hexotica.app.cli import main
 
 if __name__ == "__main__":
-    sys.exit(main(["bench", "master", *sys.argv[1:]]))
+    out = Path(__file__).resolve().parent / "results" / "master.json"
+    sys.exit(main(["bench", "master", "--json", str(out), *sys.argv[1:]]))

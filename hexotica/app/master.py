@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Protocol
 
 from hexotica.app.cli import UsageError
+from hexotica.app.options import check_output, write_output
 
 if TYPE_CHECKING:
     from hexotica.app.master_node import BusMaster
@@ -103,6 +104,7 @@ def default_speed(gait: str) -> int:
 
 
 def _check(args: argparse.Namespace) -> None:
+    check_output(args.json, "--json")
     if args.steps is not None and args.steps < 1:
         raise UsageError(f"--steps must be at least 1, got {args.steps}")
     if args.seconds is not None and not args.seconds > 0:
@@ -318,4 +320,4 @@ def _report(bus: BusMaster, args: argparse.Namespace) -> None:
     if args.json is not None:
         data = {"summary": st.summary(),
                 "per_slave": {str(a): vars(c) for a, c in sorted(st.per_slave.items())}}
-        args.json.write_text(json.dumps(data, indent=2) + "\n")
+        write_output(args.json, json.dumps(data, indent=2) + "\n")

@@ -9,9 +9,9 @@ Bad command-line use exits 2 with a message that says what is allowed, before an
   turns a time limit into none), so ``math.isfinite`` is checked first, then the bounds;
   the message names the allowed range, the same words for every option.
 - :func:`check_output` is called for every output path before the measuring starts: a run of
-  minutes must not end in a traceback because ``--json`` named a directory. The parent
-  directory must exist and be writable, and the path must not be a directory; otherwise
-  :class:`~hexotica.app.cli.UsageError` (exit 2).
+  minutes must not end in a traceback because ``--json`` named a directory. The path must not
+  be a directory, and its parent directory must exist (missing parents are created now, as
+  the write would) and be writable; otherwise :class:`~hexotica.app.cli.UsageError` (exit 2).
 - :func:`write_output` writes at the end; an ``OSError`` then (disk full, permissions changed
   meanwhile) becomes one :class:`OutputError` line, exit 1.
 """
@@ -92,7 +92,12 @@ def check_output(path: Path | None, option: str) -> None:
         raise UsageError(f"{option} {path}: is a directory, expected a file name")
     parent = path.parent
     if not parent.is_dir():
-        raise UsageError(f"{option} {path}: directory {parent} does not exist")
+        try:
+            parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise UsageError(
+                f"{option} {path}: cannot create directory {parent}: {exc.strerror or exc}"
+            ) from None
     if not os.access(parent, os.W_OK | os.X_OK):
         raise UsageError(f"{option} {path}: cannot write in {parent}")
 

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from hexotica.app.cli import UsageError
+from hexotica.app.options import check_output, write_output
 
 if TYPE_CHECKING:
     from rich.progress import Progress, TaskID
@@ -70,6 +71,8 @@ def _config(args: argparse.Namespace) -> WalkConfig:
         faults = BusFaults.parse(args.faults)
     except ValueError as exc:
         raise UsageError(f"--faults: {exc}") from None
+    check_output(args.plot, "--plot")
+    check_output(args.json, "--json")
     return WalkConfig(gait=args.gait, seconds=args.seconds, alpha=args.alpha, speed=args.speed,
                       seed=args.seed, faults=faults)
 
@@ -86,12 +89,11 @@ def run(args: argparse.Namespace) -> int:
     print_summary(result, console, realtime=args.realtime)
     from hexotica.app.walk_plot import write_plot
 
-    plot = write_plot(result, args.plot)
-    console.print(f"picture: {plot}")
+    write_output(args.plot, lambda path: write_plot(result, path))
+    console.print(f"picture: {args.plot}")
     if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
         doc = {**result.summary(), "wall_seconds": round(result.wall_seconds, 3)}
-        args.json.write_text(json.dumps(doc, indent=2) + "\n")
+        write_output(args.json, json.dumps(doc, indent=2) + "\n")
         console.print(f"summary: {args.json}")
     if result.failure is not None:
         print(f"hexotica: walk failed: {result.failure}", file=sys.stderr)

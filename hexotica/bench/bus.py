@@ -39,6 +39,7 @@ from collections.abc import Callable, Coroutine
 from pathlib import Path
 from typing import Any
 
+from hexotica.app.options import check_output, write_output
 from hexotica.devices import ByteStream, LinkClosed, SimBus, open_serial
 from hexotica.errors import HexoticaError
 from hexotica.proto import Ack, Decoder, Frame, Instruction, MoveLeg, encode
@@ -294,8 +295,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="transactions per loop in part 1 (default 1000, ~3 s per real loop)")
     parser.add_argument("--round-trips", type=int, default=1000,
                         help="round trips per path in part 2 (default 1000)")
-    parser.add_argument("--json", type=Path, default=Path("benchmarks/results/bus.json"),
-                        help="where to write the results (default benchmarks/results/bus.json)")
+    parser.add_argument("--json", type=Path, default=Path("bench-bus.json"), metavar="FILE",
+                        help="where to write the results (default ./bench-bus.json)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -307,6 +308,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.transactions < 1 or args.round_trips < 10:
         raise UsageError("--transactions must be >= 1 and --round-trips >= 10")
+    check_output(args.json, "--json")
     console = Console(width=None if sys.stdout.isatty() else 120)
     results: dict[str, Any] = {"baud": BAUD, "request_bytes": len(request(0)),
                                "ack_bytes": len(ack(0)), "turnaround_s": turnaround(BAUD)}
@@ -350,7 +352,6 @@ def run(args: argparse.Namespace) -> int:
     wire_us = results["rate_virtual"]["wire_s"] * 1e6
     console.print(f"wire time of request + ACK at {BAUD} baud: {wire_us:.0f} us "
                   f"(the paced hub's floor)")
-    args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps(results, indent=2) + "\n")
+    write_output(args.json, json.dumps(results, indent=2) + "\n")
     console.print(f"wrote {args.json}")
     return 0

@@ -35,7 +35,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
-from hexotica.app.options import integer
+from hexotica.app.options import check_output, integer, write_output
 from hexotica.errors import HexoticaError
 from hexotica.proto import (
     Ack,
@@ -285,9 +285,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--json",
         type=Path,
-        default=None,
+        default=Path("bench-codec.json"),
         metavar="FILE",
-        help="also write the results as JSON to FILE",
+        help="where to write the results as JSON (default: ./bench-codec.json)",
     )
 
 
@@ -388,6 +388,7 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.progress import Progress, SpinnerColumn, TextColumn
 
+    check_output(args.json, "--json")
     console = Console()
     with Progress(
         SpinnerColumn(), TextColumn("measuring {task.description}"), console=console, transient=True
@@ -397,10 +398,8 @@ def run(args: argparse.Namespace) -> int:
             args.frames, args.repeat, args.seed, lambda name: bar.update(task, description=name)
         )
     print_result(result, console)
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(result, indent=2) + "\n")
-        console.print(f"  wrote {args.json}")
+    write_output(args.json, json.dumps(result, indent=2) + "\n")
+    console.print(f"  wrote {args.json}")
     return 0
 
 

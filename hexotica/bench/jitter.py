@@ -40,7 +40,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
 from hexotica.app.cli import UsageError
-from hexotica.app.options import integer, real
+from hexotica.app.options import check_output, integer, real, write_output
 from hexotica.bench._cyclictest import run_cyclictest
 from hexotica.bench._jitter_samples import BenchError, Recorder, Result
 from hexotica.runtime import (
@@ -244,7 +244,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
         metavar="S",
         help="run time of each strategy (default 3)",
     )
-    add("--json", type=Path, metavar="FILE", help="write the results as JSON")
+    add(
+        "--json",
+        type=Path,
+        default=Path("bench-jitter.json"),
+        metavar="FILE",
+        help="where to write the results as JSON (default: ./bench-jitter.json)",
+    )
     add("--plot", type=Path, metavar="FILE", help="write the lateness CDFs (PNG)")
     add(
         "--fifo",
@@ -276,6 +282,8 @@ def run(args: argparse.Namespace) -> int:
             f"--rate {args.rate:g} --seconds {args.seconds:g} is {ticks:g} ticks per strategy; "
             "at least 2 are needed (raise --rate or --seconds)"
         )
+    check_output(args.json, "--json")
+    check_output(args.plot, "--plot")
     console = Console() if Console().is_terminal else Console(width=132)
     plans = _strategies()
     results: list[Result] = []
@@ -305,22 +313,9 @@ def run(args: argparse.Namespace) -> int:
         "machine": {"python": platform.python_version(), "platform": platform.platform()},
     }
     doc["targets"] = print_report(console, doc)
-    if args.json:
-        _write(args.json, json.dumps(doc, indent=2) + "\n")
-        console.print(f"wrote {args.json}")
+    write_output(args.json, json.dumps(doc, indent=2) + "\n")
+    console.print(f"wrote {args.json}")
     if args.plot:
-        try:
-            args.plot.parent.mkdir(parents=True, exist_ok=True)
-            write_plot(args.plot, results, args.rate, args.seconds)
-        except OSError as exc:
-            raise BenchError(f"cannot write {args.plot}: {exc.strerror}") from exc
+        write_output(args.plot, lambda path: write_plot(path, results, args.rate, args.seconds))
         console.print(f"wrote {args.plot}")
     return 0
-
-
-def _write(path: Path, text: str) -> None:
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(text)
-    except OSError as exc:
-        raise BenchError(f"cannot write {path}: {exc.strerror}") from exc

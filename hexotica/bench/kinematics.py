@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from hexotica.app.options import check_output, write_output
 from hexotica.control import robot
 from hexotica.control.kinematics import (
     LegKinematics,
@@ -46,7 +47,8 @@ HELP = "per-tick cost of the leg kinematics (FK + joint velocities), one leg and
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seconds", type=float, default=0.2, help="time per measurement (0.2)")
-    parser.add_argument("--json", type=Path, default=None, metavar="FILE", help="write results")
+    parser.add_argument("--json", type=Path, default=Path("bench-kinematics.json"), metavar="FILE",
+                        help="where to write the results (default ./bench-kinematics.json)")
     parser.add_argument("--seed", type=int, default=1)
 
 
@@ -188,6 +190,7 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
 
+    check_output(args.json, "--json")
     res = measure(args.seconds, args.seed)
     table = Table(title="leg kinematics per tick (FK + joint velocities)")
     for col in ("work", "implementation", "us per call"):
@@ -204,8 +207,6 @@ def run(args: argparse.Namespace) -> int:
         f"core; 6 legs' whole controller at 100 Hz + 1 kHz, plant included, "
         f"{res['cpu_pct_6legs_controller']:.1f}%"
     )
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(res, indent=2) + "\n")
-        console.print(f"wrote {args.json}")
+    write_output(args.json, json.dumps(res, indent=2) + "\n")
+    console.print(f"wrote {args.json}")
     return 0

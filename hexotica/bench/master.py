@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from hexotica.app.master_node import BusMaster, SlaveUnreachable
+from hexotica.app.options import check_output, write_output
 from hexotica.app.slave_node import simulated_slave
 from hexotica.control import robot
 from hexotica.devices import Drop, SimBus
@@ -143,14 +144,15 @@ def _run_on(factory: Callable[[], asyncio.AbstractEventLoop],
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seconds", type=float, default=1.5,
                         help="line time per real-clock row (default 1.5)")
-    parser.add_argument("--json", type=Path, default=Path("benchmarks/results/master.json"),
-                        help="where to write the results (default benchmarks/results/master.json)")
+    parser.add_argument("--json", type=Path, default=Path("bench-master.json"), metavar="FILE",
+                        help="where to write the results (default ./bench-master.json)")
 
 
 def run(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
 
+    check_output(args.json, "--json")
     console = Console(width=None if sys.stdout.isatty() else 120)
     loops: list[tuple[str, Callable[[], asyncio.AbstractEventLoop], bool]] = [
         ("virtual", virtual_loop_factory, True),
@@ -184,8 +186,7 @@ def run(args: argparse.Namespace) -> int:
     console.print(f"silent slave, virtual time: unreachable after {u['first_ms']:.2f} ms "
                   f"(formula {u['formula_first_ms']:.2f}), then {u['marked_ms']:.2f} ms per "
                   f"request while marked (formula {u['formula_marked_ms']:.2f})")
-    args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps({"baud": BAUD, "limit_per_s": LIMIT, "rows": rows,
-                                     "unreachable": unreachable}, indent=2) + "\n")
+    write_output(args.json, json.dumps({"baud": BAUD, "limit_per_s": LIMIT, "rows": rows,
+                                        "unreachable": unreachable}, indent=2) + "\n")
     console.print(f"wrote {args.json}")
     return 0

@@ -1,4 +1,5 @@
 import argparse
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -176,4 +177,5 @@ def test_configure_defaults() -> None:
     parser = argparse.ArgumentParser()
     jitter.configure(parser)
     args = parser.parse_args([])
-    assert (args.rate, args.seconds, args.json, args.plot) == (1000.0, 3.0, None, None)
+    assert (args.rate, args.seconds, args.plot) == (1000.0, 3.0, None)
+    assert args.json == Path("bench-jitter.json")
