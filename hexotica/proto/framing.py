@@ -277,6 +277,10 @@ class DecoderStats:
         return sum(self.dropped.values())
 
 
+#: Decoder.feed splits at most this many bytes at once (a bound on its temporary memory)
+_FEED_CHUNK = 1 << 16
+
+
 class Decoder:
     """Bytes in, frames out. Sans-IO: no clock, no I/O, no logging; :meth:`feed` never raises.
 
@@ -298,6 +302,8 @@ class Decoder:
 
     def feed(self, data: bytes | bytearray | memoryview) -> list[Frame]:
         """Decode ``data``, continuing the previous call's partial frame; return whole frames."""
+        if len(data) > _FEED_CHUNK:
+            return self._feed_chunked(data)
         pieces = bytes(data).split(b"\0")
         tail = pieces.pop()
         frames: list[Frame] = []
@@ -329,4 +335,14 @@ class Decoder:
             self._discarding = True
             tail = b""
         self._partial = tail
+        return frames
+
+    def _feed_chunked(self, data: bytes | bytearray | memoryview) -> list[Frame]:
+        # bytes.split materialises every piece at once: 16 MiB of 0x00 is 16 Mi list slots
+        # (8x the input). Cut a big input into chunks, as if it had arrived in several reads:
+        # the decoder is built for arbitrary cuts, so the frames and counts are the same.
+        frames: list[Frame] = []
+        view = memoryview(data).cast("B")
+        for i in range(0, len(view), _FEED_CHUNK):
+            frames += self.feed(view[i : i + _FEED_CHUNK])
         return frames

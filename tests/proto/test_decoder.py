@@ -251,3 +251,37 @@ def test_64_kib_of_adversarial_input_costs_linear_work(
     assert d.buffered <= MAX_WIRE_RUN
     assert meter.work <= 2.1 * half  # doubling the input doubles the work
     assert meter.work <= 60 * 64 * 1024  # and a byte never costs more than a bounded amount
+
+
+def test_a_huge_feed_does_not_hold_every_piece_at_once() -> None:
+    import tracemalloc
+
+    from hexotica.proto import MoveLeg
+
+    frame = Frame(3, 7, MoveLeg(1, 2, 30))
+    data = b"\0" * (1 << 20) + encode(frame) + b"\0" * (1 << 20)
+    decoder = Decoder()
+    tracemalloc.start()
+    try:
+        frames = decoder.feed(data)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert frames == [frame]
+    assert peak < len(data) // 2  # bytes.split of it all peaked near 8x
+
+
+def test_a_huge_feed_gives_what_the_same_bytes_in_small_reads_give() -> None:
+    from hexotica.proto import MoveLeg
+
+    rng = random.Random(5)
+    wires = [encode(Frame(rng.randrange(1, 256), i % 256, MoveLeg(1, 2, i % 256)))
+             for i in range(20_000)]
+    wires.insert(777, b"\x05" * 2000)  # an overlong run straddling a chunk boundary
+    data = b"".join(wires) + encode(Frame(0, 1, Quit(), broadcast=True))
+    whole, cut = Decoder(), Decoder()
+    got = whole.feed(data)
+    expected = [f for i in range(0, len(data), 97) for f in cut.feed(data[i : i + 97])]
+    assert got == expected
+    assert whole.stats == cut.stats
+    assert len(got) == 20_001
