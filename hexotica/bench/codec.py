@@ -35,6 +35,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
+from hexotica.app.options import check_output, integer, write_output
 from hexotica.errors import HexoticaError
 from hexotica.proto import (
     Ack,
@@ -52,6 +53,12 @@ from hexotica.proto import (
 
 HELP = "frame encode/decode cost vs pymodbus RTU and pymavlink v2"
 T = TypeVar("T")
+
+#: traffic per codec is built up front, three codecs' worth of objects and wire bytes: a
+#: million frames is about a gigabyte, the most a benchmark run should ask of this machine
+MAX_FRAMES = 1_000_000
+#: passes per figure; more only makes "best of" less noisy, and the run longer
+MAX_REPEAT = 100
 
 
 @dataclass
@@ -259,27 +266,28 @@ PEERS: dict[str, tuple[str, Callable[[int, int, random.Random], Row]]] = {
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--frames",
-        type=int,
+        type=integer(4, MAX_FRAMES),
         default=100_000,
         metavar="N",
-        help="frames of traffic per codec (default: 100000)",
+        help=f"frames of traffic per codec, 4 (one of each message) to {MAX_FRAMES:,}"
+        " (default: 100000)",
     )
     parser.add_argument(
         "--repeat",
-        type=int,
+        type=integer(1, MAX_REPEAT),
         default=3,
         metavar="R",
-        help="passes per figure, the best one counts (default: 3)",
+        help=f"passes per figure, the best one counts, 1 to {MAX_REPEAT} (default: 3)",
     )
     parser.add_argument(
-        "--seed", type=int, default=1, metavar="N", help="traffic seed (default: 1)"
+        "--seed", type=integer(), default=1, metavar="N", help="traffic seed (default: 1)"
     )
     parser.add_argument(
         "--json",
         type=Path,
-        default=None,
+        default=Path("bench-codec.json"),
         metavar="FILE",
-        help="also write the results as JSON to FILE",
+        help="where to write the results as JSON (default: ./bench-codec.json)",
     )
 
 
@@ -380,12 +388,7 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.progress import Progress, SpinnerColumn, TextColumn
 
-    from hexotica.app.cli import UsageError
-
-    if args.frames < 4:
-        raise UsageError(f"--frames must be at least 4 (one of each message), got {args.frames}")
-    if args.repeat < 1:
-        raise UsageError(f"--repeat must be at least 1, got {args.repeat}")
+    check_output(args.json, "--json")
     console = Console()
     with Progress(
         SpinnerColumn(), TextColumn("measuring {task.description}"), console=console, transient=True
@@ -395,10 +398,8 @@ def run(args: argparse.Namespace) -> int:
             args.frames, args.repeat, args.seed, lambda name: bar.update(task, description=name)
         )
     print_result(result, console)
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(result, indent=2) + "\n")
-        console.print(f"  wrote {args.json}")
+    write_output(args.json, json.dumps(result, indent=2) + "\n")
+    console.print(f"  wrote {args.json}")
     return 0
 
 

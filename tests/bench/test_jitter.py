@@ -1,4 +1,5 @@
 import argparse
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -58,6 +59,33 @@ def test_recorder_drift_is_the_lateness_trend_not_one_late_tick() -> None:
     }
 
 
+def _recorded(lateness: np.ndarray, rate: float = 1000.0) -> Recorder:
+    rec = Recorder(lateness.size)
+    for i, late in enumerate(lateness.tolist()):
+        rec.add(i / rate + late, i / rate)
+    return rec
+
+
+def test_one_early_stall_is_not_drift() -> None:
+    # a 0.5 s absolute-deadline run: 40 us of noise, and a 35 ms stall at tick 3 that the loop
+    # catches up from (lateness falls by one period per tick until it is on time again): most
+    # of the first tenth is late, which fooled a first-tenth vs last-tenth comparison
+    rng = np.random.default_rng(7)
+    lateness = rng.uniform(20e-6, 60e-6, 500)
+    lateness[3:38] += 35e-3 - np.arange(35) * 1e-3
+    drift = _recorded(lateness).result("stalled", cpu=0.1, missed=0).drift
+    assert drift is not None
+    assert abs(drift) < 20e-6
+
+
+def test_a_steady_slip_is_measured_over_the_whole_run_despite_a_stall() -> None:
+    rng = np.random.default_rng(8)
+    lateness = np.arange(2000) * 0.5e-6 + rng.uniform(0, 50e-6, 2000)  # 0.5 us per tick
+    lateness[10:150] += 8e-3  # and a long stall early on, most of the first tenth
+    drift = _recorded(lateness).result("slipping", cpu=0.1, missed=0).drift
+    assert drift == pytest.approx(1999 * 0.5e-6, rel=0.05)
+
+
 def test_report_checks_the_targets_against_cyclictest_of_the_same_run() -> None:
     from rich.console import Console
 
@@ -109,6 +137,36 @@ def test_bad_arguments_exit_2_with_a_message(
     assert "--" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize(
+    ("argv", "said"),
+    [
+        (["--rate", "30000"], "--rate: expected a finite number > 0 and <= 20000, got 30000"),
+        (["--rate", "nan"], "--rate: expected a finite number > 0"),
+        (["--seconds", "inf"], "--seconds: expected a finite number > 0, got inf"),
+        (["--seconds", "1e8"], "at most 2,000,000 are recorded"),
+        (["--rate", "0.5", "--seconds", "0.01"], "at least 2 are needed"),
+        (["--virtual-seconds", "-0.5"], "--virtual-seconds: expected a finite number >= 0"),
+        (["--virtual-seconds", "nan"], "--virtual-seconds: expected a finite number >= 0"),
+        (["--fifo", "0"], "--fifo: expected an integer >= 1 and <= 99, got 0"),
+    ],
+)
+def test_every_option_is_checked_before_measuring_and_exits_2(
+    argv: list[str], said: str, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(jitter, "_strategies", lambda: pytest.fail("measured anyway"))
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["bench", "jitter", *argv])
+    assert exc.value.code == 2
+    assert said in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("text", ["0", "0.00", "0e0", "0.5"])
+def test_virtual_seconds_accepts_zero_in_any_spelling(text: str) -> None:
+    parser = argparse.ArgumentParser()
+    jitter.configure(parser)
+    assert parser.parse_args(["--virtual-seconds", text]).virtual_seconds == float(text)
+
+
 def test_virtual_section_counts_every_simulated_tick_of_each_case() -> None:
     rows = jitter._virtual_throughput(0.2)
     assert [r["ticks"] for r in rows] == [200, 200, 200]
@@ -119,4 +177,5 @@ def test_configure_defaults() -> None:
     parser = argparse.ArgumentParser()
     jitter.configure(parser)
     args = parser.parse_args([])
-    assert (args.rate, args.seconds, args.json, args.plot) == (1000.0, 3.0, None, None)
+    assert (args.rate, args.seconds, args.plot) == (1000.0, 3.0, None)
+    assert args.json == Path("bench-jitter.json")
