@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
+import importlib.util
 import json
 import os
 import platform
@@ -284,6 +285,9 @@ def run(args: argparse.Namespace) -> int:
         )
     check_output(args.json, "--json")
     check_output(args.plot, "--plot")
+    if args.plot and importlib.util.find_spec("matplotlib") is None:
+        raise UsageError("--plot needs matplotlib, which is not installed: "
+                         "pip install 'hexotica[plots]'")
     console = Console() if Console().is_terminal else Console(width=132)
     plans = _strategies()
     results: list[Result] = []

@@ -1,4 +1,5 @@
 import argparse
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -179,3 +180,14 @@ def test_configure_defaults() -> None:
     args = parser.parse_args([])
     assert (args.rate, args.seconds, args.plot) == (1000.0, 3.0, None)
     assert args.json == Path("bench-jitter.json")
+
+
+def test_plot_without_matplotlib_is_refused_before_measuring(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setitem(sys.modules, "matplotlib", None)
+    monkeypatch.setattr(jitter, "_strategies", lambda: pytest.fail("measured anyway"))
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["bench", "jitter", "--plot", str(tmp_path / "j.png")])
+    assert exc.value.code == 2
+    assert "hexotica[plots]" in capsys.readouterr().err
