@@ -193,8 +193,13 @@ _PLANT = {
     "runaway_duty": number(-1.0, 1.0),
     "hard_stop_margin": number(0.0),
 }
-_POTS = {"k": array(3, number()), "offset": array(3, number())}
-_MOTORS = {"k": array(3, integer(-255, 255)), "offset": array(3, integer(0, 255))}
+# A zero pot k maps every count to one angle; a zero motor k (or an offset of 0 or 255, which
+# leaves no words on one side of zero speed) gives a motor that cannot be driven.
+_POTS = {"k": array(3, number(nonzero=True)), "offset": array(3, number())}
+_MOTORS = {
+    "k": array(3, integer(-255, 255, nonzero=True)),
+    "offset": array(3, integer(1, 254)),
+}
 _BUS = {"baud": integer(300, 4_000_000), "turnaround": number(0.0, 1.0)}
 _LEG_ID = {"module": enum_of(Module), "side": enum_of(Side)}
 
@@ -266,27 +271,39 @@ def parse(doc: Mapping[str, Any], source: str = "<memory>") -> RobotDescription:
         )
     if not top["plant"]["dead_band"] < top["plant"]["saturation"]:
         raise RobotDescriptionError(f"{source}: plant.dead_band: must be below plant.saturation")
-    lp = LegParams(
-        geometry=LegGeometry(leg["length_1"], leg["length_2"], leg["coxa"]),
-        **{k: v for k, v in leg.items() if k not in ("coxa", "length_1", "length_2")},
-    )
-    desc = RobotDescription(
-        body_length=top["body"]["length"],
-        body_width=top["body"]["width"],
-        leg=lp,
-        control=ControlParams(**top["control"]),
-        monitor=MonitorParams(**top["monitor"]),
-        pot_k=top["pots"]["k"],
-        pot_offset=top["pots"]["offset"],
-        motor_k=top["motors"]["k"],
-        motor_offset=top["motors"]["offset"],
-        plant=PlantParams(**top["plant"]),
-        baud=top["bus"]["baud"],
-        turnaround=top["bus"]["turnaround"],
-        slaves=top["slaves"],
-        source=source,
-    )
-    _check_reachable(desc)
+    # The checks above should leave nothing for the geometry and the kinematics to refuse;
+    # should one still raise ValueError, it becomes the one-line error naming the keys it came
+    # from, never a traceback.
+    try:
+        geometry = LegGeometry(leg["length_1"], leg["length_2"], leg["coxa"])
+    except ValueError as exc:
+        raise RobotDescriptionError(
+            f"{source}: leg.length_1, leg.length_2, leg.coxa: {exc}"
+        ) from None
+    try:
+        lp = LegParams(
+            geometry=geometry,
+            **{k: v for k, v in leg.items() if k not in ("coxa", "length_1", "length_2")},
+        )
+        desc = RobotDescription(
+            body_length=top["body"]["length"],
+            body_width=top["body"]["width"],
+            leg=lp,
+            control=ControlParams(**top["control"]),
+            monitor=MonitorParams(**top["monitor"]),
+            pot_k=top["pots"]["k"],
+            pot_offset=top["pots"]["offset"],
+            motor_k=top["motors"]["k"],
+            motor_offset=top["motors"]["offset"],
+            plant=PlantParams(**top["plant"]),
+            baud=top["bus"]["baud"],
+            turnaround=top["bus"]["turnaround"],
+            slaves=top["slaves"],
+            source=source,
+        )
+        _check_reachable(desc)
+    except ValueError as exc:
+        raise RobotDescriptionError(f"{source}: leg.via_points: {exc}") from None
     return desc
 
 

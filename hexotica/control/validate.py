@@ -7,6 +7,7 @@ refuses unknown and missing keys. Used by :mod:`hexotica.control.robot`.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from enum import Enum
 from typing import Any
@@ -25,14 +26,30 @@ def fail(path: str, allowed: str, got: Any) -> RobotDescriptionError:
     return RobotDescriptionError(f"{path}: expected {allowed}, got {got!r}")
 
 
-def number(lo: float | None = None, hi: float | None = None, *, open_lo: bool = False) -> Check:
+def number(
+    lo: float | None = None,
+    hi: float | None = None,
+    *,
+    open_lo: bool = False,
+    nonzero: bool = False,
+) -> Check:
+    """A finite number in the range; NaN and the infinities never pass (NaN compares false)."""
+    lo_s = "" if lo is None else f"{'>' if open_lo else '>='} {lo}"
+    hi_s = "" if hi is None else f"<= {hi}"
+    allowed = (
+        "a finite "
+        + ("non-zero " if nonzero else "")
+        + "number"
+        + (f" {lo_s}" if lo_s else "")
+        + (f" and {hi_s}" if hi_s else "")
+    )
+
     def check(v: Any, path: str) -> float:
-        lo_s = "" if lo is None else f"{'>' if open_lo else '>='} {lo}"
-        hi_s = "" if hi is None else f"<= {hi}"
-        allowed = "a number" + (f" {lo_s}" if lo_s else "") + (f" and {hi_s}" if hi_s else "")
         if isinstance(v, bool) or not isinstance(v, int | float):
             raise fail(path, allowed, v)
         f = float(v)
+        if not math.isfinite(f) or (nonzero and f == 0.0):
+            raise fail(path, allowed, v)
         if lo is not None and (f <= lo if open_lo else f < lo):
             raise fail(path, allowed, v)
         if hi is not None and f > hi:
@@ -42,10 +59,14 @@ def number(lo: float | None = None, hi: float | None = None, *, open_lo: bool = 
     return check
 
 
-def integer(lo: int, hi: int) -> Check:
+def integer(lo: int, hi: int, *, nonzero: bool = False) -> Check:
+    allowed = f"a{' non-zero' if nonzero else 'n'} integer {lo}..{hi}"
+
     def check(v: Any, path: str) -> int:
         if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
-            raise fail(path, f"an integer {lo}..{hi}", v)
+            raise fail(path, allowed, v)
+        if nonzero and v == 0:
+            raise fail(path, allowed, v)
         return v
 
     return check

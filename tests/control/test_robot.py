@@ -1,10 +1,13 @@
 import copy
+import math
 import tomllib
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from hexotica.control import robot
 from hexotica.control.robot import Module, RobotDescriptionError, Side
@@ -70,11 +73,11 @@ def mutate(path: list[str | int], value: Any) -> dict[str, Any]:
 @pytest.mark.parametrize(
     ("path", "value", "message"),
     [
-        (["leg", "length_1"], -0.1, "leg.length_1: expected a number > 0.0, got -0.1"),
-        (["leg", "length_2"], "long", "leg.length_2: expected a number > 0.0, got 'long'"),
+        (["leg", "length_1"], -0.1, "leg.length_1: expected a finite number > 0.0, got -0.1"),
+        (["leg", "length_2"], "long", "leg.length_2: expected a finite number > 0.0, got 'long'"),
         (["leg", "via_points"], [[0, 0, 0]], "leg.via_points: expected an array of 4"),
-        (["control", "kp"], True, "control.kp: expected a number >= 0.0, got True"),
-        (["motors", "offset", 1], 300, "motors.offset[1]: expected an integer 0..255, got 300"),
+        (["control", "kp"], True, "control.kp: expected a finite number >= 0.0, got True"),
+        (["motors", "offset", 1], 300, "motors.offset[1]: expected an integer 1..254, got 300"),
         (["bus", "baud"], KeyError, "bus.baud: missing"),
         (["leg", "colour"], "red", "leg.colour: unknown key; allowed here: coxa, length_1"),
         (
@@ -94,6 +97,11 @@ def mutate(path: list[str | int], value: Any) -> dict[str, Any]:
             "FRONT",
             "slaves[2].legs[1]: FRONT LEFT is already at slaves[0].legs[1]",
         ),
+        (["control", "kp"], math.nan, "control.kp: expected a finite number >= 0.0, got nan"),
+        (["leg", "length_1"], math.inf, "leg.length_1: expected a finite number > 0.0, got inf"),
+        (["pots", "k", 1], 0.0, "pots.k[1]: expected a finite non-zero number, got 0.0"),
+        (["motors", "k", 2], 0, "motors.k[2]: expected a non-zero integer -255..255, got 0"),
+        (["motors", "offset", 0], 255, "motors.offset[0]: expected an integer 1..254, got 255"),
         (["leg", "joint_min", 2], 0.0, "leg.joint_min[2]: the tibia minimum must be below"),
     ],
 )
@@ -144,3 +152,49 @@ def test_leg_ids_for_a_slave_and_the_legs_override() -> None:
     assert len(robot.leg_ids_for(desc, 1, 1)) == 1
     with pytest.raises(RobotDescriptionError, match="--legs"):
         robot.leg_ids_for(desc, 42)
+
+
+def numeric_paths(node: Any, path: list[str | int]) -> list[list[str | int]]:
+    """Every number in a TOML document, as the key path that reaches it."""
+    if isinstance(node, dict):
+        return [p for k, v in node.items() for p in numeric_paths(v, [*path, k])]
+    if isinstance(node, list):
+        return [p for i, v in enumerate(node) for p in numeric_paths(v, [*path, i])]
+    return [path] if isinstance(node, int | float) and not isinstance(node, bool) else []
+
+
+NUMERIC = numeric_paths(packaged(), [])
+
+
+def dotted(path: list[str | int]) -> str:
+    return "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in path).lstrip(".")
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.sampled_from(NUMERIC), st.sampled_from([math.nan, math.inf, -math.inf]))
+def test_any_non_finite_number_is_a_one_line_error_naming_its_key(
+    path: list[str | int], value: float
+) -> None:
+    with pytest.raises(RobotDescriptionError) as exc:
+        robot.parse(mutate(path, value), "my.toml")
+    message = str(exc.value)
+    assert message.startswith(f"my.toml: {dotted(path)}: expected ")
+    assert "\n" not in message
+
+
+def test_every_number_of_the_description_is_covered() -> None:
+    # the property above samples from these: the packaged description holds 67 numbers
+    assert len(NUMERIC) == 67
+    assert ["slaves", 0, "address"] in NUMERIC
+    assert ["pots", "k", 2] in NUMERIC
+
+
+def test_a_value_error_while_building_becomes_the_description_error(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    def refuse(*args: Any, **kwargs: Any) -> Any:
+        raise ValueError("point is not finite")
+
+    monkeypatch.setattr(robot, "inverse", refuse)
+    with pytest.raises(RobotDescriptionError, match=r"^my.toml: leg.via_points: point is not fin"):
+        robot.parse(packaged(), "my.toml")
