@@ -105,20 +105,22 @@ def default_speed(gait: str) -> int:
 def _check(args: argparse.Namespace) -> None:
     if args.steps is not None and args.steps < 1:
         raise UsageError(f"--steps must be at least 1, got {args.steps}")
-    if args.seconds is not None and not args.seconds > 0:
-        raise UsageError(f"--seconds must be positive, got {args.seconds}")
+    # every float option must be finite: NaN fails every comparison and inf makes a deadline or
+    # a period that never comes (--margin nan hung the first transaction forever)
+    if args.seconds is not None and not (math.isfinite(args.seconds) and args.seconds > 0):
+        raise UsageError(f"--seconds must be a finite number > 0, got {args.seconds}")
     if args.speed is None:
         args.speed = default_speed(args.gait)
     if not 1 <= args.speed <= 255:
         raise UsageError(f"--speed must be 1..255 mm/s, got {args.speed}")
     if not abs(args.alpha) <= 3.1416:
         raise UsageError(f"--alpha must be within -3.1416..3.1416 rad, got {args.alpha}")
-    if not args.rate > 0:
-        raise UsageError(f"--rate must be positive, got {args.rate}")
+    if not (math.isfinite(args.rate) and args.rate > 0):
+        raise UsageError(f"--rate must be a finite number > 0, got {args.rate}")
     if args.baud is not None and args.baud <= 0:
         raise UsageError(f"--baud must be positive, got {args.baud}")
-    if args.margin is not None and args.margin < 0:
-        raise UsageError(f"--margin must not be negative, got {args.margin}")
+    if args.margin is not None and not (math.isfinite(args.margin) and args.margin >= 0):
+        raise UsageError(f"--margin must be a finite number >= 0, got {args.margin}")
     if args.retries < 0:
         raise UsageError(f"--retries must not be negative, got {args.retries}")
 

@@ -197,10 +197,13 @@ class BusMaster:
         seq_start: int | None = None,
         bits_per_byte: int = BITS_PER_BYTE,
     ) -> None:
-        if baud <= 0:
+        if not 0 < baud < math.inf:
             raise ValueError(f"baud must be positive, got {baud}")
-        if retries < 0 or margin < 0 or (turnaround is not None and turnaround < 0):
-            raise ValueError("retries, margin and turnaround must not be negative")
+        # NaN passes no comparison, so ask for what is allowed: a finite deadline allowance
+        finite = (margin,) if turnaround is None else (margin, turnaround)
+        if retries < 0 or not all(math.isfinite(x) and x >= 0 for x in finite):
+            raise ValueError("retries must not be negative, margin and turnaround must be "
+                             f"finite and >= 0, got {retries}, {margin}, {turnaround}")
         self.stream = stream
         self.baud = baud
         self.byte_time = bits_per_byte / baud

@@ -96,6 +96,8 @@ class SlaveNode:
     ) -> None:
         if not 1 <= address <= 255:
             raise ValueError(f"a slave address is 1..255, got {address}")
+        if not 0 <= turnaround < math.inf:
+            raise ValueError(f"turnaround must be finite and >= 0, got {turnaround}")
         self.stream = stream
         self.address = address
         self.legs = list(legs)

@@ -94,8 +94,10 @@ class SimBus:
     def __init__(self, baudrate: float, *, echo: bool = False, faults: BusFaults | None = None,
                  rng: random.Random | None = None, bits_per_byte: int = 10,
                  spin: float = 0.0) -> None:
-        if not baudrate > 0:
-            raise ValueError(f"baud rate must be positive, got {baudrate}")
+        if not 0 < baudrate < math.inf:
+            raise ValueError(f"baud rate must be positive and finite, got {baudrate}")
+        if not 0 <= spin < math.inf:
+            raise ValueError(f"spin must be finite and >= 0, got {spin}")
         self.baudrate = baudrate
         self.echo = echo
         #: on a real clock, wake this long before each delivery and yield to the loop until it

@@ -122,12 +122,21 @@ def test_the_walk_gaits_drive_the_slaves(gait: str) -> None:
     ("argv", "message"),
     [
         (["--steps", "0"], "--steps must be at least 1, got 0"),
-        (["--seconds", "-1"], "--seconds must be positive"),
+        (["--seconds", "-1"], "--seconds must be a finite number > 0"),
         (["--speed", "300"], "--speed must be 1..255 mm/s, got 300"),
         (["--alpha", "4"], "--alpha must be within -3.1416..3.1416 rad"),
         (["--steps", "2", "--seconds", "3"], "not allowed with argument"),
         (["--gait", "canter"], "invalid choice: 'canter'"),
         (["--retries", "-1"], "--retries must not be negative"),
+        # NaN fails every comparison and inf never comes: --margin nan|inf used to hang
+        (["--margin", "nan"], "--margin must be a finite number >= 0, got nan"),
+        (["--margin", "inf"], "--margin must be a finite number >= 0, got inf"),
+        (["--margin", "-0.1"], "--margin must be a finite number >= 0, got -0.1"),
+        (["--rate", "inf"], "--rate must be a finite number > 0, got inf"),
+        (["--rate", "nan"], "--rate must be a finite number > 0, got nan"),
+        (["--seconds", "inf"], "--seconds must be a finite number > 0, got inf"),
+        (["--seconds", "nan"], "--seconds must be a finite number > 0, got nan"),
+        (["--alpha", "nan"], "--alpha must be within -3.1416..3.1416 rad, got nan"),
     ],
 )
 def test_bad_command_lines_exit_2_saying_what_is_wrong(

@@ -435,6 +435,26 @@ def test_a_closed_link_fails_the_request_instead_of_timing_out() -> None:
     on_pair(t)
 
 
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"margin": float("nan")},
+        {"margin": float("inf")},
+        {"margin": -0.001},
+        {"turnaround": float("nan")},
+        {"turnaround": float("inf")},
+        {"baud": float("inf")},
+        {"baud": float("nan")},
+        {"retries": -1},
+    ],
+)
+def test_non_finite_or_negative_timing_parameters_are_refused(kw: dict[str, float]) -> None:
+    # a NaN or infinite margin made a deadline that never came: the request hung forever
+    args: dict[str, float] = {"baud": BAUD, **kw}
+    with pytest.raises(ValueError, match="must"):
+        BusMaster(MemoryStream("m"), **args)  # type: ignore[arg-type]
+
+
 def test_seq_numbers_are_per_slave_and_wrap() -> None:
     async def t(m: BusMaster, s: Scripted) -> None:
         async def slave() -> None:

@@ -204,6 +204,15 @@ def test_closed_drops_and_buses_raise_link_closed() -> None:
     run_virtual(main())
 
 
+@pytest.mark.parametrize(
+    ("baud", "spin"), [(math.inf, 0.0), (math.nan, 0.0), (0.0, 0.0), (BAUD, math.nan), (BAUD, -1.0)]
+)
+def test_a_bus_refuses_a_non_finite_baud_rate_or_spin(baud: float, spin: float) -> None:
+    # an infinite baud rate makes every byte take no time at all
+    with pytest.raises(ValueError, match="must be"):
+        SimBus(baud, spin=spin)
+
+
 def test_faults_parse_from_the_command_line_form() -> None:
     f = BusFaults.parse("ber=1e-5, drop=0.001,garbage=2,garbage_len=3,latency=0.002")
     assert f == BusFaults(ber=1e-5, drop=0.001, garbage=2.0, garbage_len=3, latency=0.002)
