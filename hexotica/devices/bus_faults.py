@@ -29,14 +29,18 @@ class BusFaults:
     silence_time: float = 1.0
 
     def __post_init__(self) -> None:
+        # NaN fails every comparison, so each check says what passes; an infinite rate or delay
+        # would stop the line's virtual time (garbage=inf: a burst every 0 s, forever)
         for name in ("ber", "drop"):
-            if not 0.0 <= getattr(self, name) <= 1.0:
-                raise ValueError(f"fault {name} must be a probability 0..1")
+            if not 0.0 <= (v := getattr(self, name)) <= 1.0:
+                raise ValueError(f"fault {name} must be a probability 0..1, got {v}")
         for name in ("garbage", "latency", "jitter", "silence"):
-            if not getattr(self, name) >= 0.0:
-                raise ValueError(f"fault {name} must be >= 0")
-        if self.garbage_len < 1 or not self.silence_time > 0:
-            raise ValueError("fault garbage_len must be >= 1 and silence_time > 0")
+            if not 0.0 <= (v := getattr(self, name)) < math.inf:
+                raise ValueError(f"fault {name} must be finite and >= 0, got {v}")
+        if self.garbage_len < 1:
+            raise ValueError(f"fault garbage_len must be >= 1, got {self.garbage_len}")
+        if not 0 < self.silence_time < math.inf:
+            raise ValueError(f"fault silence_time must be finite and > 0, got {self.silence_time}")
 
     @classmethod
     def parse(cls, text: str) -> BusFaults:

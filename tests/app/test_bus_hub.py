@@ -101,6 +101,7 @@ def test_listen_accepts_names_and_bracketed_ipv6() -> None:
         (["bus", "--listen", "nope"], "--listen 'nope': expected HOST:PORT"),
         (["bus", "--baud", "0"], "--baud 0: must be a positive baud rate"),
         (["bus", "--faults", "ber=9"], "--faults: fault ber must be a probability"),
+        (["bus", "--faults", "garbage=inf"], "--faults: fault garbage must be finite and >= 0"),
     ],
 )
 def test_bus_command_exits_2_on_bad_use(

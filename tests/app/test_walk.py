@@ -140,6 +140,8 @@ def test_without_matplotlib_the_walk_still_runs_and_says_why_there_is_no_picture
         (["--speed", "300"], "--speed"),
         (["--alpha", "4"], "--alpha"),
         (["--faults", "bogus=1"], "--faults"),
+        (["--faults", "garbage=inf"], "--faults: fault garbage must be finite"),
+        (["--faults", "latency=nan"], "--faults: fault latency must be finite"),
         (["--gait", "crawl"], "--gait"),
         (["--seed", "x"], "--seed"),
     ],

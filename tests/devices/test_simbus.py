@@ -226,6 +226,20 @@ def test_faults_parse_from_the_command_line_form() -> None:
         BusFaults.parse("ber=2")
 
 
+@pytest.mark.parametrize("name", ["garbage", "latency", "jitter", "silence", "silence_time"])
+@pytest.mark.parametrize("value", ["inf", "nan", "-inf"])
+def test_fault_rates_and_times_must_be_finite(name: str, value: str) -> None:
+    # garbage=inf made the line's virtual time stand still (the walk hung, the hub spun a core)
+    with pytest.raises(ValueError, match=f"fault {name}.*finite"):
+        BusFaults.parse(f"{name}={value}")
+
+
+@pytest.mark.parametrize("spec", ["ber=nan", "drop=nan", "ber=inf", "drop=-1e-9"])
+def test_fault_probabilities_must_be_in_0_1(spec: str) -> None:
+    with pytest.raises(ValueError, match=r"probability 0\.\.1"):
+        BusFaults.parse(spec)
+
+
 def test_rx_time_is_the_line_time_of_the_last_stop_bit_even_with_latency() -> None:
     async def main() -> None:
         bus = SimBus(BAUD, faults=BusFaults(latency=0.005))
