@@ -260,7 +260,7 @@ async def _main(args: argparse.Namespace, desc: RobotDescription) -> int:
     stream = open_serial(args.port, baud, rs485=args.rs485, echo=args.echo)
     margin = DEFAULT_MARGIN if args.margin is None else args.margin
     bus = BusMaster(stream, baud=baud, margin=margin, retries=args.retries,
-                    turnaround=desc.turnaround_s())
+                    turnaround=desc.turnaround_s(baud))
     err = sys.stderr
     how_long = (f"{args.seconds:g} s" if args.seconds is not None
                 else f"{args.steps or DEFAULT_STEPS} steps")

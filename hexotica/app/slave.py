@@ -89,7 +89,9 @@ async def _serve(args: argparse.Namespace, desc: RobotDescription) -> int:
     baud = args.baud or desc.baud
     stream = open_serial(args.port, baud, rs485=args.rs485, echo=args.echo)
     try:
-        node, _ = simulated_slave(stream, desc, args.address, args.legs, seed=args.seed)
+        node, _ = simulated_slave(
+            stream, desc, args.address, args.legs, seed=args.seed, baud=baud
+        )
         names = ", ".join(f"{leg.module.value} {leg.side.value}" for leg in node.legs)
         print(
             f"hexotica slave {args.address}: {len(node.legs)} legs ({names}) on {args.port} "

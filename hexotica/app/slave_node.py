@@ -242,16 +242,19 @@ def simulated_slave(
     legs: int | None = None,
     *,
     seed: int = 0,
+    baud: int | None = None,
 ) -> tuple[SlaveNode, list[list[SimJoint]]]:
     """A slave at ``address`` on simulated joints, per ``desc``; call inside the running loop.
 
-    ``legs`` overrides how many legs it drives (default: its entry in the topology). Returns
-    the node (not yet serving) and its joints, by leg, for fault injection.
+    ``legs`` overrides how many legs it drives (default: its entry in the topology); ``baud``
+    is the line's rate when not the description's (the turnaround counts characters at it).
+    Returns the node (not yet serving) and its joints, by leg, for fault injection.
     """
     loop = asyncio.get_running_loop()
     ids = robot.leg_ids_for(desc, address, legs)
     backend, joints = simulated_backend(desc, len(ids), loop.time, seed)
     leg_objs = [Leg(i, ident, desc, backend, loop.time) for i, ident in enumerate(ids)]
     handlers = LegHandlers(leg_objs, desc.control.trajectory_hz, desc.control.pd_hz)
-    node = SlaveNode(stream, address, leg_objs, handlers, turnaround=desc.turnaround_s())
+    turnaround = desc.turnaround_s(baud or desc.baud)
+    node = SlaveNode(stream, address, leg_objs, handlers, turnaround=turnaround)
     return node, joints

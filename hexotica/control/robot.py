@@ -149,9 +149,15 @@ class RobotDescription:
         """The topology entry for ``address``, or None."""
         return next((s for s in self.slaves if s.address == address), None)
 
-    def turnaround_s(self) -> float:
-        """The slave's reply turnaround: the file's, or PROTOCOL.md's max(1 ms, 3.5 chars)."""
-        return self.turnaround if self.turnaround > 0 else max(1e-3, 3.5 * 10.0 / self.baud)
+    def turnaround_s(self, baud: int) -> float:
+        """The slave's reply turnaround: the file's, or PROTOCOL.md's max(1 ms, 3.5 chars).
+
+        ``baud`` is the rate the line actually runs at (``--baud`` overrides ``self.baud``):
+        the character times are counted at that rate.
+        """
+        if not baud > 0:
+            raise ValueError(f"baud must be positive, got {baud}")
+        return self.turnaround if self.turnaround > 0 else max(1e-3, 3.5 * 10.0 / baud)
 
 
 _POS = number(0.0, open_lo=True)

@@ -166,6 +166,27 @@ def test_no_slave_on_the_line_is_one_line_and_exit_1(
     assert data["per_slave"]["1"]["timeouts"] == 2
 
 
+def test_the_turnaround_is_counted_at_the_baud_given_on_the_command_line(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # PROTOCOL.md section 3: max(1 ms, 3.5 characters) at the line's rate, which --baud sets
+    from hexotica.app import master_node
+
+    seen: list[float] = []
+
+    class Recording(master_node.BusMaster):
+        def __init__(self, *args: object, **kw: object) -> None:
+            super().__init__(*args, **kw)  # type: ignore[arg-type]
+            seen.append(self.turnaround)
+
+    monkeypatch.setattr(master_node, "BusMaster", Recording)
+    argv = ["master", "--port", "loop://", "--baud", "9600", "--retries", "0", "--margin",
+            "0.001", "--loop", "default"]
+    assert cli.main(argv) == 1  # nobody on loop:// answers
+    capsys.readouterr()
+    assert seen == [pytest.approx(3.5 * 10 / 9600)]
+
+
 # -- real processes -----------------------------------------------------------------------------
 
 

@@ -405,6 +405,18 @@ requests = st.one_of(
 )
 
 
+def test_a_simulated_slave_counts_its_turnaround_at_the_lines_baud() -> None:
+    async def main() -> None:
+        desc = robot.load()
+        ours, _ = stream_pair()
+        node, _ = simulated_slave(ours, desc, ADDR)
+        assert node.turnaround == pytest.approx(1e-3)  # 115200: the 1 ms floor
+        node, _ = simulated_slave(ours, desc, ADDR, baud=9600)  # hexotica slave --baud 9600
+        assert node.turnaround == pytest.approx(3.6458e-3, abs=1e-7)
+
+    run_virtual(main())
+
+
 @settings(max_examples=40)
 @given(st.lists(requests, max_size=25))
 def test_any_sequence_of_valid_requests_gets_the_reply_its_instruction_calls_for(

@@ -34,10 +34,23 @@ def test_packaged_description_loads_with_the_default_topology() -> None:
 
 def test_turnaround_defaults_to_protocol_rule() -> None:
     desc = robot.load()
-    assert desc.turnaround_s() == pytest.approx(1e-3)  # 3.5 chars at 115200 is 0.3 ms
+    assert desc.turnaround_s(desc.baud) == pytest.approx(1e-3)  # 3.5 chars at 115200: 0.3 ms
     doc = packaged()
     doc["bus"]["baud"] = 9600
-    assert robot.parse(doc).turnaround_s() == pytest.approx(3.5 * 10 / 9600)
+    assert robot.parse(doc).turnaround_s(9600) == pytest.approx(3.5 * 10 / 9600)
+
+
+def test_the_turnaround_counts_characters_at_the_effective_baud() -> None:
+    # --baud 9600 over the packaged 115200 description: 3.5 chars are 3.65 ms, not 1 ms
+    desc = robot.load()
+    assert desc.baud == 115200
+    assert desc.turnaround_s(9600) == pytest.approx(3.6458e-3, abs=1e-7)
+    assert desc.turnaround_s(19200) == pytest.approx(1.8229e-3, abs=1e-7)
+    assert desc.turnaround_s(38400) == pytest.approx(1e-3)  # 0.91 ms: the 1 ms floor
+    # a turnaround the file sets is used whatever the rate
+    doc = packaged()
+    doc["bus"]["turnaround"] = 0.025
+    assert robot.parse(doc).turnaround_s(9600) == pytest.approx(0.025)
 
 
 def six(slave_legs: list[list[tuple[str, str]]]) -> list[dict[str, Any]]:
