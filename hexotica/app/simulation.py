@@ -230,7 +230,10 @@ class RobotSim:
             )
             self._nodes.append(node)
             self.joints += joints
-        master = BusMaster(bus.attach("master"), baud=desc.baud, seq_start=cfg.seed % 256)
+        # the master must expect the slaves' turnaround, or a slow one (bus.turnaround) misses
+        # every deadline
+        master = BusMaster(bus.attach("master"), baud=desc.baud, seq_start=cfg.seed % 256,
+                           turnaround=desc.turnaround_s(desc.baud))
         legs = RemoteLegs(master, desc)
         names = [f"{leg.module.value} {leg.side.value}" for leg in legs]
         self._last_error = [(0, 0)] * len(names)

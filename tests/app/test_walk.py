@@ -2,6 +2,8 @@
 
 import json
 import sys
+import tomllib
+from importlib import resources
 from pathlib import Path
 
 import pytest
@@ -14,10 +16,10 @@ from hexotica.runtime import run_virtual
 
 
 def walk(config: WalkConfig, inject: tuple[float, int, int, JointFault] | None = None,
-         start: float = 0.0) -> WalkResult:
+         start: float = 0.0, desc: robot.RobotDescription | None = None) -> WalkResult:
     """Walk ``config``; ``inject`` = (at time, leg, joint, fault) breaks a joint on the way."""
     async def go() -> WalkResult:
-        sim = RobotSim(robot.load(), config)
+        sim = RobotSim(desc or robot.load(), config)
 
         def tick(s: RobotSim) -> None:
             if inject is not None and s.gait is not None:
@@ -57,6 +59,18 @@ def test_a_ripple_walk_completes_a_cycle_healthy_and_goes_forward() -> None:
     assert r.gait.cycles >= 1
     assert r.distance > 0.06
     assert r.plant_distance() == pytest.approx(r.distance, rel=0.25)
+
+
+def test_a_walk_with_slow_slaves_waits_their_turnaround() -> None:
+    # bus.turnaround = 25 ms is beyond the master's default deadline allowance unless the
+    # master is told of it: it used to find every slave unreachable at once
+    doc = tomllib.loads(resources.files("hexotica").joinpath("data/robot.toml").read_text())
+    doc["bus"]["turnaround"] = 0.025
+    r = walk(WalkConfig(gait="tripod", seconds=4.0), desc=robot.parse(doc))
+    healthy(r)
+    assert r.gait.cycles >= 1
+    assert r.master.retries == 0
+    assert r.distance > 0.06
 
 
 def test_a_turned_walk_goes_along_alpha() -> None:
