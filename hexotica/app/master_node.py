@@ -218,7 +218,9 @@ class BusMaster:
         self._unreachable: set[int] = set()
         self._lock = asyncio.Lock()
         self._inflight: _InFlight | None = None
-        self._abandoned: tuple[asyncio.Future[Message], float] | None = None
+        #: a transaction whose reply may still come: (its future, its deadline, whether its
+        #: deadline has passed, so that the retry's quiet gap applies); see :meth:`_settle`
+        self._abandoned: tuple[asyncio.Future[Message], float, bool] | None = None
         self._reader: asyncio.Task[None] | None = None
         self._link_error: BaseException | None = None
         #: loop time of the last bytes heard (for the quiet gap before a retry)
@@ -394,13 +396,17 @@ class BusMaster:
                     keep = True
                     self._expect_duplicate(addr, seq, deadline)
                 return self._accept(addr, message, reply, loop.time() - first)
-            # (a reply is only waited for until the last deadline: no gap after it)
+            # Given up: a reply to the last copy may have started by its deadline and still be
+            # on the line. We raise at once, but the next request or broadcast, maybe to another
+            # slave, first waits the quiet gap a retry would have (:meth:`_settle`).
+            keep = True
+            self._abandoned = (future, deadline, True)
         except asyncio.CancelledError:
             # Abandoned with a reply possibly on its way: the next request or broadcast must
             # not drive the line into it, so it waits for it first (:meth:`_settle`).
             if not future.done() and math.isfinite(deadline):
                 keep = True
-                self._abandoned = (future, deadline)
+                self._abandoned = (future, deadline, False)
             raise
         finally:
             if not keep:
@@ -415,20 +421,24 @@ class BusMaster:
     def _expect_duplicate(self, addr: int, seq: int, deadline: float) -> None:
         future: asyncio.Future[Message] = asyncio.get_running_loop().create_future()
         self._inflight = _InFlight(addr, seq, future)
-        self._abandoned = (future, deadline)
+        self._abandoned = (future, deadline, False)
         self.stats.duplicates_expected += 1
 
     async def _settle(self) -> None:
-        """After a cancelled transaction: wait for its reply (or its deadline), then a
+        """After a cancelled transaction, or one given up: wait for its reply (until its
+        deadline, or for one given up the quiet gap after it, as before a retry), then a
         turnaround of quiet, so that what we send next does not collide with that reply."""
         abandoned, self._abandoned = self._abandoned, None
         if abandoned is None:
             return
-        future, deadline = abandoned
+        future, deadline, missed = abandoned
         try:
             with contextlib.suppress(TimeoutError, Exception):
-                async with asyncio.timeout_at(deadline):
-                    await asyncio.shield(future)
+                if missed:
+                    await self._quiet_gap(deadline, future)
+                else:
+                    async with asyncio.timeout_at(deadline):
+                        await asyncio.shield(future)
         finally:
             self._inflight = None
             if not future.done():

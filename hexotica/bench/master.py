@@ -129,7 +129,8 @@ async def _unreachable() -> dict[str, Any]:
                 out[f"{key}_ms"] = (loop.time() - t0) * 1e3
     window = m.reply_window(11)
     out["formula_first_ms"] = (4 * window + 3 * m.quiet_gap) * 1e3
-    out["formula_marked_ms"] = window * 1e3
+    # a request after one given up first waits the quiet gap (a late reply may be on the line)
+    out["formula_marked_ms"] = (m.quiet_gap + window) * 1e3
     bus.close()
     return out
 

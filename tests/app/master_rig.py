@@ -21,12 +21,14 @@ MARGIN = 0.002  # a small margin keeps the arithmetic in the tests readable
 
 
 class Muted:
-    """A slave's drop whose next ``n`` writes are silenced on the line (its replies lost)."""
+    """A slave's drop whose next ``mute`` writes are silenced on the line (its replies lost),
+    and whose writes after those wait ``delays[i]`` seconds each first (replies late)."""
 
     def __init__(self, drop: Drop, bus: SimBus) -> None:
         self.drop = drop
         self.bus = bus
         self.mute = 0
+        self.delays: list[float] = []
         #: how many bytes it actually sent onto the line vs had silenced
         self.silenced_writes = 0
         self.rx_time = -math.inf
@@ -46,6 +48,8 @@ class Muted:
             finally:
                 self.bus.silence(self.drop.name, False)
             return
+        if self.delays:
+            await asyncio.sleep(self.delays.pop(0))
         await self.drop.write(data)
 
     async def close(self) -> None:

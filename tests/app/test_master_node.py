@@ -148,7 +148,8 @@ def test_an_unreachable_slave_fails_fast_until_it_answers_again() -> None:
             await m.request(3, StopLeg(0))
         assert second.value.attempts == 1
         wire = len(encode(Frame(addr=3, seq=0, message=StopLeg(0))))
-        assert loop.time() - t0 == pytest.approx(m.reply_window(wire), abs=EPS)
+        # (after the quiet gap that follows the given-up request, on a quiet line)
+        assert loop.time() - t0 == pytest.approx(m.quiet_gap + m.reply_window(wire), abs=EPS)
         assert await m.probe(3) is False
         # the other slaves are not affected
         assert isinstance(await m.request(1, ReqStatus(0)), SndStatus)
@@ -157,6 +158,28 @@ def test_an_unreachable_slave_fails_fast_until_it_answers_again() -> None:
         assert m.reachable(3)
         assert m.stats.slave(3).unreachable == 3
         assert await m.request(3, MoveLeg(0, 3, 90)) == Ack(Instruction.MOVE_LEG)
+
+    on_bus(t, retries=1)
+
+
+def test_a_late_reply_to_the_last_copy_does_not_collide_with_the_next_request() -> None:
+    async def t(rig: Rig) -> None:
+        m = rig.master
+        # slave 3's answer to the first copy is lost; its cached answer to the retry (the last
+        # copy) starts 1 ms before that copy's deadline and ends 1 ms after it (MARGIN 2 ms)
+        rig.links[3].mute = 1
+        rig.links[3].delays = [MARGIN + 1e-3]
+        with pytest.raises(SlaveUnreachable) as exc:
+            await m.request(3, ReqStatus(0))
+        assert exc.value.attempts == 2
+        # at once, to another slave: it must wait for that reply rather than talk over it
+        assert isinstance(await m.request(1, ReqStatus(1)), SndStatus)
+        assert rig.bus.stats.collisions == 0
+        assert m.stats.slave(1).retries == 0
+        late = [(t, f) for t, f in rig.line.replies() if f.addr == 3]
+        assert len(late) == 1  # the late answer went out, whole
+        (sent_next, _), = rig.line.requests(1)
+        assert sent_next > late[0][0]
 
     on_bus(t, retries=1)
 
