@@ -117,8 +117,12 @@ async def _ask(bus: Requester, slave: int, leg: int | None, message: Message) ->
     try:
         return await bus.request(slave, message)
     except NoAnswer as exc:
+        # The requester's message usually names the slave already ("slave 2 did not answer
+        # ..."): say it once, with the leg, rather than "slave 2: slave 2 did not answer".
         where = f"slave {slave}" + ("" if leg is None else f" leg {leg}")
-        raise LegUnreachable(f"{where}: {exc}", slave, leg) from exc
+        text, named = str(exc), f"slave {slave} "
+        said = f"{where} {text[len(named):]}" if text.startswith(named) else f"{where}: {text}"
+        raise LegUnreachable(said, slave, leg) from exc
 
 
 class LegInfo:

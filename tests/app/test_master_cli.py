@@ -159,7 +159,7 @@ def test_no_slave_on_the_line_is_one_line_and_exit_1(
     assert cli.main(argv) == 1
     captured = capsys.readouterr()
     last = captured.err.strip().splitlines()[-1]
-    assert last.startswith("hexotica: slave 1 leg 0: slave 1 did not answer ReqStatus")
+    assert last.startswith("hexotica: slave 1 leg 0 did not answer ReqStatus (2 attempts)")
     assert "transactions: 1 requests, 0 replies, 1 retries" in captured.out
     data = json.loads(out.read_text())
     assert data["summary"]["unreachable"] == 1

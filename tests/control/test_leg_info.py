@@ -293,6 +293,22 @@ def test_a_latched_stop_raises_without_resending() -> None:
     run_virtual(main())
 
 
+def test_a_no_answer_that_does_not_name_the_slave_is_prefixed_with_it() -> None:
+    class Dead:
+        async def request(self, addr: int, message: Message) -> Message:
+            raise NoAnswer("line closed")
+
+        async def broadcast(self, message: Message) -> None:
+            pass
+
+    async def main() -> None:
+        leg = LegInfo(Dead(), 4, 1, Side.RIGHT, Module.FRONT)
+        with pytest.raises(LegUnreachable, match=r"^slave 4 leg 1: line closed$"):
+            await leg.stop()
+
+    run_virtual(main())
+
+
 def test_a_requester_without_an_answer_becomes_leg_unreachable() -> None:
     class Dead:
         async def request(self, addr: int, message: Message) -> Message:
@@ -303,12 +319,13 @@ def test_a_requester_without_an_answer_becomes_leg_unreachable() -> None:
 
     async def main() -> None:
         leg = LegInfo(Dead(), 4, 0, Side.RIGHT, Module.FRONT)
-        with pytest.raises(LegUnreachable, match="slave 4 leg 0: slave 4 is gone"):
+        # the slave is named once, not "slave 4 leg 0: slave 4 is gone"
+        with pytest.raises(LegUnreachable, match=r"^slave 4 leg 0 is gone$"):
             await leg.stop()
         legs = RemoteLegs(Dead(), robot.load())
         await legs.stop_all()  # a broadcast needs no answer
         await legs.quit_all()
-        with pytest.raises(LegUnreachable):
+        with pytest.raises(LegUnreachable, match=r"^slave 1 is gone$"):  # no leg: just the slave
             await legs.quit_all(broadcast=False)
 
     run_virtual(main())
