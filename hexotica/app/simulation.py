@@ -251,18 +251,24 @@ class RobotSim:
         tasks: list[asyncio.Task[None]] = []
         try:
             tasks = [observer.start(), ticker.start()]
-            await legs.dirn(cfg.alpha)
-            walking = handler.start()
-            tasks.append(walking)
-            left = max(0.0, t0 + cfg.seconds - loop.time())
-            done, _ = await asyncio.wait([walking], timeout=left)
-            exc = walking.exception() if walking in done else None
-            if exc is not None:
-                if not isinstance(exc, HexoticaError):
-                    raise exc
-                failure = str(exc)
-            handler.stop()
-            await asyncio.gather(walking, return_exceptions=True)
+            try:
+                await legs.dirn(cfg.alpha)
+            except HexoticaError as err:
+                # a slave unreachable during setup fails the walk like one during it: the
+                # caller still gets the summary and the picture
+                failure = str(err)
+            if failure is None:
+                walking = handler.start()
+                tasks.append(walking)
+                left = max(0.0, t0 + cfg.seconds - loop.time())
+                done, _ = await asyncio.wait([walking], timeout=left)
+                exc = walking.exception() if walking in done else None
+                if exc is not None:
+                    if not isinstance(exc, HexoticaError):
+                        raise exc
+                    failure = str(exc)
+                handler.stop()
+                await asyncio.gather(walking, return_exceptions=True)
             sim_end = loop.time()
             await legs.stop_all()
             for leg, name in zip(legs, names, strict=True):
