@@ -269,6 +269,9 @@ class RobotSim:
                     failure = str(exc)
                 handler.stop()
                 await asyncio.gather(walking, return_exceptions=True)
+            if failure is None and gait.steps == 0:
+                # nothing went wrong that anyone reported, yet the robot did not walk
+                failure = f"no step completed in {loop.time() - t0:.2f} s"
             sim_end = loop.time()
             await legs.stop_all()
             for leg, name in zip(legs, names, strict=True):

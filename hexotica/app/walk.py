@@ -8,7 +8,8 @@ end it prints a summary, writes the picture (``--plot``, default ``walk.png``) a
 ``--json``, the summary as JSON. Same ``--seed``, same walk.
 
 Exit status: 0 when the walk completed; 1 when it failed (a phase timed out, a leg fault, a slave
-unreachable: the summary says which, and the picture is still written); 2 for bad options.
+unreachable, also while setting up: the summary says which, and the picture is still written)
+or when no step completed ("no step completed in S s"); 2 for bad options.
 """
 
 from __future__ import annotations

@@ -141,7 +141,7 @@ def test_without_matplotlib_the_walk_still_runs_and_says_why_there_is_no_picture
         capsys: pytest.CaptureFixture[str]) -> None:
     monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib -> ImportError
     png = tmp_path / "w.png"
-    assert main(["walk", "--seconds", "1", "--plot", str(png)]) == 0
+    assert main(["walk", "--seconds", "2", "--plot", str(png)]) == 0
     assert not png.exists()
     assert "hexotica[plots]" in capsys.readouterr().out
 
@@ -183,6 +183,20 @@ def test_a_slave_unreachable_during_setup_fails_the_walk_with_summary_picture_an
     doc = json.loads(js.read_text())
     assert doc["failure"].startswith("slave 2 did not answer Dirn")
     assert doc["steps"] == 0
+
+
+def test_a_walk_in_which_no_step_completed_is_not_walked_but_exit_1(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # the first tripod phase takes about 1.2 s: in 0.5 s nothing fails, yet nothing was walked
+    js = tmp_path / "w.json"
+    assert main(["walk", "--seconds", "0.5", "--plot", str(tmp_path / "w.png"),
+                 "--json", str(js)]) == 1
+    out, err = capsys.readouterr()
+    assert "FAILED: no step completed in 0.50 s" in out
+    assert "walked" not in out
+    assert err.strip().endswith("hexotica: walk failed: no step completed in 0.50 s")
+    assert json.loads(js.read_text())["failure"] == "no step completed in 0.50 s"
 
 
 def test_a_bad_robot_file_is_one_line_and_exit_1(tmp_path: Path,
