@@ -140,10 +140,12 @@ class Hub:
             pass
         finally:
             del self._writers[name]
+            # Reported before awaiting anything: drops that leave together would otherwise all
+            # be gone from _writers before the first report, and the counts would be wrong.
+            self._changed(f"-{name}")
             writer.close()
             with contextlib.suppress(ConnectionError):
                 await writer.wait_closed()
-            self._changed(f"-{name}")
             self._tasks.discard(task)
 
     def _send(self, name: str, writer: asyncio.StreamWriter, data: bytes) -> None:

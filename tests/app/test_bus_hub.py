@@ -50,10 +50,14 @@ async def test_hub_relays_between_three_tcp_clients_and_counts_drops(baud: int |
     assert await read_exactly(rb, 9) == b"\x00request\x00"
     assert await read_exactly(rc, 9) == b"\x00request\x00"
     wb.write(b"\x00reply\x00")
+    # Nobody hears their own bytes without --echo: an echo of a's request would have reached a
+    # before b's reply (the hub relayed the request before b could answer it), and the same for
+    # b's reply before c's next frame.
     assert await read_exactly(ra, 7) == b"\x00reply\x00"
     assert await read_exactly(rc, 7) == b"\x00reply\x00"
-    with pytest.raises(asyncio.TimeoutError):  # nobody hears their own bytes without --echo
-        await asyncio.wait_for(ra.read(1), 0.05)
+    wc.write(b"\x00next\x00")
+    assert await read_exactly(rb, 6) == b"\x00next\x00"
+    assert await read_exactly(ra, 6) == b"\x00next\x00"
     wc.close()
     await wc.wait_closed()
     await changes.until(2)
@@ -63,6 +67,23 @@ async def test_hub_relays_between_three_tcp_clients_and_counts_drops(baud: int |
         await writer.wait_closed()
     assert [n for n, _ in changes.seen] == [1, 2, 3, 2, 1, 0]
     assert all(what.startswith("+127.0.0.1:") for _, what in changes.seen[:3])
+
+
+@pytest.mark.parametrize("baud", [None, 1_000_000])
+async def test_drops_that_leave_together_are_counted_down_one_by_one(baud: int | None) -> None:
+    changes = Changes()
+    hub = Hub(baud=baud, on_change=changes)
+    host, port = await hub.start("127.0.0.1", 0)
+    clients = [await asyncio.open_connection(host, port) for _ in range(3)]
+    await changes.until(3)
+    for _, writer in clients:  # all three at once, nothing awaited in between
+        writer.close()
+    await changes.until(0)
+    for _, writer in clients:
+        await writer.wait_closed()
+    await hub.close()
+    assert [n for n, _ in changes.seen] == [1, 2, 3, 2, 1, 0]
+    assert all(what.startswith("-127.0.0.1:") for _, what in changes.seen[3:])
 
 
 async def test_hub_with_echo_returns_a_drops_own_bytes() -> None:
