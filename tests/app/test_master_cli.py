@@ -21,6 +21,7 @@ from hexotica.control.exercise import Exercise
 from hexotica.control.leg_info import LegErrorLatched, LegUnreachable, RemoteLegs
 from hexotica.proto import ErrorCode, Quit, Severity, StopLeg
 from tests.app.master_rig import Rig, on_bus
+from tests.app.procs import end, readline
 
 TIMEOUT = 60.0
 
@@ -218,8 +219,9 @@ def test_master_walks_two_slave_processes_over_the_hub_then_quits_them(tmp_path:
     hub = hexotica("bus", "--listen", "127.0.0.1:0", stdout=subprocess.PIPE)
     procs.append(hub)
     try:
-        assert hub.stdout is not None
-        url = hub.stdout.readline().rsplit("--port ", 1)[1].strip()
+        banner = readline(hub.stdout, "hexotica bus's banner", TIMEOUT)
+        assert "--port " in banner, banner
+        url = banner.rsplit("--port ", 1)[1].strip()
         slaves = [
             hexotica("slave", "--port", url, "--address", str(a), "--robot", str(desc),
                      stderr=subprocess.PIPE)
@@ -227,16 +229,16 @@ def test_master_walks_two_slave_processes_over_the_hub_then_quits_them(tmp_path:
         ]
         procs += slaves
         for s in slaves:
-            assert s.stderr is not None
-            assert "serving until QUIT" in s.stderr.readline()
+            assert "serving until QUIT" in readline(s.stderr, "a slave's banner", TIMEOUT)
         common = ["master", "--port", url, "--robot", str(desc), "--margin", "0.05"]
         # first a run that Ctrl-C ends: the legs are braked, the slaves keep serving
         first = hexotica(*common, "--gait", "exercise", "--seconds", "60", "--keep-slaves",
                          stderr=subprocess.PIPE, stdout=subprocess.PIPE)
         procs.append(first)
-        assert first.stderr is not None
-        assert "hexotica master: exercise for 60 s" in first.stderr.readline()
-        assert "2 slaves answer for 6 legs; walking" in first.stderr.readline()
+        started = readline(first.stderr, "hexotica master's first line", TIMEOUT)
+        assert "hexotica master: exercise for 60 s" in started
+        walking = readline(first.stderr, "hexotica master's survey line", TIMEOUT)
+        assert "2 slaves answer for 6 legs; walking" in walking
         first.send_signal(signal.SIGINT)
         out, err = first.communicate(timeout=TIMEOUT)
         assert first.returncode == 130
@@ -262,9 +264,4 @@ def test_master_walks_two_slave_processes_over_the_hub_then_quits_them(tmp_path:
             assert "legs stopped" in s.stderr.read()
     finally:
         for p in procs:
-            if p.poll() is None:
-                p.kill()
-            p.wait()
-            for f in (p.stdout, p.stderr):
-                if f is not None:
-                    f.close()
+            end(p, TIMEOUT)

@@ -27,6 +27,7 @@ from hexotica.proto import (
     SndStatus,
     encode,
 )
+from tests.app.procs import end, readline
 
 TIMEOUT = 30.0  # generous: the machine is shared and slow; nothing asserts how long it took
 
@@ -67,15 +68,11 @@ def spawn(*args: str) -> subprocess.Popen[str]:
 
 
 def stop(proc: subprocess.Popen[str]) -> None:
-    proc.kill()
-    proc.wait()
-    if proc.stderr is not None:
-        proc.stderr.close()
+    end(proc, TIMEOUT)
 
 
 def wait_banner(proc: subprocess.Popen[str]) -> str:
-    assert proc.stderr is not None
-    line = proc.stderr.readline()
+    line = readline(proc.stderr, "hexotica slave's banner", TIMEOUT)
     assert "serving until QUIT" in line, line
     return line
 
@@ -157,8 +154,9 @@ def test_slaves_in_separate_processes_share_the_bus_hub_and_quit_on_broadcast() 
     )
     slaves: list[subprocess.Popen[str]] = []
     try:
-        assert hub.stdout is not None
-        url = hub.stdout.readline().rsplit("--port ", 1)[1].strip()
+        banner = readline(hub.stdout, "hexotica bus's banner", TIMEOUT)
+        assert "--port " in banner, banner
+        url = banner.rsplit("--port ", 1)[1].strip()
         assert url.startswith("socket://127.0.0.1:")
         slaves = [spawn("--port", url, "--address", str(a)) for a in (1, 2)]
         for s in slaves:
@@ -179,7 +177,4 @@ def test_slaves_in_separate_processes_share_the_bus_hub_and_quit_on_broadcast() 
     finally:
         for s in slaves:
             stop(s)
-        hub.terminate()
-        hub.wait()
-        if hub.stdout is not None:
-            hub.stdout.close()
+        end(hub, TIMEOUT)
