@@ -31,8 +31,10 @@ transaction has the same seq and is accepted: it is the same answer.
 
 After ``retries`` retries without a reply, :class:`SlaveUnreachable` is raised and the slave is
 *marked unreachable*: later requests to it make a single attempt (no retries), so a dead slave
-costs one deadline per request instead of ``retries + 1``; the first reply it gives (to any
-request, :meth:`BusMaster.probe` included) clears the mark.
+costs one deadline (and the quiet gap after it) per request instead of ``retries + 1``; the first
+reply it gives (to any request, :meth:`BusMaster.probe` included) clears the mark. A reply to
+the last copy may have begun by its deadline, so the next request or broadcast, to any slave,
+first waits the quiet gap a retry would have (or for that reply, then a turnaround).
 
 Sequence numbers are kept per slave, so the next request to a slave always differs in seq from
 the last one it cached (a global counter would repeat a slave's cached seq after 256 requests
