@@ -230,7 +230,10 @@ class RobotSim:
             )
             self._nodes.append(node)
             self.joints += joints
-        master = BusMaster(bus.attach("master"), baud=desc.baud, seq_start=cfg.seed % 256)
+        # the master must expect the slaves' turnaround, or a slow one (bus.turnaround) misses
+        # every deadline
+        master = BusMaster(bus.attach("master"), baud=desc.baud, seq_start=cfg.seed % 256,
+                           turnaround=desc.turnaround_s(desc.baud))
         legs = RemoteLegs(master, desc)
         names = [f"{leg.module.value} {leg.side.value}" for leg in legs]
         self._last_error = [(0, 0)] * len(names)
@@ -248,18 +251,27 @@ class RobotSim:
         tasks: list[asyncio.Task[None]] = []
         try:
             tasks = [observer.start(), ticker.start()]
-            await legs.dirn(cfg.alpha)
-            walking = handler.start()
-            tasks.append(walking)
-            left = max(0.0, t0 + cfg.seconds - loop.time())
-            done, _ = await asyncio.wait([walking], timeout=left)
-            exc = walking.exception() if walking in done else None
-            if exc is not None:
-                if not isinstance(exc, HexoticaError):
-                    raise exc
-                failure = str(exc)
-            handler.stop()
-            await asyncio.gather(walking, return_exceptions=True)
+            try:
+                await legs.dirn(cfg.alpha)
+            except HexoticaError as err:
+                # a slave unreachable during setup fails the walk like one during it: the
+                # caller still gets the summary and the picture
+                failure = str(err)
+            if failure is None:
+                walking = handler.start()
+                tasks.append(walking)
+                left = max(0.0, t0 + cfg.seconds - loop.time())
+                done, _ = await asyncio.wait([walking], timeout=left)
+                exc = walking.exception() if walking in done else None
+                if exc is not None:
+                    if not isinstance(exc, HexoticaError):
+                        raise exc
+                    failure = str(exc)
+                handler.stop()
+                await asyncio.gather(walking, return_exceptions=True)
+            if failure is None and gait.steps == 0:
+                # nothing went wrong that anyone reported, yet the robot did not walk
+                failure = f"no step completed in {loop.time() - t0:.2f} s"
             sim_end = loop.time()
             await legs.stop_all()
             for leg, name in zip(legs, names, strict=True):

@@ -21,6 +21,7 @@ from hexotica.control.exercise import Exercise
 from hexotica.control.leg_info import LegErrorLatched, LegUnreachable, RemoteLegs
 from hexotica.proto import ErrorCode, Quit, Severity, StopLeg
 from tests.app.master_rig import Rig, on_bus
+from tests.app.procs import end, readline
 
 TIMEOUT = 60.0
 
@@ -122,12 +123,21 @@ def test_the_walk_gaits_drive_the_slaves(gait: str) -> None:
     ("argv", "message"),
     [
         (["--steps", "0"], "--steps must be at least 1, got 0"),
-        (["--seconds", "-1"], "--seconds must be positive"),
+        (["--seconds", "-1"], "--seconds must be a finite number > 0"),
         (["--speed", "300"], "--speed must be 1..255 mm/s, got 300"),
         (["--alpha", "4"], "--alpha must be within -3.1416..3.1416 rad"),
         (["--steps", "2", "--seconds", "3"], "not allowed with argument"),
         (["--gait", "canter"], "invalid choice: 'canter'"),
         (["--retries", "-1"], "--retries must not be negative"),
+        # NaN fails every comparison and inf never comes: --margin nan|inf used to hang
+        (["--margin", "nan"], "--margin must be a finite number >= 0, got nan"),
+        (["--margin", "inf"], "--margin must be a finite number >= 0, got inf"),
+        (["--margin", "-0.1"], "--margin must be a finite number >= 0, got -0.1"),
+        (["--rate", "inf"], "--rate must be a finite number > 0, got inf"),
+        (["--rate", "nan"], "--rate must be a finite number > 0, got nan"),
+        (["--seconds", "inf"], "--seconds must be a finite number > 0, got inf"),
+        (["--seconds", "nan"], "--seconds must be a finite number > 0, got nan"),
+        (["--alpha", "nan"], "--alpha must be within -3.1416..3.1416 rad, got nan"),
     ],
 )
 def test_bad_command_lines_exit_2_saying_what_is_wrong(
@@ -150,11 +160,32 @@ def test_no_slave_on_the_line_is_one_line_and_exit_1(
     assert cli.main(argv) == 1
     captured = capsys.readouterr()
     last = captured.err.strip().splitlines()[-1]
-    assert last.startswith("hexotica: slave 1 leg 0: slave 1 did not answer ReqStatus")
+    assert last.startswith("hexotica: slave 1 leg 0 did not answer ReqStatus (2 attempts)")
     assert "transactions: 1 requests, 0 replies, 1 retries" in captured.out
     data = json.loads(out.read_text())
     assert data["summary"]["unreachable"] == 1
     assert data["per_slave"]["1"]["timeouts"] == 2
+
+
+def test_the_turnaround_is_counted_at_the_baud_given_on_the_command_line(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # PROTOCOL.md section 3: max(1 ms, 3.5 characters) at the line's rate, which --baud sets
+    from hexotica.app import master_node
+
+    seen: list[float] = []
+
+    class Recording(master_node.BusMaster):
+        def __init__(self, *args: object, **kw: object) -> None:
+            super().__init__(*args, **kw)  # type: ignore[arg-type]
+            seen.append(self.turnaround)
+
+    monkeypatch.setattr(master_node, "BusMaster", Recording)
+    argv = ["master", "--port", "loop://", "--baud", "9600", "--retries", "0", "--margin",
+            "0.001", "--loop", "default"]
+    assert cli.main(argv) == 1  # nobody on loop:// answers
+    capsys.readouterr()
+    assert seen == [pytest.approx(3.5 * 10 / 9600)]
 
 
 # -- real processes -----------------------------------------------------------------------------
@@ -188,8 +219,9 @@ def test_master_walks_two_slave_processes_over_the_hub_then_quits_them(tmp_path:
     hub = hexotica("bus", "--listen", "127.0.0.1:0", stdout=subprocess.PIPE)
     procs.append(hub)
     try:
-        assert hub.stdout is not None
-        url = hub.stdout.readline().rsplit("--port ", 1)[1].strip()
+        banner = readline(hub.stdout, "hexotica bus's banner", TIMEOUT)
+        assert "--port " in banner, banner
+        url = banner.rsplit("--port ", 1)[1].strip()
         slaves = [
             hexotica("slave", "--port", url, "--address", str(a), "--robot", str(desc),
                      stderr=subprocess.PIPE)
@@ -197,16 +229,16 @@ def test_master_walks_two_slave_processes_over_the_hub_then_quits_them(tmp_path:
         ]
         procs += slaves
         for s in slaves:
-            assert s.stderr is not None
-            assert "serving until QUIT" in s.stderr.readline()
+            assert "serving until QUIT" in readline(s.stderr, "a slave's banner", TIMEOUT)
         common = ["master", "--port", url, "--robot", str(desc), "--margin", "0.05"]
         # first a run that Ctrl-C ends: the legs are braked, the slaves keep serving
         first = hexotica(*common, "--gait", "exercise", "--seconds", "60", "--keep-slaves",
                          stderr=subprocess.PIPE, stdout=subprocess.PIPE)
         procs.append(first)
-        assert first.stderr is not None
-        assert "hexotica master: exercise for 60 s" in first.stderr.readline()
-        assert "2 slaves answer for 6 legs; walking" in first.stderr.readline()
+        started = readline(first.stderr, "hexotica master's first line", TIMEOUT)
+        assert "hexotica master: exercise for 60 s" in started
+        walking = readline(first.stderr, "hexotica master's survey line", TIMEOUT)
+        assert "2 slaves answer for 6 legs; walking" in walking
         first.send_signal(signal.SIGINT)
         out, err = first.communicate(timeout=TIMEOUT)
         assert first.returncode == 130
@@ -232,9 +264,4 @@ def test_master_walks_two_slave_processes_over_the_hub_then_quits_them(tmp_path:
             assert "legs stopped" in s.stderr.read()
     finally:
         for p in procs:
-            if p.poll() is None:
-                p.kill()
-            p.wait()
-            for f in (p.stdout, p.stderr):
-                if f is not None:
-                    f.close()
+            end(p, TIMEOUT)

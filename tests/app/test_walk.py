@@ -2,6 +2,8 @@
 
 import json
 import sys
+import tomllib
+from importlib import resources
 from pathlib import Path
 
 import pytest
@@ -14,10 +16,10 @@ from hexotica.runtime import run_virtual
 
 
 def walk(config: WalkConfig, inject: tuple[float, int, int, JointFault] | None = None,
-         start: float = 0.0) -> WalkResult:
+         start: float = 0.0, desc: robot.RobotDescription | None = None) -> WalkResult:
     """Walk ``config``; ``inject`` = (at time, leg, joint, fault) breaks a joint on the way."""
     async def go() -> WalkResult:
-        sim = RobotSim(robot.load(), config)
+        sim = RobotSim(desc or robot.load(), config)
 
         def tick(s: RobotSim) -> None:
             if inject is not None and s.gait is not None:
@@ -57,6 +59,18 @@ def test_a_ripple_walk_completes_a_cycle_healthy_and_goes_forward() -> None:
     assert r.gait.cycles >= 1
     assert r.distance > 0.06
     assert r.plant_distance() == pytest.approx(r.distance, rel=0.25)
+
+
+def test_a_walk_with_slow_slaves_waits_their_turnaround() -> None:
+    # bus.turnaround = 25 ms is beyond the master's default deadline allowance unless the
+    # master is told of it: it used to find every slave unreachable at once
+    doc = tomllib.loads(resources.files("hexotica").joinpath("data/robot.toml").read_text())
+    doc["bus"]["turnaround"] = 0.025
+    r = walk(WalkConfig(gait="tripod", seconds=4.0), desc=robot.parse(doc))
+    healthy(r)
+    assert r.gait.cycles >= 1
+    assert r.master.retries == 0
+    assert r.distance > 0.06
 
 
 def test_a_turned_walk_goes_along_alpha() -> None:
@@ -127,7 +141,7 @@ def test_without_matplotlib_the_walk_still_runs_and_says_why_there_is_no_picture
         capsys: pytest.CaptureFixture[str]) -> None:
     monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib -> ImportError
     png = tmp_path / "w.png"
-    assert main(["walk", "--seconds", "1", "--plot", str(png)]) == 0
+    assert main(["walk", "--seconds", "2", "--plot", str(png)]) == 0
     assert not png.exists()
     assert "hexotica[plots]" in capsys.readouterr().out
 
@@ -140,6 +154,8 @@ def test_without_matplotlib_the_walk_still_runs_and_says_why_there_is_no_picture
         (["--speed", "300"], "--speed"),
         (["--alpha", "4"], "--alpha"),
         (["--faults", "bogus=1"], "--faults"),
+        (["--faults", "garbage=inf"], "--faults: fault garbage must be finite"),
+        (["--faults", "latency=nan"], "--faults: fault latency must be finite"),
         (["--gait", "crawl"], "--gait"),
         (["--seed", "x"], "--seed"),
     ],
@@ -150,6 +166,37 @@ def test_bad_options_exit_2(argv: list[str], complaint: str,
         main(["walk", *argv])
     assert info.value.code == 2
     assert complaint in capsys.readouterr().err
+
+
+def test_a_slave_unreachable_during_setup_fails_the_walk_with_summary_picture_and_json(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # 1% bit errors: the DIRN sent to each slave before the walk finds slave 2 unreachable
+    png, js = tmp_path / "w.png", tmp_path / "w.json"
+    argv = ["walk", "--gait", "ripple", "--seconds", "10", "--faults", "ber=1e-2",
+            "--plot", str(png), "--json", str(js)]
+    assert main(argv) == 1
+    out, err = capsys.readouterr()
+    assert "FAILED: slave 2 did not answer Dirn (4 attempts)" in out
+    assert err.strip().splitlines()[-1].startswith("hexotica: walk failed: slave 2 did not")
+    assert png.stat().st_size > 0
+    doc = json.loads(js.read_text())
+    assert doc["failure"].startswith("slave 2 did not answer Dirn")
+    assert doc["steps"] == 0
+
+
+def test_a_walk_in_which_no_step_completed_is_not_walked_but_exit_1(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # the first tripod phase takes about 1.2 s: in 0.5 s nothing fails, yet nothing was walked
+    js = tmp_path / "w.json"
+    assert main(["walk", "--seconds", "0.5", "--plot", str(tmp_path / "w.png"),
+                 "--json", str(js)]) == 1
+    out, err = capsys.readouterr()
+    assert "FAILED: no step completed in 0.50 s" in out
+    assert "walked" not in out
+    assert err.strip().endswith("hexotica: walk failed: no step completed in 0.50 s")
+    assert json.loads(js.read_text())["failure"] == "no step completed in 0.50 s"
 
 
 def test_a_bad_robot_file_is_one_line_and_exit_1(tmp_path: Path,

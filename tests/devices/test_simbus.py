@@ -204,6 +204,15 @@ def test_closed_drops_and_buses_raise_link_closed() -> None:
     run_virtual(main())
 
 
+@pytest.mark.parametrize(
+    ("baud", "spin"), [(math.inf, 0.0), (math.nan, 0.0), (0.0, 0.0), (BAUD, math.nan), (BAUD, -1.0)]
+)
+def test_a_bus_refuses_a_non_finite_baud_rate_or_spin(baud: float, spin: float) -> None:
+    # an infinite baud rate makes every byte take no time at all
+    with pytest.raises(ValueError, match="must be"):
+        SimBus(baud, spin=spin)
+
+
 def test_faults_parse_from_the_command_line_form() -> None:
     f = BusFaults.parse("ber=1e-5, drop=0.001,garbage=2,garbage_len=3,latency=0.002")
     assert f == BusFaults(ber=1e-5, drop=0.001, garbage=2.0, garbage_len=3, latency=0.002)
@@ -215,6 +224,20 @@ def test_faults_parse_from_the_command_line_form() -> None:
         BusFaults.parse("ber=lots")
     with pytest.raises(ValueError, match="probability"):
         BusFaults.parse("ber=2")
+
+
+@pytest.mark.parametrize("name", ["garbage", "latency", "jitter", "silence", "silence_time"])
+@pytest.mark.parametrize("value", ["inf", "nan", "-inf"])
+def test_fault_rates_and_times_must_be_finite(name: str, value: str) -> None:
+    # garbage=inf made the line's virtual time stand still (the walk hung, the hub spun a core)
+    with pytest.raises(ValueError, match=f"fault {name}.*finite"):
+        BusFaults.parse(f"{name}={value}")
+
+
+@pytest.mark.parametrize("spec", ["ber=nan", "drop=nan", "ber=inf", "drop=-1e-9"])
+def test_fault_probabilities_must_be_in_0_1(spec: str) -> None:
+    with pytest.raises(ValueError, match=r"probability 0\.\.1"):
+        BusFaults.parse(spec)
 
 
 def test_rx_time_is_the_line_time_of_the_last_stop_bit_even_with_latency() -> None:
