@@ -43,7 +43,10 @@ def _note(row: dict[str, Any]) -> str:
 def print_report(console: Console, doc: dict[str, Any]) -> dict[str, Any]:
     """Print the tables and the target checks; return the checks (for the JSON)."""
     rate = doc["rate_hz"]
-    title = f"lateness at {rate:g} Hz, {doc['seconds']:g} s per strategy, {doc['scheduler']} (us)"
+    title = f"lateness at {rate:g} Hz, {doc['seconds']:g} s per strategy"
+    if sched := doc.get("schedule"):
+        title += f" in {sched['slices']} interleaved slices of {sched['slice_s']:.3g} s"
+    title += f", {doc['scheduler']} (us)"
     table = Table(title=title)
     for col in ("strategy", "p50", "p99", "p99.9", "max", "drift", "missed", "CPU %", "note"):
         table.add_column(col, justify="left" if col in ("strategy", "note") else "right")
@@ -127,7 +130,9 @@ def _print_virtual(console: Console, rows: list[dict[str, Any]]) -> dict[str, An
     }
 
 
-def write_plot(path: Path, results: list[Result], rate: float, seconds: float) -> None:
+def write_plot(
+    path: Path, results: list[Result], rate: float, seconds: float, slices: int = 1
+) -> None:
     """Lateness CDF per strategy (log x), and its tail (1 - CDF, log-log), as a PNG."""
     import matplotlib
 
@@ -160,6 +165,7 @@ def write_plot(path: Path, results: list[Result], rate: float, seconds: float) -
     for ax in (cdf_ax, tail_ax):
         ax.grid(True, which="both", alpha=0.3)
     tail_ax.legend(handles=cdf_ax.get_lines()[: len(results)], loc="lower left", fontsize=8)
-    fig.suptitle(f"hexotica bench jitter: {rate:g} Hz, {seconds:g} s per strategy, one run")
+    how = "one run" if slices == 1 else f"{slices} interleaved slices each, one run"
+    fig.suptitle(f"hexotica bench jitter: {rate:g} Hz, {seconds:g} s per strategy, {how}")
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -2,20 +2,27 @@
 
 Theory of operation
 -------------------
-Every strategy runs the same empty step at ``--rate`` for ``--seconds`` on a fresh event loop,
-one after the other, and records for each tick the wake time (``time.monotonic``, the clock of
-every loop here except uvloop's cached millisecond clock) and the tick's deadline. From those:
+Every strategy runs the same empty step at ``--rate`` for ``--seconds`` in all, each slice on a
+fresh event loop, and records for each tick the wake time (``time.monotonic``, the clock of
+every loop here except uvloop's cached millisecond clock) and the tick's deadline. The
+strategies take turns in short slices (``--slice``, round-robin, shuffled per round: see
+:mod:`hexotica.bench._jitter_schedule`), so that the VM's random stalls fall on all of them
+alike instead of deciding the comparison; each strategy's slices are pooled
+(:func:`hexotica.bench._jitter_samples.pool`). From those:
 
-- lateness = wake - deadline (percentiles, and the CDF in the plot);
-- drift = the trend of lateness over the run (a Theil-Sen slope of per-bin median lateness vs
-  deadline over all ticks, times the run's length): how far the run slipped from its own
-  schedule, insensitive to a stall or a late tick anywhere (the naive loop's deadlines are the
-  ideal grid ``start + i * period``, so its slip shows);
-- missed = ticks skipped by the overrun policy; CPU = process time / wall time of the run.
+- lateness = wake - deadline (percentiles over all its slices' ticks, and the CDF in the plot);
+- drift = the trend of lateness (a Theil-Sen slope of per-bin median lateness vs deadline in
+  each slice; the median of the slices' slopes times the run's length): how far the run slips
+  from its own schedule, insensitive to a stall or a late tick anywhere (the naive loop's
+  deadlines are the ideal grid ``start + i * period``, so its slip shows);
+- missed = ticks skipped by the overrun policy, summed; CPU = process time / wall time of its
+  slices. A hybrid wait is one object for all of a strategy's slices, so the margin it learns
+  carries over as it would in one continuous run (its spin is counted per slice).
 
-cyclictest (rt-tests, C) runs the same period as a subprocess, as the reference for this
-machine's wake-up latency; its histogram (1 us buckets) gives its percentiles. Progress is
-drawn only between strategies: a refresh thread would disturb what is being measured.
+cyclictest (rt-tests, C) runs the same period as a subprocess, one short invocation per slice,
+as the reference for this machine's wake-up latency; its histograms (1 us buckets) give its
+percentiles. Progress is drawn only between slices: a refresh thread would disturb what is
+being measured.
 
 A second, short section measures virtual time: simulated ticks per wall second of an empty
 1 kHz task on :class:`~hexotica.runtime.VirtualEventLoop`, callback and coroutine steps, against
@@ -31,7 +38,6 @@ import importlib.util
 import json
 import os
 import platform
-import shutil
 import time
 from collections.abc import Callable, Coroutine, Iterator
 from pathlib import Path
@@ -42,8 +48,9 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
 from hexotica.app.cli import UsageError
 from hexotica.app.options import check_output, integer, real, write_output
-from hexotica.bench._cyclictest import run_cyclictest
-from hexotica.bench._jitter_samples import BenchError, Recorder, Result
+from hexotica.bench._cyclictest import find_cyclictest
+from hexotica.bench._jitter_samples import BenchError, Recorder, Result, Slice, pool
+from hexotica.bench._jitter_schedule import MIN_SLICE_TICKS, SEED, Slot, rounds_for, schedule
 from hexotica.runtime import (
     FixedRateTask,
     HybridWait,
@@ -56,7 +63,8 @@ HELP = (
     "timer lateness at a fixed rate: naive, absolute, hexotica default/precise, uvloop, cyclictest"
 )
 
-Plan = Callable[[float, float, int | None], Result | None]
+#: a strategy's slice: (rate_hz, ticks, SCHED_FIFO priority or None) -> that slice's samples
+SliceRun = Callable[[float, int, int | None], Slice]
 
 
 # -- the strategies ------------------------------------------------------------------------------
@@ -110,29 +118,27 @@ def _scheduled(fifo: int | None) -> Iterator[None]:
 
 
 def _measure(
-    name: str,
     factory: Callable[[], asyncio.AbstractEventLoop] | None,
     body: Callable[[Recorder, int, float], Coroutine[Any, Any, Any]],
+    wait: HybridWait | None,
     rate: float,
-    seconds: float,
+    ticks: int,
     fifo: int | None,
-) -> Result:
-    n = max(2, round(rate * seconds))
-    rec = Recorder(n)
+) -> Slice:
+    """One slice of ``ticks`` ticks on a fresh loop (``wait``: the strategy's hybrid wait)."""
+    rec = Recorder(ticks)
+    spin0 = 0.0 if wait is None else wait.spin_time
     with asyncio.Runner(loop_factory=factory) as runner:
         runner.run(asyncio.sleep(0))  # create the loop outside the measured interval
         with _scheduled(fifo):
             cpu0, wall0 = time.process_time(), time.monotonic()
-            out = runner.run(body(rec, n, 1 / rate))
-            cpu = (time.process_time() - cpu0) / (time.monotonic() - wall0)
-    missed, note = None, ""
-    if isinstance(out, FixedRateTask):
-        missed = out.stats.missed
-        if out.wait is not None:
-            note = f"margin {out.wait.margin * 1e6:.0f}us spin {out.wait.spin_fraction:.0%}"
-    elif name != "naive-sleep":
-        missed = 0
-    return rec.result(name, cpu, missed, note)
+            out = runner.run(body(rec, ticks, 1 / rate))
+            cpu_s, wall_s = time.process_time() - cpu0, time.monotonic() - wall0
+    missed = out.stats.missed if isinstance(out, FixedRateTask) else 0
+    result = rec.slice(cpu_s, wall_s, None if body is _naive else missed)
+    if wait is not None:
+        result.spin_s, result.margin = wait.spin_time - spin0, wait.margin
+    return result
 
 
 def _uvloop_factory() -> Callable[[], asyncio.AbstractEventLoop] | None:
@@ -144,28 +150,54 @@ def _uvloop_factory() -> Callable[[], asyncio.AbstractEventLoop] | None:
     return factory
 
 
-def _strategies() -> list[tuple[str, Plan]]:
+def _strategies() -> list[tuple[str, SliceRun, str]]:
+    """(name, slice runner, note) of every strategy available here, in the table's order."""
+
     def plan(
         name: str,
         factory: Callable[[], asyncio.AbstractEventLoop] | None,
         body: Callable[[Recorder, int, float], Coroutine[Any, Any, Any]],
-    ) -> tuple[str, Plan]:
-        return name, lambda rate, seconds, fifo: _measure(name, factory, body, rate, seconds, fifo)
+        wait: HybridWait | None = None,
+    ) -> tuple[str, SliceRun, str]:
+        def run_slice(rate: float, ticks: int, fifo: int | None) -> Slice:
+            return _measure(factory, body, wait, rate, ticks, fifo)
 
+        return name, run_slice, ""
+
+    # One HybridWait per hybrid strategy for the whole run (what "auto" would pick on the
+    # precise loop, kept across slices so that its adaptive margin is not relearnt in each).
+    precise_wait, hybrid_wait = HybridWait(), HybridWait()
     plans = [
         plan("naive-sleep", None, _naive),
         plan("absolute-default-loop", None, _absolute),
         plan("hexotica-default", None, _fixed_rate("auto")),
-        plan("hexotica-precise", precise_loop_factory, _fixed_rate("auto")),
+        plan("hexotica-precise", precise_loop_factory, _fixed_rate(precise_wait), precise_wait),
         # Not one of issue 3's names: the hybrid wait inside an ordinary (epoll) loop.
-        plan("hexotica-hybrid-default-loop", None, _fixed_rate(HybridWait())),
+        plan("hexotica-hybrid-default-loop", None, _fixed_rate(hybrid_wait), hybrid_wait),
     ]
     uv = _uvloop_factory()
     if uv is not None:
         plans.append(plan("uvloop", uv, _absolute))
-    if shutil.which("cyclictest"):
-        plans.append(("cyclictest", run_cyclictest))
+    cyclictest = find_cyclictest()
+    if cyclictest is not None:
+        plans.append(("cyclictest", cyclictest, "C reference (rt-tests)"))
     return plans
+
+
+def _run_interleaved(
+    plans: list[tuple[str, SliceRun, str]],
+    slots: list[Slot],
+    rate: float,
+    fifo: int | None,
+    on_slot: Callable[[Slot], None],
+) -> list[Result]:
+    """Run ``slots`` in order (``on_slot`` before each), and pool each strategy's slices."""
+    slices: list[list[Slice]] = [[] for _ in plans]
+    for slot in slots:
+        on_slot(slot)
+        slices[slot.strategy].append(plans[slot.strategy][1](rate, slot.ticks, fifo))
+    pairs = zip(plans, slices, strict=True)
+    return [pool(name, got, note) for (name, _, note), got in pairs if got]
 
 
 # -- virtual time throughput -------------------------------------------------------------------
@@ -243,7 +275,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
         type=real(0, lo_open=True),
         default=3.0,
         metavar="S",
-        help="run time of each strategy (default 3)",
+        help="run time of each strategy, in all of its slices (default 3)",
+    )
+    add(
+        "--slice",
+        type=real(0, lo_open=True),
+        default=0.25,
+        metavar="S",
+        help="about how long each strategy runs before the next takes its turn (default 0.25)",
     )
     add(
         "--json",
@@ -283,6 +322,11 @@ def run(args: argparse.Namespace) -> int:
             f"--rate {args.rate:g} --seconds {args.seconds:g} is {ticks:g} ticks per strategy; "
             "at least 2 are needed (raise --rate or --seconds)"
         )
+    if round(args.rate * args.slice) < MIN_SLICE_TICKS and args.slice < args.seconds:
+        raise UsageError(
+            f"--rate {args.rate:g} --slice {args.slice:g} is {args.rate * args.slice:g} ticks "
+            f"per slice; at least {MIN_SLICE_TICKS} are needed (raise --slice or --rate)"
+        )
     check_output(args.json, "--json")
     check_output(args.plot, "--plot")
     if args.plot and importlib.util.find_spec("matplotlib") is None:
@@ -290,17 +334,21 @@ def run(args: argparse.Namespace) -> int:
                          "pip install 'hexotica[plots]'")
     console = Console() if Console().is_terminal else Console(width=132)
     plans = _strategies()
-    results: list[Result] = []
+    slots = schedule(len(plans), args.rate, args.seconds, args.slice)
+    rounds = rounds_for(args.rate, args.seconds, args.slice)
     columns = (TextColumn("[bold]jitter[/] {task.description}"), BarColumn(), MofNCompleteColumn())
     with Progress(*columns, console=console, auto_refresh=False, transient=True) as progress:
-        job = progress.add_task("", total=len(plans) + (1 if args.virtual_seconds > 0 else 0))
-        for name, plan in plans:
-            progress.update(job, description=f"{name} ({args.seconds:g} s)")
+        job = progress.add_task("", total=len(slots) + (1 if args.virtual_seconds > 0 else 0))
+
+        def on_slot(slot: Slot) -> None:
+            if slot is not slots[0]:
+                progress.advance(job)
+            name = plans[slot.strategy][0]
+            progress.update(job, description=f"round {slot.round + 1}/{rounds} {name}")
             progress.refresh()
-            result = plan(args.rate, args.seconds, args.fifo)
-            if result is not None:
-                results.append(result)
-            progress.advance(job)
+
+        results = _run_interleaved(plans, slots, args.rate, args.fifo, on_slot)
+        progress.advance(job)
         virtual: list[dict[str, Any]] = []
         if args.virtual_seconds > 0:
             progress.update(job, description=f"virtual time ({args.virtual_seconds:g} sim s)")
@@ -312,6 +360,11 @@ def run(args: argparse.Namespace) -> int:
         "rate_hz": args.rate,
         "seconds": args.seconds,
         "scheduler": "SCHED_OTHER" if args.fifo is None else f"SCHED_FIFO {args.fifo}",
+        "schedule": {
+            "slices": rounds,
+            "slice_s": round(args.seconds / rounds, 6),
+            "order": f"round-robin, shuffled per round (seed {SEED})",
+        },
         "strategies": [r.as_dict() for r in results],
         "virtual_time": virtual,
         "machine": {"python": platform.python_version(), "platform": platform.platform()},
@@ -320,6 +373,7 @@ def run(args: argparse.Namespace) -> int:
     write_output(args.json, json.dumps(doc, indent=2) + "\n")
     console.print(f"wrote {args.json}")
     if args.plot:
-        write_output(args.plot, lambda path: write_plot(path, results, args.rate, args.seconds))
+        plot = args.plot
+        write_output(plot, lambda path: write_plot(path, results, args.rate, args.seconds, rounds))
         console.print(f"wrote {args.plot}")
     return 0
