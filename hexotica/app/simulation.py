@@ -271,7 +271,8 @@ class RobotSim:
                 await asyncio.gather(walking, return_exceptions=True)
             if failure is None and gait.steps == 0:
                 # nothing went wrong that anyone reported, yet the robot did not walk
-                failure = f"no step completed in {loop.time() - t0:.2f} s"
+                failure = (f"no step completed in {loop.time() - t0:.2f} s (one {gait.name} "
+                           f"phase takes about {gait.nominal_phase:.2f} s at this speed)")
             sim_end = loop.time()
             await legs.stop_all()
             for leg, name in zip(legs, names, strict=True):

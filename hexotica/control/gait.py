@@ -264,6 +264,8 @@ class GaitBase:
     name = "gait"
     #: phases in one full cycle
     phases_per_cycle = 1
+    #: how long one phase should take at the commanded speeds, seconds (the gaits set it)
+    nominal_phase = 0.0
 
     def __init__(self, legs: Sequence[LegProxy], *, step_timeout: float) -> None:
         if not step_timeout > 0:

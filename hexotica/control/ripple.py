@@ -132,6 +132,7 @@ class Ripple(GaitBase):
         self.paths = p = paths or Paths()
         self.stance_speed = foot_speed(speed)
         phase = p.stance / 4 / (self.stance_speed / 1000.0)  # nominal seconds per phase
+        self.nominal_phase = phase
         self.up_speed = foot_speed((p.lift + p.forward) / phase * 1000.0)
         self.down_speed = foot_speed(p.lower / phase * 1000.0)
         super().__init__(legs, step_timeout=step_timeout or max(2.0, 8.0 * phase))

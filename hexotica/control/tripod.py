@@ -105,6 +105,7 @@ class Tripod(GaitBase):
         self.stance_speed = foot_speed(speed)
         self.swing_speed = foot_speed(speed * self.paths.swing / self.paths.stance)
         nominal = self.paths.stance / (self.stance_speed / 1000.0)
+        self.nominal_phase = nominal
         super().__init__(legs, step_timeout=step_timeout or max(2.0, 4.0 * nominal))
         self.tripods = (self.tripod_init(Side.RIGHT), self.tripod_init(Side.LEFT))
         #: the phase in progress: -1 is the start-up, then indexes into TRIPOD_TABLE

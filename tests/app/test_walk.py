@@ -193,10 +193,11 @@ def test_a_walk_in_which_no_step_completed_is_not_walked_but_exit_1(
     assert main(["walk", "--seconds", "0.5", "--plot", str(tmp_path / "w.png"),
                  "--json", str(js)]) == 1
     out, err = capsys.readouterr()
-    assert "FAILED: no step completed in 0.50 s" in out
+    said = "no step completed in 0.50 s (one tripod phase takes about 1.20 s at this speed)"
+    assert "FAILED: no step completed in 0.50 s" in out  # the table wraps the rest
     assert "walked" not in out
-    assert err.strip().endswith("hexotica: walk failed: no step completed in 0.50 s")
-    assert json.loads(js.read_text())["failure"] == "no step completed in 0.50 s"
+    assert err.strip().endswith(f"hexotica: walk failed: {said}")
+    assert json.loads(js.read_text())["failure"] == said
 
 
 def test_a_bad_robot_file_is_one_line_and_exit_1(tmp_path: Path,
