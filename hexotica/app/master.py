@@ -33,7 +33,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Protocol
 
 from hexotica.app.cli import UsageError
-from hexotica.app.options import check_output, write_output
+from hexotica.app.options import add_loop_option, check_output, run_on_loop, write_output
 
 if TYPE_CHECKING:
     from hexotica.app.master_node import BusMaster
@@ -87,9 +87,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="do not broadcast QUIT at the end")
     parser.add_argument("--json", type=Path, metavar="FILE",
                         help="write the run's transaction statistics as JSON")
-    parser.add_argument("--loop", choices=("precise", "default"), default="precise",
-                        help="event loop: precise (us timers; default) or asyncio's own (epoll "
-                        "rounds timers up to whole ms: slower transactions)")
+    add_loop_option(parser)
     parser.add_argument("--rs485", action="store_true", help="kernel RS-485 mode if supported")
     parser.add_argument("--echo", action="store_true",
                         help="strip the local echo of a two-wire adapter")
@@ -97,10 +95,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def default_speed(gait: str) -> int:
     """The stance foot speed (mm/s) a gait walks at unless told: the gait module's own."""
-    from hexotica.control import ripple, tripod
+    from hexotica.app.simulation import DEFAULT_SPEED
 
     # the exercise moves every leg like a tripod's stance
-    return int(ripple.DEFAULT_SPEED if gait == "ripple" else tripod.DEFAULT_SPEED)
+    return int(DEFAULT_SPEED.get(gait, DEFAULT_SPEED["tripod"]))
 
 
 def _check(args: argparse.Namespace) -> None:
@@ -247,11 +245,7 @@ def run(args: argparse.Namespace) -> int:
     from hexotica.control import robot
 
     desc = robot.load(args.robot)
-    if args.loop == "precise":
-        from hexotica.runtime import run_precise
-
-        return run_precise(_main(args, desc))
-    return asyncio.run(_main(args, desc))
+    return run_on_loop(args.loop, _main(args, desc))
 
 
 async def _main(args: argparse.Namespace, desc: RobotDescription) -> int:

@@ -12,6 +12,9 @@ Bad command-line use exits 2 with a message that says what is allowed, before an
   minutes must not end in a traceback because ``--json`` named a directory. The path must not
   be a directory, and its parent directory must exist (missing parents are created now, as
   the write would) and be writable; otherwise :class:`~hexotica.app.cli.UsageError` (exit 2).
+- :func:`add_loop_option` / :func:`run_on_loop`: the ``--loop precise|default`` choice of the
+  commands that talk to a real line (precise by default: the stock epoll loop rounds timers up
+  to whole milliseconds, which makes a 1 kHz task skip about one tick in eight).
 - :func:`write_output` writes at the end; an ``OSError`` then (disk full, permissions changed
   meanwhile) becomes one :class:`OutputError` line, exit 1.
 """
@@ -19,12 +22,37 @@ Bad command-line use exits 2 with a message that says what is allowed, before an
 from __future__ import annotations
 
 import argparse
+import asyncio
 import math
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Coroutine
 from pathlib import Path
+from typing import Any, TypeVar
 
 from hexotica.errors import HexoticaError
+
+T = TypeVar("T")
+
+
+def add_loop_option(parser: argparse.ArgumentParser) -> None:
+    """``--loop precise|default`` (default precise); run the command with :func:`run_on_loop`."""
+    parser.add_argument(
+        "--loop",
+        choices=("precise", "default"),
+        default="precise",
+        help="event loop: precise (us timers + sleep-then-yield, holds 1 kHz; ~20%% of a core) "
+        "or default (asyncio's own; epoll rounds timers up to whole ms, so a 1 kHz task skips "
+        "ticks and transactions are slower)",
+    )
+
+
+def run_on_loop(loop: str, main: Coroutine[Any, Any, T]) -> T:
+    """Run ``main`` to completion on the loop ``--loop`` named."""
+    if loop == "precise":
+        from hexotica.runtime import run_precise
+
+        return run_precise(main)
+    return asyncio.run(main)
 
 
 class OutputError(HexoticaError):

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from hexotica.app.cli import UsageError
+from hexotica.app.options import add_loop_option, run_on_loop
 
 if TYPE_CHECKING:
     from hexotica.app.slave_node import SlaveNode
@@ -49,14 +50,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--echo", action="store_true", help="strip the local echo of a two-wire adapter"
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of the simulated pots' noise")
-    parser.add_argument(
-        "--loop",
-        choices=("precise", "default"),
-        default="precise",
-        help="event loop: precise (us timers + sleep-then-yield, holds 1 kHz; ~20%% of a core) "
-        "or default (asyncio's own; epoll rounds timers to whole ms, so the 1 kHz PD task "
-        "skips ticks)",
-    )
+    add_loop_option(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -75,11 +69,7 @@ def run(args: argparse.Namespace) -> int:
             f"--address {args.address} is not in {desc.source}'s topology (addresses "
             f"{addresses}); pass --legs K to drive K legs anyway"
         )
-    if args.loop == "precise":
-        from hexotica.runtime import run_precise
-
-        return run_precise(_serve(args, desc))
-    return asyncio.run(_serve(args, desc))
+    return run_on_loop(args.loop, _serve(args, desc))
 
 
 async def _serve(args: argparse.Namespace, desc: RobotDescription) -> int:

@@ -44,9 +44,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="simulated seconds to walk (default: 10)")
     parser.add_argument("--alpha", type=float, default=0.0, metavar="RAD",
                         help="direction of travel, rad counter-clockwise from forward (default 0)")
+    from hexotica.app.simulation import DEFAULT_SPEED
+
     parser.add_argument("--speed", type=float, metavar="MM_S",
-                        help="stance foot speed = nominal body speed, mm/s "
-                             "(default: tripod 50, ripple 25)")
+                        help="stance foot speed = nominal body speed, mm/s (default: "
+                        + ", ".join(f"{g} {v:g}" for g, v in DEFAULT_SPEED.items()) + ")")
     parser.add_argument("--robot", type=Path, metavar="FILE",
                         help="robot description (default: the packaged one)")
     parser.add_argument("--seed", type=int, default=0, metavar="N",
