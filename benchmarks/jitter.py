@@ -10,7 +10,7 @@ cyclictest (the C reference) in the table; uvloop comes with the ``bench`` extra
 import sys
 from pathlib import Path
 
-from hexotica.app.cli import main
+from hexotica.cli import main
 
 RESULTS = Path(__file__).resolve().parent / "results"
 

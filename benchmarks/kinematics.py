@@ -3,7 +3,7 @@
 import sys
 from pathlib import Path
 
-from hexotica.app.cli import main
+from hexotica.cli import main
 
 if __name__ == "__main__":
     out = Path(__file__).parent / "results" / "kinematics.json"

@@ -7,7 +7,7 @@ Results go to benchmarks/results/master.json.
 import sys
 from pathlib import Path
 
-from hexotica.app.cli import main
+from hexotica.cli import main
 
 if __name__ == "__main__":
     out = Path(__file__).resolve().parent / "results" / "master.json"

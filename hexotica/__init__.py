@@ -2,7 +2,8 @@
 
 Layers, imports pointing downward only::
 
-    hexotica/app/       wiring: slave and master nodes, the simulated robot, the command line
+    hexotica/cli/       the command line: one module per ``hexotica`` command
+    hexotica/node/      the library that wires the layers: bus master, slave node, robot, simulation
     hexotica/control/   kinematics, leg control, error latching, gaits (numpy + plain Python)
     hexotica/devices/   ADC, motor, simulated joints, serial ports, the simulated RS-485 bus
     hexotica/runtime/   fixed-rate tasks, real/precise/virtual clocks, timing statistics

@@ -1,5 +1,5 @@
 import sys
 
-from hexotica.app.cli import main
+from hexotica.cli import main
 
 sys.exit(main())

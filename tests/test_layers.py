@@ -1,6 +1,7 @@
-"""Imports point downward only: app and bench wire everything, control may use proto, devices and
-runtime, and proto imports nothing of ours but the error root (tests/proto/test_layering.py also
-keeps I/O out of proto)."""
+"""Imports point downward only: cli and bench wire everything, node is the library that wires the
+layers below it into nodes and the robot (and never the command line), control may use proto,
+devices and runtime, and proto imports nothing of ours but the error root
+(tests/proto/test_layering.py also keeps I/O out of proto)."""
 
 import ast
 from pathlib import Path
@@ -17,8 +18,9 @@ ALLOWED = {
     "runtime": {"errors"},
     "devices": {"errors", "runtime"},
     "control": {"errors", "proto", "runtime", "devices"},
-    "app": {"errors", "proto", "runtime", "devices", "control"},
-    "bench": {"errors", "proto", "runtime", "devices", "control", "app"},
+    "node": {"errors", "proto", "runtime", "devices", "control"},
+    "cli": {"errors", "proto", "runtime", "devices", "control", "node"},
+    "bench": {"errors", "proto", "runtime", "devices", "control", "node", "cli"},
 }
 
 

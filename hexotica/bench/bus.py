@@ -39,7 +39,7 @@ from collections.abc import Callable, Coroutine
 from pathlib import Path
 from typing import Any
 
-from hexotica.app.options import check_output, write_output
+from hexotica.cli.options import check_output, write_output
 from hexotica.devices import ByteStream, LinkClosed, SimBus, open_serial
 from hexotica.errors import HexoticaError
 from hexotica.proto import Ack, Decoder, Frame, Instruction, MoveLeg, encode
@@ -304,7 +304,7 @@ def run(args: argparse.Namespace) -> int:
     from rich.progress import Progress
     from rich.table import Table
 
-    from hexotica.app.cli import UsageError
+    from hexotica.cli import UsageError
 
     if args.transactions < 1 or args.round_trips < 10:
         raise UsageError("--transactions must be >= 1 and --round-trips >= 10")

@@ -35,7 +35,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
-from hexotica.app.options import check_output, integer, write_output
+from hexotica.cli.options import check_output, integer, write_output
 from hexotica.errors import HexoticaError
 from hexotica.proto import (
     Ack,

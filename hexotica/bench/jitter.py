@@ -46,11 +46,11 @@ from typing import Any
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
-from hexotica.app.cli import UsageError
-from hexotica.app.options import check_output, integer, real, write_output
 from hexotica.bench._cyclictest import find_cyclictest
 from hexotica.bench._jitter_samples import BenchError, Recorder, Result, Slice, pool
 from hexotica.bench._jitter_schedule import MIN_SLICE_TICKS, SEED, Slot, rounds_for, schedule
+from hexotica.cli import UsageError
+from hexotica.cli.options import check_output, integer, real, write_output
 from hexotica.runtime import (
     FixedRateTask,
     HybridWait,

@@ -31,8 +31,8 @@ from typing import Any
 
 import numpy as np
 
-from hexotica.app.options import check_output, write_output
-from hexotica.control import robot
+from hexotica.cli.options import check_output, write_output
+from hexotica.control import description
 from hexotica.control.kinematics import (
     LegKinematics,
     damping,
@@ -74,7 +74,7 @@ def _per_call(fn: Callable[[], object], seconds: float) -> float:
 
 
 def measure(seconds: float, seed: int) -> dict[str, Any]:
-    desc = robot.load()
+    desc = description.load()
     geom = desc.leg.geometry
     rng = random.Random(seed)
     postures = [
@@ -153,7 +153,7 @@ def measure(seconds: float, seed: int) -> dict[str, Any]:
 
 
 def _controller_ticks(
-    desc: robot.RobotDescription, n: int
+    desc: description.RobotDescription, n: int
 ) -> tuple[Callable[[], None], Callable[[], None]]:
     """Steps of ``leg_handler`` and ``leg_handler_pid`` for ``n`` walking legs on a manual
     clock that each call advances by its own period (the legs keep walking throughout)."""
@@ -166,7 +166,7 @@ def _controller_ticks(
         return now[0]
 
     backend, _ = simulated_backend(desc, n, clock)
-    ids = robot.leg_ids_for(desc, 1, n)
+    ids = description.leg_ids_for(desc, 1, n)
     legs = [Leg(i, ids[i], desc, backend, clock) for i in range(n)]
     for leg in legs:
         leg.start_stepping(100)

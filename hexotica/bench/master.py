@@ -2,7 +2,7 @@
 
 Theory of operation
 -------------------
-Three simulated slaves (real :class:`~hexotica.app.slave_node.SlaveNode` s, their 100 Hz and
+Three simulated slaves (real :class:`~hexotica.node.slave.SlaveNode` s, their 100 Hz and
 1 kHz leg tasks running) and a master share one :class:`~hexotica.devices.SimBus` at 115200
 baud, in this process. The master asks the six legs for their status, round robin, as fast as
 the line allows: REQ_STATUS (11 bytes) then SND_STATUS (19 bytes) a turnaround (1 ms) later, so
@@ -10,7 +10,7 @@ the limit is ``1 / (30 bytes * 10 bits / baud + turnaround)`` = 277.5 transactio
 
 Two masters, in the same run and on the same loops:
 
-- ``busmaster``: :class:`~hexotica.app.master_node.BusMaster` (lock, per-slave seq, absolute
+- ``busmaster``: :class:`~hexotica.node.bus_master.BusMaster` (lock, per-slave seq, absolute
   deadline, reader task, statistics);
 - ``bare``: the least a master can do: write the frame, feed the drop's bytes to a decoder,
   stop at the first reply (no deadline, no retry, no task): the peer that shows what BusMaster's
@@ -38,11 +38,11 @@ from typing import Any
 
 import numpy as np
 
-from hexotica.app.master_node import BusMaster, SlaveUnreachable
-from hexotica.app.options import check_output, write_output
-from hexotica.app.slave_node import simulated_slave
-from hexotica.control import robot
+from hexotica.cli.options import check_output, write_output
+from hexotica.control import description
 from hexotica.devices import Drop, SimBus
+from hexotica.node.bus_master import BusMaster, SlaveUnreachable
+from hexotica.node.slave import simulated_slave
 from hexotica.proto import Decoder, Frame, ReqStatus, encode
 from hexotica.runtime import precise_loop_factory, virtual_loop_factory
 
@@ -81,7 +81,7 @@ async def _busmaster(drop: Drop, n: int, rtts: list[float]) -> dict[str, int]:
 
 async def _measure(which: str, seconds: float, virtual: bool) -> dict[str, Any]:
     loop = asyncio.get_running_loop()
-    desc = robot.load()
+    desc = description.load()
     bus = SimBus(BAUD, spin=0.0 if virtual else 300e-6)
     nodes = [simulated_slave(bus.attach(f"slave{a}"), desc, a, seed=a)[0] for a in ADDRESSES]
     tasks = [asyncio.create_task(n.serve()) for n in nodes]

@@ -2,8 +2,8 @@
 
 - :mod:`~hexotica.control.kinematics`: forward and inverse kinematics, Jacobian, damped
   least squares (numpy reference, plain-float hot path).
-- :mod:`~hexotica.control.robot`: the robot description (``hexotica/data/robot.toml``).
-- :mod:`~hexotica.control.errors`: ERROR.LIB's latch; :mod:`~hexotica.control.monitors`: the
+- :mod:`~hexotica.control.description`: the robot description (``hexotica/data/robot.toml``).
+- :mod:`~hexotica.control.latch`: ERROR.LIB's latch; :mod:`~hexotica.control.monitors`: the
   joint monitors that feed it.
 - :mod:`~hexotica.control.leg`: LEG.LIB's leg controller; :mod:`~hexotica.control.handlers`:
   ``leg_handler`` and ``leg_handler_pid`` as fixed-rate tasks.

@@ -39,8 +39,8 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
+from hexotica.control.description import Module, Side
 from hexotica.control.leg_info import LegErrorLatched
-from hexotica.control.robot import Module, Side
 from hexotica.errors import HexoticaError
 from hexotica.proto import ErrorRecord, Severity, SndStatus
 

@@ -34,10 +34,10 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
-from hexotica.control.errors import ErrorLatch
+from hexotica.control.description import LegId, RobotDescription, Side
 from hexotica.control.kinematics import LegKinematics, Vec3, inverse
+from hexotica.control.latch import ErrorLatch
 from hexotica.control.monitors import JointMonitor
-from hexotica.control.robot import LegId, RobotDescription, Side
 from hexotica.devices import Adc, Backend, Motor
 from hexotica.proto import ErrorCode
 

@@ -11,7 +11,7 @@ neither moving nor in position, sends the remembered move again (preceded by the
 direction of travel, which a restarted slave has forgotten too).
 
 Everything goes through a :class:`Requester`, the one thing this module knows of the bus
-(``hexotica.app.master_node.BusMaster`` is one; control never imports the app). A requester
+(``hexotica.node.bus_master.BusMaster`` is one; control never imports the app). A requester
 returns the reply, a NAK included, and raises :class:`NoAnswer` when a slave does not answer.
 
 What the gaits can act on is typed: every failure is a :class:`LegFault` naming the leg.
@@ -32,7 +32,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Iterator, Sequence
 from typing import Protocol
 
-from hexotica.control.robot import LegId, Module, RobotDescription, Side
+from hexotica.control.description import LegId, Module, RobotDescription, Side
 from hexotica.errors import HexoticaError
 from hexotica.proto import (
     ALL_LEGS,

@@ -24,7 +24,7 @@ ERR_MTR_SPD_LTD and ERR_POS_OUT_OF_RNG concern the whole leg and are checked by 
 
 from __future__ import annotations
 
-from hexotica.control.robot import MonitorParams
+from hexotica.control.description import MonitorParams
 from hexotica.proto import ErrorCode
 
 

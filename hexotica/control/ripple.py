@@ -40,6 +40,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from hexotica.control.description import Module, Side
 from hexotica.control.gait import (
     LIFT_OFF,
     RAISED_AHEAD,
@@ -51,7 +52,6 @@ from hexotica.control.gait import (
     Paths,
     foot_speed,
 )
-from hexotica.control.robot import Module, Side
 
 UP = (RAISED_BEHIND, RAISED_AHEAD)
 DOWN = (TOUCH_DOWN,)

@@ -1,7 +1,7 @@
 """Simulated hardware for a slave, built from the robot description.
 
 Each local leg ``i`` gets three :class:`~hexotica.devices.SimJoint` s on chip select ``i``
-(ADC and motor device ``j`` for joint ``j``, as :mod:`hexotica.control.robot` fixes), with the
+(ADC and motor device ``j`` for joint ``j``, as :mod:`hexotica.control.description` fixes), with the
 description's plant, pot and motor parameters, the hard stops ``hard_stop_margin`` outside the
 joint ranges, and the joints starting at the posture that puts the foot at the via points'
 centre (a leg standing in its neutral stance). Noise comes from one seeded ``random.Random``
@@ -13,8 +13,8 @@ from __future__ import annotations
 import random
 from collections.abc import Callable
 
+from hexotica.control.description import RobotDescription
 from hexotica.control.kinematics import inverse
-from hexotica.control.robot import RobotDescription
 from hexotica.devices import JointParams, SimBackend, SimJoint
 
 

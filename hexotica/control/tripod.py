@@ -30,6 +30,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from hexotica.control.description import Module, Side
 from hexotica.control.gait import (
     LIFT_OFF,
     RAISED_AHEAD,
@@ -41,7 +42,6 @@ from hexotica.control.gait import (
     Paths,
     foot_speed,
 )
-from hexotica.control.robot import Module, Side
 
 STANCE = (LIFT_OFF,)
 SWING = (RAISED_BEHIND, RAISED_AHEAD, TOUCH_DOWN)

@@ -2,7 +2,7 @@
 
 Each checker takes ``(value, path)`` and returns the checked value or raises
 :class:`RobotDescriptionError`; :func:`table` applies a schema (key -> checker) to a table and
-refuses unknown and missing keys. Used by :mod:`hexotica.control.robot`.
+refuses unknown and missing keys. Used by :mod:`hexotica.control.description`.
 """
 
 from __future__ import annotations

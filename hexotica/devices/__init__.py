@@ -8,11 +8,12 @@
 """
 
 from hexotica.devices.adc import Adc
-from hexotica.devices.backend import Backend, DeviceError, SimBackend
+from hexotica.devices.backend import Backend, DeviceError
 from hexotica.devices.bus_faults import BusFaults, BusStats
-from hexotica.devices.joint import JointFault, JointParams, SimJoint
 from hexotica.devices.motor import Motor, MotorCommand
 from hexotica.devices.serial_port import SerialPortError, SerialStream, open_serial
+from hexotica.devices.sim_backend import SimBackend
+from hexotica.devices.sim_joint import JointFault, JointParams, SimJoint
 from hexotica.devices.simbus import Drop, SimBus
 from hexotica.devices.streams import (
     ByteStream,

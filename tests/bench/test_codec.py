@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from hexotica.app import cli
+from hexotica import cli
 from hexotica.bench import codec
 
 

@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from hexotica.app import cli
+from hexotica import cli
 from hexotica.bench import _cyclictest, jitter
 from hexotica.bench._jitter_report import print_report
 from hexotica.bench._jitter_samples import BenchError, Recorder, Slice, pool

@@ -3,7 +3,7 @@ from pathlib import Path
 
 import pytest
 
-from hexotica.app import cli
+from hexotica import cli
 
 
 def test_bench_kinematics_prints_the_table_and_writes_every_row(

@@ -3,7 +3,7 @@ from pathlib import Path
 
 import pytest
 
-from hexotica.app import cli
+from hexotica import cli
 from hexotica.bench import master
 from hexotica.runtime import run_virtual
 

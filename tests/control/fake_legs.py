@@ -12,7 +12,7 @@ import math
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field
 
-from hexotica.control.robot import Module, Side
+from hexotica.control.description import Module, Side
 from hexotica.proto import ErrorRecord, SndStatus
 from hexotica.runtime import run_virtual
 

@@ -7,11 +7,11 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from hexotica.control import robot
+from hexotica.control import description
+from hexotica.control.description import RobotDescription
 from hexotica.control.handlers import LegHandlers
 from hexotica.control.kinematics import forward
 from hexotica.control.leg import Leg
-from hexotica.control.robot import RobotDescription
 from hexotica.control.simulated import simulated_backend
 from hexotica.devices import SimJoint
 
@@ -44,9 +44,9 @@ def make_rig(
 ) -> Rig:
     """Legs and handlers on the running loop's clock; the handlers are not started."""
     loop = asyncio.get_running_loop()
-    desc = desc or robot.load()
+    desc = desc or description.load()
     backend, joints = simulated_backend(desc, n_legs, loop.time, seed)
-    ids = robot.leg_ids_for(desc, address, n_legs)
+    ids = description.leg_ids_for(desc, address, n_legs)
     legs = [Leg(i, ids[i], desc, backend, loop.time) for i in range(n_legs)]
     handlers = LegHandlers(legs, desc.control.trajectory_hz, desc.control.pd_hz)
     return Rig(desc, legs, joints, handlers)

@@ -3,7 +3,7 @@ import dataclasses
 
 import pytest
 
-from hexotica.control import robot
+from hexotica.control import description
 from hexotica.runtime import run_virtual
 from tests.control.rig import make_rig
 
@@ -11,7 +11,7 @@ from tests.control.rig import make_rig
 @pytest.mark.parametrize(("traj_hz", "pd_hz"), [(100.0, 1000.0), (50.0, 400.0)])
 def test_handlers_run_at_the_configured_rates(traj_hz: float, pd_hz: float) -> None:
     async def main() -> tuple[int, int, int, int]:
-        base = robot.load()
+        base = description.load()
         desc = dataclasses.replace(
             base,
             control=dataclasses.replace(base.control, trajectory_hz=traj_hz, pd_hz=pd_hz),

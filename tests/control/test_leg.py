@@ -2,7 +2,7 @@ import math
 
 import pytest
 
-from hexotica.control.robot import Side
+from hexotica.control.description import Side
 from hexotica.devices import JointFault
 from hexotica.proto import ErrorCode, Severity
 from hexotica.runtime import run_virtual

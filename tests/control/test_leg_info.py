@@ -3,8 +3,8 @@ import math
 
 import pytest
 
-from hexotica.app.master_node import SlaveUnreachable
-from hexotica.control import robot
+from hexotica.control import description
+from hexotica.control.description import Module, Side
 from hexotica.control.kinematics import forward
 from hexotica.control.leg_info import (
     LegErrorLatched,
@@ -18,8 +18,8 @@ from hexotica.control.leg_info import (
     leg_info_quit,
     survey,
 )
-from hexotica.control.robot import Module, Side
 from hexotica.devices import JointFault
+from hexotica.node.bus_master import SlaveUnreachable
 from hexotica.proto import (
     ALL_LEGS,
     Ack,
@@ -38,7 +38,7 @@ from hexotica.proto import (
     StopLeg,
 )
 from hexotica.runtime import run_virtual
-from tests.app.master_rig import Rig, on_bus
+from tests.node.master_rig import Rig, on_bus
 
 SPEED = 100  # mm/s
 
@@ -322,7 +322,7 @@ def test_a_requester_without_an_answer_becomes_leg_unreachable() -> None:
         # the slave is named once, not "slave 4 leg 0: slave 4 is gone"
         with pytest.raises(LegUnreachable, match=r"^slave 4 leg 0 is gone$"):
             await leg.stop()
-        legs = RemoteLegs(Dead(), robot.load())
+        legs = RemoteLegs(Dead(), description.load())
         await legs.stop_all()  # a broadcast needs no answer
         await legs.quit_all()
         with pytest.raises(LegUnreachable, match=r"^slave 1 is gone$"):  # no leg: just the slave

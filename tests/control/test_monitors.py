@@ -2,8 +2,8 @@ import asyncio
 
 import pytest
 
+from hexotica.control.description import MonitorParams
 from hexotica.control.monitors import JointMonitor
-from hexotica.control.robot import MonitorParams
 from hexotica.devices import JointFault
 from hexotica.proto import ErrorCode, Severity
 from hexotica.runtime import run_virtual

@@ -1,8 +1,8 @@
 import pytest
 
+from hexotica.control.description import Module, Side
 from hexotica.control.gait import StepTimeout
 from hexotica.control.ripple import RIPPLE_TABLE, Ripple
-from hexotica.control.robot import Module, Side
 from tests.control.fake_legs import FakeLeg, drive, six_legs
 
 GROUND = -0.0795  # a foot above this is in the air

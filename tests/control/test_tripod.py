@@ -1,7 +1,7 @@
 import pytest
 
+from hexotica.control.description import Module, Side
 from hexotica.control.gait import StepTimeout
-from hexotica.control.robot import Module, Side
 from hexotica.control.tripod import Tripod
 from tests.control.fake_legs import FakeLeg, drive, six_legs
 

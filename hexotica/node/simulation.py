@@ -6,9 +6,9 @@ Everything the real robot would run on separate processors runs here in one even
 talking only through the bytes of one :class:`~hexotica.devices.SimBus` line at the robot
 description's baud rate:
 
-- one :func:`~hexotica.app.slave_node.simulated_slave` per ``[[slaves]]`` entry, each with its
+- one :func:`~hexotica.node.slave.simulated_slave` per ``[[slaves]]`` entry, each with its
   legs' trajectory (100 Hz) and PD (1 kHz) tasks over simulated joints;
-- the master: a :class:`~hexotica.app.master_node.BusMaster` on its own drop, the six
+- the master: a :class:`~hexotica.node.bus_master.BusMaster` on its own drop, the six
   :class:`~hexotica.control.leg_info.LegInfo` proxies (:class:`~hexotica.control.leg_info.
   RemoteLegs`), DIRN sent to every slave, then the gait's handler as a
   :class:`~hexotica.runtime.FixedRateTask` (50 Hz);
@@ -36,18 +36,18 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from hexotica.app.master_node import BusMaster, MasterStats
-from hexotica.app.slave_node import SlaveNode, simulated_slave
 from hexotica.control import ripple, tripod
-from hexotica.control.errors import display
+from hexotica.control.description import RobotDescription, Side
 from hexotica.control.gait import GaitBase, Paths
 from hexotica.control.kinematics import LegKinematics
+from hexotica.control.latch import display
 from hexotica.control.leg_info import LegFault, RemoteLegs
 from hexotica.control.ripple import Ripple
-from hexotica.control.robot import RobotDescription, Side
 from hexotica.control.tripod import Tripod
 from hexotica.devices import BusFaults, BusStats, SimBus, SimJoint
 from hexotica.errors import HexoticaError
+from hexotica.node.bus_master import BusMaster, MasterStats
+from hexotica.node.slave import SlaveNode, simulated_slave
 from hexotica.proto import ErrorRecord, Severity
 from hexotica.runtime import FixedRateTask
 

@@ -20,12 +20,12 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from hexotica.app.cli import UsageError
-from hexotica.app.options import add_loop_option, run_on_loop
+from hexotica.cli import UsageError
+from hexotica.cli.options import add_loop_option, run_on_loop
 
 if TYPE_CHECKING:
-    from hexotica.app.slave_node import SlaveNode
-    from hexotica.control.robot import RobotDescription
+    from hexotica.control.description import RobotDescription
+    from hexotica.node.slave import SlaveNode
 
 HELP = "run one leg slave on simulated joints, serving the bus protocol until QUIT"
 
@@ -60,9 +60,9 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--legs must be 1..6, got {args.legs}")
     if args.baud is not None and args.baud <= 0:
         raise UsageError(f"--baud must be positive, got {args.baud}")
-    from hexotica.control import robot
+    from hexotica.control import description
 
-    desc = robot.load(args.robot)
+    desc = description.load(args.robot)
     if args.legs is None and desc.slave(args.address) is None:
         addresses = ", ".join(str(s.address) for s in desc.slaves)
         raise UsageError(
@@ -73,8 +73,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 async def _serve(args: argparse.Namespace, desc: RobotDescription) -> int:
-    from hexotica.app.slave_node import simulated_slave
     from hexotica.devices import open_serial
+    from hexotica.node.slave import simulated_slave
 
     baud = args.baud or desc.baud
     stream = open_serial(args.port, baud, rs485=args.rs485, echo=args.echo)

@@ -1,7 +1,7 @@
 """``hexotica walk``: the whole simulated robot walks, in one process, on embedded defaults.
 
 SimBus at the robot description's baud, one simulated slave per ``[[slaves]]`` entry, the
-master (BusMaster + LegInfo) and the gait (:mod:`hexotica.app.simulation`), on virtual time by
+master (BusMaster + LegInfo) and the gait (:mod:`hexotica.node.simulation`), on virtual time by
 default, so ten simulated seconds take a few wall seconds; ``--realtime`` runs the same on the
 precise loop, in real time. A progress line shows simulated time, gait steps and cycles. At the
 end it prints a summary, writes the picture (``--plot``, default ``walk.png``) and, with
@@ -22,14 +22,14 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from hexotica.app.cli import UsageError
-from hexotica.app.options import check_output, write_output
+from hexotica.cli import UsageError
+from hexotica.cli.options import check_output, write_output
 
 if TYPE_CHECKING:
     from rich.progress import Progress, TaskID
 
-    from hexotica.app.simulation import RobotSim, WalkConfig, WalkResult
-    from hexotica.control.robot import RobotDescription
+    from hexotica.control.description import RobotDescription
+    from hexotica.node.simulation import RobotSim, WalkConfig, WalkResult
 
 HELP = "walk the simulated robot: bus, slaves, master and a gait in one process"
 NO_MATPLOTLIB = "matplotlib is not installed: pip install 'hexotica[plots]'"
@@ -44,7 +44,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="simulated seconds to walk (default: 10)")
     parser.add_argument("--alpha", type=float, default=0.0, metavar="RAD",
                         help="direction of travel, rad counter-clockwise from forward (default 0)")
-    from hexotica.app.simulation import DEFAULT_SPEED
+    from hexotica.node.simulation import DEFAULT_SPEED
 
     parser.add_argument("--speed", type=float, metavar="MM_S",
                         help="stance foot speed = nominal body speed, mm/s (default: "
@@ -63,8 +63,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def _config(args: argparse.Namespace) -> WalkConfig:
-    from hexotica.app.simulation import WalkConfig
     from hexotica.devices import BusFaults
+    from hexotica.node.simulation import WalkConfig
 
     if not (math.isfinite(args.seconds) and 0 < args.seconds <= MAX_SECONDS):
         raise UsageError(f"--seconds must be in (0, {MAX_SECONDS:g}], got {args.seconds}")
@@ -84,9 +84,9 @@ def _config(args: argparse.Namespace) -> WalkConfig:
 
 def run(args: argparse.Namespace) -> int:
     cfg = _config(args)
-    from hexotica.control import robot
+    from hexotica.control import description
 
-    desc = robot.load(args.robot)
+    desc = description.load(args.robot)
     result = _walk(desc, cfg, realtime=args.realtime)
     from rich.console import Console
 
@@ -95,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
     if importlib.util.find_spec("matplotlib") is None:
         console.print(f"picture: not drawn ({NO_MATPLOTLIB})", markup=False)
     else:
-        from hexotica.app.walk_plot import write_plot
+        from hexotica.cli.walk_plot import write_plot
 
         write_output(args.plot, lambda path: write_plot(result, path))
         console.print(f"picture: {args.plot}")
@@ -113,7 +113,7 @@ def _walk(desc: RobotDescription, cfg: WalkConfig, *, realtime: bool) -> WalkRes
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from hexotica.app.simulation import RobotSim
+    from hexotica.node.simulation import RobotSim
     from hexotica.runtime import run_precise, run_virtual
 
     console = Console(stderr=True)

@@ -5,15 +5,15 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from hexotica.app.master_node import (
+from hexotica.control.leg_info import NoAnswer
+from hexotica.devices import BusFaults, LinkClosed, MemoryStream, stream_pair
+from hexotica.node.bus_master import (
     DEFAULT_MARGIN,
     MAX_REPLY_BYTES,
     BusMaster,
     SlaveUnreachable,
     default_turnaround,
 )
-from hexotica.control.leg_info import NoAnswer
-from hexotica.devices import BusFaults, LinkClosed, MemoryStream, stream_pair
 from hexotica.proto import (
     ALL_LEGS,
     Ack,
@@ -35,7 +35,7 @@ from hexotica.proto import (
     encode,
 )
 from hexotica.runtime import run_virtual
-from tests.app.master_rig import BAUD, MARGIN, Rig, on_bus
+from tests.node.master_rig import BAUD, MARGIN, Rig, on_bus
 
 BYTE = 10 / BAUD
 TURNAROUND = 1e-3  # max(1 ms, 3.5 * 10 / 115200 = 0.30 ms)
@@ -503,11 +503,11 @@ def test_seq_numbers_are_per_slave_and_wrap() -> None:
 
 def test_a_real_slave_over_an_in_memory_pair_answers_after_its_turnaround() -> None:
     async def main() -> None:
-        from hexotica.app.slave_node import simulated_slave
-        from hexotica.control import robot
+        from hexotica.control import description
+        from hexotica.node.slave import simulated_slave
 
         a, b = stream_pair()
-        node, _ = simulated_slave(b, robot.load(), 2)
+        node, _ = simulated_slave(b, description.load(), 2)
         serving = asyncio.create_task(node.serve())
         loop = asyncio.get_running_loop()
         try:
@@ -558,11 +558,11 @@ class Lossy:
 @given(st.lists(st.sampled_from(["ok", "lost request", "lost reply"]), max_size=6))
 def test_any_pattern_of_losses_ends_in_one_execution_or_unreachable(script: list[str]) -> None:
     async def main() -> None:
-        from hexotica.app.slave_node import simulated_slave
-        from hexotica.control import robot
+        from hexotica.control import description
+        from hexotica.node.slave import simulated_slave
 
         a, b = stream_pair()
-        node, _ = simulated_slave(Lossy(b, script), robot.load(), 1)
+        node, _ = simulated_slave(Lossy(b, script), description.load(), 1)
         serving = asyncio.create_task(node.serve())
         fates = (script + ["ok"] * 4)[:4]
         try:

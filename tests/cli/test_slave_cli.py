@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from hexotica.app import cli
+from hexotica import cli
 from hexotica.proto import (
     Ack,
     Decoder,
@@ -27,7 +27,7 @@ from hexotica.proto import (
     SndStatus,
     encode,
 )
-from tests.app.procs import end, readline
+from tests.cli.procs import end, readline
 
 TIMEOUT = 30.0  # generous: the machine is shared and slow; nothing asserts how long it took
 

@@ -3,9 +3,9 @@
 import asyncio
 from collections.abc import Awaitable, Callable
 
-from hexotica.app.slave_node import SlaveNode, simulated_slave
-from hexotica.control import robot
+from hexotica.control import description
 from hexotica.devices import Drop, SimBus
+from hexotica.node.slave import SlaveNode, simulated_slave
 from hexotica.proto import (
     ALL_LEGS,
     Ack,
@@ -52,7 +52,7 @@ class BusMaster:
 
 def on_bus(test: Callable[[BusMaster], Awaitable[None]]) -> None:
     async def main() -> None:
-        desc = robot.load()
+        desc = description.load()
         bus = SimBus(BAUD)
         nodes = {}
         for spec in desc.slaves:

@@ -9,9 +9,9 @@ from cobs import cobs
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hexotica.app.slave_node import SlaveNode, simulated_slave
-from hexotica.control import robot
+from hexotica.control import description
 from hexotica.devices import JointFault, SimJoint, stream_pair
+from hexotica.node.slave import SlaveNode, simulated_slave
 from hexotica.proto import (
     ALL_LEGS,
     Ack,
@@ -97,7 +97,7 @@ def raw_frame(payload: bytes, *, addr: int = ADDR, seq: int = 200, ctl: int = 0x
 def with_slave(test: Callable[[Master], Awaitable[None]], legs: int | None = None) -> None:
     async def main() -> None:
         ours, theirs = stream_pair(("slave", "master"))
-        node, joints = simulated_slave(ours, robot.load(), ADDR, legs)
+        node, joints = simulated_slave(ours, description.load(), ADDR, legs)
         serving = asyncio.create_task(node.serve())
         master = Master(node, joints, theirs)
         reader = asyncio.create_task(master._reader())
@@ -407,7 +407,7 @@ requests = st.one_of(
 
 def test_a_simulated_slave_counts_its_turnaround_at_the_lines_baud() -> None:
     async def main() -> None:
-        desc = robot.load()
+        desc = description.load()
         ours, _ = stream_pair()
         node, _ = simulated_slave(ours, desc, ADDR)
         assert node.turnaround == pytest.approx(1e-3)  # 115200: the 1 ms floor
@@ -424,7 +424,7 @@ def test_any_sequence_of_valid_requests_gets_the_reply_its_instruction_calls_for
 ) -> None:
     async def main() -> None:
         ours, _ = stream_pair()
-        node, _ = simulated_slave(ours, robot.load(), ADDR)
+        node, _ = simulated_slave(ours, description.load(), ADDR)
         n = len(node.legs)
         for msg in msgs:
             reply = node.execute(msg)

@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hexotica.control import robot
-from hexotica.control.robot import Module, RobotDescriptionError, Side
+from hexotica.control import description
+from hexotica.control.description import Module, RobotDescriptionError, Side
 
 
 def packaged() -> dict[str, Any]:
@@ -19,7 +19,7 @@ def packaged() -> dict[str, Any]:
 
 
 def test_packaged_description_loads_with_the_default_topology() -> None:
-    desc = robot.load()
+    desc = description.load()
     assert [(s.address, [(leg.module, leg.side) for leg in s.legs]) for s in desc.slaves] == [
         (1, [(Module.FRONT, Side.RIGHT), (Module.FRONT, Side.LEFT)]),
         (2, [(Module.MID, Side.RIGHT), (Module.MID, Side.LEFT)]),
@@ -33,16 +33,16 @@ def test_packaged_description_loads_with_the_default_topology() -> None:
 
 
 def test_turnaround_defaults_to_protocol_rule() -> None:
-    desc = robot.load()
+    desc = description.load()
     assert desc.turnaround_s(desc.baud) == pytest.approx(1e-3)  # 3.5 chars at 115200: 0.3 ms
     doc = packaged()
     doc["bus"]["baud"] = 9600
-    assert robot.parse(doc).turnaround_s(9600) == pytest.approx(3.5 * 10 / 9600)
+    assert description.parse(doc).turnaround_s(9600) == pytest.approx(3.5 * 10 / 9600)
 
 
 def test_the_turnaround_counts_characters_at_the_effective_baud() -> None:
     # --baud 9600 over the packaged 115200 description: 3.5 chars are 3.65 ms, not 1 ms
-    desc = robot.load()
+    desc = description.load()
     assert desc.baud == 115200
     assert desc.turnaround_s(9600) == pytest.approx(3.6458e-3, abs=1e-7)
     assert desc.turnaround_s(19200) == pytest.approx(1.8229e-3, abs=1e-7)
@@ -50,7 +50,7 @@ def test_the_turnaround_counts_characters_at_the_effective_baud() -> None:
     # a turnaround the file sets is used whatever the rate
     doc = packaged()
     doc["bus"]["turnaround"] = 0.025
-    assert robot.parse(doc).turnaround_s(9600) == pytest.approx(0.025)
+    assert description.parse(doc).turnaround_s(9600) == pytest.approx(0.025)
 
 
 def six(slave_legs: list[list[tuple[str, str]]]) -> list[dict[str, Any]]:
@@ -67,7 +67,7 @@ ALL = [(m, s) for m in ("FRONT", "MID", "REAR") for s in ("RIGHT", "LEFT")]
 def test_other_valid_topologies(layout: list[list[tuple[str, str]]]) -> None:
     doc = packaged()
     doc["slaves"] = six(layout)
-    desc = robot.parse(doc)
+    desc = description.parse(doc)
     assert sum(len(s.legs) for s in desc.slaves) == 6
 
 
@@ -122,7 +122,7 @@ def test_bad_values_name_the_key_and_the_allowed_values(
     path: list[str | int], value: Any, message: str
 ) -> None:
     with pytest.raises(RobotDescriptionError) as exc:
-        robot.parse(mutate(path, value), "my.toml")
+        description.parse(mutate(path, value), "my.toml")
     assert f"my.toml: {message}" in str(exc.value)
 
 
@@ -130,7 +130,7 @@ def test_a_missing_leg_in_the_topology_is_named() -> None:
     doc = packaged()
     doc["slaves"] = doc["slaves"][:2]
     with pytest.raises(RobotDescriptionError, match="no slave drives REAR RIGHT, REAR LEFT"):
-        robot.parse(doc)
+        description.parse(doc)
 
 
 def test_unreachable_via_point_is_rejected_on_load(tmp_path: Path) -> None:
@@ -138,33 +138,33 @@ def test_unreachable_via_point_is_rejected_on_load(tmp_path: Path) -> None:
     bad = tmp_path / "robot.toml"
     bad.write_text(text.replace("[ 0.10,  0.03, -0.08 ]", "[ 0.30,  0.03, -0.08 ]", 1))
     with pytest.raises(RobotDescriptionError, match=r"leg.via_points\[0\]: not reachable.*too far"):
-        robot.load(bad)
+        description.load(bad)
 
 
 def test_unreadable_and_malformed_files_are_one_line_errors(tmp_path: Path) -> None:
     with pytest.raises(RobotDescriptionError, match="cannot read"):
-        robot.load(tmp_path / "nope.toml")
+        description.load(tmp_path / "nope.toml")
     broken = tmp_path / "broken.toml"
     broken.write_text("[leg\n")
     with pytest.raises(RobotDescriptionError, match="not valid TOML"):
-        robot.load(broken)
+        description.load(broken)
 
 
 def test_leg_ids_for_a_slave_and_the_legs_override() -> None:
-    desc = robot.load()
-    assert [(i.module, i.side) for i in robot.leg_ids_for(desc, 3)] == [
+    desc = description.load()
+    assert [(i.module, i.side) for i in description.leg_ids_for(desc, 3)] == [
         (Module.REAR, Side.RIGHT),
         (Module.REAR, Side.LEFT),
     ]
-    ids = robot.leg_ids_for(desc, 2, 3)
+    ids = description.leg_ids_for(desc, 2, 3)
     assert [(i.module, i.side) for i in ids] == [
         (Module.MID, Side.RIGHT),
         (Module.MID, Side.LEFT),
         (Module.MID, Side.RIGHT),
     ]
-    assert len(robot.leg_ids_for(desc, 1, 1)) == 1
+    assert len(description.leg_ids_for(desc, 1, 1)) == 1
     with pytest.raises(RobotDescriptionError, match="--legs"):
-        robot.leg_ids_for(desc, 42)
+        description.leg_ids_for(desc, 42)
 
 
 def numeric_paths(node: Any, path: list[str | int]) -> list[list[str | int]]:
@@ -189,7 +189,7 @@ def test_any_non_finite_number_is_a_one_line_error_naming_its_key(
     path: list[str | int], value: float
 ) -> None:
     with pytest.raises(RobotDescriptionError) as exc:
-        robot.parse(mutate(path, value), "my.toml")
+        description.parse(mutate(path, value), "my.toml")
     message = str(exc.value)
     assert message.startswith(f"my.toml: {dotted(path)}: expected ")
     assert "\n" not in message
@@ -208,6 +208,6 @@ def test_a_value_error_while_building_becomes_the_description_error(
     def refuse(*args: Any, **kwargs: Any) -> Any:
         raise ValueError("point is not finite")
 
-    monkeypatch.setattr(robot, "inverse", refuse)
+    monkeypatch.setattr(description, "inverse", refuse)
     with pytest.raises(RobotDescriptionError, match=r"^my.toml: leg.via_points: point is not fin"):
-        robot.parse(packaged(), "my.toml")
+        description.parse(packaged(), "my.toml")

@@ -4,8 +4,8 @@ from typing import Any
 
 import pytest
 
-from hexotica.app import cli
-from hexotica.app.options import OutputError, check_output, write_output
+from hexotica import cli
+from hexotica.cli.options import OutputError, check_output, write_output
 
 
 def _boom(*_: Any, **__: Any) -> Any:
@@ -19,8 +19,8 @@ RUNS: list[tuple[list[str], str, str]] = [
     (["bench", "bus"], "hexotica.bench.bus", "transaction_rate"),
     (["bench", "master"], "hexotica.bench.master", "_run_on"),
     (["bench", "kinematics"], "hexotica.bench.kinematics", "measure"),
-    (["walk", "--seconds", "1"], "hexotica.app.walk", "_walk"),
-    (["master", "--port", "/dev/null"], "hexotica.app.master", "_main"),
+    (["walk", "--seconds", "1"], "hexotica.cli.walk", "_walk"),
+    (["master", "--port", "/dev/null"], "hexotica.cli.master", "_main"),
 ]
 
 
@@ -59,8 +59,8 @@ def test_an_unwritable_plot_exits_2_before_measuring(
     argv: list[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
     capsys: pytest.CaptureFixture[str],
 ) -> None:
-    from hexotica.app import walk
     from hexotica.bench import jitter
+    from hexotica.cli import walk
 
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr(jitter, "_strategies", _boom)

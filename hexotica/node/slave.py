@@ -43,10 +43,10 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from hexotica.control import robot
+from hexotica.control import description
+from hexotica.control.description import RobotDescription
 from hexotica.control.handlers import LegHandlers
 from hexotica.control.leg import Leg
-from hexotica.control.robot import RobotDescription
 from hexotica.control.simulated import simulated_backend
 from hexotica.devices import ByteStream, SimJoint
 from hexotica.proto import (
@@ -251,7 +251,7 @@ def simulated_slave(
     Returns the node (not yet serving) and its joints, by leg, for fault injection.
     """
     loop = asyncio.get_running_loop()
-    ids = robot.leg_ids_for(desc, address, legs)
+    ids = description.leg_ids_for(desc, address, legs)
     backend, joints = simulated_backend(desc, len(ids), loop.time, seed)
     leg_objs = [Leg(i, ident, desc, backend, loop.time) for i, ident in enumerate(ids)]
     handlers = LegHandlers(leg_objs, desc.control.trajectory_hz, desc.control.pd_hz)

@@ -1,6 +1,7 @@
 import pytest
 
-from hexotica.app import cli, fuzz
+from hexotica import cli
+from hexotica.cli import fuzz
 from hexotica.proto import Decoder, Frame
 
 

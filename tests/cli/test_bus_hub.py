@@ -6,10 +6,11 @@ import sys
 
 import pytest
 
-from hexotica.app import cli
-from hexotica.app.bus_hub import Hub, HubError, parse_listen
-from hexotica.app.cli import UsageError
+from hexotica import cli
+from hexotica.cli import UsageError
+from hexotica.cli.bus import parse_listen
 from hexotica.devices import open_serial
+from hexotica.node.hub import Hub, HubError
 
 TIMEOUT = 10.0
 

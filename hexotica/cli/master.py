@@ -2,7 +2,7 @@
 
 It opens ``--port`` (a device path, or ``socket://HOST:PORT`` for ``hexotica bus``), builds the
 master's view of the six legs from the robot description (LEG_INFO.LIB over a
-:class:`~hexotica.app.master_node.BusMaster`), asks every leg for its status (a slave that does
+:class:`~hexotica.node.bus_master.BusMaster`), asks every leg for its status (a slave that does
 not answer ends the run there, exit 1), sends the direction of travel, then drives a gait:
 its handler is called by a fixed-rate task (``--rate``, 50 Hz by default) until ``--steps`` steps
 are done or ``--seconds`` have passed. Then it broadcasts QUIT (unless ``--keep-slaves``) and
@@ -32,15 +32,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Protocol
 
-from hexotica.app.cli import UsageError
-from hexotica.app.options import add_loop_option, check_output, run_on_loop, write_output
+from hexotica.cli import UsageError
+from hexotica.cli.options import add_loop_option, check_output, run_on_loop, write_output
 
 if TYPE_CHECKING:
-    from hexotica.app.master_node import BusMaster
+    from hexotica.control.description import RobotDescription
     from hexotica.control.leg_info import RemoteLegs
     from hexotica.control.ripple import Ripple
-    from hexotica.control.robot import RobotDescription
     from hexotica.control.tripod import Tripod
+    from hexotica.node.bus_master import BusMaster
 
 HELP = "walk the robot: drive slaves in other processes over the bus (master controller)"
 
@@ -95,7 +95,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def default_speed(gait: str) -> int:
     """The stance foot speed (mm/s) a gait walks at unless told: the gait module's own."""
-    from hexotica.app.simulation import DEFAULT_SPEED
+    from hexotica.node.simulation import DEFAULT_SPEED
 
     # the exercise moves every leg like a tripod's stance
     return int(DEFAULT_SPEED.get(gait, DEFAULT_SPEED["tripod"]))
@@ -242,15 +242,15 @@ async def run_robot(
 
 def run(args: argparse.Namespace) -> int:
     _check(args)
-    from hexotica.control import robot
+    from hexotica.control import description
 
-    desc = robot.load(args.robot)
+    desc = description.load(args.robot)
     return run_on_loop(args.loop, _main(args, desc))
 
 
 async def _main(args: argparse.Namespace, desc: RobotDescription) -> int:
-    from hexotica.app.master_node import DEFAULT_MARGIN, BusMaster
     from hexotica.devices import open_serial
+    from hexotica.node.bus_master import DEFAULT_MARGIN, BusMaster
 
     baud = args.baud or desc.baud
     stream = open_serial(args.port, baud, rs485=args.rs485, echo=args.echo)

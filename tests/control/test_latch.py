@@ -1,7 +1,7 @@
 from hypothesis import strategies as st
 from hypothesis.stateful import RuleBasedStateMachine, invariant, precondition, rule
 
-from hexotica.control.errors import SEVERITY, ErrorLatch, display
+from hexotica.control.latch import SEVERITY, ErrorLatch, display
 from hexotica.proto import ErrorCode, ErrorRecord, Severity
 
 codes = st.sampled_from(list(ErrorCode))

@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-from tests.app.procs import end, readline
+from tests.cli.procs import end, readline
 
 # A child that says one line, then waits on its stdin (which we never write): silent, alive.
 CHILD = "import sys; print('ready', flush=True); sys.stdin.read()"

@@ -14,14 +14,14 @@ from pathlib import Path
 
 import pytest
 
-from hexotica.app import cli
-from hexotica.app.master import drive, run_robot
-from hexotica.control import robot
+from hexotica import cli
+from hexotica.cli.master import drive, run_robot
+from hexotica.control import description
 from hexotica.control.exercise import Exercise
 from hexotica.control.leg_info import LegErrorLatched, LegUnreachable, RemoteLegs
 from hexotica.proto import ErrorCode, Quit, Severity, StopLeg
-from tests.app.master_rig import Rig, on_bus
-from tests.app.procs import end, readline
+from tests.cli.procs import end, readline
+from tests.node.master_rig import Rig, on_bus
 
 TIMEOUT = 60.0
 
@@ -171,7 +171,7 @@ def test_the_turnaround_is_counted_at_the_baud_given_on_the_command_line(
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     # PROTOCOL.md section 3: max(1 ms, 3.5 characters) at the line's rate, which --baud sets
-    from hexotica.app import master_node
+    from hexotica.node import bus_master as master_node
 
     seen: list[float] = []
 
@@ -193,7 +193,7 @@ def test_the_turnaround_is_counted_at_the_baud_given_on_the_command_line(
 
 def two_slave_robot(tmp_path: Path) -> Path:
     """The packaged description with two slaves of three legs each."""
-    text = (Path(robot.__file__).parent.parent / "data" / "robot.toml").read_text()
+    text = (Path(description.__file__).parent.parent / "data" / "robot.toml").read_text()
     head = text[: text.index("[[slaves]]")]
     path = tmp_path / "robot.toml"
     path.write_text(
@@ -203,7 +203,7 @@ def two_slave_robot(tmp_path: Path) -> Path:
         '[[slaves]]\naddress = 2\nlegs = [ { module = "MID", side = "LEFT" }, '
         '{ module = "REAR", side = "RIGHT" }, { module = "REAR", side = "LEFT" } ]\n'
     )
-    robot.load(path)  # valid
+    description.load(path)  # valid
     return path
 
 

@@ -25,11 +25,11 @@ from hexotica.errors import HexoticaError
 
 #: subcommand -> (module, one-line help). The module is imported only when chosen.
 COMMANDS: dict[str, tuple[str, str]] = {
-    "fuzz": ("hexotica.app.fuzz", "fuzz the protocol decoder with random and mutated byte streams"),
-    "bus": ("hexotica.app.bus_hub", "run a bus hub: each TCP connection is a drop on one line"),
-    "slave": ("hexotica.app.slave", "run one leg slave on simulated joints until QUIT"),
-    "master": ("hexotica.app.master", "walk the robot: drive slaves in other processes"),
-    "walk": ("hexotica.app.walk", "walk the simulated robot: bus, slaves, master and gait"),
+    "fuzz": ("hexotica.cli.fuzz", "fuzz the protocol decoder with random and mutated byte streams"),
+    "bus": ("hexotica.cli.bus", "run a bus hub: each TCP connection is a drop on one line"),
+    "slave": ("hexotica.cli.slave", "run one leg slave on simulated joints until QUIT"),
+    "master": ("hexotica.cli.master", "walk the robot: drive slaves in other processes"),
+    "walk": ("hexotica.cli.walk", "walk the simulated robot: bus, slaves, master and gait"),
 }
 
 #: ``hexotica bench NAME`` -> (module, one-line help).

@@ -8,11 +8,11 @@ from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from hexotica.app.master_node import BusMaster
-from hexotica.app.slave_node import SlaveNode, simulated_slave
-from hexotica.control import robot
-from hexotica.control.robot import RobotDescription
+from hexotica.control import description
+from hexotica.control.description import RobotDescription
 from hexotica.devices import BusFaults, Drop, SimBus, SimJoint
+from hexotica.node.bus_master import BusMaster
+from hexotica.node.slave import SlaveNode, simulated_slave
 from hexotica.proto import Decoder, Frame
 from hexotica.runtime import run_virtual
 
@@ -127,7 +127,7 @@ def on_bus(
     """Run ``test`` on virtual time with slaves at ``addresses`` and a master on one SimBus."""
 
     async def main() -> None:
-        desc = robot.load()
+        desc = description.load()
         bus = SimBus(BAUD, echo=echo, faults=faults)
         nodes, joints, links, tasks = {}, {}, {}, {}
         for addr in addresses:

@@ -8,18 +8,18 @@ from pathlib import Path
 
 import pytest
 
-from hexotica.app.cli import main
-from hexotica.app.simulation import RobotSim, WalkConfig, WalkResult
-from hexotica.control import robot
+from hexotica.cli import main
+from hexotica.control import description
 from hexotica.devices import BusFaults, JointFault
+from hexotica.node.simulation import RobotSim, WalkConfig, WalkResult
 from hexotica.runtime import run_virtual
 
 
 def walk(config: WalkConfig, inject: tuple[float, int, int, JointFault] | None = None,
-         start: float = 0.0, desc: robot.RobotDescription | None = None) -> WalkResult:
+         start: float = 0.0, desc: description.RobotDescription | None = None) -> WalkResult:
     """Walk ``config``; ``inject`` = (at time, leg, joint, fault) breaks a joint on the way."""
     async def go() -> WalkResult:
-        sim = RobotSim(desc or robot.load(), config)
+        sim = RobotSim(desc or description.load(), config)
 
         def tick(s: RobotSim) -> None:
             if inject is not None and s.gait is not None:
@@ -66,7 +66,7 @@ def test_a_walk_with_slow_slaves_waits_their_turnaround() -> None:
     # master is told of it: it used to find every slave unreachable at once
     doc = tomllib.loads(resources.files("hexotica").joinpath("data/robot.toml").read_text())
     doc["bus"]["turnaround"] = 0.025
-    r = walk(WalkConfig(gait="tripod", seconds=4.0), desc=robot.parse(doc))
+    r = walk(WalkConfig(gait="tripod", seconds=4.0), desc=description.parse(doc))
     healthy(r)
     assert r.gait.cycles >= 1
     assert r.master.retries == 0

@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 
 from cobs import cobs as _cobs
 
-from hexotica.app.options import integer, real
+from hexotica.cli.options import integer, real
 from hexotica.errors import HexoticaError
 from hexotica.proto import (
     ALL_LEGS,

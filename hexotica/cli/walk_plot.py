@@ -17,8 +17,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from hexotica.app.simulation import WalkResult
-from hexotica.control.robot import Module, Side
+from hexotica.control.description import Module, Side
+from hexotica.node.simulation import WalkResult
 
 _MODULE_Y = {Module.FRONT: 1.0, Module.MID: 0.0, Module.REAR: -1.0}
 _COLOURS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b"]

@@ -1,6 +1,6 @@
 import pytest
 
-from hexotica.app import cli
+from hexotica import cli
 
 
 def test_version_prints_and_exits_zero(capsys: pytest.CaptureFixture[str]) -> None:

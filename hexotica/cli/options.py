@@ -11,7 +11,7 @@ Bad command-line use exits 2 with a message that says what is allowed, before an
 - :func:`check_output` is called for every output path before the measuring starts: a run of
   minutes must not end in a traceback because ``--json`` named a directory. The path must not
   be a directory, and its parent directory must exist (missing parents are created now, as
-  the write would) and be writable; otherwise :class:`~hexotica.app.cli.UsageError` (exit 2).
+  the write would) and be writable; otherwise :class:`~hexotica.cli.UsageError` (exit 2).
 - :func:`add_loop_option` / :func:`run_on_loop`: the ``--loop precise|default`` choice of the
   commands that talk to a real line (precise by default: the stock epoll loop rounds timers up
   to whole milliseconds, which makes a 1 kHz task skip about one tick in eight).
@@ -112,7 +112,7 @@ def integer(lo: int | None = None, hi: int | None = None) -> Callable[[str], int
 
 def check_output(path: Path | None, option: str) -> None:
     """Exit 2 now (UsageError) if ``path`` cannot be written later; ``None`` is no output."""
-    from hexotica.app.cli import UsageError
+    from hexotica.cli import UsageError
 
     if path is None:
         return
