@@ -43,6 +43,7 @@ from hexotica.cli.options import check_output, write_output
 from hexotica.devices import ByteStream, LinkClosed, SimBus, open_serial
 from hexotica.errors import HexoticaError
 from hexotica.proto import Ack, Decoder, Frame, Instruction, MoveLeg, encode
+from hexotica.proto.wire import turnaround_s
 
 HELP = "bus: transaction rate over SimBus vs the wire-time limit, and hub round-trip latency"
 
@@ -68,8 +69,8 @@ def ack(seq: int) -> bytes:
 
 
 def turnaround(baud: float) -> float:
-    """PROTOCOL.md section 3: max(1 ms, 3.5 character times)."""
-    return max(1e-3, 3.5 * 10 / baud)
+    """PROTOCOL.md section 3: max(1 ms, 3.5 character times); see :mod:`hexotica.proto.wire`."""
+    return turnaround_s(baud)
 
 
 Pending = list[Frame]

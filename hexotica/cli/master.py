@@ -34,6 +34,7 @@ from typing import TYPE_CHECKING, Protocol
 
 from hexotica.cli import UsageError
 from hexotica.cli.options import add_loop_option, check_output, run_on_loop, write_output
+from hexotica.proto import ALPHA_MAX
 
 if TYPE_CHECKING:
     from hexotica.control.description import RobotDescription
@@ -113,8 +114,8 @@ def _check(args: argparse.Namespace) -> None:
         args.speed = default_speed(args.gait)
     if not 1 <= args.speed <= 255:
         raise UsageError(f"--speed must be 1..255 mm/s, got {args.speed}")
-    if not abs(args.alpha) <= 3.1416:
-        raise UsageError(f"--alpha must be within -3.1416..3.1416 rad, got {args.alpha}")
+    if not abs(args.alpha) <= ALPHA_MAX:
+        raise UsageError(f"--alpha must be within -{ALPHA_MAX}..{ALPHA_MAX} rad, got {args.alpha}")
     if not (math.isfinite(args.rate) and args.rate > 0):
         raise UsageError(f"--rate must be a finite number > 0, got {args.rate}")
     if args.baud is not None and args.baud <= 0:

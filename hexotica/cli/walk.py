@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING
 
 from hexotica.cli import UsageError
 from hexotica.cli.options import check_output, write_output
+from hexotica.proto import ALPHA_MAX
 
 if TYPE_CHECKING:
     from rich.progress import Progress, TaskID
@@ -68,8 +69,8 @@ def _config(args: argparse.Namespace) -> WalkConfig:
 
     if not (math.isfinite(args.seconds) and 0 < args.seconds <= MAX_SECONDS):
         raise UsageError(f"--seconds must be in (0, {MAX_SECONDS:g}], got {args.seconds}")
-    if not (math.isfinite(args.alpha) and abs(args.alpha) <= 3.1416):
-        raise UsageError(f"--alpha must be within -3.1416..3.1416 rad, got {args.alpha}")
+    if not (math.isfinite(args.alpha) and abs(args.alpha) <= ALPHA_MAX):
+        raise UsageError(f"--alpha must be within -{ALPHA_MAX}..{ALPHA_MAX} rad, got {args.alpha}")
     if args.speed is not None and not (math.isfinite(args.speed) and 1 <= args.speed <= 255):
         raise UsageError(f"--speed must be 1..255 mm/s, got {args.speed}")
     try:

@@ -34,6 +34,7 @@ from hexotica.control.validate import (
     number,
     table,
 )
+from hexotica.proto.wire import DEFAULT_GIVE_UP, turnaround_s
 
 __all__ = [
     "ControlParams",
@@ -144,6 +145,9 @@ class RobotDescription:
     turnaround: float
     slaves: tuple[SlaveSpec, ...]
     source: str = "<packaged>"
+    #: seconds a slave must have been silent before the master gives it up (``bus.give_up``;
+    #: 0: after one request's attempts)
+    give_up: float = DEFAULT_GIVE_UP
 
     def slave(self, address: int) -> SlaveSpec | None:
         """The topology entry for ``address``, or None."""
@@ -155,9 +159,8 @@ class RobotDescription:
         ``baud`` is the rate the line actually runs at (``--baud`` overrides ``self.baud``):
         the character times are counted at that rate.
         """
-        if not baud > 0:
-            raise ValueError(f"baud must be positive, got {baud}")
-        return self.turnaround if self.turnaround > 0 else max(1e-3, 3.5 * 10.0 / baud)
+        default = turnaround_s(baud)  # raises ValueError for a baud that is not positive
+        return self.turnaround if self.turnaround > 0 else default
 
 
 _POS = number(0.0, open_lo=True)
@@ -206,7 +209,11 @@ _MOTORS = {
     "k": array(3, integer(-255, 255, nonzero=True)),
     "offset": array(3, integer(1, 254)),
 }
-_BUS = {"baud": integer(300, 4_000_000), "turnaround": number(0.0, 1.0)}
+_BUS = {
+    "baud": integer(300, 4_000_000),
+    "turnaround": number(0.0, 1.0),
+    "give_up": number(0.0, 60.0),
+}
 _LEG_ID = {"module": enum_of(Module), "side": enum_of(Side)}
 
 
@@ -304,6 +311,7 @@ def parse(doc: Mapping[str, Any], source: str = "<memory>") -> RobotDescription:
             plant=PlantParams(**top["plant"]),
             baud=top["bus"]["baud"],
             turnaround=top["bus"]["turnaround"],
+            give_up=top["bus"]["give_up"],
             slaves=top["slaves"],
             source=source,
         )

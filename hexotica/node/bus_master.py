@@ -29,12 +29,31 @@ A slave that missed the first copy executes the retry; one whose reply was lost 
 its seq cache without executing again. A late reply to an earlier attempt of the same
 transaction has the same seq and is accepted: it is the same answer.
 
-After ``retries`` retries without a reply, :class:`SlaveUnreachable` is raised and the slave is
-*marked unreachable*: later requests to it make a single attempt (no retries), so a dead slave
-costs one deadline (and the quiet gap after it) per request instead of ``retries + 1``; the first
-reply it gives (to any request, :meth:`BusMaster.probe` included) clears the mark. A reply to
-the last copy may have begun by its deadline, so the next request or broadcast, to any slave,
-first waits the quiet gap a retry would have (or for that reply, then a turnaround).
+Giving up: a slave is given up only when it has been *silent* for ``give_up`` seconds (no valid
+reply from it at all: its silence starts at the first copy of a request that is still
+unanswered, and ends with any reply accepted from it), and at least ``retries`` retries of the
+request have been sent. Until then the same frame keeps being retried, so a noisy line that loses
+most frames costs time, not the walk. A slave that is really gone is given up at the first missed
+deadline after ``give_up`` seconds of silence: within ``give_up`` plus one transaction.
+``give_up=0`` is the old policy, "give up after one request's ``1 + retries`` attempts".
+
+Given up, :class:`SlaveUnreachable` is raised and the slave is *marked unreachable*: its silence
+goes on, so later requests to it make a single attempt (no retries) until it answers, and a dead
+slave costs one deadline (and the quiet gap after it) per request; the first reply it gives (to
+any request, :meth:`BusMaster.probe` included) clears the mark. A reply to the last copy may have
+begun by its deadline, so the next request or broadcast, to any slave, first waits the quiet gap
+a retry would have (or for that reply, then a turnaround).
+
+The line is held (an ``asyncio.Lock``) for one *attempt* at a time, not for a whole transaction:
+between two copies of a request to a slave that does not answer, other tasks' requests to other
+slaves go on. Requests to one slave are serialised by a lock of their own, held for the whole
+transaction: a second request to the same slave between two copies would replace the slave's
+seq cache, and the retry would then be executed twice.
+
+:meth:`BusMaster.emergency_stop` broadcasts STOP_LEG for every leg several times at once,
+without waiting for the line: the transaction in flight (and every one started before it) ends
+with :class:`EmergencyStopped`, and no copy of it is sent any more. Its time is bounded whatever
+the margin.
 
 Sequence numbers are kept per slave, so the next request to a slave always differs in seq from
 the last one it cached (a global counter would repeat a slave's cached seq after 256 requests
@@ -53,6 +72,7 @@ import contextlib
 import math
 import random
 from array import array
+from collections import Counter
 from dataclasses import dataclass, field
 from types import TracebackType
 
@@ -60,7 +80,9 @@ import numpy as np
 
 from hexotica.control.leg_info import NoAnswer
 from hexotica.devices import ByteStream, LinkClosed
+from hexotica.errors import HexoticaError
 from hexotica.proto import (
+    ALL_LEGS,
     Ack,
     Decoder,
     Frame,
@@ -70,38 +92,46 @@ from hexotica.proto import (
     RemoteProtocolError,
     ReqStatus,
     SndStatus,
+    StopLeg,
     encode,
 )
+from hexotica.proto.wire import BITS_PER_BYTE, DEFAULT_GIVE_UP, MAX_REPLY_BYTES, turnaround_s
 
-#: bits one byte takes on the line (8N1: start, 8 data, stop)
-BITS_PER_BYTE = 10
-#: wire bytes of the longest reply, SND_STATUS: 2 delimiters + COBS(16 raw bytes) = 1 + 17 + 1
-MAX_REPLY_BYTES = 19
 #: default allowance for what the wire formula does not see (USB latency timer: FTDI's is 16 ms)
 DEFAULT_MARGIN = 0.020
 #: retries after the first attempt (PROTOCOL.md section 3)
 DEFAULT_RETRIES = 3
 #: round trips kept for the percentiles
 RTT_WINDOW = 4096
+#: copies of STOP_LEG that :meth:`BusMaster.emergency_stop` broadcasts (nothing acknowledges it,
+#: and one frame of 11 bytes is lost to a bit error rate of 3e-3 about one time in four)
+EMERGENCY_COPIES = 5
+#: what :meth:`BusMaster.emergency_stop` allows, beyond the copies' own line time, for the
+#: stream's writes (a serial port's drain) before it returns anyway
+EMERGENCY_WRITE_ALLOWANCE = 0.050
 
 
 class SlaveUnreachable(NoAnswer):
-    """A slave gave no reply to ``attempts`` copies of a request (see the module docstring)."""
+    """A slave gave no reply to ``attempts`` copies of a request during ``silent`` seconds of
+    silence (see the module docstring)."""
 
-    def __init__(self, address: int, attempts: int, message: Message) -> None:
+    def __init__(
+        self, address: int, attempts: int, message: Message, silent: float = math.nan
+    ) -> None:
         self.address = address
         self.attempts = attempts
         self.message = message
+        self.silent = silent
         what = type(message).__name__
+        during = "" if math.isnan(silent) else f" in {silent:.3f} s of silence"
         super().__init__(
             f"slave {address} did not answer {what} ({attempts} attempt"
-            f"{'' if attempts == 1 else 's'}); marked unreachable"
+            f"{'' if attempts == 1 else 's'}){during}; marked unreachable"
         )
 
 
-def default_turnaround(baud: float) -> float:
-    """PROTOCOL.md's slave turnaround: max(1 ms, 3.5 character times)."""
-    return max(1e-3, 3.5 * BITS_PER_BYTE / baud)
+class EmergencyStopped(HexoticaError):
+    """The request was under way when :meth:`BusMaster.emergency_stop` was called."""
 
 
 @dataclass
@@ -114,6 +144,8 @@ class SlaveCounts:
     timeouts: int = 0  # attempts whose deadline passed
     naks: int = 0
     unreachable: int = 0  # transactions that ended in SlaveUnreachable
+    #: the longest silence (first unanswered copy to the reply) that ended in a reply, s
+    longest_silence: float = 0.0
 
 
 @dataclass
@@ -136,7 +168,14 @@ class MasterStats:
     #: transactions answered by a late reply to an earlier copy after a retry was sent: the
     #: next frame waited for the retry's answer too
     duplicates_expected: int = 0
+    #: STOP_LEG copies broadcast by :meth:`BusMaster.emergency_stop`
+    emergency_copies: int = 0
     per_slave: dict[int, SlaveCounts] = field(default_factory=dict)
+    #: for the exactly-once check: transactions whose first copy was written, and those that
+    #: the slave acknowledged (ACK, or SND_STATUS for REQ_STATUS; a NAK is no acknowledgement),
+    #: counted by (addr, seq, request)
+    sent: Counter[tuple[int, int, Message]] = field(default_factory=Counter, repr=False)
+    acknowledged: Counter[tuple[int, int, Message]] = field(default_factory=Counter, repr=False)
     _rtt: array[float] = field(default_factory=lambda: array("d"), repr=False)
 
     def slave(self, addr: int) -> SlaveCounts:
@@ -168,6 +207,10 @@ class MasterStats:
             "broadcasts": self.broadcasts,
             "not_replies": self.not_replies,
             "stray_replies": self.stray_replies,
+            "emergency_copies": self.emergency_copies,
+            "longest_silence_s": max(
+                (c.longest_silence for c in self.per_slave.values()), default=0.0
+            ),
             "rtt_p50_s": self.rtt(50),
             "rtt_p99_s": self.rtt(99),
             "rtt_max_s": self.rtt(100),
@@ -196,29 +239,39 @@ class BusMaster:
         turnaround: float | None = None,
         margin: float = DEFAULT_MARGIN,
         retries: int = DEFAULT_RETRIES,
+        give_up: float = DEFAULT_GIVE_UP,
         seq_start: int | None = None,
         bits_per_byte: int = BITS_PER_BYTE,
     ) -> None:
         if not 0 < baud < math.inf:
             raise ValueError(f"baud must be positive, got {baud}")
         # NaN passes no comparison, so ask for what is allowed: a finite deadline allowance
-        finite = (margin,) if turnaround is None else (margin, turnaround)
+        finite = (margin, give_up) if turnaround is None else (margin, give_up, turnaround)
         if retries < 0 or not all(math.isfinite(x) and x >= 0 for x in finite):
-            raise ValueError("retries must not be negative, margin and turnaround must be "
-                             f"finite and >= 0, got {retries}, {margin}, {turnaround}")
+            raise ValueError("retries must not be negative, margin, give_up and turnaround "
+                             f"must be finite and >= 0, got {retries}, {margin}, {give_up}, "
+                             f"{turnaround}")
         self.stream = stream
         self.baud = baud
         self.byte_time = bits_per_byte / baud
-        self.turnaround = default_turnaround(baud) if turnaround is None else turnaround
+        self.turnaround = turnaround_s(baud) if turnaround is None else turnaround
         self.margin = margin
         self.retries = retries
+        #: seconds a slave must have been silent before it is given up (0: after one request's
+        #: ``1 + retries`` attempts)
+        self.give_up = give_up
         self.stats = MasterStats()
         self.decoder = Decoder()
         self._seq_start = seq_start
         self._seqs: dict[int, int] = {}
         self._bcast_seq = 0 if seq_start is None else seq_start
         self._unreachable: set[int] = set()
-        self._lock = asyncio.Lock()
+        #: per slave: loop time of the first copy of a request still unanswered (its silence)
+        self._silent_since: dict[int, float] = {}
+        self._lock = asyncio.Lock()  # the line: one attempt at a time
+        self._slave_locks: dict[int, asyncio.Lock] = {}  # one transaction per slave at a time
+        #: emergency stops so far: a transaction begun before the last one sends no more copies
+        self._stops = 0
         self._inflight: _InFlight | None = None
         #: a transaction whose reply may still come: (its future, its deadline, whether its
         #: deadline has passed, so that the retry's quiet gap applies); see :meth:`_settle`
@@ -346,16 +399,25 @@ class BusMaster:
     async def request(self, addr: int, message: Message) -> Message:
         """Send ``message`` to slave ``addr`` and return its reply: Ack, Nak or SndStatus.
 
-        A Nak is returned (it is an answer). Raises :class:`SlaveUnreachable` when no attempt
-        got a reply, :class:`~hexotica.proto.RemoteProtocolError` when the reply does not
-        answer the request (an Ack for another instruction, a status for another leg), and
+        A Nak is returned (it is an answer). Raises :class:`SlaveUnreachable` when the slave
+        stayed silent for ``give_up`` seconds (and ``retries`` retries),
+        :class:`~hexotica.proto.RemoteProtocolError` when the reply does not answer the request
+        (an Ack for another instruction, a status for another leg),
+        :class:`EmergencyStopped` if :meth:`emergency_stop` is called meanwhile, and
         :class:`~hexotica.devices.LinkClosed` if the stream closes meanwhile.
         """
         if not 1 <= addr <= 255:
             raise ValueError(f"a slave address is 1..255, got {addr}")
         self.start()
-        async with self._lock:
+        lock = self._slave_locks.setdefault(addr, asyncio.Lock())
+        async with lock:
             return await self._transact(addr, message)
+
+    def silence(self, addr: int) -> float:
+        """Seconds ``addr`` has been silent: since the first copy of a request to it that is
+        still unanswered; 0 when its last request was answered."""
+        since = self._silent_since.get(addr)
+        return 0.0 if since is None else asyncio.get_running_loop().time() - since
 
     async def _transact(self, addr: int, message: Message) -> Message:
         loop = asyncio.get_running_loop()
@@ -365,60 +427,83 @@ class BusMaster:
         seq = self._next_seq(addr)
         wire = encode(Frame(addr=addr, seq=seq, message=message))
         window = self.reply_window(len(wire))
-        attempts = 1 if addr in self._unreachable else 1 + self.retries
+        least = 1 if addr in self._unreachable else 1 + self.retries  # attempts at least
+        stops = self._stops
         future: asyncio.Future[Message] = loop.create_future()
-        await self._settle()
-        self._inflight = _InFlight(addr, seq, future)
-        first = loop.time()
-        deadline = math.inf  # until the first write
-        keep = False  # leave _inflight to _settle: a reply is still expected
+        first = math.nan
+        attempt = 0
         try:
-            for attempt in range(attempts):
-                if attempt:
-                    st.retries += 1
-                    per.retries += 1
-                if self._link_error is not None:
-                    raise self._link_error
-                sent = loop.time()
-                deadline = sent + window
-                await self.stream.write(wire)
-                try:
-                    async with asyncio.timeout_at(deadline):
-                        reply = await asyncio.shield(future)
-                except TimeoutError:
-                    st.timeouts += 1
-                    per.timeouts += 1
-                    if attempt + 1 < attempts and await self._quiet_gap(deadline, future):
-                        return self._accept(addr, message, future.result(), loop.time() - first)
-                    continue
-                if attempt and loop.time() < sent + self.wire_time(len(wire)) + self.turnaround:
-                    # Too soon to answer the copy just sent: this answers an earlier one, and
-                    # the slave's (cached) answer to the last copy is still to come. The next
-                    # frame waits for it (:meth:`_settle`) rather than collide with it.
-                    keep = True
-                    self._expect_duplicate(addr, seq, deadline)
-                return self._accept(addr, message, reply, loop.time() - first)
-            # Given up: a reply to the last copy may have started by its deadline and still be
-            # on the line. We raise at once, but the next request or broadcast, maybe to another
-            # slave, first waits the quiet gap a retry would have (:meth:`_settle`).
-            keep = True
-            self._abandoned = (future, deadline, True)
-        except asyncio.CancelledError:
-            # Abandoned with a reply possibly on its way: the next request or broadcast must
-            # not drive the line into it, so it waits for it first (:meth:`_settle`).
-            if not future.done() and math.isfinite(deadline):
-                keep = True
-                self._abandoned = (future, deadline, False)
-            raise
+            while True:
+                async with self._lock:
+                    await self._settle()
+                    if self._stops != stops:
+                        raise EmergencyStopped(f"emergency stop: {message!r} to slave {addr} "
+                                               "not sent again")
+                    if self._link_error is not None:
+                        raise self._link_error
+                    sent = loop.time()
+                    if attempt == 0:
+                        first = sent
+                        st.sent[addr, seq, message] += 1
+                    else:
+                        st.retries += 1
+                        per.retries += 1
+                    self._silent_since.setdefault(addr, sent)
+                    deadline = sent + window
+                    self._inflight = _InFlight(addr, seq, future)
+                    keep = False  # leave _inflight to _settle: a reply is still expected
+                    try:
+                        await self.stream.write(wire)
+                        try:
+                            async with asyncio.timeout_at(deadline):
+                                reply = await asyncio.shield(future)
+                        except TimeoutError:
+                            st.timeouts += 1
+                            per.timeouts += 1
+                            silent = loop.time() - self._silent_since[addr]
+                            if attempt + 1 >= least and silent >= self.give_up:
+                                # Given up: a reply to the last copy may have started by its
+                                # deadline and still be on the line. We raise at once, but the
+                                # next request or broadcast, maybe to another slave, first waits
+                                # the quiet gap a retry would have (:meth:`_settle`).
+                                keep = True
+                                self._abandoned = (future, deadline, True)
+                                st.unreachable += 1
+                                per.unreachable += 1
+                                self._unreachable.add(addr)
+                                raise SlaveUnreachable(addr, attempt + 1, message,
+                                                       silent) from None
+                            if await self._quiet_gap(deadline, future):
+                                return self._accept(addr, seq, message, future.result(),
+                                                    loop.time() - first)
+                        else:
+                            if attempt and loop.time() < (
+                                sent + self.wire_time(len(wire)) + self.turnaround
+                            ):
+                                # Too soon to answer the copy just sent: this answers an
+                                # earlier one, and the slave's (cached) answer to the last copy
+                                # is still to come. The next frame waits for it
+                                # (:meth:`_settle`) rather than collide with it.
+                                keep = True
+                                self._expect_duplicate(addr, seq, deadline)
+                            return self._accept(addr, seq, message, reply, loop.time() - first)
+                    except asyncio.CancelledError:
+                        # Abandoned with a reply possibly on its way: the next request or
+                        # broadcast must not drive the line into it, so it waits for it first
+                        # (:meth:`_settle`).
+                        if not future.done():
+                            keep = True
+                            self._abandoned = (future, deadline, False)
+                        raise
+                    finally:
+                        if not keep:
+                            self._inflight = None
+                # missed, and not given up: the line is free for other slaves' requests
+                # before the next copy
+                attempt += 1
         finally:
-            if not keep:
-                self._inflight = None
-                if not future.done():
-                    future.cancel()
-        st.unreachable += 1
-        per.unreachable += 1
-        self._unreachable.add(addr)
-        raise SlaveUnreachable(addr, attempts, message)
+            if not future.done() and (self._abandoned is None or self._abandoned[0] is not future):
+                future.cancel()
 
     def _expect_duplicate(self, addr: int, seq: int, deadline: float) -> None:
         future: asyncio.Future[Message] = asyncio.get_running_loop().create_future()
@@ -467,7 +552,9 @@ class BusMaster:
                 continue
             return True
 
-    def _accept(self, addr: int, request: Message, reply: Message, rtt: float) -> Message:
+    def _accept(
+        self, addr: int, seq: int, request: Message, reply: Message, rtt: float
+    ) -> Message:
         st, per = self.stats, self.stats.slave(addr)
         instr = int(request.instruction)
         if isinstance(reply, Nak):
@@ -485,7 +572,13 @@ class BusMaster:
         if isinstance(reply, Nak):
             st.naks += 1
             per.naks += 1
+        else:
+            st.acknowledged[addr, seq, request] += 1
         st.record_rtt(rtt)
+        since = self._silent_since.pop(addr, None)
+        if since is not None:
+            per.longest_silence = max(per.longest_silence,
+                                      asyncio.get_running_loop().time() - since)
         self._unreachable.discard(addr)
         return reply
 
@@ -511,3 +604,54 @@ class BusMaster:
             delay = sent + self.wire_time(len(wire)) + self.turnaround - loop.time()
             if delay > 0:
                 await asyncio.sleep(delay)
+
+    # -- emergency stop ----------------------------------------------------------------------
+
+    @property
+    def emergency_period(self) -> float:
+        """Seconds between two copies of :meth:`emergency_stop`'s STOP_LEG: its wire time, a
+        reply's and a turnaround, so that one reply already on the line (the answer to the
+        request in flight) can garble one copy at most."""
+        stop = len(encode(Frame(addr=0, seq=0, message=StopLeg(ALL_LEGS), broadcast=True)))
+        return self.wire_time(stop) + self.quiet_gap + self.turnaround
+
+    def emergency_stop_bound(self, copies: int = EMERGENCY_COPIES) -> float:
+        """The longest :meth:`emergency_stop` takes, seconds; the margin plays no part."""
+        return copies * self.emergency_period + EMERGENCY_WRITE_ALLOWANCE
+
+    async def emergency_stop(self, copies: int = EMERGENCY_COPIES) -> int:
+        """Broadcast STOP_LEG for every leg ``copies`` times, now; the copies written.
+
+        Nothing acknowledges a broadcast and the line may be noisy, so it is sent more than once,
+        one :attr:`emergency_period` apart. It does not wait for the line: the request in
+        flight, and every request begun before this call, raises :class:`EmergencyStopped` and
+        sends no further copy (a retried MOVE_LEG after the STOP would start the leg again).
+        Requests made after it go on as usual. Returns within :meth:`emergency_stop_bound`
+        whatever the margin and the stream (a write that blocks is given up, and so is a closed
+        link: the copies written so far are returned).
+        """
+        if copies < 1:
+            raise ValueError(f"copies must be at least 1, got {copies}")
+        loop = asyncio.get_running_loop()
+        self._stops += 1
+        flight = self._inflight
+        if flight is not None and not flight.future.done():
+            if self._abandoned is not None and self._abandoned[0] is flight.future:
+                flight.future.cancel()  # nobody waits for it any more
+            else:  # the request's own task waits for it: it raises at once
+                flight.future.set_exception(EmergencyStopped("emergency stop during the request"))
+        period = self.emergency_period
+        written = 0
+        with contextlib.suppress(TimeoutError, LinkClosed, OSError):
+            async with asyncio.timeout(self.emergency_stop_bound(copies)):
+                for _ in range(copies):
+                    seq = self._bcast_seq
+                    self._bcast_seq = (seq + 1) % 256
+                    frame = Frame(addr=0, seq=seq, message=StopLeg(ALL_LEGS), broadcast=True)
+                    at = loop.time() + period
+                    await self.stream.write(encode(frame))
+                    written += 1
+                    self.stats.broadcasts += 1
+                    self.stats.emergency_copies += 1
+                    await asyncio.sleep(max(0.0, at - loop.time()))
+        return written

@@ -33,6 +33,7 @@ import contextlib
 import math
 import random
 import time
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -48,10 +49,13 @@ from hexotica.devices import BusFaults, BusStats, SimBus, SimJoint
 from hexotica.errors import HexoticaError
 from hexotica.node.bus_master import BusMaster, MasterStats
 from hexotica.node.slave import SlaveNode, simulated_slave
-from hexotica.proto import ErrorRecord, Severity
+from hexotica.proto import ErrorRecord, Message, Severity
 from hexotica.runtime import FixedRateTask
 
 GAITS: dict[str, type[Tripod] | type[Ripple]] = {"tripod": Tripod, "ripple": Ripple}
+#: the master's reply margin on the simulated line (s): it has no USB adapter's latency timer
+#: (the 20 ms default is for those), and the slaves answer on the loop's own clock
+SIM_MARGIN = 0.002
 #: the stance (body) speed each gait walks at unless told otherwise, mm/s
 DEFAULT_SPEED = {"tripod": tripod.DEFAULT_SPEED, "ripple": ripple.DEFAULT_SPEED}
 
@@ -68,6 +72,10 @@ class WalkConfig:
     faults: BusFaults = field(default_factory=BusFaults)
     handler_hz: float = 50.0
     observe_hz: float = 50.0
+    #: the master's reply margin (s), and its give-up silence (s; None: the description's
+    #: ``bus.give_up``; 0: give up after one request's attempts)
+    margin: float = SIM_MARGIN
+    give_up: float | None = None
 
     @property
     def stance_speed(self) -> float:
@@ -101,6 +109,13 @@ class WalkResult:
     recoveries: int  # moves LegInfo re-sent because a slave had lost them
     latched_at_end: list[tuple[str, ErrorRecord]]
     failure: str | None = None
+    #: each slave's executions by (seq, request), by address: for the exactly-once check
+    executions: dict[int, Counter[tuple[int, Message]]] = field(default_factory=dict)
+
+    @property
+    def give_up(self) -> float:
+        """The give-up silence the master used (s)."""
+        return self.desc.give_up if self.config.give_up is None else self.config.give_up
 
     @property
     def names(self) -> list[str]:
@@ -153,6 +168,8 @@ class WalkResult:
             "alpha_rad": self.config.alpha,
             "stance_speed_mm_s": self.config.stance_speed,
             "faults": str(self.config.faults),
+            "reply_margin_s": self.config.margin,
+            "give_up_s": self.give_up,
             "sim_seconds": round(self.sim_seconds, 6),
             "handler_calls": g.calls,
             "steps": g.steps,
@@ -233,7 +250,8 @@ class RobotSim:
         # the master must expect the slaves' turnaround, or a slow one (bus.turnaround) misses
         # every deadline
         master = BusMaster(bus.attach("master"), baud=desc.baud, seq_start=cfg.seed % 256,
-                           turnaround=desc.turnaround_s(desc.baud))
+                           turnaround=desc.turnaround_s(desc.baud), margin=cfg.margin,
+                           give_up=desc.give_up if cfg.give_up is None else cfg.give_up)
         legs = RemoteLegs(master, desc)
         names = [f"{leg.module.value} {leg.side.value}" for leg in legs]
         self._last_error = [(0, 0)] * len(names)
@@ -305,6 +323,7 @@ class RobotSim:
             recoveries=sum(leg.recoveries for leg in legs),
             latched_at_end=latched,
             failure=failure,
+            executions={n.address: n.stats.executions for n in self._nodes},
         )
 
     def _observe(self, names: list[str]) -> None:

@@ -40,8 +40,9 @@ from __future__ import annotations
 
 import asyncio
 import math
+from collections import Counter
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from hexotica.control import description
 from hexotica.control.description import RobotDescription
@@ -80,6 +81,9 @@ class SlaveStats:
     naks: int = 0
     broadcasts: int = 0  # broadcasts executed
     ignored: int = 0  # frames for others, replies, broadcasts not allowed
+    #: unicast requests executed (answered ACK or SND_STATUS, not from the cache), by (seq,
+    #: request): the slave's half of the exactly-once check (hexotica.node.soak)
+    executions: Counter[tuple[int, Message]] = field(default_factory=Counter, repr=False)
 
 
 class SlaveNode:
@@ -143,6 +147,8 @@ class SlaveNode:
         else:
             reply = self.execute(frame.message)
             self._cache = (frame.seq, frame.message, reply)
+            if not isinstance(reply, Nak):
+                self.stats.executions[frame.seq, frame.message] += 1
         if isinstance(reply, Nak):
             self.stats.naks += 1
         await self._sleep_until(arrived + self.turnaround)

@@ -32,6 +32,7 @@ from hexotica.proto.framing import (
     encode,
 )
 from hexotica.proto.messages import (
+    ALPHA_MAX,
     Ack,
     Dirn,
     ErrorRecord,
@@ -48,6 +49,7 @@ from hexotica.proto.messages import (
 
 __all__ = [
     "ALL_LEGS",
+    "ALPHA_MAX",
     "MAX_PAYLOAD",
     "MAX_WIRE_RUN",
     "Ack",

@@ -290,7 +290,9 @@ class SndStatus(WireStruct):
 
 
 _ALPHA_FIELD = sc.derive(sc.DIRN).fields[-1]
-_ALPHA_MAX = _ALPHA_FIELD.valids[-1] / ALPHA_UNITS_PER_RAD  # type: ignore[index]
+#: the largest ``abs(Dirn.alpha)``, radians (3.1416: pi rounded to the wire's 1e-4 rad), from
+#: the schema; the one home of that bound (the command line checks against it)
+ALPHA_MAX: float = _ALPHA_FIELD.valids[-1] / ALPHA_UNITS_PER_RAD  # type: ignore[index]
 
 
 @_bind(sc.DIRN)
@@ -323,7 +325,7 @@ class Dirn(WireStruct):
         if f.name != "alpha_units":
             return WireStruct._complaint(self, f, value)
         return (
-            f"Dirn.alpha must be a finite angle in -{_ALPHA_MAX}..{_ALPHA_MAX} rad "
+            f"Dirn.alpha must be a finite angle in -{ALPHA_MAX}..{ALPHA_MAX} rad "
             f"(sent in 1e-4 rad units), got {self.alpha!r}"
         )
 

@@ -9,10 +9,8 @@ from hexotica.control.leg_info import NoAnswer
 from hexotica.devices import BusFaults, LinkClosed, MemoryStream, stream_pair
 from hexotica.node.bus_master import (
     DEFAULT_MARGIN,
-    MAX_REPLY_BYTES,
     BusMaster,
     SlaveUnreachable,
-    default_turnaround,
 )
 from hexotica.proto import (
     ALL_LEGS,
@@ -34,6 +32,7 @@ from hexotica.proto import (
     StopLeg,
     encode,
 )
+from hexotica.proto.wire import MAX_REPLY_BYTES, turnaround_s
 from hexotica.runtime import run_virtual
 from tests.node.master_rig import BAUD, MARGIN, Rig, on_bus
 
@@ -57,8 +56,8 @@ def test_the_longest_reply_is_snd_status_at_19_bytes_whatever_it_holds() -> None
 def test_the_reply_window_at_115200_baud_is_wire_times_plus_turnaround_plus_margin() -> None:
     a, _ = stream_pair()
     m = BusMaster(a, baud=BAUD)
-    assert m.turnaround == TURNAROUND == default_turnaround(BAUD)
-    assert default_turnaround(9600) == pytest.approx(3.5 * 10 / 9600)
+    assert m.turnaround == TURNAROUND == turnaround_s(BAUD)
+    assert turnaround_s(9600) == pytest.approx(3.5 * 10 / 9600)
     assert m.margin == DEFAULT_MARGIN
     move = len(encode(Frame(addr=1, seq=0, message=MoveLeg(0, 1, 100))))
     assert move == 13
@@ -94,7 +93,7 @@ def test_a_silent_slave_gets_the_same_frame_four_times_on_exact_deadlines() -> N
         assert st.slave(2).unreachable == 1
         assert not m.reachable(2)
 
-    on_bus(t)
+    on_bus(t, give_up=0)  # the old policy: give up after one request's attempts
 
 
 def test_a_lost_reply_is_retried_with_the_same_seq_and_the_slave_executes_once() -> None:
@@ -159,7 +158,7 @@ def test_an_unreachable_slave_fails_fast_until_it_answers_again() -> None:
         assert m.stats.slave(3).unreachable == 3
         assert await m.request(3, MoveLeg(0, 3, 90)) == Ack(Instruction.MOVE_LEG)
 
-    on_bus(t, retries=1)
+    on_bus(t, retries=1, give_up=0)
 
 
 def test_a_late_reply_to_the_last_copy_does_not_collide_with_the_next_request() -> None:
@@ -181,7 +180,7 @@ def test_a_late_reply_to_the_last_copy_does_not_collide_with_the_next_request() 
         (sent_next, _), = rig.line.requests(1)
         assert sent_next > late[0][0]
 
-    on_bus(t, retries=1)
+    on_bus(t, retries=1, give_up=0)
 
 
 def test_garbage_on_the_line_does_not_extend_the_deadline() -> None:
@@ -230,7 +229,7 @@ def test_garbage_on_the_line_does_not_extend_the_deadline() -> None:
             task.cancel()
             await asyncio.gather(task, return_exceptions=True)
 
-    on_bus(t)
+    on_bus(t, give_up=0)
 
 
 def test_own_echo_is_ignored_on_a_two_wire_line() -> None:
@@ -557,6 +556,7 @@ class Lossy:
 
 @given(st.lists(st.sampled_from(["ok", "lost request", "lost reply"]), max_size=6))
 def test_any_pattern_of_losses_ends_in_one_execution_or_unreachable(script: list[str]) -> None:
+    # the old policy (give_up=0): four attempts, then unreachable
     async def main() -> None:
         from hexotica.control import description
         from hexotica.node.slave import simulated_slave
@@ -566,7 +566,7 @@ def test_any_pattern_of_losses_ends_in_one_execution_or_unreachable(script: list
         serving = asyncio.create_task(node.serve())
         fates = (script + ["ok"] * 4)[:4]
         try:
-            async with BusMaster(a, baud=BAUD, margin=MARGIN, seq_start=0) as m:
+            async with BusMaster(a, baud=BAUD, margin=MARGIN, seq_start=0, give_up=0) as m:
                 if "ok" in fates:
                     reply = await m.request(1, MoveLeg(0, 2, 100))
                     assert reply == Ack(Instruction.MOVE_LEG)
