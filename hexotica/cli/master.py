@@ -33,7 +33,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Protocol
 
 from hexotica.cli import UsageError
-from hexotica.cli.options import add_loop_option, check_output, run_on_loop, write_output
+from hexotica.cli.options import (
+    add_loop_option,
+    check_output,
+    real,
+    run_on_loop,
+    write_output,
+)
 from hexotica.proto import ALPHA_MAX
 
 if TYPE_CHECKING:
@@ -83,7 +89,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--margin", type=float, metavar="S",
                         help="reply deadline allowance for USB/TCP latency (default 0.020)")
     parser.add_argument("--retries", type=int, default=3, metavar="N",
-                        help="retries before a slave is unreachable (default 3)")
+                        help="retries at least before a slave is unreachable (default 3)")
+    parser.add_argument("--give-up", type=real(0.0, 60.0), metavar="S",
+                        help="seconds a slave may stay silent before it is given up (default: "
+                        "the robot description's bus.give_up, 0.5; 0: after one request's "
+                        "1 + retries attempts)")
     parser.add_argument("--keep-slaves", action="store_true",
                         help="do not broadcast QUIT at the end")
     parser.add_argument("--json", type=Path, metavar="FILE",
@@ -256,8 +266,9 @@ async def _main(args: argparse.Namespace, desc: RobotDescription) -> int:
     baud = args.baud or desc.baud
     stream = open_serial(args.port, baud, rs485=args.rs485, echo=args.echo)
     margin = DEFAULT_MARGIN if args.margin is None else args.margin
+    give_up = desc.give_up if args.give_up is None else args.give_up
     bus = BusMaster(stream, baud=baud, margin=margin, retries=args.retries,
-                    turnaround=desc.turnaround_s(baud))
+                    turnaround=desc.turnaround_s(baud), give_up=give_up)
     err = sys.stderr
     how_long = (f"{args.seconds:g} s" if args.seconds is not None
                 else f"{args.steps or DEFAULT_STEPS} steps")

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from hexotica.cli import UsageError
-from hexotica.cli.options import check_output, write_output
+from hexotica.cli.options import check_output, real, write_output
 from hexotica.proto import ALPHA_MAX
 
 if TYPE_CHECKING:
@@ -58,6 +58,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="run in real time on the precise loop instead of virtual time")
     parser.add_argument("--faults", metavar="SPEC", default="",
                         help="bus faults, e.g. ber=1e-5,drop=1e-4,garbage=2 (see hexotica bus)")
+    parser.add_argument("--give-up", type=real(0.0, 60.0), metavar="S",
+                        help="seconds a slave may stay silent before the master gives it up "
+                        "(default: the robot description's bus.give_up, 0.5; 0: after one "
+                        "request's 4 attempts)")
     parser.add_argument("--plot", type=Path, default=Path("walk.png"), metavar="FILE",
                         help="the picture to write (default: walk.png)")
     parser.add_argument("--json", type=Path, metavar="FILE", help="write the summary as JSON")
@@ -80,7 +84,7 @@ def _config(args: argparse.Namespace) -> WalkConfig:
     check_output(args.plot, "--plot")
     check_output(args.json, "--json")
     return WalkConfig(gait=args.gait, seconds=args.seconds, alpha=args.alpha, speed=args.speed,
-                      seed=args.seed, faults=faults)
+                      seed=args.seed, faults=faults, give_up=args.give_up)
 
 
 def run(args: argparse.Namespace) -> int:

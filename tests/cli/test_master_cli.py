@@ -138,6 +138,7 @@ def test_the_walk_gaits_drive_the_slaves(gait: str) -> None:
         (["--seconds", "inf"], "--seconds must be a finite number > 0, got inf"),
         (["--seconds", "nan"], "--seconds must be a finite number > 0, got nan"),
         (["--alpha", "nan"], "--alpha must be within -3.1416..3.1416 rad, got nan"),
+        (["--give-up", "-0.5"], "--give-up: expected a finite number >= 0 and <= 60"),
     ],
 )
 def test_bad_command_lines_exit_2_saying_what_is_wrong(
@@ -155,8 +156,8 @@ def test_no_slave_on_the_line_is_one_line_and_exit_1(
     # loop:// hears only our own requests: no slave answers (on the real clock: two attempts
     # of about 3 ms each, nothing asserted about time)
     out = tmp_path / "stats.json"
-    argv = ["master", "--port", "loop://", "--retries", "1", "--margin", "0.001", "--json",
-            str(out)]
+    argv = ["master", "--port", "loop://", "--retries", "1", "--margin", "0.001", "--give-up",
+            "0", "--json", str(out)]
     assert cli.main(argv) == 1
     captured = capsys.readouterr()
     last = captured.err.strip().splitlines()[-1]

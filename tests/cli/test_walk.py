@@ -158,6 +158,8 @@ def test_without_matplotlib_the_walk_still_runs_and_says_why_there_is_no_picture
         (["--faults", "latency=nan"], "--faults: fault latency must be finite"),
         (["--gait", "crawl"], "--gait"),
         (["--seed", "x"], "--seed"),
+        (["--give-up", "-1"], "--give-up"),
+        (["--give-up", "nan"], "--give-up"),
     ],
 )
 def test_bad_options_exit_2(argv: list[str], complaint: str,
@@ -171,9 +173,10 @@ def test_bad_options_exit_2(argv: list[str], complaint: str,
 def test_a_slave_unreachable_during_setup_fails_the_walk_with_summary_picture_and_json(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    # 1% bit errors: the DIRN sent to each slave before the walk finds slave 2 unreachable
+    # 1% bit errors and the old give-up policy (--give-up 0: after one request's attempts):
+    # the DIRN sent to each slave before the walk finds one unreachable
     png, js = tmp_path / "w.png", tmp_path / "w.json"
-    argv = ["walk", "--gait", "ripple", "--seconds", "10", "--faults", "ber=1e-2",
+    argv = ["walk", "--gait", "ripple", "--seconds", "10", "--faults", "ber=1e-2", "--give-up", "0",
             "--plot", str(png), "--json", str(js)]
     assert main(argv) == 1
     out, err = capsys.readouterr()
