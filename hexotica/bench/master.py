@@ -119,7 +119,9 @@ async def _unreachable() -> dict[str, Any]:
     loop = asyncio.get_running_loop()
     bus = SimBus(BAUD)
     bus.attach("nobody")
-    m = BusMaster(bus.attach("master"), baud=BAUD, seq_start=0)
+    # give_up=0: the row times one request's four attempts (the silence window's timing is
+    # tested in tests/node/test_give_up.py and shown by ``hexotica bench faults``)
+    m = BusMaster(bus.attach("master"), baud=BAUD, seq_start=0, give_up=0)
     out: dict[str, Any] = {}
     async with m:
         for key in ("first", "marked"):

@@ -1,0 +1,322 @@
+"""Fault campaigns: many simulated walks per fault setting, in parallel, and what they show.
+
+Theory of operation
+-------------------
+A campaign is a list of :class:`Job` s, each one simulated walk (:class:`~hexotica.node.
+simulation.RobotSim` on virtual time, so a job replays exactly from its seed). :func:`run_job`
+is a plain top-level function of picklable arguments that returns a plain :class:`Outcome`, so
+the same jobs run in this process (``workers=0``), in worker processes
+(:class:`concurrent.futures.ProcessPoolExecutor`) or on a Dask distributed cluster
+(``dask=ADDRESS``, the optional ``hexotica[dask]`` extra): :func:`run_jobs`.
+
+Every setting is compared with the fault-free walk of the same seed and the same master policy
+(gait, seconds, give-up silence, margin: every field of the job but the faults), whose distance
+from the simulated feet is the baseline. :func:`summarise` reports per setting the distance
+relative to it (median, 5th percentile), the walks aborted (a failure: exit 1 of
+``hexotica walk``), the retries, and the exactly-once defects.
+
+The exactly-once check (:func:`exactly_once`) compares two independent counts of one walk, both
+keyed by the slave's address, the request's seq and the request itself:
+
+- the master's (:class:`~hexotica.node.bus_master.MasterStats`): the transactions whose first
+  copy it wrote (``sent``), and those the slave acknowledged (``acknowledged``: ACK, or
+  SND_STATUS for REQ_STATUS; a NAK acknowledges nothing);
+- the slave's (:class:`~hexotica.node.slave.SlaveStats` ``executions``): the requests it
+  executed, not answering from its seq cache.
+
+For every key, ``executed > sent`` is a command executed twice (or one the master never sent),
+and ``executed < acknowledged`` is a command acknowledged and not executed (the master was told
+"done" for something the slave never did: an ACK from a stale cache). ``executed`` between the
+two is fine: a transaction the master gave up (or abandoned) may or may not have been executed.
+A key recurs when a slave's seq wraps (every 256 requests to it), so the counts are compared,
+not matched one to one: a double execution and a lost execution of the same (seq, request) in
+one walk would cancel out. It takes two defects on one key, and any single one is reported.
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+import time
+from collections import Counter
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field, replace
+from typing import Any
+
+from hexotica.proto import Message
+
+#: examples of each kind of defect kept per walk
+EXAMPLES = 5
+
+Key = tuple[int, int, Message]
+
+
+@dataclass(frozen=True)
+class ExactlyOnce:
+    """The exactly-once check of one walk (see the module docstring)."""
+
+    #: transactions whose first copy the master wrote, and those acknowledged
+    sent: int = 0
+    acknowledged: int = 0
+    executed: int = 0
+    #: executions beyond the transactions sent (a command executed twice)
+    double: int = 0
+    #: acknowledged transactions the slave did not execute
+    acknowledged_not_executed: int = 0
+    #: executed but not acknowledged (given up, or abandoned): allowed
+    executed_not_acknowledged: int = 0
+    examples: tuple[str, ...] = ()
+
+    @property
+    def defects(self) -> int:
+        return self.double + self.acknowledged_not_executed
+
+    def __add__(self, other: ExactlyOnce) -> ExactlyOnce:
+        return ExactlyOnce(
+            self.sent + other.sent,
+            self.acknowledged + other.acknowledged,
+            self.executed + other.executed,
+            self.double + other.double,
+            self.acknowledged_not_executed + other.acknowledged_not_executed,
+            self.executed_not_acknowledged + other.executed_not_acknowledged,
+            (self.examples + other.examples)[:EXAMPLES],
+        )
+
+
+def exactly_once(
+    sent: Mapping[Key, int],
+    acknowledged: Mapping[Key, int],
+    executions: Mapping[int, Mapping[tuple[int, Message], int]],
+) -> ExactlyOnce:
+    """Compare the master's counts with the slaves' (``executions`` by address)."""
+    executed: Counter[Key] = Counter()
+    for addr, counts in executions.items():
+        for (seq, message), n in counts.items():
+            executed[addr, seq, message] += n
+    double = lost = extra = 0
+    examples: list[str] = []
+    for key in sorted(set(sent) | set(acknowledged) | set(executed), key=repr):
+        s, a, e = sent.get(key, 0), acknowledged.get(key, 0), executed.get(key, 0)
+        addr, seq, message = key
+        if e > s:
+            double += e - s
+            examples.append(f"slave {addr} executed {message!r} seq {seq} {e} times, "
+                            f"sent {s}")
+        if e < a:
+            lost += a - e
+            examples.append(f"slave {addr} acknowledged {message!r} seq {seq} {a} times, "
+                            f"executed {e}")
+        extra += max(0, min(e, s) - a)
+    return ExactlyOnce(
+        sent=sum(sent.values()),
+        acknowledged=sum(acknowledged.values()),
+        executed=sum(executed.values()),
+        double=double,
+        acknowledged_not_executed=lost,
+        executed_not_acknowledged=extra,
+        examples=tuple(examples[:EXAMPLES]),
+    )
+
+
+@dataclass(frozen=True)
+class Job:
+    """One simulated walk of a campaign; the fields are :class:`~hexotica.node.simulation.
+    WalkConfig`'s (``faults`` as ``hexotica walk --faults`` spells it; ``give_up`` None: the
+    description's), and ``robot`` the description file (None: the packaged one)."""
+
+    faults: str
+    seed: int
+    seconds: float = 20.0
+    gait: str = "tripod"
+    give_up: float | None = None
+    margin: float | None = None  # None: the simulation's default (SIM_MARGIN)
+    robot: str | None = None
+
+    @property
+    def policy(self) -> Job:
+        """The job without its faults: the key of its fault-free baseline."""
+        return replace(self, faults="")
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What one walk showed (plain values: it crosses process and network boundaries)."""
+
+    job: Job
+    plant_distance_m: float
+    distance_m: float
+    failure: str | None
+    steps: int
+    transactions: int
+    retries: int
+    timeouts: int
+    unreachable: int
+    longest_silence_s: float
+    reply_margin_s: float
+    give_up_s: float
+    check: ExactlyOnce
+    wall_seconds: float
+
+    @property
+    def aborted(self) -> bool:
+        return self.failure is not None
+
+
+def run_job(job: Job) -> Outcome:
+    """Walk ``job`` on virtual time in this process and check it (see the module docstring)."""
+    from hexotica.control import description
+    from hexotica.devices import BusFaults
+    from hexotica.node.simulation import SIM_MARGIN, RobotSim, WalkConfig
+    from hexotica.runtime import run_virtual
+
+    desc = description.load(job.robot)
+    margin = SIM_MARGIN if job.margin is None else job.margin
+    cfg = WalkConfig(gait=job.gait, seconds=job.seconds, seed=job.seed,
+                     faults=BusFaults.parse(job.faults), give_up=job.give_up, margin=margin)
+    wall0 = time.perf_counter()
+    result = run_virtual(RobotSim(desc, cfg).run())
+    s, ms = result.summary(), result.master
+    return Outcome(
+        job=job,
+        plant_distance_m=float(s["plant_distance_m"]),  # type: ignore[arg-type]
+        distance_m=float(s["distance_m"]),  # type: ignore[arg-type]
+        failure=result.failure,
+        steps=int(s["steps"]),  # type: ignore[call-overload]
+        transactions=ms.requests,
+        retries=ms.retries,
+        timeouts=ms.timeouts,
+        unreachable=ms.unreachable,
+        longest_silence_s=max((c.longest_silence for c in ms.per_slave.values()), default=0.0),
+        reply_margin_s=margin,
+        give_up_s=float(s["give_up_s"]),  # type: ignore[arg-type]
+        check=exactly_once(ms.sent, ms.acknowledged, result.executions),
+        wall_seconds=time.perf_counter() - wall0,
+    )
+
+
+def campaign(
+    faults: Sequence[str], seeds: Iterable[int], **common: Any
+) -> list[Job]:
+    """The jobs of a campaign: every setting of ``faults`` and the fault-free baseline (first),
+    for every seed; ``common`` are the other :class:`Job` fields."""
+    settings = ["", *(f for f in faults if f.strip())]
+    return [Job(faults=f, seed=seed, **common) for seed in seeds for f in dict.fromkeys(settings)]
+
+
+def run_jobs(
+    jobs: Sequence[Job],
+    *,
+    workers: int = 0,
+    dask: str | None = None,
+    progress: Callable[[Outcome], None] | None = None,
+    run: Callable[[Job], Outcome] = run_job,
+) -> list[Outcome]:
+    """Run ``jobs``: in this process (``workers=0``), in ``workers`` worker processes, or on the
+    Dask scheduler at ``dask``. ``progress`` is called with each outcome as it comes; the
+    result is in the order of ``jobs``. An exception in a job propagates."""
+    if workers < 0:
+        raise ValueError(f"workers must not be negative, got {workers}")
+    out: dict[int, Outcome] = {}
+
+    def done(i: int, outcome: Outcome) -> None:
+        out[i] = outcome
+        if progress is not None:
+            progress(outcome)
+
+    if dask is not None:
+        # the optional extra (hexotica[dask]); untyped, so held as Any
+        dist: Any = importlib.import_module("distributed")
+        with dist.Client(dask) as client:
+            futures = client.map(run, list(jobs), pure=False)
+            index = {f.key: i for i, f in enumerate(futures)}
+            for fut in dist.as_completed(futures):
+                done(index[fut.key], fut.result())
+    elif workers == 0:
+        for i, job in enumerate(jobs):
+            done(i, run(job))
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            pending = {pool.submit(run, job): i for i, job in enumerate(jobs)}
+            for fut in as_completed(pending):
+                done(pending[fut], fut.result())
+    return [out[i] for i in range(len(jobs))]
+
+
+@dataclass
+class SettingReport:
+    """One fault setting of a campaign (distances relative to the same seeds' baselines)."""
+
+    faults: str
+    walks: int
+    median_relative: float
+    p5_relative: float
+    aborted: int
+    retries_median: float
+    retries_total: int
+    longest_silence_s: float
+    check: ExactlyOnce
+    relative: list[float] = field(default_factory=list)
+    failures: list[str] = field(default_factory=list)
+
+    def as_json(self) -> dict[str, Any]:
+        doc = asdict(self)
+        doc["check"] = {**asdict(self.check), "defects": self.check.defects}
+        doc["failures"] = self.failures[:EXAMPLES]
+        return doc
+
+
+def percentile(values: Sequence[float], q: float) -> float:
+    """The ``q``-th percentile (0..100), linear between the closest ranks; nan when empty."""
+    if not values:
+        return math.nan
+    xs = sorted(values)
+    k = (len(xs) - 1) * q / 100.0
+    lo = math.floor(k)
+    hi = min(lo + 1, len(xs) - 1)
+    return xs[lo] + (xs[hi] - xs[lo]) * (k - lo)
+
+
+def summarise(outcomes: Sequence[Outcome]) -> list[SettingReport]:
+    """Per fault setting (in the order they first appear), against each walk's baseline: the
+    fault-free outcome of the same :attr:`Job.policy` (absent: the relative distance is nan)."""
+    base = {o.job.policy: o.plant_distance_m for o in outcomes if o.job.faults == ""}
+    groups: dict[str, list[Outcome]] = {}
+    for o in outcomes:
+        groups.setdefault(o.job.faults, []).append(o)
+    reports = []
+    for faults, group in groups.items():
+        rel = []
+        for o in group:
+            b = base.get(o.job.policy)
+            rel.append(o.plant_distance_m / b if b else math.nan)
+        retries = [o.retries for o in group]
+        check = sum((o.check for o in group), ExactlyOnce())
+        reports.append(SettingReport(
+            faults=faults or "none",
+            walks=len(group),
+            median_relative=percentile(rel, 50),
+            p5_relative=percentile(rel, 5),
+            aborted=sum(o.aborted for o in group),
+            retries_median=percentile(retries, 50),
+            retries_total=sum(retries),
+            longest_silence_s=max(o.longest_silence_s for o in group),
+            check=check,
+            relative=rel,
+            failures=[f"seed {o.job.seed}: {o.failure}" for o in group if o.failure],
+        ))
+    return reports
+
+
+__all__ = [
+    "ExactlyOnce",
+    "Job",
+    "Outcome",
+    "SettingReport",
+    "campaign",
+    "exactly_once",
+    "percentile",
+    "run_job",
+    "run_jobs",
+    "summarise",
+]
