@@ -311,6 +311,7 @@ def summarise(outcomes: Sequence[Outcome]) -> list[SettingReport]:
 __all__ = [
     "ExactlyOnce",
     "Job",
+    "Key",
     "Outcome",
     "SettingReport",
     "campaign",

@@ -120,11 +120,11 @@ def test_two_tasks_requesting_one_slave_keep_exactly_once() -> None:
         rig.links[1].mute = 1  # the first reply is lost: the first request is retried
         first, second = MoveLeg(0, 1, 100), MoveLeg(1, 2, 90)
         replies = await asyncio.gather(m.request(1, first), m.request(1, second))
-        assert replies == [Ack(Instruction.MOVE_LEG)] * 2
+        assert list(replies) == [Ack(Instruction.MOVE_LEG)] * 2
         node = rig.nodes[1]
         assert node.stats.executed == 2
-        assert node.stats.executions == {(0, first): 1, (1, second): 1}
-        assert m.stats.sent == {(1, 0, first): 1, (1, 1, second): 1}
+        assert dict(node.stats.executions) == {(0, first): 1, (1, second): 1}
+        assert dict(m.stats.sent) == {(1, 0, first): 1, (1, 1, second): 1}
         assert m.stats.acknowledged == m.stats.sent
 
     on_bus(t, give_up=WINDOW)

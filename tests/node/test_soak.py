@@ -10,6 +10,7 @@ from hexotica.node.slave import SlaveNode
 from hexotica.node.soak import (
     ExactlyOnce,
     Job,
+    Key,
     Outcome,
     campaign,
     exactly_once,
@@ -24,14 +25,14 @@ MOVE, STATUS = MoveLeg(0, 1, 100), ReqStatus(0)
 
 
 def test_the_check_passes_matching_counts_also_when_a_seq_wraps() -> None:
-    sent = {(1, 5, MOVE): 2, (1, 6, STATUS): 1}
+    sent: dict[Key, int] = {(1, 5, MOVE): 2, (1, 6, STATUS): 1}
     check = exactly_once(sent, dict(sent), {1: {(5, MOVE): 2, (6, STATUS): 1}})
     assert check.defects == 0
     assert (check.sent, check.acknowledged, check.executed) == (3, 3, 3)
 
 
 def test_the_check_flags_a_command_executed_twice() -> None:
-    sent = {(1, 5, MOVE): 1}
+    sent: dict[Key, int] = {(1, 5, MOVE): 1}
     check = exactly_once(sent, sent, {1: {(5, MOVE): 2}})
     assert check.double == 1
     assert check.defects == 1
@@ -40,7 +41,7 @@ def test_the_check_flags_a_command_executed_twice() -> None:
 
 
 def test_the_check_flags_a_command_acknowledged_and_not_executed() -> None:
-    sent = {(2, 9, MOVE): 1, (2, 10, STATUS): 1}
+    sent: dict[Key, int] = {(2, 9, MOVE): 1, (2, 10, STATUS): 1}
     check = exactly_once(sent, sent, {2: {(10, STATUS): 1}})
     assert check.acknowledged_not_executed == 1
     assert check.double == 0
@@ -48,7 +49,7 @@ def test_the_check_flags_a_command_acknowledged_and_not_executed() -> None:
 
 
 def test_a_given_up_command_may_have_been_executed_without_a_defect() -> None:
-    sent = {(3, 1, MOVE): 1}
+    sent: dict[Key, int] = {(3, 1, MOVE): 1}
     check = exactly_once(sent, {}, {3: {(1, MOVE): 1}})
     assert check.defects == 0
     assert check.executed_not_acknowledged == 1

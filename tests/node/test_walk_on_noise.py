@@ -1,0 +1,34 @@
+from hexotica.control import description
+from hexotica.devices import BusFaults
+from hexotica.node.simulation import SIM_MARGIN, RobotSim, WalkConfig, WalkResult
+from hexotica.runtime import run_virtual
+
+
+def _walk(give_up: float | None = None) -> WalkResult:
+    cfg = WalkConfig(seconds=3.0, faults=BusFaults(garbage=500), give_up=give_up)
+    return run_virtual(RobotSim(description.load(), cfg).run())
+
+
+def test_the_simulated_walk_states_its_margin_and_give_up_silence() -> None:
+    s = run_virtual(RobotSim(description.load(), WalkConfig(seconds=0.5)).run()).summary()
+    assert s["reply_margin_s"] == SIM_MARGIN == 0.002
+    assert s["give_up_s"] == description.load().give_up == 0.5
+
+
+def test_a_walk_on_a_noisy_line_goes_on_where_the_old_give_up_rule_ended_it() -> None:
+    old = _walk(give_up=0.0)
+    assert old.failure is not None
+    assert "did not answer" in old.failure
+    new = _walk()
+    assert new.failure is None
+    assert new.summary()["unreachable"] == 0
+    assert new.plant_distance() > 0.5 * _fault_free()
+    # every slave's executions match what the master had acknowledged
+    acked = {(a, q, m): n for (a, q, m), n in new.master.acknowledged.items()}
+    executed = {(a, q, m): n for a, c in new.executions.items() for (q, m), n in c.items()}
+    assert acked == executed
+
+
+def _fault_free() -> float:
+    cfg = WalkConfig(seconds=3.0)
+    return run_virtual(RobotSim(description.load(), cfg).run()).plant_distance()
