@@ -114,8 +114,8 @@ def rows_of(outcomes: list[Outcome], settings: list[str], seeds: int) -> list[di
 
 def _cell(r: dict[str, Any]) -> str:
     share = r["share"]
-    lo, hi = min(share) * 100, max(share) * 100
-    text = f"{lo:.0f}%" if round(lo) == round(hi) else f"{lo:.0f}-{hi:.0f}%"
+    lo, hi = round(min(share) * 100), round(max(share) * 100)  # ints: no "-0%"
+    text = f"{lo}%" if lo == hi else f"{lo}-{hi}%"
     return text + (f" [red]{r['aborted']} exit 1" if r["aborted"] else "")
 
 

@@ -32,3 +32,23 @@ def test_a_walk_on_a_noisy_line_goes_on_where_the_old_give_up_rule_ended_it() ->
 def _fault_free() -> float:
     cfg = WalkConfig(seconds=3.0)
     return run_virtual(RobotSim(description.load(), cfg).run()).plant_distance()
+
+
+def test_a_slave_that_is_really_gone_ends_the_walk_within_the_window_naming_it() -> None:
+    sim = RobotSim(description.load(), WalkConfig(seconds=10.0))
+    gone_at = 2.0
+
+    def cut(s: RobotSim) -> None:
+        if s.elapsed >= gone_at and s.bus is not None and "slave2" in s.bus.drops:
+            s.bus.silence("slave2")
+
+    result = run_virtual(sim.run(cut))
+    assert result.failure is not None
+    assert result.failure.startswith("slave 2 leg ")
+    assert "s of silence; marked unreachable" in result.failure
+    # given up after the window of silence, which began at the first unanswered request
+    # (the tripod may ask another slave's legs for up to a phase before it asks slave 2's)
+    assert result.sim_seconds >= gone_at + 0.5
+    assert result.sim_seconds <= gone_at + 0.1 + 0.5 + result.gait.nominal_phase
+    # then every leg was told to stop (a broadcast: slave 2 cannot answer)
+    assert result.master.broadcasts >= 1
