@@ -635,11 +635,11 @@ class BusMaster:
         loop = asyncio.get_running_loop()
         self._stops += 1
         flight = self._inflight
-        if flight is not None and not flight.future.done():
-            if self._abandoned is not None and self._abandoned[0] is flight.future:
-                flight.future.cancel()  # nobody waits for it any more
-            else:  # the request's own task waits for it: it raises at once
-                flight.future.set_exception(EmergencyStopped("emergency stop during the request"))
+        abandoned = None if self._abandoned is None else self._abandoned[0]
+        if flight is not None and not flight.future.done() and flight.future is not abandoned:
+            # the request's own task waits for it: it raises at once (an abandoned one is left
+            # to :meth:`_settle`, which the next request runs to keep off its reply)
+            flight.future.set_exception(EmergencyStopped("emergency stop during the request"))
         period = self.emergency_period
         written = 0
         with contextlib.suppress(TimeoutError, LinkClosed, OSError):

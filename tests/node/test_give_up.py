@@ -193,3 +193,18 @@ def test_give_up_must_be_finite_and_not_negative() -> None:
     for bad in (-1.0, float("nan"), float("inf")):
         with pytest.raises(ValueError, match="give_up"):
             BusMaster(a, baud=115200, give_up=bad)
+
+
+def test_emergency_stop_after_a_cancelled_request_leaves_the_next_one_working() -> None:
+    async def t(rig: Rig) -> None:
+        m = rig.master
+        rig.silence(2)
+        walking = asyncio.create_task(m.request(2, MoveLeg(0, 1, 100)))
+        await asyncio.sleep(0.001)  # its first copy is on the line
+        walking.cancel()
+        await asyncio.gather(walking, return_exceptions=True)
+        assert await m.emergency_stop(copies=2) == 2
+        rig.silence(2, False)
+        assert await m.request(2, ReqStatus(0))  # waits out the abandoned one, then answers
+
+    on_bus(t, give_up=WINDOW)
