@@ -1,0 +1,172 @@
+"""What the robot reports about itself: poses, commands, snapshots, bus transactions.
+
+Every type here is a frozen value, in the public frames of ROS REP 103 (the body frame of
+:mod:`hexotica.control.body`: x forward, y left, z up; angles counter-clockwise; metres,
+radians, seconds). Times count from the robot's start, on its loop's clock (virtual time in a
+simulation). :func:`as_dict` turns any of them into plain JSON-ready data (for the live view,
+recordings and ``--json``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from hexotica.proto import ErrorRecord, Message
+
+Vec3 = tuple[float, float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class Pose:
+    """Where the body is in the frame it started in: ``x`` forward, ``y`` left (m),
+    ``heading`` counter-clockwise (rad, in [-pi, pi))."""
+
+    x: float = 0.0
+    y: float = 0.0
+    heading: float = 0.0
+
+    def __str__(self) -> str:
+        return (f"Pose(x={self.x:+.4f} m, y={self.y:+.4f} m, "
+                f"heading={math.degrees(self.heading):+.2f} deg)")
+
+
+@dataclass(frozen=True, slots=True)
+class Twist:
+    """A body velocity: ``vx`` forward, ``vy`` left (m/s), ``wz`` counter-clockwise (rad/s)."""
+
+    vx: float = 0.0
+    vy: float = 0.0
+    wz: float = 0.0
+
+    @property
+    def is_zero(self) -> bool:
+        return self.vx == 0.0 and self.vy == 0.0 and self.wz == 0.0
+
+
+class LegPhase(enum.Enum):
+    """What a leg is doing, as the master's gait knows it."""
+
+    #: not yet placed by a gait
+    IDLE = "idle"
+    #: on the ground (pushing, or standing at touch-down or lift-off)
+    STANCE = "stance"
+    #: in the air
+    SWING = "swing"
+    #: taken out of service (a FATAL error, or ``Robot.disable_leg``), held clear of the ground
+    LIFTED = "lifted"
+
+
+@dataclass(frozen=True, slots=True)
+class LegSnapshot:
+    """One leg as the master sees it."""
+
+    name: str  # "FRONT RIGHT"
+    slave: int
+    leg: int  # local leg number on its slave
+    via: int | None  # the via point last sent
+    phase: LegPhase
+    in_position: bool  # reported being at ``via``
+    alpha: float  # direction of travel last sent (rad)
+    speed: int  # foot speed of the last move (mm/s)
+    error: ErrorRecord  # the last error it reported (NONE if none)
+    enabled: bool = True
+
+
+@dataclass(frozen=True, slots=True)
+class JointSample:
+    """One simulated joint: reference and measured angle (rad), measured velocity (rad/s), the
+    last motor command word (0..255)."""
+
+    name: str  # "FRONT RIGHT coxa"
+    commanded: float
+    measured: float
+    velocity: float
+    motor_word: int
+
+
+@dataclass(frozen=True, slots=True)
+class SimTruth:
+    """What only a simulation knows: where the feet and the body really are."""
+
+    pose: Pose  # the body, from the simulated feet
+    feet: tuple[Vec3, ...]  # true foot positions, body frame, in leg order
+    on_ground: tuple[bool, ...]
+    joints: tuple[JointSample, ...]  # 3 per leg, in leg order: coxa, femur, tibia
+    stability_margin: float  # m; negative: the body would have tipped over
+
+
+@dataclass(frozen=True, slots=True)
+class BusFigures:
+    """The master's transaction counters so far."""
+
+    requests: int = 0
+    replies: int = 0
+    retries: int = 0
+    timeouts: int = 0
+    naks: int = 0
+    unreachable: int = 0
+    broadcasts: int = 0
+    rtt_p50_ms: float | None = None
+    rtt_p99_ms: float | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class Snapshot:
+    """The robot at one instant (``Robot.telemetry()`` yields one per gait tick)."""
+
+    t: float
+    gait: str
+    walking: bool
+    command: Twist
+    speed: float  # the gait's stance speed scale (mm/s)
+    steps: int
+    cycles: int
+    pose: Pose  # odometry
+    legs: tuple[LegSnapshot, ...]
+    hips: tuple[Vec3, ...]  # body frame, leg order
+    feet_commanded: tuple[Vec3, ...]  # the via point each leg was last sent, body frame
+    bus: BusFigures
+    lateness_p99_ms: float | None = None  # the gait handler's wake-up lateness
+    sim: SimTruth | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class Transaction:
+    """One bus transaction as the master saw it: the request, the reply (None: no answer
+    after every attempt), how many copies were sent, and the round trip (s, first write to
+    reply; nan without one)."""
+
+    t: float
+    addr: int
+    request: Message
+    reply: Message | None
+    attempts: int
+    rtt: float
+
+
+def as_dict(value: Any) -> Any:
+    """Plain data (dicts, lists, numbers, strings, None) for any telemetry value: dataclasses
+    become dicts by field, enums their value, messages ``{"type": name, ...fields}``; non-finite
+    floats become None (JSON has no NaN)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, enum.Enum):
+        return value.value if not isinstance(value, int) else int(value)
+    if isinstance(value, ErrorRecord):
+        return {"severity": value.severity.name, "num": int(value.num), "leg": int(value.leg),
+                "angle": int(value.angle), "new": bool(value.new)}
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        out = {f.name: as_dict(getattr(value, f.name)) for f in dataclasses.fields(value)
+               if not f.name.startswith("_")}
+        if isinstance(value, Message):
+            out = {"type": type(value).__name__, **out}
+        return out
+    if isinstance(value, list | tuple):
+        return [as_dict(v) for v in value]
+    if isinstance(value, dict):
+        return {str(k): as_dict(v) for k, v in value.items()}
+    return value
