@@ -13,7 +13,7 @@ fastest foot stays under 255 mm/s); "faster" and "slower" scale the whole twist.
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 from hexotica.node.telemetry import Twist
 
@@ -73,7 +73,7 @@ class Command:
     "stop" or "quit"."""
 
     kind: str
-    twist: Twist = Twist()
+    twist: Twist = field(default_factory=Twist)
     gait: str = ""
 
 
@@ -85,7 +85,7 @@ def _clamp(x: float, limit: float) -> float:
 class Teleop:
     """The operator's current command; :meth:`act` applies one action to it."""
 
-    twist: Twist = Twist()
+    twist: Twist = field(default_factory=Twist)
     gait: str = "tripod"
 
     def act(self, action: Action) -> Command:
