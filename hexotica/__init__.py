@@ -11,3 +11,31 @@ Layers, imports pointing downward only::
 """
 
 __version__ = "0.1.0"
+
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from hexotica.node.robot import Robot, RobotFailed, simulated_robot
+    from hexotica.node.telemetry import Pose, Snapshot, Twist
+
+#: the public API, imported on first use so that ``import hexotica`` (and the command line's
+#: ``--help``) stays light
+_EXPORTS = {
+    "Robot": "hexotica.node.robot",
+    "RobotFailed": "hexotica.node.robot",
+    "simulated_robot": "hexotica.node.robot",
+    "Pose": "hexotica.node.telemetry",
+    "Twist": "hexotica.node.telemetry",
+    "Snapshot": "hexotica.node.telemetry",
+}
+
+__all__ = ["Pose", "Robot", "RobotFailed", "Snapshot", "Twist", "__version__", "simulated_robot"]
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'hexotica' has no attribute {name!r}")
+    import importlib
+
+    return getattr(importlib.import_module(module), name)

@@ -35,10 +35,14 @@ HELP = "walk the simulated robot: bus, slaves, master and a gait in one process"
 NO_MATPLOTLIB = "matplotlib is not installed: pip install 'hexotica[plots]'"
 #: longest walk the command accepts (simulated seconds); the picture keeps every sample
 MAX_SECONDS = 3600.0
+#: the largest --turn (rad/s): the outer feet would need more than the wire's 255 mm/s
+MAX_TURN = 1.0
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--gait", choices=("tripod", "ripple"), default="tripod",
+    from hexotica.control.gaits import WALKING_GAITS
+
+    parser.add_argument("--gait", choices=WALKING_GAITS, default="tripod",
                         help="the gait (default: tripod)")
     parser.add_argument("--seconds", type=float, default=10.0, metavar="S",
                         help="simulated seconds to walk (default: 10)")
@@ -49,6 +53,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--speed", type=float, metavar="MM_S",
                         help="stance foot speed = nominal body speed, mm/s (default: "
                         + ", ".join(f"{g} {v:g}" for g, v in DEFAULT_SPEED.items()) + ")")
+    parser.add_argument("--turn", type=float, default=0.0, metavar="RAD_S",
+                        help="turn while walking, rad/s counter-clockwise (0: straight); with "
+                        "--speed 0 it turns in place")
     parser.add_argument("--robot", type=Path, metavar="FILE",
                         help="robot description (default: the packaged one)")
     parser.add_argument("--seed", type=int, default=0, metavar="N",
@@ -70,8 +77,13 @@ def _config(args: argparse.Namespace) -> WalkConfig:
         raise UsageError(f"--seconds must be in (0, {MAX_SECONDS:g}], got {args.seconds}")
     if not (math.isfinite(args.alpha) and abs(args.alpha) <= 3.1416):
         raise UsageError(f"--alpha must be within -3.1416..3.1416 rad, got {args.alpha}")
-    if args.speed is not None and not (math.isfinite(args.speed) and 1 <= args.speed <= 255):
-        raise UsageError(f"--speed must be 1..255 mm/s, got {args.speed}")
+    turning = math.isfinite(args.turn) and args.turn != 0
+    if args.speed is not None and not (math.isfinite(args.speed) and (
+            1 <= args.speed <= 255 or (turning and args.speed == 0))):
+        raise UsageError(f"--speed must be 1..255 mm/s (or 0 with --turn), got {args.speed}")
+    if not (math.isfinite(args.turn) and abs(args.turn) <= MAX_TURN):
+        raise UsageError(f"--turn must be within -{MAX_TURN:g}..{MAX_TURN:g} rad/s, "
+                         f"got {args.turn}")
     try:
         faults = BusFaults.parse(args.faults)
     except ValueError as exc:
@@ -79,7 +91,7 @@ def _config(args: argparse.Namespace) -> WalkConfig:
     check_output(args.plot, "--plot")
     check_output(args.json, "--json")
     return WalkConfig(gait=args.gait, seconds=args.seconds, alpha=args.alpha, speed=args.speed,
-                      seed=args.seed, faults=faults)
+                      seed=args.seed, faults=faults, turn=args.turn)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -160,10 +172,21 @@ def print_summary(result: WalkResult, console: object, *, realtime: bool = False
                           f"wall ({speedup:.1f}x real time, {clock})")
     table.add_row("gait", f"{s['steps']} steps (phases), {s['cycles']} full cycles, "
                           f"{s['handler_calls']} handler calls; stance "
-                          f"{result.config.stance_speed:g} mm/s, alpha {result.config.alpha:+.3f}")
-    table.add_row("distance", f"{result.distance * 100:.1f} cm odometry (stance strokes the "
-                              f"master saw, rigid body over the feet on the ground); "
+                          f"{result.config.stance_speed:g} mm/s, alpha {result.config.alpha:+.3f}"
+                          + (f", turn {result.config.turn:+.3f} rad/s" if result.config.turn
+                             else ""))
+    odo, feet = result.pose, result.plant_pose
+    table.add_row("distance", f"{result.distance * 100:.1f} cm odometry (the stance strokes the "
+                              f"master commanded, rigid body over the feet on the ground); "
                               f"{result.plant_distance() * 100:.1f} cm from the simulated feet")
+    table.add_row("pose", f"odometry x {odo.x * 100:+.1f} cm, y {odo.y * 100:+.1f} cm, heading "
+                          f"{math.degrees(odo.heading):+.1f} deg; simulated feet x "
+                          f"{feet.x * 100:+.1f} cm, y {feet.y * 100:+.1f} cm, heading "
+                          f"{math.degrees(feet.heading):+.1f} deg (REP 103: x forward, y left)")
+    margin = result.min_stability_margin
+    table.add_row("stability", "never stood up" if math.isnan(margin) else
+                  f"min static margin {margin * 100:.1f} cm"
+                  + (" [red](negative: it would have fallen)" if margin < 0 else ""))
     table.add_row("bus", f"{bus.utilisation * 100:.1f}% utilised at {result.desc.baud} baud, "
                          f"{s['transactions']} transactions + {s['broadcasts']} broadcasts, "
                          f"round trip p50 {s['rtt_p50_ms']} ms p99 {s['rtt_p99_ms']} ms")

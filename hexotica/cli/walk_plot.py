@@ -109,17 +109,25 @@ def write_plot(result: WalkResult, path: str | Path) -> Path:
     ax.set_title("top view: body, hips and foot tracks", fontsize=10)
     ax.set_aspect("equal", adjustable="datalim")
 
-    # -- distance ---------------------------------------------------------------------------
+    # -- the body's track ------------------------------------------------------------------
     ax = fig.add_subplot(grid[1, 2])
-    odo = result.gait.log.odometry_series(result.stroke, result.sim_seconds)
-    ax.plot([t for t, _ in odo], [d * 100 for _, d in odo], label="odometry (master)")
-    plant = result.plant_series()
-    ax.plot([t for t, _ in plant], [d * 100 for _, d in plant], "--",
+    odo = result.poses
+    ax.plot([p[1] * 100 for p in odo], [p[2] * 100 for p in odo], label="odometry (master)")
+    feet = result.observation.poses
+    ax.plot([p[1] * 100 for p in feet], [p[2] * 100 for p in feet], "--",
             label="from the simulated feet")
-    ax.set_xlabel("simulated time (s)")
-    ax.set_ylabel("body distance along alpha (cm)")
-    ax.set_title("distance walked", fontsize=10)
-    ax.legend(fontsize=8, loc="upper left")
+    for poses, style in ((odo, "C0"), (feet, "C1")):
+        if poses:
+            _, px, py, ph = poses[-1]
+            ax.annotate("", xy=(px * 100 + 3 * math.cos(ph), py * 100 + 3 * math.sin(ph)),
+                        xytext=(px * 100, py * 100),
+                        arrowprops={"arrowstyle": "->", "lw": 1.5, "color": style})
+    ax.set_xlabel("x, forward at the start (cm)")
+    ax.set_ylabel("y, left at the start (cm)")
+    ax.set_title(f"body track: {result.distance * 100:.1f} cm, heading "
+                 f"{math.degrees(result.pose.heading):+.0f} deg", fontsize=10)
+    ax.legend(fontsize=8, loc="best")
+    ax.set_aspect("equal", adjustable="datalim")
     ax.grid(alpha=0.3)
 
     path.parent.mkdir(parents=True, exist_ok=True)

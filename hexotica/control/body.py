@@ -69,6 +69,19 @@ def stance_centre(desc: RobotDescription, ident: LegId) -> Vec3:
     return to_body(desc, ident, mean)
 
 
+def via_point(desc: RobotDescription, ident: LegId, via: int, alpha: float) -> Vec3:
+    """Via point ``via`` of leg ``ident`` turned for direction of travel ``alpha`` (as the slave
+    turns it, :meth:`~hexotica.control.leg.Leg.adjust_via_points`), in the body frame."""
+    pts = desc.leg.via_points
+    n = len(pts)
+    ox, oy = sum(p[0] for p in pts) / n, sum(p[1] for p in pts) / n
+    a = alpha if ident.side is Side.RIGHT else -alpha
+    c, s = math.cos(a), math.sin(a)
+    x, y, z = pts[via]
+    turned = (ox + c * (x - ox) - s * (y - oy), oy + s * (x - ox) + c * (y - oy), z)
+    return to_body(desc, ident, turned)
+
+
 def wrap(angle: float) -> float:
     """``angle`` wrapped into [-pi, pi)."""
     return (angle + math.pi) % (2.0 * math.pi) - math.pi

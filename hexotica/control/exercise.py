@@ -1,81 +1,76 @@
 """The exercise: every leg through its four via points together, one via point per step.
 
 Not a gait (the body does not walk: all feet lift at once); a bring-up and test routine for a
-robot whose slaves run elsewhere, driven like a gait by the master's main loop, over
-:class:`~hexotica.control.leg_info.LegInfo` objects only. One call of :meth:`Exercise.step`
-is one handler call (the seed's ``tripod_handler`` shape): it either commands the next via
+robot on a stand, whose slaves run elsewhere, driven like a gait by the master's main loop
+(``hexotica master --gait exercise``). One call of the handler either commands the next via
 point to every leg or checks, with ``leg_info_chk_pos`` (crash recovery included), which legs
-have got there. A step is complete when every leg has.
+have got there; a step is complete when every leg has.
 
-A STOP error reported by a leg is resumed (``LegInfo.resume``: the next move clears a
-reported STOP) up to ``max_resumes`` times per leg over the run; a FATAL error, a NAK or an
-unreachable slave ends the exercise with the leg's :class:`LegFault`.
+A STOP error reported by a leg is resumed (the next move clears a reported STOP), as in every
+gait (:meth:`~hexotica.control.gait.GaitBase.poll`); a FATAL error, a NAK or an unreachable
+slave ends the exercise with the leg's :class:`~hexotica.control.leg_info.LegFault`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Sequence
 
-from hexotica.control.leg_info import LegErrorLatched, LegFault, LegInfo
-from hexotica.proto import Severity
+from hexotica.control.gait import GaitBase, LegProxy, Paths, foot_speed
 
 #: via points visited in order (0 touch-down ahead, 1 lift-off behind, 2 raised behind, 3 ahead)
 ORDER = (0, 1, 2, 3)
+#: the foot speed (mm/s) unless told otherwise
+DEFAULT_SPEED = 50.0
 
 
-class Exercise:
+class Exercise(GaitBase):
     """Move every leg through the via points in :data:`ORDER`, at ``speed`` mm/s."""
 
     name = "exercise"
+    phases_per_cycle = len(ORDER)
 
-    def __init__(self, legs: Iterable[LegInfo], speed: int, *, max_resumes: int = 3) -> None:
-        self.legs = list(legs)
-        self.speed = speed
-        self.max_resumes = max_resumes
-        #: via points every leg has reached
-        self.steps = 0
-        self.resumed = 0
+    def __init__(self, legs: Sequence[LegProxy], speed: float = DEFAULT_SPEED, *,
+                 paths: Paths | None = None, step_timeout: float | None = None) -> None:
+        self.paths = paths or Paths()
+        self._fixed_timeout = step_timeout
+        self.set_speed(speed)
+        super().__init__(legs, step_timeout=self.step_timeout)
         self._k = -1  # index into ORDER of the via point being moved to
-        self._waiting: list[LegInfo] = []
-        self._resumes: dict[int, int] = {}
+        self._moving = False
+
+    def set_speed(self, speed: float) -> None:
+        if not speed > 0:
+            raise ValueError(f"speed must be positive, got {speed}")
+        self.stance_speed = self.air_speed = foot_speed(speed)
+        p = self.paths
+        self.nominal_phase = max(p.stance, p.lift, p.forward, p.lower) / (speed / 1000.0)
+        self.step_timeout = self._fixed_timeout or max(2.0, 4.0 * self.nominal_phase)
 
     @property
     def via(self) -> int | None:
         """The via point the legs are moving to (None before the first step)."""
         return None if self._k < 0 else ORDER[self._k % len(ORDER)]
 
-    async def step(self) -> int:
-        """One handler call; returns the steps completed so far. Raises :class:`LegFault`."""
-        if not self._waiting:
+    def start_positions(self) -> dict[int, int]:
+        return {t.index: ORDER[0] for t in self.tracks}
+
+    def started(self) -> None:
+        self._k, self._moving = 0, False  # every leg stands at ORDER[0]: next, ORDER[1]
+
+    async def handler(self) -> None:
+        """One handler call: command the next via point, or check who has got there."""
+        self.calls += 1
+        if not self._moving:
             self._k += 1
             via = ORDER[self._k % len(ORDER)]
-            for leg in self.legs:
-                await leg.move(via, self.speed)
-            self._waiting = list(self.legs)
-            return self.steps
-        still: list[LegInfo] = []
-        for leg in self._waiting:
-            try:
-                if not await leg.in_position():
-                    still.append(leg)
-            except LegErrorLatched as exc:
-                used = self._resumes.get(id(leg), 0)
-                if exc.severity != Severity.STOP or used >= self.max_resumes:
-                    raise
-                self._resumes[id(leg)] = used + 1
-                self.resumed += 1
-                await leg.resume()
-                still.append(leg)
-        self._waiting = still
-        if not still:
+            self.begin_phase()
+            for track in self.tracks:
+                await self.send(track, via, self.stance_speed)
+            self._moving = True
+            return
+        arrived = [await self.poll(t) for t in self.tracks]
+        if all(arrived):
             self.steps += 1
-        return self.steps
-
-    async def stop(self) -> None:
-        """Stop every leg, acknowledged (a failure is for the caller to report)."""
-        for leg in self.legs:
-            await leg.stop()
-        self._waiting = []
-
-
-__all__ = ["ORDER", "Exercise", "LegFault"]
+            self._moving = False
+        else:
+            await self.check_timeout(self.tracks, self._k)

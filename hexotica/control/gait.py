@@ -29,15 +29,28 @@ plus the legs that just arrived, which keeps the bus well below saturation at 50
 
 Every command and every report is written to a :class:`GaitLog` with the loop time: the gait
 diagram, the odometry and the tests read it, never the slaves.
+
+Steering (ours; the 1997 robot walked one direction at one speed): each :class:`LegTrack` has
+its own direction of travel ``alpha`` and stance-speed ``scale``, which the Robot sets from a
+body velocity (:mod:`hexotica.node.robot`). They take effect at the leg's next via point and
+never mid-move: a new direction is sent (DIRN to that leg alone) just before the leg lifts off
+for its swing, or before its very first move, so that the whole swing and the following stance
+stroke run in the new direction; a new scale applies to the next stance stroke.
+
+Changing gaits while walking (:meth:`GaitBase.drain_step`, :meth:`GaitBase.adopt`): the old
+gait stops lifting legs; every leg in the air finishes its swing down to touch-down and every
+stance stroke finishes at lift-off, so that every foot is on the ground. The new gait then takes
+over the legs where they stand and walks them to its own start-up positions, a leg in the air
+at a time (a leg that only has to push does so on the ground), and goes on from there.
 """
 
 from __future__ import annotations
 
 import asyncio
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 from hexotica.control.description import Module, Side
 from hexotica.control.leg_info import LegErrorLatched
@@ -91,6 +104,8 @@ class LegProxy(Protocol):
 
     async def move(self, via: int, speed: int) -> None: ...
 
+    async def dirn(self, alpha: float) -> None: ...
+
     async def start(self, speed: int) -> None: ...
 
     async def stop(self) -> None: ...
@@ -128,6 +143,7 @@ class GaitEvent:
     kind: str
     via: int
     speed: int = 0  # mm/s, of a move
+    alpha: float = 0.0  # rad, the leg's direction of travel when the move was sent
 
 
 @dataclass
@@ -136,13 +152,22 @@ class GaitLog:
 
     names: list[str]
     events: list[GaitEvent] = field(default_factory=list)
+    #: called with every event as it is added (the Robot's odometer listens here)
+    listeners: list[Callable[[GaitEvent], None]] = field(default_factory=list, repr=False)
 
-    def add(self, t: float, leg: int, kind: str, via: int, speed: int = 0) -> None:
-        self.events.append(GaitEvent(t, leg, kind, via, speed))
+    def add(self, t: float, leg: int, kind: str, via: int, speed: int = 0,
+            alpha: float = 0.0) -> None:
+        ev = GaitEvent(t, leg, kind, via, speed, alpha)
+        self.events.append(ev)
+        for listener in self.listeners:
+            listener(ev)
+
+    def __repr__(self) -> str:
+        return f"GaitLog({len(self.names)} legs, {len(self.events)} events)"
 
     def rebase(self, origin: float) -> None:
         """Count every time from ``origin`` (a loop time) instead of the loop's zero."""
-        self.events = [GaitEvent(e.t - origin, e.leg, e.kind, e.via, e.speed)
+        self.events = [GaitEvent(e.t - origin, e.leg, e.kind, e.via, e.speed, e.alpha)
                        for e in self.events]
 
     def segments(self, end: float) -> list[list[tuple[float, float, str]]]:
@@ -237,8 +262,8 @@ class LegTrack:
     """A gait's bookkeeping for one leg: the via point last sent, and whether and when the leg
     reported being there."""
 
-    __slots__ = ("index", "leg", "name", "reached", "reported", "reported_at", "sent_at", "speed",
-                 "via")
+    __slots__ = ("alpha", "alpha_sent", "enabled", "index", "leg", "name", "reached", "reported",
+                 "reported_at", "scale", "sent_at", "speed", "via")
 
     def __init__(self, index: int, leg: LegProxy) -> None:
         self.index = index
@@ -250,6 +275,29 @@ class LegTrack:
         self.sent_at = 0.0
         self.reported: int | None = None  # the via point it last reported being at
         self.reported_at = -math.inf
+        #: the direction of travel to walk in (rad) and the one last sent (DIRN); the slaves
+        #: start at 0 (seed ``leg_init``)
+        self.alpha = 0.0
+        self.alpha_sent = 0.0
+        #: this leg's stance speed relative to the gait's (a turn pushes outer feet faster)
+        self.scale = 1.0
+        #: False for a leg taken out of service (lifted; the gait leaves it alone)
+        self.enabled = True
+
+    def take_state(self, other: LegTrack) -> None:
+        """Take over ``other``'s bookkeeping (the same leg, tracked by the gait before)."""
+        self.via, self.speed, self.reached = other.via, other.speed, other.reached
+        self.sent_at, self.reported = other.sent_at, other.reported
+        self.reported_at = other.reported_at
+        self.alpha, self.alpha_sent, self.scale = other.alpha, other.alpha_sent, other.scale
+        self.enabled = other.enabled
+
+    @property
+    def on_ground(self) -> bool:
+        """Standing at touch-down or lift-off, or pushing between them (as last reported)."""
+        if self.reported not in (TOUCH_DOWN, LIFT_OFF):
+            return False
+        return self.reached or self.via in (TOUCH_DOWN, LIFT_OFF)
 
     @property
     def done(self) -> bool:
@@ -279,6 +327,44 @@ class GaitBase:
         #: STOP errors the legs reported, and were resumed from: (time, leg name, record)
         self.faults: list[tuple[float, str, ErrorRecord]] = []
         self._phase_started: float | None = None
+        #: while taking over legs from another gait: each leg's path to this gait's start
+        self._reposition: dict[int, list[int]] | None = None
+
+    # -- what each gait provides ---------------------------------------------------------------
+
+    async def handler(self) -> None:
+        """One call of the gait's own handler (``tripod_handler``, ...)."""
+        raise NotImplementedError
+
+    def start_positions(self) -> dict[int, int]:
+        """The via point each leg (by track index) stands at when the start-up is done."""
+        raise NotImplementedError
+
+    def started(self) -> None:
+        """Set the gait's state as if its start-up phase had just been sent: every leg at
+        :meth:`start_positions` (used after :meth:`adopt`)."""
+        raise NotImplementedError
+
+    def set_speed(self, speed: float) -> None:
+        """Walk at stance speed ``speed`` (mm/s) from each leg's next move on."""
+        raise NotImplementedError
+
+    #: the stance speed (mm/s) the gait walks at, its swing speed for a whole swing
+    stance_speed = 0
+    air_speed = 0
+
+    # -- the handler call ------------------------------------------------------------------------
+
+    async def step(self) -> None:
+        """One call of the master's main loop: the gait's handler, or while taking over legs
+        from another gait, one step of walking them to this gait's start-up positions."""
+        if self._reposition is None:
+            await self.handler()
+            return
+        self.calls += 1
+        if await self._reposition_step():
+            self._reposition = None
+            self.started()
 
     @property
     def cycles(self) -> int:
@@ -296,13 +382,27 @@ class GaitBase:
     def now() -> float:
         return asyncio.get_running_loop().time()
 
-    async def send(self, track: LegTrack, via: int, speed: int) -> None:
-        """Send ``track``'s leg to ``via`` at ``speed`` mm/s now (``leg_info_move``)."""
-        speed = foot_speed(speed)
-        await track.leg.move(via, speed)
-        track.via, track.speed, track.reached = via, speed, False
+    async def send(self, track: LegTrack, via: int, speed: float) -> None:
+        """Send ``track``'s leg to ``via`` at ``speed`` mm/s now (``leg_info_move``).
+
+        A stance stroke (to lift-off from a reported touch-down) runs at ``speed`` times the
+        leg's ``scale``. The leg's new direction of travel, if it has one, is sent first when
+        the move leaves the ground (lift-off to raised behind, or touch-down straight up) or is
+        the leg's first: never while the foot pushes.
+        """
+        if track.alpha_sent != track.alpha and (
+            track.via is None
+            or (via in (RAISED_BEHIND, RAISED_AHEAD) and track.reported in (TOUCH_DOWN, LIFT_OFF))
+        ):
+            await track.leg.dirn(track.alpha)
+            track.alpha_sent = track.alpha
+        if via == LIFT_OFF and track.reported == TOUCH_DOWN:
+            speed *= track.scale
+        wire_speed = foot_speed(speed)
+        await track.leg.move(via, wire_speed)
+        track.via, track.speed, track.reached = via, wire_speed, False
         track.sent_at = self.now()
-        self.log.add(track.sent_at, track.index, "move", via, speed)
+        self.log.add(track.sent_at, track.index, "move", via, wire_speed, track.alpha_sent)
 
     async def poll(self, track: LegTrack) -> bool:
         """Ask a travelling leg whether it is in position (``leg_info_chk_pos``: the proxy
@@ -356,3 +456,115 @@ class GaitBase:
         for t in self.tracks:
             await t.leg.stop()
             t.reached = True
+
+    # -- changing gaits --------------------------------------------------------------------------
+
+    async def drain_step(self) -> bool:
+        """One step of bringing every foot to the ground (to stop, or before another gait takes
+        over): no leg is lifted any more, a leg in the air goes on to touch-down, a stance
+        stroke runs to its end. True once every leg stands at touch-down or lift-off."""
+        self.calls += 1
+        done = True
+        for t in self.tracks:
+            if not t.enabled:
+                continue
+            if not t.reached and not await self.poll(t):
+                done = False
+                continue
+            if t.via == RAISED_BEHIND:
+                await self.send(t, RAISED_AHEAD, self.air_speed)
+                done = False
+            elif t.via == RAISED_AHEAD:
+                await self.send(t, TOUCH_DOWN, self.air_speed)
+                done = False
+            elif t.via is None:
+                done = False
+        return done
+
+    def adopt(self, tracks: Sequence[LegTrack]) -> None:
+        """Take over legs that another gait walked and brought to the ground
+        (:meth:`drain_step`); the next :meth:`step` calls walk them to this gait's start-up
+        positions (the module docstring), then the gait goes on as after its start-up."""
+        for mine, theirs in zip(self.tracks, tracks, strict=True):
+            mine.take_state(theirs)
+        start = self.start_positions()
+        self._reposition = {
+            t.index: _path(t.reported, start[t.index]) for t in self.tracks if t.enabled
+        }
+        self.begin_phase()
+
+    async def _reposition_step(self) -> bool:
+        plan = self._reposition
+        assert plan is not None
+        legs = [self.tracks[i] for i in plan]
+        for t in legs:
+            if not t.reached:
+                await self.poll(t)
+
+        def airborne(t: LegTrack) -> bool:
+            return t.reported in (RAISED_BEHIND, RAISED_AHEAD) or (
+                not t.reached and t.via in (RAISED_BEHIND, RAISED_AHEAD))
+
+        flying = next((t for t in legs if airborne(t)), None)
+        for t in legs:
+            path = plan[t.index]
+            if not path or not t.reached:
+                continue
+            via = path[0]
+            air = via in (RAISED_BEHIND, RAISED_AHEAD) or t.reported in (RAISED_BEHIND,
+                                                                          RAISED_AHEAD)
+            if air and flying is not None and flying is not t:
+                continue  # one leg in the air at a time
+            path.pop(0)
+            ground = via == LIFT_OFF and t.reported == TOUCH_DOWN
+            await self.send(t, via, self.stance_speed if ground else self.air_speed)
+            if air:
+                flying = t
+        return all(not plan[t.index] and t.reached for t in legs)
+
+
+#: how a foot standing at one via point gets to another: on the ground only forward (the
+#: stance push 0 -> 1), otherwise through the air (lift behind, raised ahead)
+_PATHS: dict[tuple[int, int], list[int]] = {
+    (TOUCH_DOWN, TOUCH_DOWN): [],
+    (LIFT_OFF, LIFT_OFF): [],
+    (TOUCH_DOWN, LIFT_OFF): [LIFT_OFF],
+    (LIFT_OFF, TOUCH_DOWN): [RAISED_BEHIND, RAISED_AHEAD, TOUCH_DOWN],
+    (TOUCH_DOWN, RAISED_AHEAD): [RAISED_AHEAD],
+    (LIFT_OFF, RAISED_AHEAD): [RAISED_BEHIND, RAISED_AHEAD],
+    (TOUCH_DOWN, RAISED_BEHIND): [RAISED_AHEAD, RAISED_BEHIND],
+    (LIFT_OFF, RAISED_BEHIND): [RAISED_BEHIND],
+}
+
+
+def _path(at: int | None, to: int) -> list[int]:
+    if at is None:
+        return [to]
+    return list(_PATHS.get((at, to), [to]))
+
+
+@runtime_checkable
+class Gait(Protocol):
+    """What the Robot, the commands and the simulation drive: one gait over six leg proxies.
+
+    Every gait of the registry (:mod:`hexotica.control.gaits`) is a :class:`GaitBase`; this is
+    its public surface.
+    """
+
+    name: str
+    steps: int
+    calls: int
+    log: GaitLog
+    tracks: list[LegTrack]
+    nominal_phase: float
+
+    @property
+    def cycles(self) -> int: ...
+
+    async def step(self) -> None: ...
+
+    async def drain_step(self) -> bool: ...
+
+    def adopt(self, tracks: Sequence[LegTrack]) -> None: ...
+
+    def set_speed(self, speed: float) -> None: ...

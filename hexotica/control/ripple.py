@@ -127,18 +127,33 @@ class Ripple(GaitBase):
         paths: Paths | None = None,
         step_timeout: float | None = None,
     ) -> None:
-        if not speed > 0:
-            raise ValueError(f"speed must be positive, got {speed}")
-        self.paths = p = paths or Paths()
-        self.stance_speed = foot_speed(speed)
-        phase = p.stance / 4 / (self.stance_speed / 1000.0)  # nominal seconds per phase
-        self.nominal_phase = phase
-        self.up_speed = foot_speed((p.lift + p.forward) / phase * 1000.0)
-        self.down_speed = foot_speed(p.lower / phase * 1000.0)
-        super().__init__(legs, step_timeout=step_timeout or max(2.0, 8.0 * phase))
+        self.paths = paths or Paths()
+        self._fixed_timeout = step_timeout
+        self.set_speed(speed)
+        super().__init__(legs, step_timeout=self.step_timeout)
         self.sides = (self.ripple_init(Side.RIGHT), self.ripple_init(Side.LEFT))
         #: the phase in progress: -1 is the start-up, then indexes into RIPPLE_TABLE
         self.phase: int | None = None
+
+    def set_speed(self, speed: float) -> None:
+        """Stance at ``speed`` mm/s and each half swing at the speed that covers its path in
+        one phase, from each leg's next move on."""
+        if not speed > 0:
+            raise ValueError(f"speed must be positive, got {speed}")
+        p = self.paths
+        self.stance_speed = foot_speed(speed)
+        phase = p.stance / 4 / (self.stance_speed / 1000.0)  # nominal seconds per phase
+        self.nominal_phase = phase
+        self.up_speed = self.air_speed = foot_speed((p.lift + p.forward) / phase * 1000.0)
+        self.down_speed = foot_speed(p.lower / phase * 1000.0)
+        self.step_timeout = self._fixed_timeout or max(2.0, 8.0 * phase)
+
+    def start_positions(self) -> dict[int, int]:
+        return {t.index: RIPPLE_START[(t.leg.module, t.leg.side)] for t in self.tracks}
+
+    def started(self) -> None:
+        self.phase = -1
+        self.begin_phase()
 
     def ripple_init(self, side: Side) -> RippleSide:
         """One side's ripple structure (seed ``ripple_init``): its legs rear to front."""

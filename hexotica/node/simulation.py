@@ -4,26 +4,25 @@ Theory of operation
 -------------------
 Everything the real robot would run on separate processors runs here in one event loop,
 talking only through the bytes of one :class:`~hexotica.devices.SimBus` line at the robot
-description's baud rate:
+description's baud rate (:func:`hexotica.node.robot.simulated_robot` builds it):
 
 - one :func:`~hexotica.node.slave.simulated_slave` per ``[[slaves]]`` entry, each with its
   legs' trajectory (100 Hz) and PD (1 kHz) tasks over simulated joints;
-- the master: a :class:`~hexotica.node.bus_master.BusMaster` on its own drop, the six
-  :class:`~hexotica.control.leg_info.LegInfo` proxies (:class:`~hexotica.control.leg_info.
-  RemoteLegs`), DIRN sent to every slave, then the gait's handler as a
-  :class:`~hexotica.runtime.FixedRateTask` (50 Hz);
-- an observer task (50 Hz) that records what no master could see: the feet's true positions
-  (forward kinematics of the simulated joints' angles) and every error a slave latches.
+- the master: a :class:`~hexotica.node.robot.Robot` (BusMaster, LegInfo, the gait at 50 Hz);
+- a :class:`Simulation` beside them: it serves the slaves, and its observer (50 Hz) records
+  what no master could see: the feet's true positions (forward kinematics of the simulated
+  joints' angles), the true pose of the body they carry (:func:`~hexotica.control.odometry.
+  measured_poses`'s method, incrementally), the static stability margin, and every error a
+  slave latches.
 
 Time is the loop's, so on a virtual loop (the default of ``hexotica walk``) the walk runs as fast
 as the CPU allows and a seed replays exactly: the pots' noise, the bus faults and the master's
 first sequence number all derive from it.
 
-At the end the gait is stopped (STOP_LEG broadcast), every leg's status is asked once (the
-master's view of what is latched), and QUIT is broadcast; the slaves return from ``serve``.
-A :class:`~hexotica.control.gait.StepTimeout` or a :class:`~hexotica.control.leg_info.LegFault`
-ends the walk early; it is kept in :attr:`WalkResult.failure` and the robot is stopped the same
-way.
+:class:`RobotSim` is the batch walk of ``hexotica walk``: walk (or drive, with ``turn``) for
+``seconds``, then ask every leg's status (the master's view of what is latched) and leave the
+robot, which brakes and QUITs the slaves. A failure of the robot (a phase that timed out, a leg
+fault, a slave given up) ends the walk early; it is kept in :attr:`WalkResult.failure`.
 """
 
 from __future__ import annotations
@@ -31,34 +30,43 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import math
-import random
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
-from hexotica.control import ripple, tripod
-from hexotica.control.description import RobotDescription, Side
-from hexotica.control.gait import GaitBase, Paths
+from hexotica.control import body
+from hexotica.control.description import LegId, RobotDescription
+from hexotica.control.gait import GaitBase
+from hexotica.control.gaits import GAITS, WALKING_GAITS
 from hexotica.control.kinematics import LegKinematics
 from hexotica.control.latch import display
-from hexotica.control.leg_info import LegFault, RemoteLegs
-from hexotica.control.ripple import Ripple
-from hexotica.control.tripod import Tripod
+from hexotica.control.leg import Leg
+from hexotica.control.leg_info import LegFault
+from hexotica.control.odometry import fit_twist, integrate, path_length
+from hexotica.control.stability import stability_margin
 from hexotica.devices import BusFaults, BusStats, SimBus, SimJoint
-from hexotica.errors import HexoticaError
-from hexotica.node.bus_master import BusMaster, MasterStats
-from hexotica.node.slave import SlaveNode, simulated_slave
+from hexotica.node.bus_master import MasterStats
+from hexotica.node.slave import SlaveNode
+from hexotica.node.telemetry import JointSample, Pose, SimTruth
 from hexotica.proto import ErrorRecord, Severity
 from hexotica.runtime import FixedRateTask
 
-GAITS: dict[str, type[Tripod] | type[Ripple]] = {"tripod": Tripod, "ripple": Ripple}
+if TYPE_CHECKING:
+    from hexotica.node.robot import Robot
+
 #: the stance (body) speed each gait walks at unless told otherwise, mm/s
-DEFAULT_SPEED = {"tripod": tripod.DEFAULT_SPEED, "ripple": ripple.DEFAULT_SPEED}
+DEFAULT_SPEED = {name: GAITS[name].default_speed for name in WALKING_GAITS}
+#: the master's reply margin on the simulated line: the wire formula is exact there, and what
+#: is left is the loop's own scheduling (the 20 ms default is for USB adapters' latency)
+SIM_MARGIN = 0.002
+JOINTS = ("coxa", "femur", "tibia")
 
 
 @dataclass(frozen=True)
 class WalkConfig:
-    """What to walk: gait, simulated seconds, direction (rad), stance speed (mm/s), seed."""
+    """What to walk: gait, simulated seconds, direction (rad), stance speed (mm/s), turn rate
+    (rad/s, counter-clockwise; 0 walks straight), seed, bus faults."""
 
     gait: str = "tripod"
     seconds: float = 10.0
@@ -68,6 +76,7 @@ class WalkConfig:
     faults: BusFaults = field(default_factory=BusFaults)
     handler_hz: float = 50.0
     observe_hz: float = 50.0
+    turn: float = 0.0
 
     @property
     def stance_speed(self) -> float:
@@ -82,6 +91,143 @@ class Observation:
     feet: list[list[tuple[float, float, float]]] = field(default_factory=list)
     #: errors the slaves latched, as they appeared: (time, leg name, record)
     errors: list[tuple[float, str, ErrorRecord]] = field(default_factory=list)
+    #: the true pose of the body at each sample: (t, x, y, heading), start frame
+    poses: list[tuple[float, float, float, float]] = field(default_factory=list)
+    #: the static stability margin at each sample (m; NaN until the feet first hold the body
+    #: up: before that it rests on its belly)
+    margins: list[float] = field(default_factory=list)
+
+    def __repr__(self) -> str:
+        return f"Observation({len(self.t)} samples, {len(self.errors)} errors)"
+
+
+class Simulation:
+    """The simulated side of a :func:`~hexotica.node.robot.simulated_robot`: the bus, the
+    slave nodes and their joints, and the observer (see the module docstring)."""
+
+    def __init__(self, desc: RobotDescription, bus: SimBus, *, observe_hz: float = 50.0) -> None:
+        self.desc = desc
+        self.bus = bus
+        self.nodes: list[SlaveNode] = []
+        #: the simulated joints by leg, in the master's leg order (for fault injection)
+        self.joints: list[list[SimJoint]] = []
+        self.ids: list[LegId] = []
+        self.names: list[str] = []
+        self.observation = Observation()
+        self.observe_hz = observe_hz
+        self._kin = LegKinematics(desc.leg.geometry)
+        self.ground_z = min(p[2] for p in desc.leg.via_points) + 0.002
+        self._last_error: list[tuple[int, int]] = []
+        self._serving: list[asyncio.Task[None]] = []
+        self._observer: FixedRateTask | None = None
+        self._observing: asyncio.Task[None] | None = None
+        self._robot: Robot | None = None
+        self._pose = (0.0, 0.0, 0.0, 0.0)
+        self._prev: list[tuple[float, float, float]] | None = None
+        self._stood = False
+        self.t0 = 0.0
+
+    def add(self, node: SlaveNode, joints: list[list[SimJoint]]) -> None:
+        """Add a slave node and its legs' joints (in the node's leg order)."""
+        self.nodes.append(node)
+        self.joints += joints
+        for leg in node.legs:
+            self.ids.append(LegId(leg.module, leg.side))
+            self.names.append(f"{leg.module.value} {leg.side.value}")
+        self._last_error = [(0, 0)] * len(self.names)
+
+    def start(self, robot: Robot) -> None:
+        """Serve every slave and start observing, on the running loop."""
+        self._robot = robot
+        loop = asyncio.get_running_loop()
+        self.t0 = loop.time()
+        self._pose = (self.t0, 0.0, 0.0, 0.0)
+        for node in self.nodes:
+            task = loop.create_task(node.serve(), name=f"slave {node.address}")
+            task.add_done_callback(self._slave_done)
+            self._serving.append(task)
+        self._observer = FixedRateTask(self._observe, self.observe_hz, name="observer")
+        self._observing = self._observer.start()
+
+    def _slave_done(self, task: asyncio.Task[None]) -> None:
+        if task.cancelled() or self._robot is None:
+            return
+        exc = task.exception()
+        if exc is not None:
+            self._robot.fail(f"{task.get_name()} died: {exc!r}")
+
+    async def close(self) -> None:
+        """Stop observing; wait (briefly) for the slaves to QUIT, then cancel what is left."""
+        if self._observer is not None:
+            self._observer.stop()
+        if self._serving:
+            await asyncio.wait(self._serving, timeout=1.0)
+        for t in [*self._serving, *([self._observing] if self._observing else [])]:
+            t.cancel()
+        await asyncio.gather(*self._serving, *([self._observing] if self._observing else []),
+                             return_exceptions=True)
+
+    @property
+    def pose(self) -> Pose:
+        """Where the simulated feet really carried the body (start frame, REP 103)."""
+        _, x, y, h = self._pose
+        return Pose(x, y, body.wrap(h))
+
+    def feet(self) -> list[tuple[float, float, float]]:
+        """The true foot positions now, body frame, in leg order."""
+        return [body.to_body(self.desc, ident, self._kin.forward(*(j.angle for j in leg)))
+                for ident, leg in zip(self.ids, self.joints, strict=True)]
+
+    def truth(self) -> SimTruth:
+        """The ground truth now (see :class:`~hexotica.node.telemetry.SimTruth`)."""
+        feet = self.feet()
+        ground = [p[2] < self.ground_z for p in feet]
+        joints = []
+        for name, leg, node_leg in zip(self.names, self.joints, self._legs(), strict=True):
+            for j, joint in enumerate(leg):
+                joints.append(JointSample(
+                    f"{name} {JOINTS[j]}", float(node_leg.jt_angle[j]), joint.angle,
+                    joint.velocity, joint.word))
+        margin = stability_margin([p[:2] for p, g in zip(feet, ground, strict=True) if g])
+        return SimTruth(self.pose, tuple(feet), tuple(ground), tuple(joints), margin)
+
+    def _legs(self) -> list[Leg]:
+        return [leg for node in self.nodes for leg in node.legs]
+
+    def _observe(self) -> None:
+        loop = asyncio.get_running_loop()
+        now = loop.time()
+        obs = self.observation
+        t = now - self.t0
+        leg_feet = [self._kin.forward(*(j.angle for j in leg)) for leg in self.joints]
+        obs.t.append(t)
+        obs.feet.append(leg_feet)
+        feet = [body.to_body(self.desc, ident, p)
+                for ident, p in zip(self.ids, leg_feet, strict=True)]
+        prev = self._prev
+        if prev is not None and now > self._pose[0]:
+            dt = now - self._pose[0]
+            pts, vel = [], []
+            for a, b in zip(prev, feet, strict=True):
+                if a[2] < self.ground_z and b[2] < self.ground_z:
+                    pts.append((0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1])))
+                    vel.append(((b[0] - a[0]) / dt, (b[1] - a[1]) / dt))
+            self._pose = integrate(self._pose, fit_twist(pts, vel), now)
+        self._prev = feet
+        obs.poses.append((t, self._pose[1], self._pose[2], self._pose[3]))
+        margin = stability_margin([p[:2] for p in feet if p[2] < self.ground_z])
+        if not self._stood:  # the body rests on its belly until its feet first hold it up
+            self._stood = margin > 0
+        obs.margins.append(margin if self._stood else math.nan)
+        i = 0
+        for node in self.nodes:
+            for leg in node.legs:
+                rec = leg.errors.record
+                key = (rec.num, int(rec.severity))
+                if rec.severity != Severity.NONE and key != self._last_error[i]:
+                    obs.errors.append((t, self.names[i], rec))
+                self._last_error[i] = key
+                i += 1
 
 
 @dataclass
@@ -101,6 +247,14 @@ class WalkResult:
     recoveries: int  # moves LegInfo re-sent because a slave had lost them
     latched_at_end: list[tuple[str, ErrorRecord]]
     failure: str | None = None
+    #: odometry: (t, x, y, heading) in the start frame, from the commanded strokes
+    poses: list[tuple[float, float, float, float]] = field(default_factory=list)
+    #: the master's reply margin (s)
+    reply_margin: float = SIM_MARGIN
+
+    def __repr__(self) -> str:  # short: a long walk's fields are megabytes of samples
+        return (f"WalkResult({self.config.gait}, {self.sim_seconds:.2f} s, "
+                f"{self.distance * 100:.1f} cm, failure={self.failure!r})")
 
     @property
     def names(self) -> list[str]:
@@ -113,36 +267,41 @@ class WalkResult:
 
     @property
     def distance(self) -> float:
-        """Odometry from the stance strokes the master commanded and saw completed (m)."""
-        return self.gait.log.odometry(self.stroke, self.sim_seconds)
+        """Odometry: the length of the body's track from the stance strokes the master
+        commanded (m; :class:`~hexotica.control.odometry.Odometer`)."""
+        return path_length(self.poses)
+
+    @property
+    def pose(self) -> Pose:
+        """Odometry at the end of the walk."""
+        _, x, y, h = self.poses[-1] if self.poses else (0.0, 0.0, 0.0, 0.0)
+        return Pose(x, y, body.wrap(h))
+
+    @property
+    def plant_pose(self) -> Pose:
+        """Where the simulated feet carried the body by the end of the walk."""
+        _, x, y, h = self.observation.poses[-1] if self.observation.poses else (0, 0, 0, 0)
+        return Pose(x, y, body.wrap(h))
 
     def plant_distance(self) -> float:
-        """The same rigid-body estimate from the simulated feet (see :meth:`plant_series`)."""
-        series = self.plant_series()
-        return series[-1][1] if series else 0.0
+        """The length of the body's track from the simulated feet (see :meth:`plant_series`)."""
+        return path_length(self.observation.poses)
+
+    def odometry_series(self) -> list[tuple[float, float]]:
+        """``(time, track length so far)`` from the commanded strokes."""
+        return _lengths(self.poses)
 
     def plant_series(self) -> list[tuple[float, float]]:
-        """``(time, distance so far)`` from the simulated feet: between two samples the body
-        moves against the mean displacement of the feet on the ground in both (m, along the
-        direction alpha). A check on :attr:`distance`, which only knows what the master saw."""
-        obs, alpha = self.observation, self.config.alpha
-        ground = min(p[2] for p in self.desc.leg.via_points) + 0.002
-        ux, uy = -math.sin(alpha), math.cos(alpha)  # body frame: X right, Y forward
-        signs = [1.0 if name.endswith(Side.RIGHT.value) else -1.0 for name in self.names]
-        dist = 0.0
-        out = [(obs.t[0], 0.0)] if obs.t else []
-        for k in range(1, len(obs.t)):
-            moves = [
-                (sx * (b[0] - a[0]), b[1] - a[1])
-                for sx, a, b in zip(signs, obs.feet[k - 1], obs.feet[k], strict=True)
-                if a[2] < ground and b[2] < ground
-            ]
-            if moves:
-                mx = sum(m[0] for m in moves) / len(moves)
-                my = sum(m[1] for m in moves) / len(moves)
-                dist -= mx * ux + my * uy
-            out.append((obs.t[k], dist))
-        return out
+        """``(time, track length so far)`` from the simulated feet: between two samples the
+        body moves with the rigid motion that best explains the feet on the ground in both. A
+        check on :attr:`distance`, which only knows what the master commanded."""
+        return _lengths(self.observation.poses)
+
+    @property
+    def min_stability_margin(self) -> float:
+        """The smallest static stability margin observed once the feet first held the body up
+        (m); negative: it would have fallen. NaN if it never stood."""
+        return min((m for m in self.observation.margins if not math.isnan(m)), default=math.nan)
 
     def summary(self) -> dict[str, object]:
         """The walk's figures, JSON-ready; same seed, same summary (wall time apart)."""
@@ -157,8 +316,15 @@ class WalkResult:
             "handler_calls": g.calls,
             "steps": g.steps,
             "cycles": g.cycles,
+            "turn_rad_s": self.config.turn,
             "distance_m": round(self.distance, 6),
+            "displacement_m": [round(self.pose.x, 6), round(self.pose.y, 6)],
+            "heading_deg": round(math.degrees(self.pose.heading), 4),
             "plant_distance_m": round(self.plant_distance(), 6),
+            "plant_displacement_m": [round(self.plant_pose.x, 6), round(self.plant_pose.y, 6)],
+            "plant_heading_deg": round(math.degrees(self.plant_pose.heading), 4),
+            "min_stability_margin_m": _round(self.min_stability_margin),
+            "reply_margin_ms": round(self.reply_margin * 1000.0, 4),
             "bus_utilisation": round(bus.utilisation, 6),
             "bus_bytes": bus.bytes_sent,
             "bus_frames": bus.frames,
@@ -186,27 +352,49 @@ class WalkResult:
         }
 
 
+def _round(x: float) -> float | None:
+    return round(x, 6) if math.isfinite(x) else None
+
+
+def _lengths(poses: list[tuple[float, float, float, float]]) -> list[tuple[float, float]]:
+    out, total = [], 0.0
+    for k, p in enumerate(poses):
+        if k:
+            total += math.dist(poses[k - 1][1:3], p[1:3])
+        out.append((p[0], total))
+    return out
+
+
 def _ms(seconds: float) -> float | None:
     return None if math.isnan(seconds) else round(seconds * 1000.0, 4)
 
 
 class RobotSim:
-    """The whole robot on the running loop (see the module docstring)."""
+    """The batch walk of ``hexotica walk`` over a simulated robot (see the module docstring)."""
 
     def __init__(self, desc: RobotDescription, config: WalkConfig) -> None:
-        if config.gait not in GAITS:
-            raise ValueError(f"unknown gait {config.gait!r}; one of {', '.join(GAITS)}")
+        if config.gait not in WALKING_GAITS:
+            raise ValueError(f"unknown gait {config.gait!r}; one of {', '.join(WALKING_GAITS)}")
         self.desc = desc
         self.config = config
-        self.observation = Observation()
-        self.gait: GaitBase | None = None
-        self.bus: SimBus | None = None
-        #: the simulated joints by leg, in the master's leg order (for fault injection)
-        self.joints: list[list[SimJoint]] = []
-        self._nodes: list[SlaveNode] = []
-        self._kin = LegKinematics(desc.leg.geometry)
-        self._last_error: list[tuple[int, int]] = []
+        self.robot: Robot | None = None
         self._t0 = 0.0
+
+    @property
+    def gait(self) -> GaitBase | None:
+        """The gait walking (None before the robot is up)."""
+        return None if self.robot is None else self.robot.gait_object
+
+    @property
+    def joints(self) -> list[list[SimJoint]]:
+        """The simulated joints by leg, in the master's leg order (for fault injection)."""
+        return [] if self.robot is None or self.robot.sim is None else self.robot.sim.joints
+
+    @property
+    def observation(self) -> Observation:
+        if self.robot is None or self.robot.sim is None:
+            return Observation()
+        return self.robot.sim.observation
 
     @property
     def now(self) -> float:
@@ -219,77 +407,65 @@ class RobotSim:
 
     async def run(self, progress: Callable[[RobotSim], None] | None = None) -> WalkResult:
         """Walk for ``config.seconds`` of loop time; ``progress(self)`` is called at 10 Hz."""
+        from hexotica.errors import HexoticaError
+        from hexotica.node.robot import RobotFailed, build_simulated_robot, run_simulated
+
         cfg, desc = self.config, self.desc
         wall0 = time.perf_counter()
         loop = asyncio.get_running_loop()
         self._t0 = t0 = loop.time()
-        self.bus = bus = SimBus(desc.baud, faults=cfg.faults, rng=random.Random(cfg.seed))
-        for spec in desc.slaves:
-            node, joints = simulated_slave(
-                bus.attach(f"slave{spec.address}"), desc, spec.address, seed=cfg.seed
-            )
-            self._nodes.append(node)
-            self.joints += joints
-        # the master must expect the slaves' turnaround, or a slow one (bus.turnaround) misses
-        # every deadline
-        master = BusMaster(bus.attach("master"), baud=desc.baud, seq_start=cfg.seed % 256,
-                           turnaround=desc.turnaround_s(desc.baud))
-        legs = RemoteLegs(master, desc)
-        names = [f"{leg.module.value} {leg.side.value}" for leg in legs]
-        self._last_error = [(0, 0)] * len(names)
-        serving = [asyncio.create_task(n.serve(), name=f"slave {n.address}") for n in self._nodes]
-        master.start()
-        gait_cls = GAITS[cfg.gait]
-        self.gait = gait = gait_cls(
-            list(legs), cfg.stance_speed, paths=Paths.of(desc.leg.via_points)
-        )
-        handler = FixedRateTask(gait.handler, cfg.handler_hz, name=f"{cfg.gait}_handler")
-        observer = FixedRateTask(lambda: self._observe(names), cfg.observe_hz, name="observer")
-        ticker = FixedRateTask(lambda: progress(self) if progress else None, 10.0, name="progress")
         failure: str | None = None
         latched: list[tuple[str, ErrorRecord]] = []
-        tasks: list[asyncio.Task[None]] = []
+        robot = self.robot = build_simulated_robot(
+            seed=cfg.seed, robot=desc, faults=cfg.faults, rate=cfg.handler_hz,
+            observe_hz=cfg.observe_hz, gait=cfg.gait)
+        sim = robot.sim
+        assert sim is not None
+        sim_end = t0
+        ticker = FixedRateTask(lambda: progress(self) if progress else None, 10.0,
+                               name="progress")
+        ticking = ticker.start()
         try:
-            tasks = [observer.start(), ticker.start()]
-            try:
-                await legs.dirn(cfg.alpha)
-            except HexoticaError as err:
-                # a slave unreachable during setup fails the walk like one during it: the
-                # caller still gets the summary and the picture
-                failure = str(err)
-            if failure is None:
-                walking = handler.start()
-                tasks.append(walking)
-                left = max(0.0, t0 + cfg.seconds - loop.time())
-                done, _ = await asyncio.wait([walking], timeout=left)
-                exc = walking.exception() if walking in done else None
-                if exc is not None:
-                    if not isinstance(exc, HexoticaError):
-                        raise exc
-                    failure = str(exc)
-                handler.stop()
-                await asyncio.gather(walking, return_exceptions=True)
-            if failure is None and gait.steps == 0:
-                # nothing went wrong that anyone reported, yet the robot did not walk
-                failure = (f"no step completed in {loop.time() - t0:.2f} s (one {gait.name} "
-                           f"phase takes about {gait.nominal_phase:.2f} s at this speed)")
+            async with run_simulated(robot):
+                t0 = robot.t0
+                try:
+                    if cfg.turn:
+                        v = cfg.stance_speed / 1000.0
+                        await robot.drive(v * math.cos(cfg.alpha), v * math.sin(cfg.alpha),
+                                          cfg.turn)
+                    else:
+                        await robot.walk(cfg.gait, speed=cfg.speed, alpha=cfg.alpha)
+                    await robot.wait(seconds=max(0.0, t0 + cfg.seconds - loop.time()))
+                except RobotFailed as exc:
+                    failure = str(exc.__cause__ or exc)
+                sim_end = loop.time()
+                gait = robot.gait_object
+                if failure is None and robot.steps == 0:
+                    # nothing went wrong that anyone reported, yet the robot did not walk
+                    failure = (f"no step completed in {sim_end - t0:.2f} s (one {gait.name} "
+                               f"phase takes about {gait.nominal_phase:.2f} s at this speed)")
+                await robot.halt()  # no more moves: the legs are braked, then asked
+                for leg, name in zip(robot.remote, robot.names, strict=True):
+                    with contextlib.suppress(LegFault):
+                        st = await leg.status()
+                        if st.error.severity != Severity.NONE:
+                            latched.append((name, st.error))
+        except HexoticaError as exc:
+            # a slave unreachable while the robot was set up fails the walk like one during
+            # it: the caller still gets the summary and the picture
+            failure = str(exc)
             sim_end = loop.time()
-            await legs.stop_all()
-            for leg, name in zip(legs, names, strict=True):
-                with contextlib.suppress(LegFault):
-                    st = await leg.status()
-                    if st.error.severity != Severity.NONE:
-                        latched.append((name, st.error))
-            await legs.quit_all()
-            await asyncio.wait(serving, timeout=1.0)
         finally:
-            observer.stop()
             ticker.stop()
-            for t in [*tasks, *serving]:
-                t.cancel()
-            await asyncio.gather(*tasks, *serving, return_exceptions=True)
-            await master.close()
-            bus.close()
+            ticking.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await ticking
+        gait = robot.gait_object
+        poses = [*robot.odometer.poses, robot.odometer.pose_at(sim_end)]
+        obs = sim.observation
+        keep = sum(1 for t in obs.t if t <= sim_end - t0 + 1e-9)
+        del obs.t[keep:], obs.feet[keep:], obs.poses[keep:], obs.margins[keep:]
+        obs.errors = [e for e in obs.errors if e[0] <= sim_end - t0 + 1e-9]
         gait.log.rebase(t0)
         gait.faults = [(t - t0, name, rec) for t, name, rec in gait.faults]
         return WalkResult(
@@ -298,25 +474,13 @@ class RobotSim:
             gait=gait,
             sim_seconds=sim_end - t0,
             wall_seconds=time.perf_counter() - wall0,
-            bus=bus.stats,
-            master=master.stats,
-            observation=self.observation,
-            warnings=sum(leg.warnings for leg in legs),
-            recoveries=sum(leg.recoveries for leg in legs),
+            bus=sim.bus.stats,
+            master=robot.master.stats,
+            observation=obs,
+            warnings=sum(leg.warnings for leg in robot.remote),
+            recoveries=sum(leg.recoveries for leg in robot.remote),
             latched_at_end=latched,
             failure=failure,
+            poses=[(t - t0, x, y, h) for t, x, y, h in poses],
+            reply_margin=robot.master.margin,
         )
-
-    def _observe(self, names: list[str]) -> None:
-        obs = self.observation
-        obs.t.append(self.elapsed)
-        obs.feet.append([self._kin.forward(*(j.angle for j in leg)) for leg in self.joints])
-        i = 0
-        for node in self._nodes:
-            for leg in node.legs:
-                rec = leg.errors.record
-                key = (rec.num, int(rec.severity))
-                if rec.severity != Severity.NONE and key != self._last_error[i]:
-                    obs.errors.append((self.elapsed, names[i], rec))
-                self._last_error[i] = key
-                i += 1

@@ -15,10 +15,9 @@ from pathlib import Path
 import pytest
 
 from hexotica import cli
-from hexotica.cli.master import drive, run_robot
 from hexotica.control import description
-from hexotica.control.exercise import Exercise
-from hexotica.control.leg_info import LegErrorLatched, LegUnreachable, RemoteLegs
+from hexotica.control.leg_info import LegErrorLatched, LegUnreachable
+from hexotica.node.robot import Robot, RobotFailed
 from hexotica.proto import ErrorCode, Quit, Severity, StopLeg
 from tests.cli.procs import end, readline
 from tests.node.master_rig import Rig, on_bus
@@ -26,24 +25,26 @@ from tests.node.master_rig import Rig, on_bus
 TIMEOUT = 60.0
 
 
+def _robot(rig: Rig, **kw: object) -> Robot:
+    return Robot(rig.master, rig.desc, **kw)  # type: ignore[arg-type]
+
+
 def test_the_exercise_takes_every_leg_through_its_via_points_then_quits() -> None:
     async def t(rig: Rig) -> None:
-        seen: list[int] = []
-        result = await run_robot(rig.master, rig.desc, gait="exercise", steps=5, alpha=0.3,
-                                 on_step=lambda done, took: seen.append(done))
-        assert result.steps == 5
-        assert result.quit_sent
-        assert seen[-1] == 5
-        assert seen == sorted(seen)
+        async with _robot(rig, quit_on_close=True) as robot:
+            await robot.walk("exercise", speed=50, alpha=0.3)
+            await robot.wait(steps=5)
+            assert robot.steps == 5
+            # five via points: 0, 1, 2, 3, then 0 again, where every leg now stands
+            for node in rig.nodes.values():
+                for leg in node.legs:
+                    assert leg.via_ndx == 0
+                    assert leg.in_pos
+                    assert leg.alpha == pytest.approx(0.3, abs=1e-4)
         assert all(n.quit.is_set() for n in rig.nodes.values())
-        # five via points: 0, 1, 2, 3, then 0 again, where every leg now stands
-        for node in rig.nodes.values():
-            for leg in node.legs:
-                assert leg.via_ndx == 0
-                assert leg.in_pos
-                assert leg.alpha == pytest.approx(0.3, abs=1e-4)
         broadcasts = [f.message for _, f in rig.line.heard if f.broadcast]
-        assert broadcasts == [Quit()]
+        assert broadcasts[-1] == Quit()
+        assert set(broadcasts[:-1]) == {StopLeg(0xFF)}  # braked, then told to quit
         assert rig.master.stats.retries == 0
 
     on_bus(t)
@@ -51,34 +52,43 @@ def test_the_exercise_takes_every_leg_through_its_via_points_then_quits() -> Non
 
 def test_a_slave_restarted_during_the_exercise_is_recovered_and_the_run_completes() -> None:
     async def t(rig: Rig) -> None:
-        legs = RemoteLegs(rig.master, rig.desc)
-        gait = Exercise(legs, 100)
-
         async def crash() -> None:
             await asyncio.sleep(0.5)
             await rig.restart(2)
 
-        crasher = asyncio.create_task(crash())
-        done, _ = await drive(gait, rate=50, steps=4, seconds=None)
-        await crasher
-        assert done == 4
-        assert sum(leg.recoveries for leg in legs.of_slave(2)) >= 1
-        assert all(leg.in_pos and leg.via_ndx == 3 for leg in rig.nodes[2].legs)
+        async with _robot(rig) as robot:
+            crasher = asyncio.create_task(crash())
+            await robot.walk("exercise", speed=100)
+            await robot.wait(steps=4)
+            await crasher
+            assert robot.steps == 4
+            assert sum(leg.recoveries for leg in robot.remote.of_slave(2)) >= 1
+            assert all(leg.in_pos and leg.via_ndx == 3 for leg in rig.nodes[2].legs)
 
     on_bus(t)
 
 
 def test_cancelling_the_run_brakes_every_leg_with_a_broadcast_and_leaves_the_slaves() -> None:
+    async def run() -> None:
+        async with _robot(rig_box[0], quit_on_close=True) as robot:
+            await robot.walk("exercise")
+            await robot.wait(seconds=60.0)
+
+    rig_box: list[Rig] = []
+
     async def t(rig: Rig) -> None:
-        run = asyncio.create_task(run_robot(rig.master, rig.desc, gait="exercise", seconds=60.0))
+        rig_box.append(rig)
+        task = asyncio.create_task(run())
         await asyncio.sleep(0.3)
         assert any(leg.moving for n in rig.nodes.values() for leg in n.legs)
-        run.cancel()
+        task.cancel()
         with pytest.raises(asyncio.CancelledError):
-            await run
+            await task
         assert not any(leg.moving for n in rig.nodes.values() for leg in n.legs)
         assert not any(n.quit.is_set() for n in rig.nodes.values())
-        assert [f.message for _, f in rig.line.heard if f.broadcast] == [StopLeg(0xFF)]
+        broadcasts = [f.message for _, f in rig.line.heard if f.broadcast]
+        assert len(broadcasts) >= 2  # STOP has no acknowledgement: sent more than once
+        assert set(broadcasts) == {StopLeg(0xFF)}
 
     on_bus(t)
 
@@ -90,10 +100,15 @@ def test_a_fatal_error_ends_the_run_with_the_leg_fault_and_the_legs_braked() -> 
             rig.nodes[3].legs[1].errors.notify(ErrorCode.ANG_NO_CHG, 1, 0, Severity.FATAL)
 
         task = asyncio.create_task(fatal())
-        with pytest.raises(LegErrorLatched) as exc:
-            await run_robot(rig.master, rig.desc, gait="exercise", steps=20)
+        async with _robot(rig) as robot:
+            await robot.walk("exercise")
+            with pytest.raises(RobotFailed) as exc:
+                await robot.wait(steps=20)
         await task
-        assert (exc.value.slave, exc.value.leg, exc.value.severity) == (3, 1, Severity.FATAL)
+        cause = exc.value.__cause__
+        assert isinstance(cause, LegErrorLatched)
+        assert (cause.slave, cause.leg, cause.severity) == (3, 1, Severity.FATAL)
+        assert robot.failure is cause
         assert not any(leg.moving for n in rig.nodes.values() for leg in n.legs)
 
     on_bus(t)
@@ -102,17 +117,20 @@ def test_a_fatal_error_ends_the_run_with_the_leg_fault_and_the_legs_braked() -> 
 def test_a_missing_slave_is_found_by_the_survey_before_anything_moves() -> None:
     async def t(rig: Rig) -> None:
         with pytest.raises(LegUnreachable, match="slave 3 leg 0"):
-            await run_robot(rig.master, rig.desc, steps=2)
+            async with _robot(rig):
+                raise AssertionError("the robot must not start")
         assert not any(leg.moving for n in rig.nodes.values() for leg in n.legs)
 
     on_bus(t, addresses=(1, 2), retries=1)
 
 
-@pytest.mark.parametrize("gait", ["tripod", "ripple"])
+@pytest.mark.parametrize("gait", ["tripod", "ripple", "wave"])
 def test_the_walk_gaits_drive_the_slaves(gait: str) -> None:
     async def t(rig: Rig) -> None:
-        result = await run_robot(rig.master, rig.desc, gait=gait, steps=4, speed=80)
-        assert result.steps >= 4
+        async with _robot(rig, quit_on_close=True) as robot:
+            await robot.walk(gait, speed=80 if gait == "tripod" else 20)
+            await robot.wait(steps=4)
+            assert robot.steps >= 4
         assert all(n.quit.is_set() for n in rig.nodes.values())
         assert rig.master.stats.unreachable == 0
 

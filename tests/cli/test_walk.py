@@ -1,6 +1,7 @@
 """The whole robot walking on virtual time: gait, master, bus and simulated slaves."""
 
 import json
+import re
 import sys
 import tomllib
 from importlib import resources
@@ -171,17 +172,17 @@ def test_bad_options_exit_2(argv: list[str], complaint: str,
 def test_a_slave_unreachable_during_setup_fails_the_walk_with_summary_picture_and_json(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    # 1% bit errors: the DIRN sent to each slave before the walk finds slave 2 unreachable
+    # 1% bit errors: the status asked of every leg before the walk finds a slave unreachable
     png, js = tmp_path / "w.png", tmp_path / "w.json"
     argv = ["walk", "--gait", "ripple", "--seconds", "10", "--faults", "ber=1e-2",
             "--plot", str(png), "--json", str(js)]
     assert main(argv) == 1
     out, err = capsys.readouterr()
-    assert "FAILED: slave 2 did not answer Dirn (4 attempts)" in out
-    assert err.strip().splitlines()[-1].startswith("hexotica: walk failed: slave 2 did not")
+    assert "FAILED: slave" in out
+    assert re.match(r"hexotica: walk failed: slave \d", err.strip().splitlines()[-1])
     assert png.stat().st_size > 0
     doc = json.loads(js.read_text())
-    assert doc["failure"].startswith("slave 2 did not answer Dirn")
+    assert re.match(r"slave \d( leg \d)? did not answer", doc["failure"])
     assert doc["steps"] == 0
 
 

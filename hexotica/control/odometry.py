@@ -1,0 +1,171 @@
+r"""Odometry: the body's pose from what its feet on the ground do.
+
+Theory of operation
+-------------------
+A foot on the ground does not slip, so while the body moves with a twist ``(vx, vy, wz)``
+(body frame, REP 103) a foot at ``r`` moves relative to the body with ``u = -(v + wz x r)``.
+Given the feet on the ground and their velocities (pushing, or standing still), the twist is
+the least-squares fit of those equations (:func:`fit_twist`), which is the rigid-body motion
+that slips the feet least. With every grounded foot pushing the same way it is exactly that
+push; a foot that stands while the others push makes the fit slower, as it would make a real
+body (the seed's robot did the same sum, along its one direction of travel).
+
+Two sources, one method:
+
+- :class:`Odometer`: from the master's gait events as they happen (the stance strokes it sent,
+  each of length ``stroke`` along the leg's direction of travel at the commanded speed), with
+  each foot at the centre of its via points;
+- :func:`measured_poses`: from sampled foot positions (a simulation's true feet), between two
+  samples the displacement of the feet on the ground in both.
+
+Poses are integrated in the frame the body started in (x forward, y left, heading
+counter-clockwise), at every change of the twist (midpoint rule for the heading).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from hexotica.control.gait import LIFT_OFF, TOUCH_DOWN, GaitEvent, GaitLog
+
+Vec2 = tuple[float, float]
+#: a pose (x, y, heading) at a time: (t, x, y, heading)
+PoseSample = tuple[float, float, float, float]
+
+
+def fit_twist(points: Sequence[Vec2], velocities: Sequence[Vec2]) -> tuple[float, float, float]:
+    """The body twist ``(vx, vy, wz)`` that best explains feet at ``points`` moving relative to
+    the body with ``velocities`` (least squares; see the module docstring). No feet: zero; one
+    foot: its push, no turn."""
+    n = len(points)
+    if n == 0:
+        return (0.0, 0.0, 0.0)
+    if n == 1:
+        return (-velocities[0][0], -velocities[0][1], 0.0)
+    a = np.zeros((2 * n, 3))
+    b = np.zeros(2 * n)
+    for i, ((rx, ry), (ux, uy)) in enumerate(zip(points, velocities, strict=True)):
+        a[2 * i] = (1.0, 0.0, -ry)
+        a[2 * i + 1] = (0.0, 1.0, rx)
+        b[2 * i], b[2 * i + 1] = -ux, -uy
+    sol = np.linalg.lstsq(a, b, rcond=None)[0]
+    return (float(sol[0]), float(sol[1]), float(sol[2]))
+
+
+def integrate(pose: PoseSample, twist: tuple[float, float, float], t: float) -> PoseSample:
+    """``pose`` advanced to time ``t`` at a constant body ``twist``."""
+    t0, x, y, h = pose
+    dt = t - t0
+    vx, vy, wz = twist
+    mid = h + 0.5 * wz * dt
+    c, s = math.cos(mid), math.sin(mid)
+    return (t, x + (c * vx - s * vy) * dt, y + (s * vx + c * vy) * dt, h + wz * dt)
+
+
+def path_length(poses: Sequence[PoseSample]) -> float:
+    """The length of the body's track through ``poses`` (m)."""
+    return sum(math.dist(a[1:3], b[1:3]) for a, b in itertools.pairwise(poses))
+
+
+class Odometer:
+    """The pose from the stance strokes a gait commands, as they are commanded (feed it every
+    :class:`~hexotica.control.gait.GaitEvent`, in order; :meth:`pose_at` any later time).
+
+    A stance stroke (a move to lift-off sent to a leg that reported touch-down) pushes its foot
+    backwards along the leg's direction of travel at the commanded speed until it has covered
+    ``stroke`` or the leg reports lift-off, whichever comes first; a leg that reported
+    touch-down or lift-off stands on the ground until it is sent into the air. ``centres`` are
+    the feet's via-point centres in the body frame, in leg order.
+    """
+
+    def __init__(self, stroke: float, centres: Sequence[Vec2]) -> None:
+        self.stroke = stroke
+        self.centres = list(centres)
+        n = len(self.centres)
+        self.pose: PoseSample | None = None  # from the first event on
+        self.poses: list[PoseSample] = []
+        self._ground = [False] * n
+        self._push: list[tuple[Vec2, float] | None] = [None] * n  # (foot velocity, until)
+        self._reported: list[int | None] = [None] * n
+
+    def feed(self, ev: GaitEvent) -> None:
+        """Account for one gait event."""
+        self._advance(ev.t)
+        i = ev.leg
+        if ev.kind == "reached":
+            self._reported[i] = ev.via
+            if ev.via in (TOUCH_DOWN, LIFT_OFF):
+                self._ground[i] = True
+            if ev.via == LIFT_OFF:
+                self._push[i] = None
+            return
+        if ev.via == LIFT_OFF and self._reported[i] == TOUCH_DOWN and ev.speed > 0:
+            v = ev.speed / 1000.0
+            self._push[i] = ((-v * math.cos(ev.alpha), -v * math.sin(ev.alpha)),
+                             ev.t + self.stroke / v)
+        else:
+            self._push[i] = None
+            if ev.via not in (TOUCH_DOWN, LIFT_OFF):
+                self._ground[i] = False
+
+    def pose_at(self, t: float) -> PoseSample:
+        """The pose at ``t`` (not before the last event fed), without changing the state."""
+        saved = (self.pose, len(self.poses), list(self._push))
+        self._advance(t)
+        out = self.pose if self.pose is not None else (t, 0.0, 0.0, 0.0)
+        self.pose, n, self._push = saved
+        del self.poses[n:]
+        return out
+
+    def _advance(self, t: float) -> None:
+        if self.pose is None:
+            self.pose = (t, 0.0, 0.0, 0.0)
+            self.poses.append(self.pose)
+            return
+        while self.pose[0] < t:
+            ends = [p[1] for p in self._push if p is not None and self.pose[0] < p[1] < t]
+            t1 = min(ends, default=t)
+            legs = [i for i, g in enumerate(self._ground) if g]
+            vel = [p[0] if (p := self._push[i]) is not None and p[1] > self.pose[0]
+                   else (0.0, 0.0) for i in legs]
+            self.pose = integrate(self.pose, fit_twist([self.centres[i] for i in legs], vel), t1)
+            self.poses.append(self.pose)
+            for i, p in enumerate(self._push):
+                if p is not None and p[1] <= t1:
+                    self._push[i] = None
+
+
+def log_poses(log: GaitLog, stroke: float, centres: Sequence[Vec2],
+              end: float) -> list[PoseSample]:
+    """The :class:`Odometer`'s poses over a whole gait log, up to ``end``."""
+    odo = Odometer(stroke, centres)
+    for ev in log.events:
+        if ev.t <= end:
+            odo.feed(ev)
+    return [*odo.poses, odo.pose_at(end)]
+
+
+def measured_poses(times: Sequence[float], feet: Sequence[Sequence[Sequence[float]]],
+                   ground_z: float) -> list[PoseSample]:
+    """Poses from sampled foot positions: ``feet[k][i]`` is foot ``i`` at ``times[k]`` in the
+    body frame; a foot lower than ``ground_z`` in two successive samples is on the ground."""
+    if not times:
+        return []
+    pose: PoseSample = (times[0], 0.0, 0.0, 0.0)
+    out = [pose]
+    for k in range(1, len(times)):
+        dt = times[k] - times[k - 1]
+        if dt <= 0:
+            continue
+        pts, vel = [], []
+        for a, b in zip(feet[k - 1], feet[k], strict=True):
+            if a[2] < ground_z and b[2] < ground_z:
+                pts.append((0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1])))
+                vel.append(((b[0] - a[0]) / dt, (b[1] - a[1]) / dt))
+        pose = integrate(pose, fit_twist(pts, vel), times[k])
+        out.append(pose)
+    return out

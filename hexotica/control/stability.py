@@ -1,0 +1,64 @@
+"""Static stability: the margin of the centre of mass inside the feet's support polygon.
+
+A body standing still on rigid legs does not tip over while the ground projection of its
+centre of mass lies inside the convex hull of the feet on the ground (the support polygon).
+The *static stability margin* is the distance from that point to the polygon's nearest edge:
+positive inside, negative outside (it would have fallen), and negative with fewer than three
+feet down, however they stand (two feet give a line, which nothing balances on). The centre of
+mass is taken at the body's centre (the legs are light; the project's choice, docs/walk.md).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+Vec2 = tuple[float, float]
+
+
+def convex_hull(points: Sequence[Vec2]) -> list[Vec2]:
+    """The convex hull of ``points``, counter-clockwise, without collinear points (Andrew's
+    monotone chain)."""
+    pts = sorted(set(points))
+    if len(pts) <= 2:
+        return pts
+
+    def cross(o: Vec2, a: Vec2, b: Vec2) -> float:
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    lower: list[Vec2] = []
+    for p in pts:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
+            lower.pop()
+        lower.append(p)
+    upper: list[Vec2] = []
+    for p in reversed(pts):
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
+            upper.pop()
+        upper.append(p)
+    return lower[:-1] + upper[:-1]
+
+
+def _segment_distance(p: Vec2, a: Vec2, b: Vec2) -> float:
+    ax, ay = b[0] - a[0], b[1] - a[1]
+    length2 = ax * ax + ay * ay
+    t = 0.0 if length2 == 0 else max(0.0, min(1.0, ((p[0] - a[0]) * ax + (p[1] - a[1]) * ay)
+                                                / length2))
+    return math.hypot(p[0] - (a[0] + t * ax), p[1] - (a[1] + t * ay))
+
+
+def stability_margin(feet: Sequence[Vec2], com: Vec2 = (0.0, 0.0)) -> float:
+    """The static stability margin (m) of ``com`` over the feet on the ground ``feet``
+    (positions in the same horizontal frame); see the module docstring."""
+    hull = convex_hull(feet)
+    if not hull:
+        return -math.inf
+    if len(hull) < 3:
+        if len(hull) == 1:
+            return -math.dist(com, hull[0])
+        return -_segment_distance(com, hull[0], hull[1])
+    edges = list(zip(hull, hull[1:] + hull[:1], strict=True))
+    inside = all((b[0] - a[0]) * (com[1] - a[1]) - (b[1] - a[1]) * (com[0] - a[0]) >= 0
+                 for a, b in edges)
+    nearest = min(_segment_distance(com, a, b) for a, b in edges)
+    return nearest if inside else -nearest
