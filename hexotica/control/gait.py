@@ -62,6 +62,9 @@ from hexotica.proto import ErrorRecord, Severity, SndStatus
 TOUCH_DOWN, LIFT_OFF, RAISED_BEHIND, RAISED_AHEAD = 0, 1, 2, 3
 #: the highest foot speed on the wire (PROTOCOL.md: one byte, mm/s)
 MAX_SPEED = 255
+#: the least speed (mm/s) of a foot in the air while a new gait walks the legs to its start-up
+#: positions (an unloaded leg; faster than a slow gait's own swing, so a change does not drag)
+REPOSITION_SPEED = 120
 
 
 Vec3 = tuple[float, float, float]
@@ -517,7 +520,8 @@ class GaitBase:
                 continue  # one leg in the air at a time
             path.pop(0)
             ground = via == LIFT_OFF and t.reported == TOUCH_DOWN
-            await self.send(t, via, self.stance_speed if ground else self.air_speed)
+            await self.send(t, via, self.stance_speed if ground
+                            else max(self.air_speed, REPOSITION_SPEED))
             if air:
                 flying = t
         return all(not plan[t.index] and t.reached for t in legs)

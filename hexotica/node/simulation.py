@@ -116,7 +116,10 @@ class Simulation:
         self.observation = Observation()
         self.observe_hz = observe_hz
         self._kin = LegKinematics(desc.leg.geometry)
-        self.ground_z = min(p[2] for p in desc.leg.via_points) + 0.002
+        #: a foot below this is on the ground: the lowest via point, plus what "in position"
+        #: allows (a foot reported down may still be that far above it), plus a millimetre
+        self.ground_z = (min(p[2] for p in desc.leg.via_points)
+                         + desc.leg.in_position_tolerance + 0.001)
         self._last_error: list[tuple[int, int]] = []
         self._serving: list[asyncio.Task[None]] = []
         self._observer: FixedRateTask | None = None
