@@ -445,7 +445,9 @@ class GaitBase:
         leg still awaited is asked once more first, so only legs really not there are named."""
         if self._phase_started is None:
             return
-        if self.now() - self._phase_started <= self.step_timeout:
+        # a leg told to push slower than the gait's speed (a turn) takes that much longer
+        slowest = min((t.scale for t in self.tracks if t.enabled), default=1.0)
+        if self.now() - self._phase_started <= self.step_timeout / min(1.0, slowest):
             return
         late = []
         for t in waiting:
