@@ -11,7 +11,7 @@ def _walk(give_up: float | None = None) -> WalkResult:
 
 def test_the_simulated_walk_states_its_margin_and_give_up_silence() -> None:
     s = run_virtual(RobotSim(description.load(), WalkConfig(seconds=0.5)).run()).summary()
-    assert s["reply_margin_s"] == SIM_MARGIN == 0.002
+    assert s["reply_margin_ms"] == SIM_MARGIN * 1000 == 2.0
     assert s["give_up_s"] == description.load().give_up == 0.5
 
 
@@ -39,8 +39,9 @@ def test_a_slave_that_is_really_gone_ends_the_walk_within_the_window_naming_it()
     gone_at = 2.0
 
     def cut(s: RobotSim) -> None:
-        if s.elapsed >= gone_at and s.bus is not None and "slave2" in s.bus.drops:
-            s.bus.silence("slave2")
+        bus = None if s.robot is None or s.robot.sim is None else s.robot.sim.bus
+        if s.elapsed >= gone_at and bus is not None and "slave2" in bus.drops:
+            bus.silence("slave2")
 
     result = run_virtual(sim.run(cut))
     assert result.failure is not None
