@@ -355,6 +355,14 @@ class GaitBase:
     #: the stance speed (mm/s) the gait walks at, its swing speed for a whole swing
     stance_speed = 0
     air_speed = 0
+    #: how much faster than the stance its fastest foot in the air moves
+    speed_ratio = 1.0
+
+    @property
+    def max_speed(self) -> float:
+        """The fastest stance (mm/s) at which the gait's swing stays within the wire's
+        255 mm/s: a faster command walks at this speed."""
+        return MAX_SPEED / self.speed_ratio
 
     # -- the handler call ------------------------------------------------------------------------
 
@@ -409,8 +417,9 @@ class GaitBase:
 
     async def poll(self, track: LegTrack) -> bool:
         """Ask a travelling leg whether it is in position (``leg_info_chk_pos``: the proxy
-        re-sends the move if the slave forgot it); log the arrival. True if it has arrived."""
-        if track.reached:
+        re-sends the move if the slave forgot it); log the arrival. True if it has arrived (a
+        leg out of service is never asked)."""
+        if track.reached or not track.enabled:
             return True
         try:
             arrived = await track.leg.in_position()
@@ -459,6 +468,8 @@ class GaitBase:
     async def stop(self) -> None:
         """Stop every leg (``leg_info_stop``)."""
         for t in self.tracks:
+            if not t.enabled:
+                continue
             await t.leg.stop()
             t.reached = True
 

@@ -145,6 +145,7 @@ class Ripple(GaitBase):
         phase = p.stance / 4 / (self.stance_speed / 1000.0)  # nominal seconds per phase
         self.nominal_phase = phase
         self.up_speed = self.air_speed = foot_speed((p.lift + p.forward) / phase * 1000.0)
+        self.speed_ratio = 4.0 * max(p.lift + p.forward, p.lower) / p.stance
         self.down_speed = foot_speed(p.lower / phase * 1000.0)
         self.step_timeout = self._fixed_timeout or max(2.0, 8.0 * phase)
 

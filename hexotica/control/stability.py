@@ -62,3 +62,44 @@ def stability_margin(feet: Sequence[Vec2], com: Vec2 = (0.0, 0.0)) -> float:
                  for a, b in edges)
     nearest = min(_segment_distance(com, a, b) for a, b in edges)
     return nearest if inside else -nearest
+
+
+def wave_order(centres: Sequence[Vec2], legs: Sequence[int], stroke: float,
+               samples: int = 4) -> tuple[list[int], float]:
+    """The order of swings for a wave gait over ``legs`` (indices into ``centres``, the feet's
+    via-point centres in the body frame) that keeps the body statically stable by the widest
+    margin, and that margin (m).
+
+    A nominal model of the wave: with ``n`` legs, leg ``order[k]`` swings in phase ``k`` and
+    pushes through the other ``n - 1`` phases, its foot going evenly from ``stroke / 2`` ahead of
+    its centre to ``stroke / 2`` behind (walking forward); every order is tried (the first leg
+    fixed: a rotation of an order is the same gait) at ``samples`` instants of every phase.
+    """
+    legs = list(legs)
+    n = len(legs)
+    if n < 3:
+        return legs, -math.inf
+    best: tuple[list[int], float] = (legs, -math.inf)
+    import itertools
+
+    for rest in itertools.permutations(legs[1:]):
+        order = [legs[0], *rest]
+        worst = math.inf
+        for phase in range(n):
+            for s in range(samples + 1):
+                tau = s / samples
+                feet = []
+                for k, leg in enumerate(order):
+                    if k == phase:
+                        continue  # in the air
+                    f = (((phase - k - 1) % n) + tau) / (n - 1)
+                    cx, cy = centres[leg]
+                    feet.append((cx + (0.5 - f) * stroke, cy))
+                worst = min(worst, stability_margin(feet))
+                if worst <= best[1]:
+                    break
+            if worst <= best[1]:
+                break
+        if worst > best[1]:
+            best = (order, worst)
+    return best

@@ -113,8 +113,8 @@ class Tripod(GaitBase):
         if not speed > 0:
             raise ValueError(f"speed must be positive, got {speed}")
         self.stance_speed = foot_speed(speed)
-        self.swing_speed = self.air_speed = foot_speed(
-            speed * self.paths.swing / self.paths.stance)
+        self.speed_ratio = self.paths.swing / self.paths.stance
+        self.swing_speed = self.air_speed = foot_speed(speed * self.speed_ratio)
         self.nominal_phase = self.paths.stance / (self.stance_speed / 1000.0)
         self.step_timeout = self._fixed_timeout or max(2.0, 4.0 * self.nominal_phase)
 

@@ -55,9 +55,13 @@ WAVE_ORDER: tuple[tuple[Module, Side], ...] = (
 )
 #: the swing's via points, in order
 SWING = (RAISED_BEHIND, RAISED_AHEAD, TOUCH_DOWN)
-#: the stance foot speed (mm/s) unless told otherwise: the swing at ten times that stays
-#: under the wire's 255 mm/s
-DEFAULT_SPEED = 20.0
+#: the share of a phase the swing is given: the rest is slack for what the nominal timing does
+#: not see (the leg's acceleration, settling into position, the polling), so that the pushing
+#: legs do not finish their strokes early and stand, bunched behind, while the swing ends
+SWING_SHARE = 0.7
+#: the stance foot speed (mm/s) unless told otherwise: the swing at 2 / (SWING_SHARE / 5) =
+#: about 14 times that stays under the wire's 255 mm/s
+DEFAULT_SPEED = 15.0
 
 
 class Wave(GaitBase):
@@ -77,12 +81,24 @@ class Wave(GaitBase):
         *,
         paths: Paths | None = None,
         step_timeout: float | None = None,
+        order: Sequence[tuple[Module, Side]] = WAVE_ORDER,
     ) -> None:
+        """``order`` is the order of the swings; a leg missing from it is out of service
+        (lifted, left alone: :func:`~hexotica.control.stability.wave_order` picks an order for
+        five legs that keeps the body stable)."""
+        if len(order) < 3 or len(set(order)) != len(order):
+            raise ValueError(f"a wave needs at least three distinct legs, got {order}")
         self.paths = paths or Paths()
         self._fixed_timeout = step_timeout
+        self._legs_walking = len(order)
         self.set_speed(speed)
         super().__init__(legs, step_timeout=self.step_timeout)
-        self.order = [self.track(m, s) for m, s in WAVE_ORDER]
+        self.order = [self.track(m, s) for m, s in order]
+        for t in self.tracks:
+            t.enabled = t in self.order
+        self.phases_per_cycle = len(self.order)
+        if len(self.order) < len(self.tracks):
+            self.name = f"wave ({len(self.order)} legs)"
         #: the phase in progress: -1 is the start-up, then indexes into WAVE_ORDER
         self.phase: int | None = None
         self._ndx = -1  # index into SWING of the swinging leg's move; -1: waiting to lift
@@ -94,13 +110,14 @@ class Wave(GaitBase):
             raise ValueError(f"speed must be positive, got {speed}")
         p = self.paths
         self.stance_speed = foot_speed(speed)
-        phase = p.stance / 5 / (self.stance_speed / 1000.0)
+        phase = p.stance / (self._legs_walking - 1) / (self.stance_speed / 1000.0)
         self.nominal_phase = phase
-        self.swing_speed = self.air_speed = foot_speed(p.swing / phase * 1000.0)
+        self.swing_speed = self.air_speed = foot_speed(p.swing / (SWING_SHARE * phase) * 1000.0)
+        self.speed_ratio = (self._legs_walking - 1) * p.swing / (SWING_SHARE * p.stance)
         self.step_timeout = self._fixed_timeout or max(2.0, 8.0 * phase)
 
     def start_positions(self) -> dict[int, int]:
-        return {t.index: LIFT_OFF for t in self.tracks}
+        return {t.index: LIFT_OFF for t in self.order}
 
     def started(self) -> None:
         self.phase = -1
@@ -118,14 +135,14 @@ class Wave(GaitBase):
         if self.phase is None:
             self.phase = -1
             self.begin_phase()
-            for t in self.tracks:
+            for t in self.order:
                 await self.send(t, LIFT_OFF, self.swing_speed)
             return
         if self.phase == -1:
-            if await self.group_in_position(self.tracks):
+            if await self.group_in_position(self.order):
                 self._next_phase()
             else:
-                await self.check_timeout(self.tracks, -1)
+                await self.check_timeout(self.order, -1)
             return
         track = self.order[self.phase]
         done = False
@@ -136,7 +153,7 @@ class Wave(GaitBase):
             else:  # down: push at once
                 await self.send(track, LIFT_OFF, self.stance_speed)
                 done = True
-        pushing = [t for t in self.tracks if t is not track and not t.reached]
+        pushing = [t for t in self.order if t is not track and not t.reached]
         if pushing:
             self._turn = (self._turn + 1) % len(pushing)
             await self.poll(pushing[self._turn])
@@ -148,6 +165,6 @@ class Wave(GaitBase):
 
     def _next_phase(self) -> None:
         assert self.phase is not None
-        self.phase = (self.phase + 1) % len(WAVE_ORDER)
+        self.phase = (self.phase + 1) % len(self.order)
         self._ndx = -1
         self.begin_phase()

@@ -49,10 +49,18 @@ from typing import TYPE_CHECKING, Generic, TypeVar
 
 from hexotica.control import body, description
 from hexotica.control.description import RobotDescription
-from hexotica.control.gait import GaitBase, LegTrack, Paths
+from hexotica.control.gait import RAISED_AHEAD, GaitBase, LegTrack, Paths, StepTimeout
 from hexotica.control.gaits import WALKING_GAITS, gait_spec, make_gait
-from hexotica.control.leg_info import LegInfo, RemoteLegs, survey
+from hexotica.control.leg_info import (
+    LegErrorLatched,
+    LegFault,
+    LegInfo,
+    RemoteLegs,
+    survey,
+)
 from hexotica.control.odometry import Odometer
+from hexotica.control.stability import wave_order
+from hexotica.control.wave import Wave
 from hexotica.devices import BusFaults, SimBus
 from hexotica.errors import HexoticaError
 from hexotica.node.bus_master import BusMaster, MasterStats
@@ -85,6 +93,9 @@ MAX_FOOT_SPEED = 0.255  # m/s
 STOP_COPIES = 2
 #: how long closing waits for the gait step under way before cancelling it (s)
 STEP_GRACE = 2.0
+#: the least static stability margin (m, in the nominal model of
+#: :func:`~hexotica.control.stability.wave_order`) a gait without some legs must keep
+MIN_MARGIN = 0.003
 
 
 class RobotFailed(HexoticaError):
@@ -195,6 +206,9 @@ class Robot:
         self._speed = 0.0  # the gait's stance speed, mm/s
         self._steps_before = 0  # steps of the gaits before this one
         self.failure: HexoticaError | None = None
+        #: legs taken out of service: (time since start, leg name, why)
+        self.legs_lost: list[tuple[float, str, str]] = []
+        self._order: list[int] | None = None  # the wave order while legs are out
         self.rate = rate
         self._task = FixedRateTask(self._tick, rate, name="robot gait")
         self._ticking: asyncio.Task[None] | None = None
@@ -339,6 +353,9 @@ class Robot:
             return
         if not spec.walks and self.walking:
             raise ValueError(f"{name} is not a walk: stop the robot first")
+        if self._order is not None and name != "wave":
+            raise ValueError(f"with {len(self.legs_lost)} leg(s) out of service only the wave "
+                             f"walks; not {name}")
         if self._mode is _Mode.WALKING or self._mode is _Mode.DRAINING:
             self._next_gait = name
             self._mode = _Mode.DRAINING
@@ -359,6 +376,51 @@ class Robot:
             self._check_alive()
         else:
             await self.remote.stop_all()
+
+    async def disable_leg(self, name: str) -> None:
+        """Take leg ``name`` (e.g. ``"MID LEFT"``) out of service: lift it clear of the ground
+        (where its joints still allow it) and walk on in a wave over the others, in the order
+        that keeps the body statically stable. ValueError if no such leg; the robot fails
+        (:class:`RobotFailed`) if no stable gait is left without it."""
+        if name not in self.names:
+            raise ValueError(f"no leg {name!r}; one of {', '.join(self.names)}")
+        self._check_alive()
+        await self._take_out([self.names.index(name)], "taken out of service")
+        self._check_alive()
+
+    async def _take_out(self, legs: list[int], why: str,
+                        error: HexoticaError | None = None) -> None:
+        tracks = self._gait.tracks
+        out = {t.index for t in tracks if not t.enabled} | set(legs)
+        keep = [i for i in range(len(tracks)) if i not in out]
+        order, margin = wave_order(self.centres, keep, self.stroke)
+        lost = ", ".join(self.names[i] for i in sorted(out))
+        if margin < MIN_MARGIN:
+            failure = RobotFailed(f"{why}; no statically stable gait is left without {lost} "
+                                  f"(best margin {margin * 100:.1f} cm): stopped")
+            failure.__cause__ = error
+            await self._fail(failure)
+            return
+        for i in sorted(set(legs)):
+            if not tracks[i].enabled:
+                continue
+            tracks[i].enabled = False
+            self.legs_lost.append((self.now, self.names[i], why))
+            with contextlib.suppress(LegFault):  # a dead leg may refuse: it is left as it is
+                await self.remote[i].move(RAISED_AHEAD, self._gait.air_speed or 100)
+        self._order = order
+        if self._mode is _Mode.WALKING or self._mode is _Mode.DRAINING:
+            self._next_gait = "wave"
+            self._mode = _Mode.DRAINING
+            self._gait.faults.clear()
+        else:
+            self._replace_gait("wave")
+
+    def _index_of(self, slave: int, leg: int) -> int:
+        for i, info in enumerate(self.remote):
+            if info.slave_num == slave and info.leg_num == leg:
+                return i
+        raise ValueError(f"no leg {leg} on slave {slave}")
 
     async def halt(self) -> None:
         """Stop driving the gait at once, without bringing the feet down first, and brake
@@ -476,10 +538,18 @@ class Robot:
 
     async def _tick(self) -> None:
         try:
-            if self._mode is _Mode.WALKING:
-                await self._gait.step()
-            elif self._mode is _Mode.DRAINING and await self._gait.drain_step():
-                await self._drained()
+            try:
+                if self._mode is _Mode.WALKING:
+                    await self._gait.step()
+                elif self._mode is _Mode.DRAINING and await self._gait.drain_step():
+                    await self._drained()
+            except StepTimeout as exc:
+                late = [self.names.index(name) for name, _, _ in exc.late]
+                await self._take_out(late, str(exc), exc)
+            except LegErrorLatched as exc:
+                if exc.severity is not Severity.FATAL:
+                    raise
+                await self._take_out([self._index_of(exc.slave, exc.leg or 0)], str(exc), exc)
         except HexoticaError as exc:
             await self._fail(exc)
         if self._telemetry:
@@ -492,7 +562,7 @@ class Robot:
             old = self._gait
             self._replace_gait(self._next_gait)
             self._gait.adopt(old.tracks)
-            self._gait.set_speed(self._speed or gait_spec(self._gait.name).default_speed)
+            self._set_gait_speed()
             self._next_gait = None
             self._mode = _Mode.WALKING
             return
@@ -504,7 +574,15 @@ class Robot:
 
     def _replace_gait(self, name: str) -> None:
         old = self._gait
-        new = make_gait(name, list(self.remote), paths=self.paths)
+        if self._order is not None:
+            if name != "wave":
+                raise ValueError(f"with {len(self.legs_lost)} leg(s) out of service only the "
+                                 f"wave walks; not {name}")
+            new: GaitBase = Wave(list(self.remote), paths=self.paths,
+                                 order=[(self.ids[i].module, self.ids[i].side)
+                                        for i in self._order])
+        else:
+            new = make_gait(name, list(self.remote), paths=self.paths)
         for mine, theirs in zip(new.tracks, old.tracks, strict=True):
             mine.take_state(theirs)
         new.log = old.log
@@ -557,11 +635,17 @@ class Robot:
         for gaits_track in self._tracks_to_command():
             gaits_track.alpha = alphas[gaits_track.index]
             gaits_track.scale = scales[gaits_track.index]
-        self._gait.set_speed(self._speed)
+        self._set_gait_speed()
         if self._mode is _Mode.STANDING:
             self._mode = _Mode.WALKING
         elif self._mode is _Mode.DRAINING and self._next_gait is None:
             self._next_gait = self._gait.name  # a stop under way: walk on instead
+
+    def _set_gait_speed(self) -> None:
+        """The commanded speed, as far as the gait's swing can keep up with it (a gait whose
+        swing would pass 255 mm/s walks at the fastest speed it can)."""
+        speed = self._speed or gait_spec(self._gait.name.split(" ")[0]).default_speed
+        self._gait.set_speed(min(speed, self._gait.max_speed))
 
     def _tracks_to_command(self) -> Sequence[LegTrack]:
         return self._gait.tracks
