@@ -111,9 +111,14 @@ def inverse(
     """Closed-form inverse kinematics of one foot position ``p`` (3,), knee-up solution.
 
     ``limits``, if given, is ``(3, 2)``: ``[lo, hi]`` per joint in radians; a solution outside
-    them is reported unreachable with the joint named. Never raises on a finite point.
+    them is reported unreachable with the joint named. Never raises on a finite point; a
+    target with a NaN or infinite coordinate is unreachable (``q`` all NaN).
     """
     x, y, z = (float(v) for v in np.asarray(p, dtype=np.float64).reshape(3))
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+        # NaN compares false with every bound below, so it would pass them all.
+        return IKResult(q=np.full(3, math.nan), reachable=False,
+                        reason=f"target ({x}, {y}, {z}) is not a finite point")
     horizontal = math.hypot(x, y)
     # On the hip axis the coxa angle is free; 0 is as good as any and keeps FK(IK(p)) = p.
     q0 = math.atan2(y, x) if horizontal > 1e-12 else 0.0

@@ -23,6 +23,15 @@ than one tick), and the PD then settles the real foot onto it; in position is de
 measured foot is within ``in_position_tolerance``. A MOVE then brakes the motors; a START
 continues to the next via point (0 -> 1 -> 2 -> 3 -> 0 ...).
 
+What SND_STATUS reports (``via_ndx``, ``in_pos``, the move flag) is "the leg was sent to
+``via_ndx``; it is there (``in_pos``); it is still under way". A MOVE reports its target until it
+arrives, then the same via point in position, stopped. A START reports the via point it last
+reached, in position, while it carries on to the next (``target_ndx``); before its first
+arrival, its first target, not in position. So a stepping leg's arrivals are observable by a
+master that polls (seed ``leg_info_chk_pos``: "the leg reports that it is in the correct
+position"), and ``in_pos`` never names a point the foot has not reached: every motion command
+clears it first (seed ``leg_start_move``), a refused one included.
+
 The leg's error monitors (:mod:`hexotica.control.monitors`) run every trajectory tick, moving
 or not. STOP and FATAL errors stop the leg.
 
@@ -84,7 +93,10 @@ class Leg:
         self.adj_via_pts: list[Vec3] = list(self.via_pts)
         self.alpha = 0.0
         self.speed = 0.0  # m/s
+        #: the via point SND_STATUS reports (seed ``via_ndx``; see the module docstring)
         self.via_ndx = 0
+        #: the via point the foot is heading for (differs from via_ndx only while stepping)
+        self.target_ndx = 0
         self.in_pos = False
         self.step_flag = False
         self.move_flag = False
@@ -243,21 +255,23 @@ class Leg:
             for x, y, z in self.via_pts
         ]
         if self.moving:
-            self.set_desired_position(self.adj_via_pts[self.via_ndx])
+            self.set_desired_position(self.adj_via_pts[self.target_ndx])
 
     def start_move(self, position: int, speed_mm_s: float) -> bool:
         """Start moving to via point ``position`` at ``speed_mm_s`` (seed ``leg_start_move``):
         sets the desired position and speed, the move flag, clears in position.
 
         A target no posture within the joint ranges reaches latches ERR_POS_OUT_OF_RNG and the
-        leg does not move. Returns whether the move started.
+        leg does not move (it reports ``position``, not in position, stopped). Returns whether
+        the move started.
         """
+        self.in_pos = False
         if not self.moving:
             # Take up the reference from where the leg really is.
             self.jt_angle = list(self.act_jt_angle)
             self.des_jvel = [0.0, 0.0, 0.0]
             self._t_traj = self.clock()
-        self.via_ndx = position
+        self.via_ndx = self.target_ndx = position
         self.set_desired_position(self.adj_via_pts[position])
         if self.inverse_kinematics() is None:
             self.errors.notify(ErrorCode.POS_OUT_OF_RNG, self.number, 0)
@@ -265,7 +279,6 @@ class Leg:
             return False
         self.speed = speed_mm_s / 1000.0
         self.move_flag = True
-        self.in_pos = False
         return True
 
     def start_stepping(self, speed_mm_s: float) -> bool:
@@ -313,14 +326,13 @@ class Leg:
         if not self.moving:
             return
         if self.move():
-            self.in_pos = True
+            # Arrived at target_ndx: report it, in position (and a START carries on).
+            self.via_ndx, self.in_pos = self.target_ndx, True
             if self.step_flag:
-                self.via_ndx = (self.via_ndx + 1) % 4
-                self.set_desired_position(self.adj_via_pts[self.via_ndx])
-                self.in_pos = False
+                self.target_ndx = (self.target_ndx + 1) % 4
+                self.set_desired_position(self.adj_via_pts[self.target_ndx])
             else:
                 self.stop()
-                self.in_pos = True
 
     def pd_tick(self) -> None:
         """What ``leg_handler_pid`` does for this leg: read the pots and command each motor

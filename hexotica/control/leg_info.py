@@ -206,10 +206,13 @@ class LegInfo:
         """Whether the leg has reached the via point it was last moved to, with crash recovery
         (seed ``leg_info_chk_pos``).
 
-        If the reply names another via point, or the leg is neither moving nor in position, the
-        slave has lost the move (it restarted, or the move never arrived): the remembered
-        direction (if any) and move are sent again and False is returned. After ``start`` (the
-        leg steps on its own) a leg that is not moving is restarted the same way.
+        True when the leg reports the via point it was sent, in position, whatever its move
+        flag (the seed's rule: a slave may keep the flag set after arriving). If the reply
+        names another via point, or the leg is not moving and not there, the slave has lost
+        the move (it restarted, or the move never arrived): the remembered direction (if any)
+        and move are sent again and False is returned. After ``start`` (the leg steps on its
+        own) True means the leg reports a via point it has reached (it goes on to the next);
+        a leg that is not moving is restarted the same way.
         Raises :class:`LegErrorLatched` when a STOP or FATAL error has stopped the leg,
         :class:`LegRefused`/:class:`LegUnreachable` as the requests do.
         """
@@ -227,8 +230,10 @@ class LegInfo:
                 await self._recover()
                 return False
             return st.in_pos
-        if st.via == self.via_ndx and (st.in_pos or st.moving):
-            return st.in_pos and not st.moving
+        if st.via == self.via_ndx and st.in_pos:
+            return True
+        if st.via == self.via_ndx and st.moving:
+            return False  # on its way
         await self._recover()
         return False
 

@@ -100,6 +100,12 @@ class RippleSide:
         """The side's other legs that are still travelling (their stance stroke)."""
         return [t for t in self.legs if t is not self.rippling and not t.reached]
 
+    def raised(self) -> bool:
+        """The up half of the swing is done: the rippling leg reported the top (raised
+        ahead), and is still in the air."""
+        t = self.rippling
+        return t is not None and self.seq == UP and self.position == UP[-1] and t.reached
+
     def next_pushing(self) -> LegTrack | None:
         legs = self.pushing()
         if not legs:
@@ -151,9 +157,11 @@ class Ripple(GaitBase):
         await self.send(ripple.rippling, position, speed)
 
     async def chk_pos(self, ripple: RippleSide) -> bool:
-        """Whether the side's rippling leg has finished its half swing (seed
-        ``ripple_chk_pos``): each via point of ``seq`` is sent once the one before is
-        reported; the up half first waits for the leg's stance stroke to end at 1."""
+        """Whether the side's rippling leg is back on the ground (seed ``ripple_chk_pos``:
+        True once the leg has moved through the via points to arrive in contact with the
+        ground). Each via point of ``seq`` is sent once the one before is reported; the up half
+        first waits for the leg's stance stroke to end at 1, and ends raised ahead, in the air:
+        False (:meth:`RippleSide.raised` says the half is done; the next phase puts it down)."""
         track = ripple.rippling
         if track is None:
             return True
@@ -166,9 +174,10 @@ class Ripple(GaitBase):
             ripple.via_ndx += 1
             await self.move(ripple, ripple.seq[ripple.via_ndx], ripple.speed)
             return False
-        if ripple.seq == DOWN:  # down: start pushing at once
-            await self.send(track, LIFT_OFF, self.stance_speed)
-            ripple.rippling = None
+        if ripple.seq != DOWN:
+            return False  # raised ahead: still in the air
+        await self.send(track, LIFT_OFF, self.stance_speed)  # down: start pushing at once
+        ripple.rippling = None
         return True
 
     async def handler(self) -> None:
@@ -180,7 +189,7 @@ class Ripple(GaitBase):
             return
         done = True
         for ripple in self.sides:
-            if not await self.chk_pos(ripple):
+            if not (await self.chk_pos(ripple) or ripple.raised()):
                 done = False
             other = ripple.next_pushing()
             if other is not None:

@@ -78,6 +78,19 @@ def test_joint_limits_make_a_point_unreachable_and_name_the_joint() -> None:
     assert "coxa" in res.reason
 
 
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+@pytest.mark.parametrize("axis", [0, 1, 2])
+def test_a_target_that_is_not_finite_is_unreachable(bad: float, axis: int) -> None:
+    geom = LegGeometry(0.07, 0.10, coxa=0.02)
+    p = [0.10, 0.0, -0.08]
+    p[axis] = bad
+    for limits in (None, [(-3, 3), (-3, 3), (-3, 3)]):
+        res = inverse(geom, p, limits)
+        assert not res.reachable
+        assert "not a finite point" in res.reason
+        assert np.isnan(res.q).all()
+
+
 @given(geometries, postures)
 def test_jacobian_matches_finite_differences(
     geom: LegGeometry, q: tuple[float, float, float]

@@ -1,3 +1,4 @@
+import asyncio
 import math
 
 import pytest
@@ -58,9 +59,9 @@ def test_stepping_visits_the_via_points_in_order_at_the_commanded_speed() -> Non
         leg.start_stepping(100)
         visits: list[tuple[int, float]] = []
         for _ in range(9):
-            before = leg.via_ndx
-            took = await rig.until(lambda b=before: leg.via_ndx != b, 2.0)  # type: ignore[misc]
-            visits.append((leg.via_ndx, took))
+            before = leg.target_ndx
+            took = await rig.until(lambda b=before: leg.target_ndx != b, 2.0)  # type: ignore[misc]
+            visits.append((leg.target_ndx, took))
         order = [v for v, _ in visits]
         assert order == [(order[0] + k) % 4 for k in range(9)]
         # After the first step, each leg of the path takes its length / speed, give or take
@@ -71,6 +72,51 @@ def test_stepping_visits_the_via_points_in_order_at_the_commanded_speed() -> Non
             expected = dist(before, prev) / 0.1
             assert took == pytest.approx(expected, abs=0.08)
         assert leg.errors.record.severity == Severity.NONE
+        await rig.handlers.stop()
+
+    run_virtual(main())
+
+
+def test_a_stepping_leg_reports_each_via_point_it_reaches_in_position() -> None:
+    async def main() -> None:
+        rig = make_rig(1)
+        rig.handlers.start()
+        leg = rig.legs[0]
+        leg.start_stepping(100)
+        first = leg.via_ndx
+        assert (leg.in_pos, leg.moving) == (False, True)
+        reports: list[tuple[int, float]] = []  # (via reported in position, foot's distance)
+        for _ in range(5):
+            before = (leg.via_ndx, leg.in_pos)
+            took = await rig.until(lambda b=before: (leg.via_ndx, leg.in_pos) != b, 2.0)  # type: ignore[misc]
+            assert took < 2.0
+            assert (leg.in_pos, leg.moving) == (True, True)  # there, and carrying on
+            reports.append((leg.via_ndx, dist(rig.true_foot(0), leg.adj_via_pts[leg.via_ndx])))
+            # it stays observable while the foot travels on: a master polling at 10 Hz sees it
+            await asyncio.sleep(0.1)
+            assert (leg.via_ndx, leg.in_pos) == (reports[-1][0], True)
+            assert leg.target_ndx == (leg.via_ndx + 1) % 4
+        assert [v for v, _ in reports] == [(first + k) % 4 for k in range(5)]
+        assert all(d < leg.tolerance + 0.002 for _, d in reports)
+        await rig.handlers.stop()
+
+    run_virtual(main())
+
+
+def test_a_refused_move_clears_in_position() -> None:
+    async def main() -> None:
+        rig = make_rig(1)
+        rig.handlers.start()
+        leg = rig.legs[0]
+        assert leg.start_move(0, 100)
+        assert await rig.until(lambda: leg.in_pos, 2.0) < 2.0
+        leg.adj_via_pts[2] = (0.30, 0.0, -0.05)  # beyond the leg's reach
+        assert not leg.start_move(2, 100)
+        # the leg was told 2, is not there and not moving: never "at via 2, in position"
+        assert (leg.via_ndx, leg.in_pos, leg.moving) == (2, False, False)
+        assert leg.errors.record.num == ErrorCode.POS_OUT_OF_RNG
+        await asyncio.sleep(0.2)
+        assert not leg.in_pos
         await rig.handlers.stop()
 
     run_virtual(main())

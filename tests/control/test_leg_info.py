@@ -187,6 +187,31 @@ def test_a_stepping_leg_that_lost_its_start_is_started_again() -> None:
     on_bus(t)
 
 
+def test_after_start_chk_pos_says_when_the_stepping_leg_is_at_a_via_point() -> None:
+    async def t(rig: Rig) -> None:
+        leg = RemoteLegs(rig.master, rig.desc).get(Module.MID, Side.RIGHT)
+        await leg.start(SPEED)
+        arrivals: list[int] = []
+        loop = asyncio.get_running_loop()
+        end = loop.time() + 3.0
+        while loop.time() < end:  # as a gait polls, 50 Hz
+            if await leg.in_position():
+                assert leg.last_status is not None
+                via = leg.last_status.via
+                if not arrivals or arrivals[-1] != via:
+                    arrivals.append(via)
+                    # the foot really reached the via point it reports
+                    target = rig.nodes[2].legs[0].adj_via_pts[via]
+                    assert math.dist(true_foot(rig, 2, 0), target) < 0.01
+            await asyncio.sleep(0.02)
+        assert len(arrivals) >= 4
+        assert arrivals == [(arrivals[0] + k) % 4 for k in range(len(arrivals))]
+        assert leg.recoveries == 0
+        assert rig.nodes[2].legs[0].step_flag
+
+    on_bus(t)
+
+
 def test_too_fast_a_walk_is_a_warning_not_an_exception() -> None:
     async def t(rig: Rig) -> None:
         leg = RemoteLegs(rig.master, rig.desc).get(Module.MID, Side.LEFT)
@@ -254,6 +279,7 @@ def status(via: int, in_pos: bool, moving: bool, err: ErrorRecord = ErrorRecord.
     ("reply", "answer", "resent"),
     [
         (status(2, True, False), True, False),  # there
+        (status(2, True, True), True, False),  # there, its move flag still set (seed: TRUE)
         (status(2, False, True), False, False),  # on its way
         (status(1, True, False), False, True),  # another via point: lost the move
         (status(2, False, False), False, True),  # not moving, not there: a restarted slave

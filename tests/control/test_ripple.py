@@ -2,7 +2,7 @@ import pytest
 
 from hexotica.control.description import Module, Side
 from hexotica.control.gait import StepTimeout
-from hexotica.control.ripple import RIPPLE_TABLE, Ripple
+from hexotica.control.ripple import RIPPLE_TABLE, Ripple, RippleSide
 from tests.control.fake_legs import FakeLeg, drive, six_legs
 
 GROUND = -0.0795  # a foot above this is in the air
@@ -121,3 +121,27 @@ def test_odometry_is_positive_and_about_one_and_a_half_strokes_a_cycle() -> None
     # duty factor 2/3: each stroke moves the body 6 cm / 4 (four feet on the ground)
     strokes = len(gait.log.strokes())
     assert 0.7 * strokes * 0.015 <= dist <= 1.1 * strokes * 0.015
+
+
+def test_chk_pos_is_true_only_with_the_rippling_foot_on_the_ground() -> None:
+    legs = six_legs()
+    gait = Ripple(legs, 25)
+    checked: list[tuple[bool, float]] = []  # (chk_pos, the rippling foot's height)
+    chk_pos = gait.chk_pos
+
+    async def recording(ripple: RippleSide) -> bool:
+        track = ripple.rippling
+        answer = await chk_pos(ripple)
+        if track is not None:
+            leg = next(leg for leg in legs if leg is track.leg)
+            checked.append((answer, leg.position()[2]))
+        return answer
+
+    gait.chk_pos = recording  # type: ignore[method-assign]
+    drive(gait.handler, 20.0)
+    assert gait.cycles >= 2  # the raised halves still end their phases
+    landed = [z for answer, z in checked if answer]
+    assert len(landed) >= 12  # every swing came down
+    assert all(z <= GROUND for z in landed)
+    # and at the top of the up half it said False, in the air
+    assert any(not answer and z > GROUND for answer, z in checked)
