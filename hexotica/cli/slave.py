@@ -7,6 +7,10 @@ PROTOCOL.md requests. QUIT (addressed or broadcast) makes it acknowledge, stop i
 exit 0; Ctrl-C stops it the same way (exit 130). On a terminal a status line shows what it
 has served and what each leg is doing.
 
+If its node dies the command fails (one line, exit 1): the stream broke, or the legs' control
+loop died while serving. In the second case the node has gone on answering until QUIT, so the
+master learnt of it (every leg FATAL, ERR_CTL_LOOP_FAILED); the exit status says it too.
+
 It runs on the precise loop by default: the stock epoll loop rounds every timer up to whole
 milliseconds, which makes a 1 kHz ``leg_handler_pid`` skip about one tick in eight
 (``hexotica bench jitter`` shows it); ``--loop default`` is there for comparison.
@@ -22,12 +26,17 @@ from typing import TYPE_CHECKING
 
 from hexotica.cli import UsageError
 from hexotica.cli.options import add_loop_option, run_on_loop
+from hexotica.errors import HexoticaError
 
 if TYPE_CHECKING:
     from hexotica.control.description import RobotDescription
     from hexotica.node.slave import SlaveNode
 
 HELP = "run one leg slave on simulated joints, serving the bus protocol until QUIT"
+
+
+class SlaveDied(HexoticaError):
+    """The slave node stopped on an error before QUIT (exit 1)."""
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -74,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
 
 async def _serve(args: argparse.Namespace, desc: RobotDescription) -> int:
     from hexotica.devices import open_serial
-    from hexotica.node.slave import simulated_slave
+    from hexotica.node.slave import SlaveFailed, describe, simulated_slave
 
     baud = args.baud or desc.baud
     stream = open_serial(args.port, baud, rs485=args.rs485, echo=args.echo)
@@ -89,10 +98,15 @@ async def _serve(args: argparse.Namespace, desc: RobotDescription) -> int:
             file=sys.stderr,
             flush=True,
         )
-        if sys.stderr.isatty():
-            await _serve_with_status(node)
-        else:
-            await node.serve()
+        try:
+            if sys.stderr.isatty():
+                await _serve_with_status(node)
+            else:
+                await node.serve()
+        except SlaveFailed:
+            raise
+        except Exception as exc:  # the node died (its TaskGroup's error): one line, exit 1
+            raise SlaveDied(f"slave {args.address}: stopped: {describe(exc)}") from exc
         st = node.stats
         print(
             f"hexotica slave {args.address}: QUIT after {st.requests} requests "

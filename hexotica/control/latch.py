@@ -33,6 +33,7 @@ SEVERITY: dict[ErrorCode, Severity] = {
     ErrorCode.ANG_OUT_OF_RNG: Severity.STOP,
     ErrorCode.MTR_SPD_LTD: Severity.WARNING,
     ErrorCode.POS_OUT_OF_RNG: Severity.STOP,
+    ErrorCode.CTL_LOOP_FAILED: Severity.FATAL,  # ours: the slave's control loop died
 }
 
 #: seed Table 11: each error's description
@@ -42,9 +43,12 @@ DESCRIPTION: dict[ErrorCode, str] = {
     ErrorCode.ANG_OUT_OF_RNG: "joint angle out of range",
     ErrorCode.MTR_SPD_LTD: "motor command speed limited",
     ErrorCode.POS_OUT_OF_RNG: "leg position is out of range",
+    ErrorCode.CTL_LOOP_FAILED: "the slave's control loop stopped on an error",
 }
 
 JOINT_NAMES = ("coxa", "femur", "tibia")
+#: ``angle`` of an error that is no joint's (ERR_CTL_LOOP_FAILED)
+NO_JOINT = 0xFF
 
 
 class ErrorLatch:
@@ -123,6 +127,9 @@ def display(rec: ErrorRecord) -> str:
         what = f"ERR_{code.name} ({DESCRIPTION[code]})"
     except ValueError:
         what = f"error {rec.num} (unknown)"
-    joint = JOINT_NAMES[rec.angle] if 0 <= rec.angle < 3 else f"joint {rec.angle}"
+    joint = (
+        JOINT_NAMES[rec.angle] if 0 <= rec.angle < 3
+        else "" if rec.angle == NO_JOINT else f"joint {rec.angle}"
+    )
     new = ", new" if rec.new else ""
-    return f"{rec.severity.name}: {what} on leg {rec.leg} {joint}{new}"
+    return f"{rec.severity.name}: {what} on leg {rec.leg}{' ' if joint else ''}{joint}{new}"

@@ -21,8 +21,9 @@ What the gaits can act on is typed: every failure is a :class:`LegFault` naming 
 - :class:`LegErrorLatched`: SND_STATUS reports a STOP or FATAL error (the leg has stopped).
   A STOP is cleared by the next move once reported, and reporting is what just happened, so
   ``await leg.resume()`` (or any ``move``) continues; a FATAL one makes the slave NAK motion
-  until it restarts. WARNINGs do not raise: the leg keeps moving; they are kept in
-  :attr:`LegInfo.last_error` and counted;
+  until it restarts (ERR_CTL_LOOP_FAILED is the FATAL a slave latches on every leg when its
+  control loop dies: the message says so, naming the slave and leg). WARNINGs do not raise:
+  the leg keeps moving; they are kept in :attr:`LegInfo.last_error` and counted;
 - :class:`LegUnreachable`: the slave did not answer (the requester's :class:`NoAnswer` is
   its ``__cause__``).
 """
@@ -33,6 +34,7 @@ from collections.abc import Iterable, Iterator, Sequence
 from typing import Protocol
 
 from hexotica.control.description import LegId, Module, RobotDescription, Side
+from hexotica.control.latch import display
 from hexotica.errors import HexoticaError
 from hexotica.proto import (
     ALL_LEGS,
@@ -94,12 +96,7 @@ class LegErrorLatched(LegFault):
     def __init__(self, slave: int, leg: int, error: ErrorRecord) -> None:
         self.error = error
         self.severity = error.severity
-        super().__init__(
-            f"slave {slave} leg {leg}: {error.severity.name} error {error.num} "
-            f"(joint {error.angle}){' new' if error.new else ''}",
-            slave,
-            leg,
-        )
+        super().__init__(f"slave {slave} leg {leg}: {display(error)}", slave, leg)
 
 
 class LegUnreachable(LegFault):

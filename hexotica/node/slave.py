@@ -27,6 +27,16 @@ before driving it. The node notes when the chunk holding the frame's end arrived
 bit; otherwise the loop time at which the read returned) and sends the reply no earlier than
 that plus ``turnaround`` (an absolute deadline on the loop's clock).
 
+Supervision: :meth:`SlaveNode.serve` runs the legs' ticks (:meth:`LegHandlers.run
+<hexotica.control.handlers.LegHandlers.run>`) and the reader in one :class:`asyncio.TaskGroup`.
+A reader that fails (the stream broke) fails the node: ``serve`` raises. A control loop that
+fails must not look healthy, and must not go silent either (the master would take a dead loop
+for a cable fault, and its crash recovery would restart the same bug): the node latches
+ERR_CTL_LOOP_FAILED, FATAL, on every leg (the legs are braked by then), keeps the error in
+:attr:`SlaveNode.failure`, and goes on answering. SND_STATUS reports the FATAL error, motion
+commands get NAK 4, and when the master QUITs, ``serve`` raises :class:`SlaveFailed` (its
+``__cause__`` the loop's error): the node ends failed, after the master was told.
+
 Ours, where PROTOCOL.md is silent: a request for every leg (leg 0xFF) is refused as a whole
 with NAK 4 if any of its legs has a FATAL error latched (nothing is executed); STOP_LEG, DIRN
 and REQ_STATUS are served whatever is latched (stopping is always allowed; status is how the
@@ -46,14 +56,17 @@ from dataclasses import dataclass
 from hexotica.control import description
 from hexotica.control.description import RobotDescription
 from hexotica.control.handlers import LegHandlers
+from hexotica.control.latch import NO_JOINT
 from hexotica.control.leg import Leg
 from hexotica.control.simulated import simulated_backend
 from hexotica.devices import ByteStream, SimJoint
+from hexotica.errors import HexoticaError
 from hexotica.proto import (
     ALL_LEGS,
     Ack,
     Decoder,
     Dirn,
+    ErrorCode,
     Frame,
     Instruction,
     Invalid,
@@ -63,11 +76,30 @@ from hexotica.proto import (
     NakReason,
     Quit,
     ReqStatus,
+    Severity,
     SndStatus,
     StartLeg,
     StopLeg,
     encode,
 )
+
+
+class SlaveFailed(HexoticaError):
+    """The slave's control loop died while it served; raised by :meth:`SlaveNode.serve` at
+    QUIT, with the loop's error as ``__cause__`` (and in ``error``)."""
+
+    def __init__(self, address: int, error: BaseException) -> None:
+        self.address = address
+        self.error = error
+        super().__init__(f"slave {address}: control loop failed: {describe(error)}")
+
+
+def describe(error: BaseException) -> str:
+    """One line for an error, looking inside a TaskGroup's exception groups."""
+    while isinstance(error, BaseExceptionGroup) and error.exceptions:
+        error = error.exceptions[0]
+    text = str(error)
+    return f"{type(error).__name__}: {text}" if text else type(error).__name__
 
 
 @dataclass
@@ -106,14 +138,28 @@ class SlaveNode:
         self.decoder = Decoder()
         self.stats = SlaveStats()
         self.quit = asyncio.Event()
+        #: the control loop's error, once it has died (the legs are FATAL from then on)
+        self.failure: BaseException | None = None
         self._cache: tuple[int, Message, Message] | None = None
 
     async def serve(self) -> None:
         """Run the legs and answer requests until QUIT; then stop the legs and return.
 
-        The stream is left open (its owner closes it). Cancellation stops the legs too.
+        The stream is left open (its owner closes it). Cancellation stops the legs too; so does
+        an error reading the stream, which ``serve`` raises (in an ExceptionGroup). If the
+        control loop died meanwhile, the legs are FATAL and braked, the node answers on, and
+        ``serve`` raises :class:`SlaveFailed` at QUIT (module docstring).
         """
-        self.handlers.start()
+        try:
+            async with asyncio.TaskGroup() as group:
+                group.create_task(self._run_legs(), name=f"slave {self.address} legs")
+                group.create_task(self._answer(), name=f"slave {self.address} reader")
+        finally:
+            self.handlers.brake()
+        if self.failure is not None:
+            raise SlaveFailed(self.address, self.failure) from self.failure
+
+    async def _answer(self) -> None:
         try:
             while not self.quit.is_set():
                 data = await self.stream.read()
@@ -123,7 +169,22 @@ class SlaveNode:
                     if self.quit.is_set():
                         break
         finally:
-            await self.handlers.stop()
+            self.handlers.halt()
+
+    async def _run_legs(self) -> None:
+        try:
+            await self.handlers.run()
+        except Exception as exc:  # any error of the loop is latched, never lost
+            self.fail(exc)
+
+    def fail(self, error: BaseException) -> None:
+        """Mark the node's control loop dead: brake every leg and latch ERR_CTL_LOOP_FAILED
+        (FATAL) on each, so that SND_STATUS reports it and motion is refused."""
+        if self.failure is None:
+            self.failure = error
+        for leg in self.legs:
+            leg.stop()
+            leg.errors.notify(ErrorCode.CTL_LOOP_FAILED, leg.number, NO_JOINT, Severity.FATAL)
 
     async def _handle(self, frame: Frame, arrived: float) -> None:
         if frame.reply:

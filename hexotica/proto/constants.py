@@ -70,6 +70,9 @@ class ErrorCode(IntEnum):
     MTR_SPD_LTD = 10
     #: leg position out of range (STOP)
     POS_OUT_OF_RNG = 20
+    #: ours, not the seed's: the slave's control loop (leg_handler / leg_handler_pid) died;
+    #: latched FATAL on every leg of the slave, ``angle`` 0xFF (no joint). Until it restarts.
+    CTL_LOOP_FAILED = 30
 
 
 class DropReason(StrEnum):

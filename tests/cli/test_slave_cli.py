@@ -10,20 +10,25 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
 from hexotica import cli
+from hexotica.control.leg import Leg
 from hexotica.proto import (
     Ack,
     Decoder,
+    ErrorCode,
     Frame,
     Instruction,
     Message,
     Quit,
     ReqStatus,
+    Severity,
     SndStatus,
     encode,
 )
@@ -178,3 +183,45 @@ def test_slaves_in_separate_processes_share_the_bus_hub_and_quit_on_broadcast() 
         for s in slaves:
             stop(s)
         end(hub, TIMEOUT)
+
+
+def test_a_slave_whose_control_loop_dies_reports_it_and_exits_1(
+    pty: Pty, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # In this process (a child could not be made to fail), on a thread, on the real clock.
+    def boom(self: Leg) -> None:
+        raise RuntimeError("a broken controller")
+
+    monkeypatch.setattr(Leg, "trajectory_tick", boom)
+    status: list[int] = []
+    argv = ["slave", "--port", pty.path, "--address", "2", "--loop", "default"]
+    runner = threading.Thread(target=lambda: status.append(cli.main(argv)), daemon=True)
+    runner.start()
+    err = ""
+    try:
+        deadline = time.monotonic() + TIMEOUT
+        while "serving until QUIT" not in err:  # the port is open (opening flushes its input)
+            assert time.monotonic() < deadline, "no banner"
+            time.sleep(0.01)
+            err += capsys.readouterr().err
+        seq = 0
+        while True:  # it answers on: the master learns of it (once the first tick has run)
+            seq += 1
+            reply = pty.request(2, seq, ReqStatus(1))
+            assert isinstance(reply.message, SndStatus)
+            if reply.message.error.severity != Severity.NONE or time.monotonic() > deadline:
+                break
+            time.sleep(0.01)
+        assert reply.message.error.num == ErrorCode.CTL_LOOP_FAILED
+        assert reply.message.error.severity == Severity.FATAL
+        assert pty.request(2, seq + 1, Quit()).message == Ack(Instruction.QUIT)
+        runner.join(TIMEOUT)
+        assert not runner.is_alive()
+    finally:
+        if runner.is_alive():  # unblock it: a broadcast QUIT needs no reply
+            os.write(pty.master, encode(Frame(addr=0, seq=9, message=Quit(), broadcast=True)))
+            runner.join(TIMEOUT)
+    assert status == [1]
+    err += capsys.readouterr().err
+    assert "hexotica: slave 2: control loop failed: RuntimeError: a broken controller" in err
+    assert "Traceback" not in err

@@ -4,7 +4,7 @@ import dataclasses
 import pytest
 
 from hexotica.control import description
-from hexotica.runtime import run_virtual
+from hexotica.runtime import TaskState, run_virtual
 from tests.control.rig import make_rig
 
 
@@ -43,12 +43,50 @@ def test_handlers_run_at_the_configured_rates(traj_hz: float, pd_hz: float) -> N
 def test_stopping_the_handlers_brakes_the_legs_and_leaves_no_task() -> None:
     async def main() -> bool:
         rig = make_rig(2)
-        tasks = rig.handlers.start()
+        task = rig.handlers.start()
         for leg in rig.legs:
             leg.start_stepping(100)
         await asyncio.sleep(0.5)
         await rig.handlers.stop()
-        assert all(t.done() for t in tasks)
+        assert task.done()
+        assert (rig.handlers.trajectory.state, rig.handlers.pd.state) == (
+            TaskState.STOPPED, TaskState.STOPPED)
         return all(j.braked for row in rig.joints for j in row)
 
     assert run_virtual(main())
+
+
+def test_a_halt_before_the_ticks_begin_still_ends_them() -> None:
+    async def main() -> None:
+        rig = make_rig(1)
+        task = rig.handlers.start()
+        rig.handlers.halt()  # before the task ran at all
+        await asyncio.wait_for(task, 1.0)
+        assert rig.handlers.trajectory.ticks == 0
+
+    run_virtual(main())
+
+
+@pytest.mark.parametrize("tick", ["trajectory_tick", "pd_tick"])
+def test_a_raising_step_ends_both_ticks_with_its_error_and_brakes_the_legs(tick: str) -> None:
+    async def main() -> None:
+        rig = make_rig(2)
+        task = rig.handlers.start()
+        for leg in rig.legs:
+            leg.start_stepping(100)
+        await asyncio.sleep(0.3)
+        assert not any(j.braked for row in rig.joints for j in row)
+
+        def boom() -> None:
+            raise RuntimeError("boom")
+
+        setattr(rig.legs[1], tick, boom)
+        with pytest.raises(ExceptionGroup) as info:
+            await asyncio.wait_for(task, 1.0)  # it ends: never a loop half alive
+        assert info.group_contains(RuntimeError, match="boom")
+        assert (rig.handlers.trajectory.state, rig.handlers.pd.state) == (
+            TaskState.STOPPED, TaskState.STOPPED)
+        assert all(j.braked for row in rig.joints for j in row)
+        assert not any(leg.moving for leg in rig.legs)
+
+    run_virtual(main())

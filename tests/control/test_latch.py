@@ -9,15 +9,17 @@ severities = st.sampled_from([Severity.WARNING, Severity.STOP, Severity.FATAL])
 
 
 def test_table_11_severities() -> None:
+    # the seed's Table 11, and one code of ours (docs/protocol.md): the control loop died
     assert SEVERITY == {
         ErrorCode.ANG_NO_CHG: Severity.STOP,
         ErrorCode.ANG_CHG_NO_CMD: Severity.STOP,
         ErrorCode.ANG_OUT_OF_RNG: Severity.STOP,
         ErrorCode.MTR_SPD_LTD: Severity.WARNING,
         ErrorCode.POS_OUT_OF_RNG: Severity.STOP,
+        ErrorCode.CTL_LOOP_FAILED: Severity.FATAL,
     }
     assert [int(s) for s in Severity] == [0, 1, 2, 3]
-    assert [int(c) for c in ErrorCode] == [0, 1, 2, 10, 20]
+    assert [int(c) for c in ErrorCode] == [0, 1, 2, 10, 20, 30]
 
 
 def test_equal_severity_does_not_replace_the_first() -> None:

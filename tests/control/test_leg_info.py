@@ -157,6 +157,36 @@ def test_a_fatal_error_is_surfaced_and_the_slave_refuses_to_move_the_leg() -> No
     on_bus(t)
 
 
+def test_a_slave_whose_control_loop_died_is_a_fatal_error_naming_the_slave_and_leg() -> None:
+    async def t(rig: Rig) -> None:
+        legs = RemoteLegs(rig.master, rig.desc)
+        right, left = legs.get(Module.MID, Side.RIGHT), legs.get(Module.MID, Side.LEFT)
+        await right.move(1, SPEED)
+        await left.move(1, SPEED)
+
+        def boom() -> None:
+            raise RuntimeError("tick")
+
+        rig.nodes[2].legs[0].pd_tick = boom  # type: ignore[method-assign]
+        await asyncio.sleep(0.05)
+        for leg, num in ((right, 0), (left, 1)):
+            with pytest.raises(LegErrorLatched) as exc:
+                await leg.in_position()
+            assert (exc.value.slave, exc.value.leg) == (2, num)
+            assert exc.value.severity == Severity.FATAL
+            assert exc.value.error.num == ErrorCode.CTL_LOOP_FAILED
+            assert str(exc.value).startswith(f"slave 2 leg {num}: FATAL: ERR_CTL_LOOP_FAILED")
+            assert "control loop" in str(exc.value)
+        with pytest.raises(LegRefused) as refused:
+            await right.resume()
+        assert refused.value.reason == NakReason.FATAL_LATCHED
+        # the other slaves' loops are alive
+        assert await legs.get(Module.FRONT, Side.LEFT).status() is not None
+        assert rig.nodes[1].failure is None
+
+    on_bus(t)
+
+
 def test_a_silent_slave_is_a_leg_unreachable_caused_by_the_masters_error() -> None:
     async def t(rig: Rig) -> None:
         leg = RemoteLegs(rig.master, rig.desc).get(Module.FRONT, Side.LEFT)

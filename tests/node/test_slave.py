@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from hexotica.control import description
 from hexotica.devices import JointFault, SimJoint, stream_pair
-from hexotica.node.slave import SlaveNode, simulated_slave
+from hexotica.node.slave import SlaveFailed, SlaveNode, simulated_slave
 from hexotica.proto import (
     ALL_LEGS,
     Ack,
@@ -50,6 +50,7 @@ class Master:
         self.frames: asyncio.Queue[Frame] = asyncio.Queue()
         self.seq = 0
         self.wire: list[bytes] = []  # raw replies as received
+        self.serving: asyncio.Task[None] | None = None  # the node's serve(), once started
 
     async def _reader(self) -> None:
         while True:
@@ -100,6 +101,7 @@ def with_slave(test: Callable[[Master], Awaitable[None]], legs: int | None = Non
         node, joints = simulated_slave(ours, description.load(), ADDR, legs)
         serving = asyncio.create_task(node.serve())
         master = Master(node, joints, theirs)
+        master.serving = serving
         reader = asyncio.create_task(master._reader())
         try:
             await test(master)
@@ -445,5 +447,69 @@ def test_any_sequence_of_valid_requests_gets_the_reply_its_instruction_calls_for
                 elif isinstance(msg, Dirn):
                     assert all(t.alpha == msg.alpha for t in targets)
         assert node.stats.requests == 0  # execute() alone does not touch the wire
+
+    run_virtual(main())
+
+
+def test_a_dying_control_loop_latches_fatal_brakes_and_the_slave_keeps_answering() -> None:
+    async def t(m: Master) -> None:
+        assert await m.reply(MoveLeg(0, 2, 100)) == Ack(Instruction.MOVE_LEG)
+        await asyncio.sleep(0.2)
+        assert m.node.legs[0].moving
+
+        def boom() -> None:
+            raise ZeroDivisionError("tick")
+
+        m.node.legs[1].trajectory_tick = boom  # type: ignore[method-assign]
+        await asyncio.sleep(0.05)
+        assert isinstance(m.node.failure, ExceptionGroup)
+        for leg in (0, 1):  # every leg of the slave: the loop drove them all
+            st = await m.status(leg)
+            assert st.error == ErrorRecord(
+                ErrorCode.CTL_LOOP_FAILED, leg, 0xFF, Severity.FATAL, True
+            )
+            assert not st.moving
+        assert all(j.braked for row in m.joints for j in row)
+        assert await m.reply(MoveLeg(0, 1, 100)) == Nak(
+            Instruction.MOVE_LEG, NakReason.FATAL_LATCHED
+        )
+        assert (await m.status(0)).error.severity == Severity.FATAL  # never cleared over the bus
+        assert m.serving is not None
+        assert not m.serving.done()  # it answers on, so that the master learns of it
+        assert await m.reply(Quit()) == Ack(Instruction.QUIT)
+        with pytest.raises(SlaveFailed, match="slave 2: control loop failed: ZeroDivisionError"):
+            await m.serving
+        assert m.serving.exception() is not None
+
+    with_slave(t)
+
+
+def test_a_broken_stream_ends_the_node_with_its_error_and_brakes_the_legs() -> None:
+    class Broken:
+        def __init__(self) -> None:
+            self.reads = 0
+
+        async def read(self) -> bytes:
+            self.reads += 1
+            if self.reads > 1:
+                raise ConnectionResetError("line gone")
+            await asyncio.sleep(0.3)
+            return b""
+
+        async def write(self, data: bytes) -> None:
+            pass
+
+        async def close(self) -> None:
+            pass
+
+    async def main() -> None:
+        node, joints = simulated_slave(Broken(), description.load(), ADDR)
+        node.legs[0].start_stepping(100)
+        with pytest.raises(ExceptionGroup) as info:
+            await asyncio.wait_for(node.serve(), 2.0)
+        assert info.group_contains(ConnectionResetError)
+        assert all(j.braked for row in joints for j in row)
+        assert not node.legs[0].moving
+        assert node.handlers.trajectory.state.value == "stopped"
 
     run_virtual(main())
