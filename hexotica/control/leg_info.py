@@ -30,6 +30,7 @@ What the gaits can act on is typed: every failure is a :class:`LegFault` naming 
 
 from __future__ import annotations
 
+import enum
 from collections.abc import Iterable, Iterator, Sequence
 from typing import Protocol
 
@@ -122,6 +123,17 @@ async def _ask(bus: Requester, slave: int, leg: int | None, message: Message) ->
         raise LegUnreachable(said, slave, leg) from exc
 
 
+class LegMode(enum.Enum):
+    """What the master last told a leg to do (:attr:`LegInfo.mode`)."""
+
+    #: stopped, or never commanded: nothing to check or to recover
+    IDLE = "idle"
+    #: ``move()``: going to one via point (``LegInfo.via_ndx``) and stopping there
+    MOVE = "move"
+    #: ``start()``: stepping through the via points on its own
+    STEP = "step"
+
+
 class LegInfo:
     """One remote leg as the master sees it (seed ``leg_info``)."""
 
@@ -140,8 +152,8 @@ class LegInfo:
         self.speed = 0
         #: direction of travel last sent to this leg's slave (re-sent on crash recovery)
         self.alpha: float | None = None
-        #: "move" after move(), "step" after start(), None when stopped or never commanded
-        self.mode: str | None = None
+        #: what it was last told: MOVE after move(), STEP after start(), IDLE when stopped
+        self.mode = LegMode.IDLE
         #: the last status heard, and the last error it carried (WARNINGs included)
         self.last_status: SndStatus | None = None
         self.last_error = ErrorRecord.NONE
@@ -162,17 +174,17 @@ class LegInfo:
     async def move(self, via: int, speed: int) -> None:
         """Move the leg to via point ``via`` at ``speed`` mm/s and remember both (seed
         ``leg_info_move``); raises :class:`LegRefused` on NAK."""
-        self.via_ndx, self.speed, self.mode = via, speed, "move"
+        self.via_ndx, self.speed, self.mode = via, speed, LegMode.MOVE
         await self._command(MoveLeg(self.leg_num, via, speed))
 
     async def start(self, speed: int) -> None:
         """Start stepping through the via points at ``speed`` mm/s (seed ``leg_info_start``)."""
-        self.speed, self.mode = speed, "step"
+        self.speed, self.mode = speed, LegMode.STEP
         await self._command(StartLeg(self.leg_num, speed))
 
     async def stop(self) -> None:
         """Stop the leg (seed ``leg_info_stop``)."""
-        self.mode = None
+        self.mode = LegMode.IDLE
         await self._command(StopLeg(self.leg_num))
 
     async def dirn(self, alpha: float) -> None:
@@ -213,7 +225,7 @@ class LegInfo:
         Raises :class:`LegErrorLatched` when a STOP or FATAL error has stopped the leg,
         :class:`LegRefused`/:class:`LegUnreachable` as the requests do.
         """
-        if self.mode is None or (self.mode == "move" and self.via_ndx is None):
+        if self.mode is LegMode.IDLE or (self.mode is LegMode.MOVE and self.via_ndx is None):
             raise LegFault(
                 f"slave {self.slave_num} leg {self.leg_num}: chk_pos without a move",
                 self.slave_num,
@@ -222,7 +234,7 @@ class LegInfo:
         st = await self.status()
         if st.error.severity >= Severity.STOP:
             raise LegErrorLatched(self.slave_num, self.leg_num, st.error)
-        if self.mode == "step":
+        if self.mode is LegMode.STEP:
             if not st.moving:
                 await self._recover()
                 return False
@@ -243,7 +255,7 @@ class LegInfo:
             self.recoveries += 1
         if self.alpha is not None:
             await self.dirn(self.alpha)
-        if self.mode == "step":
+        if self.mode is LegMode.STEP:
             await self.start(self.speed)
         elif self.via_ndx is not None:
             await self.move(self.via_ndx, self.speed)
@@ -305,7 +317,7 @@ class RemoteLegs(Sequence[LegInfo]):
         down, and reaches them all at once)."""
         await self.bus.broadcast(StopLeg(ALL_LEGS))
         for leg in self.legs:
-            leg.mode = None
+            leg.mode = LegMode.IDLE
 
     async def quit_all(self, *, broadcast: bool = True) -> None:
         """QUIT every slave: one broadcast, or a QUIT to each, acknowledged."""
@@ -326,6 +338,7 @@ __all__ = [
     "LegErrorLatched",
     "LegFault",
     "LegInfo",
+    "LegMode",
     "LegRefused",
     "LegUnreachable",
     "NoAnswer",

@@ -10,6 +10,7 @@ from hexotica.control.leg_info import (
     LegErrorLatched,
     LegFault,
     LegInfo,
+    LegMode,
     LegRefused,
     LegUnreachable,
     NoAnswer,
@@ -403,5 +404,24 @@ def test_messages_a_leg_sends() -> None:
             (3, Dirn(ALL_LEGS, -1.0)),
             (3, Quit()),
         ]
+
+    run_virtual(main())
+
+
+def test_the_mode_says_what_the_leg_was_last_told() -> None:
+    async def main() -> None:
+        bus = Script([])
+        legs = RemoteLegs(bus, description.load())
+        leg = legs[2]
+        assert leg.mode is LegMode.IDLE
+        await leg.move(1, 40)
+        assert leg.mode is LegMode.MOVE
+        await leg.start(40)
+        assert leg.mode is LegMode.STEP
+        await leg.stop()
+        assert leg.mode is LegMode.IDLE
+        await leg.move(0, 40)
+        await legs.stop_all()
+        assert all(each.mode is LegMode.IDLE for each in legs)
 
     run_virtual(main())
