@@ -1,3 +1,5 @@
+import time
+
 import pytest
 
 from hexotica import cli
@@ -19,7 +21,7 @@ def test_frames_alone_drops_the_default_time_limit(
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     clock = iter(range(0, 10**6, 100))  # every reading of the clock is 100 s later
-    monkeypatch.setattr(fuzz.time, "monotonic", lambda: float(next(clock)))
+    monkeypatch.setattr(time, "monotonic", lambda: float(next(clock)))
     assert cli.main(["fuzz", "--frames", "500", "--seed", "5"]) == 0
     out = capsys.readouterr().out
     assert "stopped by --frames 500 reached" in out
@@ -29,7 +31,7 @@ def test_the_default_time_limit_ends_a_run_and_says_so(
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     clock = iter(range(0, 10**6, 4))  # 4 s per reading: the 10 s default ends after 2 batches
-    monkeypatch.setattr(fuzz.time, "monotonic", lambda: float(next(clock)))
+    monkeypatch.setattr(time, "monotonic", lambda: float(next(clock)))
     assert cli.main(["fuzz", "--seed", "6"]) == 0
     assert "stopped by --seconds 10 elapsed" in capsys.readouterr().out
 

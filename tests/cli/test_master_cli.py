@@ -11,6 +11,7 @@ import signal
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -207,10 +208,8 @@ def two_slave_robot(tmp_path: Path) -> Path:
     return path
 
 
-def hexotica(*args: str, **kw: object) -> subprocess.Popen[str]:
-    return subprocess.Popen(
-        [sys.executable, "-m", "hexotica", *args], text=True, **kw  # type: ignore[call-overload]
-    )
+def hexotica(*args: str, **kw: Any) -> subprocess.Popen[str]:
+    return subprocess.Popen([sys.executable, "-m", "hexotica", *args], text=True, **kw)
 
 
 def test_master_walks_two_slave_processes_over_the_hub_then_quits_them(tmp_path: Path) -> None:

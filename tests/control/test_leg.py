@@ -68,8 +68,8 @@ def test_stepping_visits_the_via_points_in_order_at_the_commanded_speed() -> Non
         # the PD's lag: 60 mm strokes 0.6 s, 30 mm lifts 0.3 s.
         for via, took in visits[1:]:
             prev = leg.adj_via_pts[(via - 1) % 4]
-            before = leg.adj_via_pts[(via - 2) % 4]
-            expected = dist(before, prev) / 0.1
+            start = leg.adj_via_pts[(via - 2) % 4]
+            expected = dist(start, prev) / 0.1
             assert took == pytest.approx(expected, abs=0.08)
         assert leg.errors.record.severity == Severity.NONE
         await rig.handlers.stop()

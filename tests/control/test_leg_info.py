@@ -27,6 +27,7 @@ from hexotica.proto import (
     Dirn,
     ErrorCode,
     ErrorRecord,
+    Instruction,
     Message,
     MoveLeg,
     Nak,
@@ -296,7 +297,7 @@ class Script:
         if isinstance(message, ReqStatus):
             return self.statuses.pop(0)
         assert not isinstance(message, SndStatus | Ack | Nak)
-        return Ack(message.instruction)  # type: ignore[union-attr]
+        return Ack(Instruction(message.instruction))
 
     async def broadcast(self, message: Message) -> None:
         self.sent.append((0, message))
@@ -413,13 +414,17 @@ def test_the_mode_says_what_the_leg_was_last_told() -> None:
         bus = Script([])
         legs = RemoteLegs(bus, description.load())
         leg = legs[2]
-        assert leg.mode is LegMode.IDLE
+
+        def mode() -> LegMode:
+            return leg.mode
+
+        assert mode() is LegMode.IDLE
         await leg.move(1, 40)
-        assert leg.mode is LegMode.MOVE
+        assert mode() is LegMode.MOVE
         await leg.start(40)
-        assert leg.mode is LegMode.STEP
+        assert mode() is LegMode.STEP
         await leg.stop()
-        assert leg.mode is LegMode.IDLE
+        assert mode() is LegMode.IDLE
         await leg.move(0, 40)
         await legs.stop_all()
         assert all(each.mode is LegMode.IDLE for each in legs)

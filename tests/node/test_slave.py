@@ -92,7 +92,7 @@ def raw_frame(payload: bytes, *, addr: int = ADDR, seq: int = 200, ctl: int = 0x
     """A frame built by hand from PROTOCOL.md section 1, for payloads the API refuses."""
     body = bytes([ctl, addr, seq, len(payload)]) + payload
     crc = binascii.crc_hqx(body, 0xFFFF)
-    return b"\0" + cobs.encode(body + crc.to_bytes(2, "big")) + b"\0"
+    return b"\0" + bytes(cobs.encode(body + crc.to_bytes(2, "big"))) + b"\0"
 
 
 def with_slave(test: Callable[[Master], Awaitable[None]], legs: int | None = None) -> None:
@@ -432,13 +432,13 @@ def test_any_sequence_of_valid_requests_gets_the_reply_its_instruction_calls_for
             reply = node.execute(msg)
             leg = msg.leg  # type: ignore[union-attr]
             if leg != ALL_LEGS and leg >= n:
-                assert reply == Nak(int(msg.instruction), NakReason.NO_SUCH_LEG)  # type: ignore[union-attr]
+                assert reply == Nak(int(msg.instruction), NakReason.NO_SUCH_LEG)
             elif isinstance(msg, ReqStatus):
                 assert isinstance(reply, SndStatus)
                 assert reply.leg == leg
                 assert reply.moving == node.legs[leg].moving
             else:
-                assert reply == Ack(msg.instruction)  # type: ignore[union-attr]
+                assert reply == Ack(Instruction(msg.instruction))
                 targets = node.legs if leg == ALL_LEGS else [node.legs[leg]]
                 if isinstance(msg, StopLeg):
                     assert not any(t.moving for t in targets)

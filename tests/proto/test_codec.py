@@ -3,7 +3,7 @@
 from hypothesis import given
 from hypothesis import strategies as st
 
-from hexotica.proto import DropReason, Frame, Invalid, decode, decode_piece, encode
+from hexotica.proto import DropReason, Frame, Invalid, NakReason, decode, decode_piece, encode
 from hexotica.proto import reference as ref
 from tests.proto.strategies import crc_valid_pieces, frames, garbage, wires
 
@@ -84,14 +84,15 @@ def test_every_drop_reason_and_invalid_reason_is_reachable_by_the_differential_i
     for reason, p in cases.items():
         assert decode_piece(p) == reason == ref.decode_piece(p)
     invalid = {
-        piece(0x40, 1, b"\x09"): Invalid(9, 1),
-        piece(0x40, 1, b"\x05" + bytes(9)): Invalid(5, 1),  # SND_STATUS is not a request
-        piece(0x40, 1, b"\x01\x00\x04\x00"): Invalid(1, 3),  # via 4
-        piece(0x40, 1, b"\x01\x00\x00"): Invalid(1, 3),  # short
-        piece(0x40, 1, b"\x02\x00\x00\x01"): Invalid(2, 3),  # reserved byte
-        piece(0x50, 0, b"\x03\x01"): Invalid(3, 3),  # broadcast STOP_LEG of one leg
-        piece(0x60, 1, b"\x04"): Invalid(4, 3),  # REQ_STATUS is answered by SND_STATUS, not ACK
-        piece(0x68, 1, b"\x01\x05"): Invalid(1, 3),  # NAK reason 5
+        piece(0x40, 1, b"\x09"): Invalid(9, NakReason(1)),
+        piece(0x40, 1, b"\x05" + bytes(9)): Invalid(5, NakReason(1)),  # SND_STATUS is not a request
+        piece(0x40, 1, b"\x01\x00\x04\x00"): Invalid(1, NakReason(3)),  # via 4
+        piece(0x40, 1, b"\x01\x00\x00"): Invalid(1, NakReason(3)),  # short
+        piece(0x40, 1, b"\x02\x00\x00\x01"): Invalid(2, NakReason(3)),  # reserved byte
+        piece(0x50, 0, b"\x03\x01"): Invalid(3, NakReason(3)),  # broadcast STOP_LEG of one leg
+        # REQ_STATUS is answered by SND_STATUS, not ACK
+        piece(0x60, 1, b"\x04"): Invalid(4, NakReason(3)),
+        piece(0x68, 1, b"\x01\x05"): Invalid(1, NakReason(3)),  # NAK reason 5
     }
     for p, expected in invalid.items():
         got = decode_piece(p)

@@ -14,7 +14,17 @@ from cobs import cobs
 from hypothesis import given
 from hypothesis import strategies as st
 
-from hexotica.proto import MAX_WIRE_RUN, Decoder, DropReason, Frame, Invalid, Quit, encode, framing
+from hexotica.proto import (
+    MAX_WIRE_RUN,
+    Decoder,
+    DropReason,
+    Frame,
+    Invalid,
+    NakReason,
+    Quit,
+    encode,
+    framing,
+)
 from tests.proto.strategies import frames, garbage
 
 frame_lists = st.lists(frames, min_size=1, max_size=6)
@@ -148,7 +158,7 @@ def test_counters_by_reason_and_invalid_messages() -> None:
     raw = b"\x40\x01\x00\x01\x09"  # unknown instruction 9: framed fine, message invalid
     unknown = b"\0" + cobs.encode(raw + binascii.crc_hqx(raw, 0xFFFF).to_bytes(2, "big")) + b"\0"
     out = d.feed(ok + bytes(bad_crc) + unknown + b"\x05\x01\0" + ok)
-    assert [f.message for f in out] == [Quit(), Invalid(9, 1), Quit()]
+    assert [f.message for f in out] == [Quit(), Invalid(9, NakReason(1)), Quit()]
     assert d.stats.frames == 2
     assert d.stats.invalid == 1
     assert d.stats.dropped[DropReason.CRC] == 1
@@ -216,7 +226,7 @@ class WorkMeter:
 def _max_piece() -> bytes:
     # The most work one piece can cost: every check passes, the message is judged (Invalid).
     raw = bytes([0x40, 1, 2, 40, 0x99, *range(1, 40)])
-    return cobs.encode(raw + binascii.crc_hqx(raw, 0xFFFF).to_bytes(2, "big")) + b"\0"
+    return bytes(cobs.encode(raw + binascii.crc_hqx(raw, 0xFFFF).to_bytes(2, "big"))) + b"\0"
 
 
 def _chunks(data: bytes, rng: random.Random) -> Iterator[bytes]:

@@ -14,6 +14,7 @@ from hexotica.proto import (
     Instruction,
     Invalid,
     LocalProtocolError,
+    Message,
     MoveLeg,
     Nak,
     NakReason,
@@ -96,11 +97,11 @@ def test_dirn_stores_the_quantized_angle() -> None:
 
 
 @given(requests | replies)
-def test_decoded_messages_have_the_declared_field_types(message: object) -> None:
-    frame = Frame(1, 0, message, reply=type(message) in (Ack, Nak, SndStatus))  # type: ignore[arg-type]
+def test_decoded_messages_have_the_declared_field_types(message: Message) -> None:
+    frame = Frame(1, 0, message, reply=type(message) in (Ack, Nak, SndStatus))
     decoded = decode(encode(frame)).message
     assert decoded == message
-    for f in fields(decoded):  # type: ignore[arg-type]
+    for f in fields(decoded):
         if f.init:
             assert type(getattr(decoded, f.name)) is type(getattr(message, f.name)), f.name
 
@@ -176,4 +177,4 @@ def test_known_instructions_and_error_codes_normalize_the_same_on_both_paths() -
     status = SndStatus(0, 0, True, True, record)
     decoded = decode(encode(Frame(1, 0, status, reply=True))).message
     assert type(decoded.error.num) is int  # type: ignore[union-attr]
-    assert decode(encode(Frame(1, 0, nak, reply=True))).message.instruction is Instruction.MOVE_LEG  # type: ignore[union-attr]
+    assert decode(encode(Frame(1, 0, nak, reply=True))).message.instruction is Instruction.MOVE_LEG

@@ -1,5 +1,7 @@
 """The derived fast path must be construct, exactly: same bytes, same values, same refusals."""
 
+from typing import Any
+
 import construct as cs
 import pytest
 from hypothesis import given
@@ -9,7 +11,8 @@ from hexotica.proto import schema as sc
 from hexotica.proto.framing import _CTL_BYTE, _CTL_MEANING
 from hexotica.proto.messages import REPLIES, REQUESTS, ErrorRecord
 
-SCHEMAS = {cls.__name__: cls.SCHEMA for cls in (ErrorRecord, *REQUESTS.values(), *REPLIES)}
+CLASSES: tuple[type[Any], ...] = (ErrorRecord, *REQUESTS.values(), *REPLIES)
+SCHEMAS = {cls.__name__: cls.SCHEMA for cls in CLASSES}
 
 
 @pytest.mark.parametrize("name", SCHEMAS)

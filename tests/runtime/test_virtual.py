@@ -155,7 +155,9 @@ def test_streams_over_an_in_memory_transport_work_with_timeouts() -> None:
         await talking
         return got, loop.time()
 
-    assert run_virtual(main()) == ([b"frame 0\n", b"frame 1\n", b"frame 2\n"], pytest.approx(0.3))
+    lines, end = run_virtual(main())
+    assert lines == [b"frame 0\n", b"frame 1\n", b"frame 2\n"]
+    assert end == pytest.approx(0.3)
 
 
 def _timeline(seed: int) -> list[tuple[float, str, int]]:
