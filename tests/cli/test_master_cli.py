@@ -22,13 +22,13 @@ from hexotica.control.exercise import Exercise
 from hexotica.control.leg_info import LegErrorLatched, LegUnreachable, RemoteLegs
 from hexotica.proto import ErrorCode, Quit, Severity, StopLeg
 from tests.cli.procs import end, readline
-from tests.node.master_rig import Rig, on_bus
+from tests.rigs import BusRig, on_bus
 
 TIMEOUT = 60.0
 
 
 def test_the_exercise_takes_every_leg_through_its_via_points_then_quits() -> None:
-    async def t(rig: Rig) -> None:
+    async def t(rig: BusRig) -> None:
         seen: list[int] = []
         result = await run_robot(rig.master, rig.desc, gait="exercise", steps=5, alpha=0.3,
                                  on_step=lambda done, took: seen.append(done))
@@ -51,7 +51,7 @@ def test_the_exercise_takes_every_leg_through_its_via_points_then_quits() -> Non
 
 
 def test_a_slave_restarted_during_the_exercise_is_recovered_and_the_run_completes() -> None:
-    async def t(rig: Rig) -> None:
+    async def t(rig: BusRig) -> None:
         legs = RemoteLegs(rig.master, rig.desc)
         gait = Exercise(legs, 100)
 
@@ -70,7 +70,7 @@ def test_a_slave_restarted_during_the_exercise_is_recovered_and_the_run_complete
 
 
 def test_cancelling_the_run_brakes_every_leg_with_a_broadcast_and_leaves_the_slaves() -> None:
-    async def t(rig: Rig) -> None:
+    async def t(rig: BusRig) -> None:
         run = asyncio.create_task(run_robot(rig.master, rig.desc, gait="exercise", seconds=60.0))
         await asyncio.sleep(0.3)
         assert any(leg.moving for n in rig.nodes.values() for leg in n.legs)
@@ -85,7 +85,7 @@ def test_cancelling_the_run_brakes_every_leg_with_a_broadcast_and_leaves_the_sla
 
 
 def test_a_fatal_error_ends_the_run_with_the_leg_fault_and_the_legs_braked() -> None:
-    async def t(rig: Rig) -> None:
+    async def t(rig: BusRig) -> None:
         async def fatal() -> None:
             await asyncio.sleep(0.3)
             rig.nodes[3].legs[1].errors.notify(ErrorCode.ANG_NO_CHG, 1, 0, Severity.FATAL)
@@ -101,7 +101,7 @@ def test_a_fatal_error_ends_the_run_with_the_leg_fault_and_the_legs_braked() -> 
 
 
 def test_a_missing_slave_is_found_by_the_survey_before_anything_moves() -> None:
-    async def t(rig: Rig) -> None:
+    async def t(rig: BusRig) -> None:
         with pytest.raises(LegUnreachable, match="slave 3 leg 0"):
             await run_robot(rig.master, rig.desc, steps=2)
         assert not any(leg.moving for n in rig.nodes.values() for leg in n.legs)
@@ -111,7 +111,7 @@ def test_a_missing_slave_is_found_by_the_survey_before_anything_moves() -> None:
 
 @pytest.mark.parametrize("gait", ["tripod", "ripple"])
 def test_the_walk_gaits_drive_the_slaves(gait: str) -> None:
-    async def t(rig: Rig) -> None:
+    async def t(rig: BusRig) -> None:
         result = await run_robot(rig.master, rig.desc, gait=gait, steps=4, speed=80)
         assert result.steps >= 4
         assert all(n.quit.is_set() for n in rig.nodes.values())

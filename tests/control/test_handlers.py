@@ -5,7 +5,7 @@ import pytest
 
 from hexotica.control import description
 from hexotica.runtime import TaskState, run_virtual
-from tests.control.rig import make_rig
+from tests.rigs import make_legs
 
 
 @pytest.mark.parametrize(("traj_hz", "pd_hz"), [(100.0, 1000.0), (50.0, 400.0)])
@@ -16,7 +16,7 @@ def test_handlers_run_at_the_configured_rates(traj_hz: float, pd_hz: float) -> N
             base,
             control=dataclasses.replace(base.control, trajectory_hz=traj_hz, pd_hz=pd_hz),
         )
-        rig = make_rig(2, desc=desc)
+        rig = make_legs(2, desc=desc)
         assert rig.handlers.trajectory.rate_hz == traj_hz
         assert rig.handlers.pd.rate_hz == pd_hz
         calls = [0]
@@ -42,7 +42,7 @@ def test_handlers_run_at_the_configured_rates(traj_hz: float, pd_hz: float) -> N
 
 def test_stopping_the_handlers_brakes_the_legs_and_leaves_no_task() -> None:
     async def main() -> bool:
-        rig = make_rig(2)
+        rig = make_legs(2)
         task = rig.handlers.start()
         for leg in rig.legs:
             leg.start_stepping(100)
@@ -58,7 +58,7 @@ def test_stopping_the_handlers_brakes_the_legs_and_leaves_no_task() -> None:
 
 def test_a_halt_before_the_ticks_begin_still_ends_them() -> None:
     async def main() -> None:
-        rig = make_rig(1)
+        rig = make_legs(1)
         task = rig.handlers.start()
         rig.handlers.halt()  # before the task ran at all
         await asyncio.wait_for(task, 1.0)
@@ -70,7 +70,7 @@ def test_a_halt_before_the_ticks_begin_still_ends_them() -> None:
 @pytest.mark.parametrize("tick", ["trajectory_tick", "pd_tick"])
 def test_a_raising_step_ends_both_ticks_with_its_error_and_brakes_the_legs(tick: str) -> None:
     async def main() -> None:
-        rig = make_rig(2)
+        rig = make_legs(2)
         task = rig.handlers.start()
         for leg in rig.legs:
             leg.start_stepping(100)

@@ -7,7 +7,7 @@ from hexotica.control.description import Side
 from hexotica.devices import JointFault
 from hexotica.proto import ErrorCode, Severity
 from hexotica.runtime import run_virtual
-from tests.control.rig import make_rig
+from tests.rigs import make_legs
 
 
 def dist(a: tuple[float, float, float], b: tuple[float, float, float]) -> float:
@@ -16,7 +16,7 @@ def dist(a: tuple[float, float, float], b: tuple[float, float, float]) -> float:
 
 def test_each_via_point_is_reached_in_the_plant_within_its_time_bound() -> None:
     async def main() -> None:
-        rig = make_rig(1)
+        rig = make_legs(1)
         rig.handlers.start()
         leg = rig.legs[0]
         speed = 100.0  # mm/s
@@ -38,7 +38,7 @@ def test_each_via_point_is_reached_in_the_plant_within_its_time_bound() -> None:
 
 def test_a_leg_that_cannot_get_there_is_never_in_position() -> None:
     async def main() -> None:
-        rig = make_rig(1)
+        rig = make_legs(1)
         rig.handlers.start()
         leg = rig.legs[0]
         # The femur's motor is dead: the reference arrives, the pots do not follow.
@@ -53,7 +53,7 @@ def test_a_leg_that_cannot_get_there_is_never_in_position() -> None:
 
 def test_stepping_visits_the_via_points_in_order_at_the_commanded_speed() -> None:
     async def main() -> None:
-        rig = make_rig(1)
+        rig = make_legs(1)
         rig.handlers.start()
         leg = rig.legs[0]
         leg.start_stepping(100)
@@ -79,7 +79,7 @@ def test_stepping_visits_the_via_points_in_order_at_the_commanded_speed() -> Non
 
 def test_a_stepping_leg_reports_each_via_point_it_reaches_in_position() -> None:
     async def main() -> None:
-        rig = make_rig(1)
+        rig = make_legs(1)
         rig.handlers.start()
         leg = rig.legs[0]
         leg.start_stepping(100)
@@ -105,7 +105,7 @@ def test_a_stepping_leg_reports_each_via_point_it_reaches_in_position() -> None:
 
 def test_a_refused_move_clears_in_position() -> None:
     async def main() -> None:
-        rig = make_rig(1)
+        rig = make_legs(1)
         rig.handlers.start()
         leg = rig.legs[0]
         assert leg.start_move(0, 100)
@@ -124,7 +124,7 @@ def test_a_refused_move_clears_in_position() -> None:
 
 def test_direction_of_travel_turns_the_via_points_mirrored_per_side() -> None:
     async def main() -> None:
-        rig = make_rig(2)
+        rig = make_legs(2)
         right, left = rig.legs
         assert (right.side, left.side) == (Side.RIGHT, Side.LEFT)
         for leg in rig.legs:
@@ -144,7 +144,7 @@ def test_direction_of_travel_turns_the_via_points_mirrored_per_side() -> None:
 
 def test_direction_change_while_moving_retargets_and_is_reached() -> None:
     async def main() -> None:
-        rig = make_rig(1)
+        rig = make_legs(1)
         rig.handlers.start()
         leg = rig.legs[0]
         leg.start_move(0, 80)
@@ -160,7 +160,7 @@ def test_direction_change_while_moving_retargets_and_is_reached() -> None:
 
 def test_desired_velocity_heads_to_the_target_and_back_onto_the_course() -> None:
     async def main() -> None:
-        rig = make_rig(1)
+        rig = make_legs(1)
         leg = rig.legs[0]
         leg.speed = 0.1
         leg.start_pos = (0.10, 0.03, -0.08)
@@ -181,7 +181,7 @@ def test_desired_velocity_heads_to_the_target_and_back_onto_the_course() -> None
 
 def test_joint_speed_check_scales_down_and_latches_a_warning() -> None:
     async def main() -> None:
-        rig = make_rig(1)
+        rig = make_legs(1)
         leg = rig.legs[0]
         leg.des_jvel = [4.0, -1.0, 0.5]
         assert leg.command_joint_velocities()  # a WARNING does not stop the leg
@@ -194,7 +194,7 @@ def test_joint_speed_check_scales_down_and_latches_a_warning() -> None:
 
 def test_unreachable_target_latches_position_out_of_range_and_does_not_move() -> None:
     async def main() -> None:
-        rig = make_rig(1)
+        rig = make_legs(1)
         leg = rig.legs[0]
         leg.adj_via_pts[2] = (0.30, 0.0, -0.05)  # beyond the leg's reach
         assert not leg.start_move(2, 100)
@@ -206,7 +206,7 @@ def test_unreachable_target_latches_position_out_of_range_and_does_not_move() ->
 
 def test_stop_brakes_every_motor_and_clears_the_flags() -> None:
     async def main() -> None:
-        rig = make_rig(1)
+        rig = make_legs(1)
         rig.handlers.start()
         leg = rig.legs[0]
         leg.start_stepping(100)
@@ -223,7 +223,7 @@ def test_stop_brakes_every_motor_and_clears_the_flags() -> None:
 
 def test_adjusting_the_desired_position_shifts_the_target() -> None:
     async def main() -> None:
-        leg = make_rig(1).legs[0]
+        leg = make_legs(1).legs[0]
         leg.set_desired_position((0.1, 0.0, -0.07))
         leg.adjust_desired_position((0.01, -0.02, 0.005))
         assert leg.des_pos == pytest.approx((0.11, -0.02, -0.065))

@@ -5,7 +5,6 @@ import pytest
 
 from hexotica.control import description
 from hexotica.control.description import Module, Side
-from hexotica.control.kinematics import forward
 from hexotica.control.leg_info import (
     LegErrorLatched,
     LegFault,
@@ -40,7 +39,7 @@ from hexotica.proto import (
     StopLeg,
 )
 from hexotica.runtime import run_virtual
-from tests.node.master_rig import Rig, on_bus
+from tests.rigs import BusRig, on_bus
 
 SPEED = 100  # mm/s
 
@@ -56,13 +55,8 @@ async def wait_in_position(leg: LegInfo, within: float = 5.0, poll: float = 0.02
     return math.inf
 
 
-def true_foot(rig: Rig, addr: int, leg: int) -> tuple[float, float, float]:
-    p = forward(rig.desc.leg.geometry, [j.angle for j in rig.joints[addr][leg]])
-    return (float(p[0]), float(p[1]), float(p[2]))
-
-
 def test_a_move_reaches_its_via_point_and_chk_pos_says_so() -> None:
-    async def t(rig: Rig) -> None:
+    async def t(rig: BusRig) -> None:
         legs = RemoteLegs(rig.master, rig.desc)
         leg = legs.get(Module.MID, Side.LEFT)
         assert (leg.slave_num, leg.leg_num) == (2, 1)
@@ -71,7 +65,7 @@ def test_a_move_reaches_its_via_point_and_chk_pos_says_so() -> None:
         assert await leg.in_position() is False  # on its way
         assert await wait_in_position(leg) < 2.0
         target = rig.nodes[2].legs[1].adj_via_pts[2]
-        assert math.dist(true_foot(rig, 2, 1), target) < 0.005
+        assert math.dist(rig.true_foot(2, 1), target) < 0.005
         assert leg.recoveries == 0
         assert leg.last_status is not None
         assert leg.last_status.in_pos
@@ -80,7 +74,7 @@ def test_a_move_reaches_its_via_point_and_chk_pos_says_so() -> None:
 
 
 def test_crash_recovery_a_restarted_slave_is_sent_the_move_again_and_the_leg_gets_there() -> None:
-    async def t(rig: Rig) -> None:
+    async def t(rig: BusRig) -> None:
         legs = RemoteLegs(rig.master, rig.desc)
         await legs.dirn(0.4)
         leg = legs.get(Module.REAR, Side.RIGHT)
@@ -99,7 +93,7 @@ def test_crash_recovery_a_restarted_slave_is_sent_the_move_again_and_the_leg_get
         assert await wait_in_position(leg) < 3.0
         assert leg.recoveries == 1
         target = fresh.legs[0].adj_via_pts[3]
-        assert math.dist(true_foot(rig, 3, 0), target) < 0.005
+        assert math.dist(rig.true_foot(3, 0), target) < 0.005
         # the other leg of that slave had never been moved: nothing to recover
         assert not fresh.legs[1].moving
 
@@ -107,7 +101,7 @@ def test_crash_recovery_a_restarted_slave_is_sent_the_move_again_and_the_leg_get
 
 
 def test_a_nak_is_a_leg_refused_naming_the_reason() -> None:
-    async def t(rig: Rig) -> None:
+    async def t(rig: BusRig) -> None:
         ghost = LegInfo(rig.master, 1, 4, Side.RIGHT, Module.FRONT)
         with pytest.raises(LegRefused) as exc:
             await ghost.move(0, SPEED)
@@ -125,7 +119,7 @@ def test_a_nak_is_a_leg_refused_naming_the_reason() -> None:
 
 
 def test_a_stop_error_is_surfaced_and_resume_clears_it_and_moves_on() -> None:
-    async def t(rig: Rig) -> None:
+    async def t(rig: BusRig) -> None:
         leg = RemoteLegs(rig.master, rig.desc).get(Module.FRONT, Side.RIGHT)
         rig.joints[1][0][1].inject(JointFault.BLOCKED)  # the femur cannot move
         await leg.move(3, SPEED)
@@ -144,7 +138,7 @@ def test_a_stop_error_is_surfaced_and_resume_clears_it_and_moves_on() -> None:
 
 
 def test_a_fatal_error_is_surfaced_and_the_slave_refuses_to_move_the_leg() -> None:
-    async def t(rig: Rig) -> None:
+    async def t(rig: BusRig) -> None:
         leg = RemoteLegs(rig.master, rig.desc).get(Module.MID, Side.RIGHT)
         await leg.move(1, SPEED)
         rig.nodes[2].legs[0].errors.notify(ErrorCode.POS_OUT_OF_RNG, 0, 2, Severity.FATAL)
@@ -160,7 +154,7 @@ def test_a_fatal_error_is_surfaced_and_the_slave_refuses_to_move_the_leg() -> No
 
 
 def test_a_slave_whose_control_loop_died_is_a_fatal_error_naming_the_slave_and_leg() -> None:
-    async def t(rig: Rig) -> None:
+    async def t(rig: BusRig) -> None:
         legs = RemoteLegs(rig.master, rig.desc)
         right, left = legs.get(Module.MID, Side.RIGHT), legs.get(Module.MID, Side.LEFT)
         await right.move(1, SPEED)
@@ -190,7 +184,7 @@ def test_a_slave_whose_control_loop_died_is_a_fatal_error_naming_the_slave_and_l
 
 
 def test_a_silent_slave_is_a_leg_unreachable_caused_by_the_masters_error() -> None:
-    async def t(rig: Rig) -> None:
+    async def t(rig: BusRig) -> None:
         leg = RemoteLegs(rig.master, rig.desc).get(Module.FRONT, Side.LEFT)
         rig.silence(1)
         with pytest.raises(LegUnreachable) as exc:
@@ -202,7 +196,7 @@ def test_a_silent_slave_is_a_leg_unreachable_caused_by_the_masters_error() -> No
 
 
 def test_a_stepping_leg_that_lost_its_start_is_started_again() -> None:
-    async def t(rig: Rig) -> None:
+    async def t(rig: BusRig) -> None:
         leg = RemoteLegs(rig.master, rig.desc).get(Module.FRONT, Side.LEFT)
         await leg.start(SPEED)
         await asyncio.sleep(0.1)
@@ -220,7 +214,7 @@ def test_a_stepping_leg_that_lost_its_start_is_started_again() -> None:
 
 
 def test_after_start_chk_pos_says_when_the_stepping_leg_is_at_a_via_point() -> None:
-    async def t(rig: Rig) -> None:
+    async def t(rig: BusRig) -> None:
         leg = RemoteLegs(rig.master, rig.desc).get(Module.MID, Side.RIGHT)
         await leg.start(SPEED)
         arrivals: list[int] = []
@@ -234,7 +228,7 @@ def test_after_start_chk_pos_says_when_the_stepping_leg_is_at_a_via_point() -> N
                     arrivals.append(via)
                     # the foot really reached the via point it reports
                     target = rig.nodes[2].legs[0].adj_via_pts[via]
-                    assert math.dist(true_foot(rig, 2, 0), target) < 0.01
+                    assert math.dist(rig.true_foot(2, 0), target) < 0.01
             await asyncio.sleep(0.02)
         assert len(arrivals) >= 4
         assert arrivals == [(arrivals[0] + k) % 4 for k in range(len(arrivals))]
@@ -245,7 +239,7 @@ def test_after_start_chk_pos_says_when_the_stepping_leg_is_at_a_via_point() -> N
 
 
 def test_too_fast_a_walk_is_a_warning_not_an_exception() -> None:
-    async def t(rig: Rig) -> None:
+    async def t(rig: BusRig) -> None:
         leg = RemoteLegs(rig.master, rig.desc).get(Module.MID, Side.LEFT)
         await leg.start(255)
         for _ in range(40):  # 2 s of chk_pos, as a gait polls
@@ -261,7 +255,7 @@ def test_too_fast_a_walk_is_a_warning_not_an_exception() -> None:
 
 
 def test_direction_stop_and_quit_over_every_slave() -> None:
-    async def t(rig: Rig) -> None:
+    async def t(rig: BusRig) -> None:
         legs = RemoteLegs(rig.master, rig.desc)
         assert len(legs) == 6
         assert [leg.slave_num for leg in legs] == [1, 1, 2, 2, 3, 3]

@@ -7,7 +7,7 @@ from hexotica.control.monitors import JointMonitor
 from hexotica.devices import JointFault
 from hexotica.proto import ErrorCode, Severity
 from hexotica.runtime import run_virtual
-from tests.control.rig import make_rig
+from tests.rigs import make_legs
 
 PARAMS = MonitorParams(
     window=0.3, command_threshold=0.5, idle_threshold=0.1, angle_change=0.06, settle=0.15
@@ -52,7 +52,7 @@ def test_out_of_range_fires_at_once() -> None:
 async def walk_with_fault(
     fault: JointFault | None, joint: int, walking: bool, speed: float = 100.0
 ) -> tuple[int, int, Severity, bool]:
-    rig = make_rig(1)
+    rig = make_legs(1)
     rig.handlers.start()
     leg = rig.legs[0]
     if walking:
@@ -94,7 +94,7 @@ def test_each_monitor_fires_on_its_fault_and_stops_the_leg(
 
 def test_a_speed_the_joints_cannot_follow_latches_a_warning_and_keeps_walking() -> None:
     async def main() -> tuple[int, Severity, bool]:
-        rig = make_rig(1)
+        rig = make_legs(1)
         rig.handlers.start()
         rig.legs[0].start_stepping(255)
         await asyncio.sleep(2.0)
@@ -109,7 +109,7 @@ def test_a_speed_the_joints_cannot_follow_latches_a_warning_and_keeps_walking() 
 
 def test_no_monitor_fires_on_a_healthy_walk_of_a_whole_slave() -> None:
     async def main() -> list[Severity]:
-        rig = make_rig(6, seed=7)  # one slave driving all six legs
+        rig = make_legs(6, seed=7)  # one slave driving all six legs
         rig.handlers.start()
         for leg in rig.legs:
             leg.start_stepping(100)

@@ -35,7 +35,7 @@ from hexotica.proto import (
     encode,
 )
 from hexotica.runtime import run_virtual
-from tests.node.master_rig import BAUD, MARGIN, Rig, on_bus
+from tests.rigs import BAUD, MARGIN, BusRig, on_bus, slave_on_pair
 
 BYTE = 10 / BAUD
 TURNAROUND = 1e-3  # max(1 ms, 3.5 * 10 / 115200 = 0.30 ms)
@@ -69,7 +69,7 @@ def test_the_reply_window_at_115200_baud_is_wire_times_plus_turnaround_plus_marg
 
 
 def test_a_silent_slave_gets_the_same_frame_four_times_on_exact_deadlines() -> None:
-    async def t(rig: Rig) -> None:
+    async def t(rig: BusRig) -> None:
         loop = asyncio.get_running_loop()
         rig.silence(2)
         m = rig.master
@@ -98,7 +98,7 @@ def test_a_silent_slave_gets_the_same_frame_four_times_on_exact_deadlines() -> N
 
 
 def test_a_lost_reply_is_retried_with_the_same_seq_and_the_slave_executes_once() -> None:
-    async def t(rig: Rig) -> None:
+    async def t(rig: BusRig) -> None:
         rig.links[1].mute = 1  # the slave hears the request; its ACK never reaches the line
         reply = await rig.master.request(1, MoveLeg(1, 2, 80))
         assert reply == Ack(Instruction.MOVE_LEG)
@@ -118,7 +118,7 @@ def test_a_lost_reply_is_retried_with_the_same_seq_and_the_slave_executes_once()
 
 
 def test_under_line_noise_retries_recover_and_every_move_executes_exactly_once() -> None:
-    async def t(rig: Rig) -> None:
+    async def t(rig: BusRig) -> None:
         for i in range(40):
             reply = await rig.master.request(1 + i % 3, MoveLeg(i % 2, i % 4, 50))
             assert reply == Ack(Instruction.MOVE_LEG)
@@ -134,7 +134,7 @@ def test_under_line_noise_retries_recover_and_every_move_executes_exactly_once()
 
 
 def test_an_unreachable_slave_fails_fast_until_it_answers_again() -> None:
-    async def t(rig: Rig) -> None:
+    async def t(rig: BusRig) -> None:
         loop = asyncio.get_running_loop()
         m = rig.master
         rig.silence(3)
@@ -163,7 +163,7 @@ def test_an_unreachable_slave_fails_fast_until_it_answers_again() -> None:
 
 
 def test_a_late_reply_to_the_last_copy_does_not_collide_with_the_next_request() -> None:
-    async def t(rig: Rig) -> None:
+    async def t(rig: BusRig) -> None:
         m = rig.master
         # slave 3's answer to the first copy is lost; its cached answer to the retry (the last
         # copy) starts 1 ms before that copy's deadline and ends 1 ms after it (MARGIN 2 ms)
@@ -185,7 +185,7 @@ def test_a_late_reply_to_the_last_copy_does_not_collide_with_the_next_request() 
 
 
 def test_garbage_on_the_line_does_not_extend_the_deadline() -> None:
-    async def t(rig: Rig) -> None:
+    async def t(rig: BusRig) -> None:
         loop = asyncio.get_running_loop()
         m = rig.master
         rig.silence(1)
@@ -234,7 +234,7 @@ def test_garbage_on_the_line_does_not_extend_the_deadline() -> None:
 
 
 def test_own_echo_is_ignored_on_a_two_wire_line() -> None:
-    async def t(rig: Rig) -> None:
+    async def t(rig: BusRig) -> None:
         m = rig.master
         assert await m.request(2, MoveLeg(0, 2, 100)) == Ack(Instruction.MOVE_LEG)
         await m.broadcast(StopLeg(ALL_LEGS))
@@ -245,7 +245,7 @@ def test_own_echo_is_ignored_on_a_two_wire_line() -> None:
 
 
 def test_a_broadcast_waits_out_its_wire_time_and_reaches_every_slave() -> None:
-    async def t(rig: Rig) -> None:
+    async def t(rig: BusRig) -> None:
         loop = asyncio.get_running_loop()
         m = rig.master
         for addr in (1, 2, 3):
@@ -268,7 +268,7 @@ def test_a_broadcast_waits_out_its_wire_time_and_reaches_every_slave() -> None:
 
 
 def test_a_request_cancelled_in_flight_lets_its_reply_pass_before_the_next_frame() -> None:
-    async def t(rig: Rig) -> None:
+    async def t(rig: BusRig) -> None:
         m = rig.master
         await m.request(1, MoveLeg(0, 1, 50))
         pending = asyncio.create_task(m.request(2, ReqStatus(0)))
@@ -291,7 +291,7 @@ def test_a_request_cancelled_in_flight_lets_its_reply_pass_before_the_next_frame
 
 
 def test_a_nak_is_returned_as_the_answer() -> None:
-    async def t(rig: Rig) -> None:
+    async def t(rig: BusRig) -> None:
         m = rig.master
         reply = await m.request(1, MoveLeg(5, 1, 50))
         assert reply == Nak(Instruction.MOVE_LEG, NakReason.NO_SUCH_LEG)
@@ -301,7 +301,7 @@ def test_a_nak_is_returned_as_the_answer() -> None:
 
 
 def test_stats_count_per_slave_and_time_round_trips() -> None:
-    async def t(rig: Rig) -> None:
+    async def t(rig: BusRig) -> None:
         m = rig.master
         for addr in (1, 2, 3):
             for leg in (0, 1):
@@ -503,31 +503,24 @@ def test_seq_numbers_are_per_slave_and_wrap() -> None:
 
 def test_a_real_slave_over_an_in_memory_pair_answers_after_its_turnaround() -> None:
     async def main() -> None:
-        from hexotica.control import description
-        from hexotica.node.slave import simulated_slave
-
-        a, b = stream_pair()
-        node, _ = simulated_slave(b, description.load(), 2)
-        serving = asyncio.create_task(node.serve())
         loop = asyncio.get_running_loop()
-        try:
-            async with BusMaster(a, baud=BAUD, margin=MARGIN, seq_start=200) as m:
-                t0 = loop.time()
-                assert await m.request(2, MoveLeg(1, 0, 100)) == Ack(Instruction.MOVE_LEG)
-                # a pair has no wire time: the round trip is the slave's turnaround
-                assert loop.time() - t0 == pytest.approx(node.turnaround, abs=EPS)
-                status = await m.request(2, ReqStatus(1))
-                assert isinstance(status, SndStatus)
-                assert status.moving
-                assert status.via == 0
-                assert await m.request(2, ReqStatus(4)) == Nak(
-                    Instruction.REQ_STATUS, NakReason.NO_SUCH_LEG)
-                await m.broadcast(Quit())
-                await asyncio.wait_for(serving, 1.0)
-                assert m.stats.retries == 0
-        finally:
-            serving.cancel()
-            await asyncio.gather(serving, return_exceptions=True)
+        async with (
+            slave_on_pair(2) as (a, node, _, serving),
+            BusMaster(a, baud=BAUD, margin=MARGIN, seq_start=200) as m,
+        ):
+            t0 = loop.time()
+            assert await m.request(2, MoveLeg(1, 0, 100)) == Ack(Instruction.MOVE_LEG)
+            # a pair has no wire time: the round trip is the slave's turnaround
+            assert loop.time() - t0 == pytest.approx(node.turnaround, abs=EPS)
+            status = await m.request(2, ReqStatus(1))
+            assert isinstance(status, SndStatus)
+            assert status.moving
+            assert status.via == 0
+            assert await m.request(2, ReqStatus(4)) == Nak(
+                Instruction.REQ_STATUS, NakReason.NO_SUCH_LEG)
+            await m.broadcast(Quit())
+            await asyncio.wait_for(serving.tasks[2], 1.0)
+            assert m.stats.retries == 0
 
     run_virtual(main())
 
@@ -558,29 +551,22 @@ class Lossy:
 @given(st.lists(st.sampled_from(["ok", "lost request", "lost reply"]), max_size=6))
 def test_any_pattern_of_losses_ends_in_one_execution_or_unreachable(script: list[str]) -> None:
     async def main() -> None:
-        from hexotica.control import description
-        from hexotica.node.slave import simulated_slave
-
-        a, b = stream_pair()
-        node, _ = simulated_slave(Lossy(b, script), description.load(), 1)
-        serving = asyncio.create_task(node.serve())
         fates = (script + ["ok"] * 4)[:4]
-        try:
-            async with BusMaster(a, baud=BAUD, margin=MARGIN, seq_start=0) as m:
-                if "ok" in fates:
-                    reply = await m.request(1, MoveLeg(0, 2, 100))
-                    assert reply == Ack(Instruction.MOVE_LEG)
-                    assert m.stats.retries == fates.index("ok")
-                else:
-                    with pytest.raises(SlaveUnreachable):
-                        await m.request(1, MoveLeg(0, 2, 100))
-                    assert m.stats.retries == 3
-                tried = fates[: m.stats.retries + 1]
-                executed = any(f != "lost request" for f in tried)
-                assert node.stats.executed == int(executed)
-                assert node.legs[0].moving is executed
-        finally:
-            serving.cancel()
-            await asyncio.gather(serving, return_exceptions=True)
+        async with (
+            slave_on_pair(1, wrap=lambda end: Lossy(end, script)) as (a, node, _, _),
+            BusMaster(a, baud=BAUD, margin=MARGIN, seq_start=0) as m,
+        ):
+            if "ok" in fates:
+                reply = await m.request(1, MoveLeg(0, 2, 100))
+                assert reply == Ack(Instruction.MOVE_LEG)
+                assert m.stats.retries == fates.index("ok")
+            else:
+                with pytest.raises(SlaveUnreachable):
+                    await m.request(1, MoveLeg(0, 2, 100))
+                assert m.stats.retries == 3
+            tried = fates[: m.stats.retries + 1]
+            executed = any(f != "lost request" for f in tried)
+            assert node.stats.executed == int(executed)
+            assert node.legs[0].moving is executed
 
     run_virtual(main())

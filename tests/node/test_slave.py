@@ -1,8 +1,7 @@
 import asyncio
 import binascii
 import math
-from collections.abc import Awaitable, Callable
-from typing import Any
+from collections.abc import Callable
 
 import pytest
 from cobs import cobs
@@ -10,12 +9,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hexotica.control import description
-from hexotica.devices import JointFault, SimJoint, stream_pair
-from hexotica.node.slave import SlaveFailed, SlaveNode, simulated_slave
+from hexotica.devices import JointFault, stream_pair
+from hexotica.node.slave import SlaveFailed, simulated_slave
 from hexotica.proto import (
     ALL_LEGS,
     Ack,
-    Decoder,
     Dirn,
     ErrorCode,
     ErrorRecord,
@@ -34,58 +32,9 @@ from hexotica.proto import (
     encode,
 )
 from hexotica.runtime import run_virtual
+from tests.rigs import SlavePair, with_slave
 
-ADDR = 2
-QUIET = 0.05  # virtual seconds of silence that count as "no reply"
-
-
-class Master:
-    """An in-memory master exchanging real frames with the slave under test."""
-
-    def __init__(self, node: SlaveNode, joints: list[list[SimJoint]], stream: Any) -> None:
-        self.node = node
-        self.joints = joints
-        self.stream = stream
-        self.decoder = Decoder()
-        self.frames: asyncio.Queue[Frame] = asyncio.Queue()
-        self.seq = 0
-        self.wire: list[bytes] = []  # raw replies as received
-        self.serving: asyncio.Task[None] | None = None  # the node's serve(), once started
-
-    async def _reader(self) -> None:
-        while True:
-            data = await self.stream.read()
-            self.wire.append(data)
-            for f in self.decoder.feed(data):
-                self.frames.put_nowait(f)
-
-    async def send_raw(self, data: bytes) -> Frame | None:
-        await self.stream.write(data)
-        try:
-            return await asyncio.wait_for(self.frames.get(), QUIET)
-        except TimeoutError:
-            return None
-
-    async def send(
-        self, message: Message, *, addr: int = ADDR, seq: int | None = None, bcast: bool = False
-    ) -> Frame | None:
-        if seq is None:
-            self.seq = (self.seq + 1) % 256
-            seq = self.seq
-        frame = Frame(addr=0 if bcast else addr, seq=seq, message=message, broadcast=bcast)
-        return await self.send_raw(encode(frame))
-
-    async def reply(self, message: Message, **kw: Any) -> Message:
-        frame = await self.send(message, **kw)
-        assert frame is not None, f"no reply to {message}"
-        assert frame.reply
-        assert frame.addr == ADDR
-        return frame.message
-
-    async def status(self, leg: int = 0) -> SndStatus:
-        msg = await self.reply(ReqStatus(leg))
-        assert isinstance(msg, SndStatus)
-        return msg
+ADDR = 2  # with_slave's default address
 
 
 def raw_frame(payload: bytes, *, addr: int = ADDR, seq: int = 200, ctl: int = 0x40) -> bytes:
@@ -95,26 +44,7 @@ def raw_frame(payload: bytes, *, addr: int = ADDR, seq: int = 200, ctl: int = 0x
     return b"\0" + bytes(cobs.encode(body + crc.to_bytes(2, "big"))) + b"\0"
 
 
-def with_slave(test: Callable[[Master], Awaitable[None]], legs: int | None = None) -> None:
-    async def main() -> None:
-        ours, theirs = stream_pair(("slave", "master"))
-        node, joints = simulated_slave(ours, description.load(), ADDR, legs)
-        serving = asyncio.create_task(node.serve())
-        master = Master(node, joints, theirs)
-        master.serving = serving
-        reader = asyncio.create_task(master._reader())
-        try:
-            await test(master)
-        finally:
-            reader.cancel()
-            if not serving.done():
-                serving.cancel()
-            await asyncio.gather(serving, reader, return_exceptions=True)
-
-    run_virtual(main())
-
-
-async def wait_status(m: Master, cond: Callable[[SndStatus], bool], within: float) -> SndStatus:
+async def wait_status(m: SlavePair, cond: Callable[[SndStatus], bool], within: float) -> SndStatus:
     loop = asyncio.get_running_loop()
     t0 = loop.time()
     while True:
@@ -125,7 +55,7 @@ async def wait_status(m: Master, cond: Callable[[SndStatus], bool], within: floa
 
 
 def test_move_leg_is_acked_and_the_leg_reaches_the_via_point() -> None:
-    async def t(m: Master) -> None:
+    async def t(m: SlavePair) -> None:
         assert await m.reply(MoveLeg(0, 2, 100)) == Ack(Instruction.MOVE_LEG)
         st = await m.status()
         assert (st.via, st.moving, st.in_pos) == (2, True, False)
@@ -137,7 +67,7 @@ def test_move_leg_is_acked_and_the_leg_reaches_the_via_point() -> None:
 
 
 def test_start_and_stop_leg_for_one_leg_and_for_every_leg() -> None:
-    async def t(m: Master) -> None:
+    async def t(m: SlavePair) -> None:
         assert await m.reply(StartLeg(1, 100)) == Ack(Instruction.START_LEG)
         assert (await m.status(1)).moving
         assert not (await m.status(0)).moving
@@ -157,7 +87,7 @@ def test_start_and_stop_leg_for_one_leg_and_for_every_leg() -> None:
 
 
 def test_dirn_turns_the_via_points() -> None:
-    async def t(m: Master) -> None:
+    async def t(m: SlavePair) -> None:
         before = list(m.node.legs[1].adj_via_pts)
         assert await m.reply(Dirn(1, 0.7)) == Ack(Instruction.DIRN)
         assert m.node.legs[1].alpha == pytest.approx(0.7)
@@ -170,7 +100,7 @@ def test_dirn_turns_the_via_points() -> None:
 
 
 def test_quit_is_acked_then_the_legs_stop_and_serving_ends() -> None:
-    async def t(m: Master) -> None:
+    async def t(m: SlavePair) -> None:
         await m.reply(StartLeg(ALL_LEGS, 100))
         await asyncio.sleep(0.2)
         assert await m.reply(Quit()) == Ack(Instruction.QUIT)
@@ -184,7 +114,7 @@ def test_quit_is_acked_then_the_legs_stop_and_serving_ends() -> None:
 
 
 def test_no_such_leg() -> None:
-    async def t(m: Master) -> None:
+    async def t(m: SlavePair) -> None:
         for msg in (MoveLeg(2, 0, 50), StartLeg(7, 50), StopLeg(2), ReqStatus(2), Dirn(3, 0.1)):
             reply = await m.reply(msg)
             assert reply == Nak(int(msg.instruction), NakReason.NO_SUCH_LEG)
@@ -193,7 +123,7 @@ def test_no_such_leg() -> None:
 
 
 def test_unknown_instruction_and_bad_values_are_naked() -> None:
-    async def t(m: Master) -> None:
+    async def t(m: SlavePair) -> None:
         f = await m.send_raw(raw_frame(bytes([0x42, 0])))
         assert f is not None
         assert f.message == Nak(0x42, NakReason.UNKNOWN_INSTRUCTION)
@@ -216,7 +146,7 @@ def test_unknown_instruction_and_bad_values_are_naked() -> None:
 
 
 def test_fatal_error_refuses_motion_with_nak_4_but_not_stop_or_status() -> None:
-    async def t(m: Master) -> None:
+    async def t(m: SlavePair) -> None:
         m.node.legs[1].errors.notify(ErrorCode.ANG_NO_CHG, 1, 2, Severity.FATAL)
         assert await m.reply(MoveLeg(1, 0, 50)) == Nak(1, NakReason.FATAL_LATCHED)
         assert await m.reply(StartLeg(1, 50)) == Nak(2, NakReason.FATAL_LATCHED)
@@ -236,7 +166,7 @@ def test_fatal_error_refuses_motion_with_nak_4_but_not_stop_or_status() -> None:
 
 
 def test_a_stop_error_reaches_the_master_and_the_next_move_after_it_clears_it() -> None:
-    async def t(m: Master) -> None:
+    async def t(m: SlavePair) -> None:
         await m.reply(StartLeg(0, 100))
         await asyncio.sleep(0.5)
         m.joints[0][1].inject(JointFault.BLOCKED)
@@ -259,7 +189,7 @@ def test_a_stop_error_reaches_the_master_and_the_next_move_after_it_clears_it() 
 
 
 def test_a_retried_request_is_answered_from_the_cache_and_executed_once() -> None:
-    async def t(m: Master) -> None:
+    async def t(m: SlavePair) -> None:
         first = await m.send(MoveLeg(0, 1, 100), seq=9)
         executed = m.node.stats.executed
         await asyncio.sleep(2.0)  # the move completes
@@ -289,7 +219,7 @@ def test_a_retried_request_is_answered_from_the_cache_and_executed_once() -> Non
 
 
 def test_a_retried_bad_request_gets_the_same_nak() -> None:
-    async def t(m: Master) -> None:
+    async def t(m: SlavePair) -> None:
         a = await m.send(ReqStatus(5), seq=77)
         b = await m.send(ReqStatus(5), seq=77)
         assert a is not None
@@ -301,7 +231,7 @@ def test_a_retried_bad_request_gets_the_same_nak() -> None:
 
 
 def test_silent_for_other_addresses_replies_and_malformed_frames() -> None:
-    async def t(m: Master) -> None:
+    async def t(m: SlavePair) -> None:
         assert await m.send(StartLeg(0, 100), addr=ADDR + 1) is None
         assert await m.send(ReqStatus(0), addr=1) is None
         # another slave's reply on the line
@@ -325,7 +255,7 @@ def test_silent_for_other_addresses_replies_and_malformed_frames() -> None:
 
 
 def test_broadcasts_execute_without_a_reply() -> None:
-    async def t(m: Master) -> None:
+    async def t(m: SlavePair) -> None:
         await m.reply(StartLeg(ALL_LEGS, 100))
         assert await m.send(Dirn(ALL_LEGS, 0.5), bcast=True) is None
         assert [leg.alpha for leg in m.node.legs] == pytest.approx([0.5, 0.5])
@@ -343,7 +273,7 @@ def test_broadcasts_execute_without_a_reply() -> None:
 
 
 def test_the_reply_waits_the_turnaround_after_the_request() -> None:
-    async def t(m: Master) -> None:
+    async def t(m: SlavePair) -> None:
         loop = asyncio.get_running_loop()
         turnaround = m.node.turnaround
         assert turnaround == pytest.approx(1e-3)
@@ -362,7 +292,7 @@ def test_the_reply_waits_the_turnaround_after_the_request() -> None:
 
 
 def test_a_six_leg_slave_serves_every_leg() -> None:
-    async def t(m: Master) -> None:
+    async def t(m: SlavePair) -> None:
         assert len(m.node.legs) == 6
         assert await m.reply(StartLeg(ALL_LEGS, 100)) == Ack(Instruction.START_LEG)
         await asyncio.sleep(1.5)
@@ -376,7 +306,7 @@ def test_a_six_leg_slave_serves_every_leg() -> None:
 
 
 def test_nothing_is_sent_for_a_broadcast_even_when_its_leg_is_invalid() -> None:
-    async def t(m: Master) -> None:
+    async def t(m: SlavePair) -> None:
         # DIRN for leg 0 as a broadcast: not an allowed broadcast, so silence
         assert await m.send_raw(raw_frame(bytes([0x06, 0, 0, 10]), addr=0, ctl=0x50)) is None
         assert m.node.legs[0].alpha == 0.0
@@ -386,7 +316,7 @@ def test_nothing_is_sent_for_a_broadcast_even_when_its_leg_is_invalid() -> None:
 
 
 def test_status_line_says_what_was_served_and_what_each_leg_does() -> None:
-    async def t(m: Master) -> None:
+    async def t(m: SlavePair) -> None:
         await m.reply(StartLeg(1, 100))
         await m.reply(ReqStatus(7))
         m.node.legs[0].errors.notify(ErrorCode.ANG_NO_CHG, 0, 1)
@@ -452,7 +382,7 @@ def test_any_sequence_of_valid_requests_gets_the_reply_its_instruction_calls_for
 
 
 def test_a_dying_control_loop_latches_fatal_brakes_and_the_slave_keeps_answering() -> None:
-    async def t(m: Master) -> None:
+    async def t(m: SlavePair) -> None:
         assert await m.reply(MoveLeg(0, 2, 100)) == Ack(Instruction.MOVE_LEG)
         await asyncio.sleep(0.2)
         assert m.node.legs[0].moving
@@ -474,7 +404,7 @@ def test_a_dying_control_loop_latches_fatal_brakes_and_the_slave_keeps_answering
             Instruction.MOVE_LEG, NakReason.FATAL_LATCHED
         )
         assert (await m.status(0)).error.severity == Severity.FATAL  # never cleared over the bus
-        assert m.serving is not None
+        m.supervisor.allow_failure = True  # this one fails on purpose
         assert not m.serving.done()  # it answers on, so that the master learns of it
         assert await m.reply(Quit()) == Ack(Instruction.QUIT)
         with pytest.raises(SlaveFailed, match="slave 2: control loop failed: ZeroDivisionError"):
