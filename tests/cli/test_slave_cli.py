@@ -225,3 +225,28 @@ def test_a_slave_whose_control_loop_dies_reports_it_and_exits_1(
     err += capsys.readouterr().err
     assert "hexotica: slave 2: control loop failed: RuntimeError: a broken controller" in err
     assert "Traceback" not in err
+
+
+def test_a_slave_whose_line_breaks_exits_1_in_one_line(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    class Broken:
+        async def read(self) -> bytes:
+            raise ConnectionResetError("line gone")
+
+        async def write(self, data: bytes) -> None:
+            pass
+
+        async def close(self) -> None:
+            pass
+
+    import hexotica.devices
+
+    monkeypatch.setattr(hexotica.devices, "open_serial", lambda *a, **kw: Broken())
+    argv = ["slave", "--port", "loop://", "--address", "1", "--loop", "default"]
+    assert cli.main(argv) == 1
+    err = capsys.readouterr().err
+    assert err.strip().splitlines()[-1] == (
+        "hexotica: slave 1: stopped: ConnectionResetError: line gone"
+    )
+    assert "Traceback" not in err
