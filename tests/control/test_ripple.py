@@ -133,7 +133,8 @@ def test_chk_pos_is_true_only_with_the_rippling_foot_on_the_ground() -> None:
         track = ripple.rippling
         answer = await chk_pos(ripple)
         if track is not None:
-            leg = next(leg for leg in legs if leg is track.leg)
+            ident = (track.leg.module, track.leg.side)
+            leg = next(leg for leg in legs if (leg.module, leg.side) == ident)
             checked.append((answer, leg.position()[2]))
         return answer
 
