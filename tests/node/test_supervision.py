@@ -14,7 +14,9 @@ def test_a_slave_whose_control_loop_dies_fails_the_walking_robot_naming_slave_an
         async with hexotica.simulated_robot(seed=3) as robot:
             await robot.walk("tripod")
             await robot.wait(steps=2)
-            node = next(n for n in robot.sim.nodes if n.address == 2)
+            sim = robot.sim
+            assert sim is not None
+            node = next(n for n in sim.nodes if n.address == 2)
 
             def boom() -> None:
                 raise RuntimeError("a broken controller")
@@ -30,7 +32,7 @@ def test_a_slave_whose_control_loop_dies_fails_the_walking_robot_naming_slave_an
             assert "ERR_CTL_LOOP_FAILED" in str(info.value)
             assert node.failure is not None
             # the other slaves' loops are alive; slave 2's legs are braked
-            assert all(n.failure is None for n in robot.sim.nodes if n is not node)
+            assert all(n.failure is None for n in sim.nodes if n is not node)
             assert not any(leg.moving for leg in node.legs)
 
     run_virtual(main())
