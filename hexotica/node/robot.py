@@ -50,7 +50,7 @@ from typing import TYPE_CHECKING, Generic, TypeVar
 from hexotica.control import body, description
 from hexotica.control.description import RobotDescription
 from hexotica.control.gait import RAISED_AHEAD, GaitBase, LegTrack, Paths, StepTimeout
-from hexotica.control.gaits import WALKING_GAITS, gait_spec, make_gait
+from hexotica.control.gaits import GAITS, WALKING_GAITS, gait_spec, make_gait
 from hexotica.control.leg_info import (
     LegErrorLatched,
     LegFault,
@@ -205,7 +205,10 @@ class Robot:
         self._command = Twist()
         self._speed = 0.0  # the gait's stance speed, mm/s
         self._steps_before = 0  # steps of the gaits before this one
+        #: what failed the robot (the error itself: a StepTimeout, a LegFault...), and why in
+        #: words (the error's own text, or more)
         self.failure: HexoticaError | None = None
+        self.failure_text = ""
         #: legs taken out of service: (time since start, leg name, why)
         self.legs_lost: list[tuple[float, str, str]] = []
         self._order: list[int] | None = None  # the wave order while legs are out
@@ -391,15 +394,18 @@ class Robot:
     async def _take_out(self, legs: list[int], why: str,
                         error: HexoticaError | None = None) -> None:
         tracks = self._gait.tracks
+        if self._gait.name in GAITS and not GAITS[self._gait.name].walks:
+            # a bring-up routine on a stand: nothing to walk on with
+            await self._fail(error or RobotFailed(why))
+            return
         out = {t.index for t in tracks if not t.enabled} | set(legs)
         keep = [i for i in range(len(tracks)) if i not in out]
         order, margin = wave_order(self.centres, keep, self.stroke)
         lost = ", ".join(self.names[i] for i in sorted(out))
         if margin < MIN_MARGIN:
-            failure = RobotFailed(f"{why}; no statically stable gait is left without {lost} "
-                                  f"(best margin {margin * 100:.1f} cm): stopped")
-            failure.__cause__ = error
-            await self._fail(failure)
+            text = (f"{why}; no statically stable gait is left without {lost} "
+                    f"(best margin {margin * 100:.1f} cm): stopped")
+            await self._fail(error or RobotFailed(text), text)
             return
         for i in sorted(set(legs)):
             if not tracks[i].enabled:
@@ -591,8 +597,9 @@ class Robot:
         self._cycles_before += old.cycles
         self._gait = new
 
-    async def _fail(self, exc: HexoticaError) -> None:
+    async def _fail(self, exc: HexoticaError, text: str | None = None) -> None:
         self.failure = exc
+        self.failure_text = str(exc) if text is None else text
         self._mode = _Mode.FAILED
         self._task.stop()
         await asyncio.shield(self._brake(quit=False))
@@ -606,6 +613,7 @@ class Robot:
         if exc is not None:  # a bug, not a leg fault: the robot is no longer driven
             self.failure = RobotFailed(f"the gait task died: {exc!r}")
             self.failure.__cause__ = exc
+            self.failure_text = str(self.failure)
             self._mode = _Mode.FAILED
             self._tick_event.set()
 
@@ -614,13 +622,14 @@ class Robot:
         brakes every leg and :meth:`wait` raises."""
         if self.failure is None:
             self.failure = RobotFailed(reason)
+            self.failure_text = reason
             self._mode = _Mode.FAILED
             self._task.stop()
             self._tick_event.set()
 
     def _check_alive(self) -> None:
         if self.failure is not None:
-            raise RobotFailed(f"robot failed: {self.failure}") from self.failure
+            raise RobotFailed(f"robot failed: {self.failure_text}") from self.failure
 
     async def _command_twist(self, twist: Twist, gait: str) -> None:
         self._check_alive()

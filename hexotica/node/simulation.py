@@ -439,8 +439,8 @@ class RobotSim:
                     else:
                         await robot.walk(cfg.gait, speed=cfg.speed, alpha=cfg.alpha)
                     await robot.wait(seconds=max(0.0, t0 + cfg.seconds - loop.time()))
-                except RobotFailed as exc:
-                    failure = str(exc.__cause__ or exc)
+                except RobotFailed:
+                    failure = robot.failure_text
                 sim_end = loop.time()
                 gait = robot.gait_object
                 if failure is None and robot.steps == 0:
