@@ -64,6 +64,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="run in real time on the precise loop instead of virtual time")
     parser.add_argument("--faults", metavar="SPEC", default="",
                         help="bus faults, e.g. ber=1e-5,drop=1e-4,garbage=2 (see hexotica bus)")
+    parser.add_argument("--joint-fault", action="append", default=[], metavar="LEG:JOINT:FAULT@S",
+                        help="break a simulated joint during the walk, e.g. "
+                        "'MID LEFT:tibia:dead_motor@5' (faults: blocked, pot_disconnected, "
+                        "dead_motor, runaway); repeatable")
     parser.add_argument("--plot", type=Path, default=Path("walk.png"), metavar="FILE",
                         help="the picture to write (default: walk.png)")
     parser.add_argument("--json", type=Path, metavar="FILE", help="write the summary as JSON")
@@ -88,10 +92,27 @@ def _config(args: argparse.Namespace) -> WalkConfig:
         faults = BusFaults.parse(args.faults)
     except ValueError as exc:
         raise UsageError(f"--faults: {exc}") from None
+    from hexotica.node.simulation import JointFaultAt
+
+    names = {f"{m} {side}" for m in ("FRONT", "MID", "REAR") for side in ("RIGHT", "LEFT")}
+    joint_faults = []
+    for text in args.joint_fault:
+        try:
+            jf = JointFaultAt.parse(text)
+        except ValueError as exc:
+            raise UsageError(f"--joint-fault {exc}") from None
+        if jf.leg not in names:
+            raise UsageError(f"--joint-fault {text!r}: no leg {jf.leg!r}; one of "
+                             f"{', '.join(sorted(names))}")
+        if jf.at > args.seconds:
+            raise UsageError(f"--joint-fault {text!r}: at {jf.at:g} s, after the walk's "
+                             f"{args.seconds:g} s")
+        joint_faults.append(jf)
     check_output(args.plot, "--plot")
     check_output(args.json, "--json")
     return WalkConfig(gait=args.gait, seconds=args.seconds, alpha=args.alpha, speed=args.speed,
-                      seed=args.seed, faults=faults, turn=args.turn)
+                      seed=args.seed, faults=faults, turn=args.turn,
+                      joint_faults=tuple(joint_faults))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -202,6 +223,10 @@ def print_summary(result: WalkResult, console: object, *, realtime: bool = False
         table.add_row("errors latched", f"[red]{len(errors)}: {text}{more}")
     else:
         table.add_row("errors latched", "none")
+    if result.legs_lost:
+        table.add_row("legs lost", "; ".join(f"{t:.2f} s {name}: {why}"
+                                             for t, name, why in result.legs_lost)
+                      + f"; walked on in {result.gait.name}")
     table.add_row("recoveries", f"{s['recoveries']} moves re-sent by chk_pos, "
                                 f"{s['stop_errors_resumed']} STOP errors resumed, "
                                 f"{s['warnings_heard']} warnings heard")

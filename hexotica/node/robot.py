@@ -212,6 +212,7 @@ class Robot:
         #: legs taken out of service: (time since start, leg name, why)
         self.legs_lost: list[tuple[float, str, str]] = []
         self._order: list[int] | None = None  # the wave order while legs are out
+        self._to_lift: list[int] = []  # legs taken out, to lift once the others stand
         self.rate = rate
         self._task = FixedRateTask(self._tick, rate, name="robot gait")
         self._ticking: asyncio.Task[None] | None = None
@@ -412,15 +413,22 @@ class Robot:
                 continue
             tracks[i].enabled = False
             self.legs_lost.append((self.now, self.names[i], why))
-            with contextlib.suppress(LegFault):  # a dead leg may refuse: it is left as it is
-                await self.remote[i].move(RAISED_AHEAD, self._gait.air_speed or 100)
+            self._to_lift.append(i)
         self._order = order
         if self._mode is _Mode.WALKING or self._mode is _Mode.DRAINING:
+            # lifted once every other foot is down (now it may be holding the body up)
             self._next_gait = "wave"
             self._mode = _Mode.DRAINING
-            self._gait.faults.clear()
         else:
+            await self._lift()
             self._replace_gait("wave")
+
+    async def _lift(self) -> None:
+        """Send the legs taken out clear of the ground (a dead leg may refuse: it is left)."""
+        while self._to_lift:
+            i = self._to_lift.pop(0)
+            with contextlib.suppress(LegFault):
+                await self.remote[i].move(RAISED_AHEAD, max(self._gait.air_speed, 60))
 
     def _index_of(self, slave: int, leg: int) -> int:
         for i, info in enumerate(self.remote):
@@ -564,6 +572,7 @@ class Robot:
         event.set()
 
     async def _drained(self) -> None:
+        await self._lift()
         if self._next_gait is not None:
             old = self._gait
             self._replace_gait(self._next_gait)

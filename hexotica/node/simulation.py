@@ -45,7 +45,7 @@ from hexotica.control.leg import Leg
 from hexotica.control.leg_info import LegFault
 from hexotica.control.odometry import fit_twist, integrate, path_length
 from hexotica.control.stability import stability_margin
-from hexotica.devices import BusFaults, BusStats, SimBus, SimJoint
+from hexotica.devices import BusFaults, BusStats, JointFault, SimBus, SimJoint
 from hexotica.node.bus_master import MasterStats
 from hexotica.node.slave import SlaveNode
 from hexotica.node.telemetry import JointSample, Pose, SimTruth
@@ -64,6 +64,45 @@ JOINTS = ("coxa", "femur", "tibia")
 
 
 @dataclass(frozen=True)
+class JointFaultAt:
+    """A fault to inject into one simulated joint at a time of the walk: ``"MID LEFT"``,
+    joint 0..2 (coxa, femur, tibia), a :class:`~hexotica.devices.JointFault`, seconds."""
+
+    leg: str
+    joint: int
+    fault: JointFault
+    at: float
+
+    @classmethod
+    def parse(cls, text: str) -> JointFaultAt:
+        """``"LEG:JOINT:FAULT@SECONDS"``, e.g. ``"MID LEFT:tibia:dead_motor@5"``; ValueError
+        saying what is wrong."""
+        where, at_sep, when = text.rpartition("@")
+        parts = where.split(":")
+        if not at_sep or len(parts) != 3:
+            raise ValueError(f"{text!r}: expected LEG:JOINT:FAULT@SECONDS, "
+                             f"e.g. 'MID LEFT:tibia:dead_motor@5'")
+        leg, joint, fault = (x.strip() for x in parts)
+        leg = " ".join(leg.upper().split())
+        if joint.lower() not in JOINTS:
+            raise ValueError(f"{text!r}: joint {joint!r} is not one of {', '.join(JOINTS)}")
+        names = [f.name.lower() for f in JointFault if f.name and f is not JointFault.NONE]
+        if fault.lower() not in names:
+            raise ValueError(f"{text!r}: fault {fault!r} is not one of {', '.join(names)}")
+        try:
+            seconds = float(when)
+        except ValueError:
+            raise ValueError(f"{text!r}: {when!r} is not a number of seconds") from None
+        if not (math.isfinite(seconds) and seconds >= 0):
+            raise ValueError(f"{text!r}: the time must be finite and >= 0")
+        return cls(leg, JOINTS.index(joint.lower()), JointFault[fault.upper()], seconds)
+
+    def __str__(self) -> str:
+        name = self.fault.name.lower() if self.fault.name else str(self.fault)
+        return f"{self.leg}:{JOINTS[self.joint]}:{name}@{self.at:g}"
+
+
+@dataclass(frozen=True)
 class WalkConfig:
     """What to walk: gait, simulated seconds, direction (rad), stance speed (mm/s), turn rate
     (rad/s, counter-clockwise; 0 walks straight), seed, bus faults."""
@@ -77,6 +116,8 @@ class WalkConfig:
     handler_hz: float = 50.0
     observe_hz: float = 50.0
     turn: float = 0.0
+    #: joint faults to inject: (leg name, joint 0..2, fault, at seconds)
+    joint_faults: tuple[JointFaultAt, ...] = ()
 
     @property
     def stance_speed(self) -> float:
@@ -254,6 +295,8 @@ class WalkResult:
     poses: list[tuple[float, float, float, float]] = field(default_factory=list)
     #: the master's reply margin (s)
     reply_margin: float = SIM_MARGIN
+    #: legs taken out of service: (time, leg name, why)
+    legs_lost: list[tuple[float, str, str]] = field(default_factory=list)
 
     def __repr__(self) -> str:  # short: a long walk's fields are megabytes of samples
         return (f"WalkResult({self.config.gait}, {self.sim_seconds:.2f} s, "
@@ -327,6 +370,9 @@ class WalkResult:
             "plant_displacement_m": [round(self.plant_pose.x, 6), round(self.plant_pose.y, 6)],
             "plant_heading_deg": round(math.degrees(self.plant_pose.heading), 4),
             "min_stability_margin_m": _round(self.min_stability_margin),
+            "legs_lost": [{"t": round(t, 4), "leg": name, "why": why}
+                          for t, name, why in self.legs_lost],
+            "joint_faults": [str(f) for f in self.config.joint_faults],
             "reply_margin_ms": round(self.reply_margin * 1000.0, 4),
             "bus_utilisation": round(bus.utilisation, 6),
             "bus_bytes": bus.bytes_sent,
@@ -428,9 +474,16 @@ class RobotSim:
         ticker = FixedRateTask(lambda: progress(self) if progress else None, 10.0,
                                name="progress")
         ticking = ticker.start()
+        for jf in cfg.joint_faults:
+            if jf.leg not in sim.names:
+                raise ValueError(f"no leg {jf.leg!r}; one of {', '.join(sim.names)}")
+        injections: list[asyncio.TimerHandle] = []
         try:
             async with run_simulated(robot):
                 t0 = robot.t0
+                for jf in cfg.joint_faults:
+                    joint = sim.joints[sim.names.index(jf.leg)][jf.joint]
+                    injections.append(loop.call_at(t0 + jf.at, joint.inject, jf.fault))
                 try:
                     if cfg.turn:
                         v = cfg.stance_speed / 1000.0
@@ -459,6 +512,8 @@ class RobotSim:
             failure = str(exc)
             sim_end = loop.time()
         finally:
+            for handle in injections:
+                handle.cancel()
             ticker.stop()
             ticking.cancel()
             with contextlib.suppress(asyncio.CancelledError):
@@ -469,6 +524,11 @@ class RobotSim:
         keep = sum(1 for t in obs.t if t <= sim_end - t0 + 1e-9)
         del obs.t[keep:], obs.feet[keep:], obs.poses[keep:], obs.margins[keep:]
         obs.errors = [e for e in obs.errors if e[0] <= sim_end - t0 + 1e-9]
+        tipped = [(t, m) for t, m in zip(obs.t, obs.margins, strict=True) if m < 0]
+        if failure is None and tipped:
+            t, m = min(tipped, key=lambda x: x[1])
+            failure = (f"the body would have tipped over: static stability margin "
+                       f"{m * 100:.1f} cm at {t:.2f} s ({len(tipped)} samples below 0)")
         gait.log.rebase(t0)
         gait.faults = [(t - t0, name, rec) for t, name, rec in gait.faults]
         return WalkResult(
@@ -486,4 +546,5 @@ class RobotSim:
             failure=failure,
             poses=[(t - t0, x, y, h) for t, x, y, h in poses],
             reply_margin=robot.master.margin,
+            legs_lost=list(robot.legs_lost),
         )

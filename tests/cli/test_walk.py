@@ -209,3 +209,29 @@ def test_a_bad_robot_file_is_one_line_and_exit_1(tmp_path: Path,
     err = capsys.readouterr().err
     assert err.startswith("hexotica: ")
     assert err.count("\n") == 1
+
+
+def test_walk_joint_fault_walks_on_five_legs_and_lists_the_leg_lost(tmp_path: Path) -> None:
+    js = tmp_path / "w.json"
+    assert main(["walk", "--seconds", "16", "--joint-fault", "MID LEFT:tibia:dead_motor@3",
+                 "--plot", str(tmp_path / "w.png"), "--json", str(js)]) == 0
+    doc = json.loads(js.read_text())
+    assert [lost["leg"] for lost in doc["legs_lost"]] == ["MID LEFT"]
+    assert doc["min_stability_margin_m"] > 0
+    assert doc["joint_faults"] == ["MID LEFT:tibia:dead_motor@3"]
+    assert doc["failure"] is None
+
+
+@pytest.mark.parametrize(("spec", "message"), [
+    ("MID LEFT:knee:blocked@1", "joint 'knee' is not one of coxa, femur, tibia"),
+    ("MID LEFT:tibia:melted@1", "fault 'melted' is not one of"),
+    ("MIDDLE LEFT:tibia:blocked@1", "no leg 'MIDDLE LEFT'"),
+    ("MID LEFT:tibia:blocked", "expected LEG:JOINT:FAULT@SECONDS"),
+    ("MID LEFT:tibia:blocked@99", "after the walk's 10 s"),
+])
+def test_walk_joint_fault_bad_specs_exit_2_saying_what_is_wrong(
+        spec: str, message: str, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["walk", "--joint-fault", spec])
+    assert exc.value.code == 2
+    assert message in capsys.readouterr().err

@@ -294,3 +294,44 @@ def test_the_public_names_are_exported_from_hexotica_itself() -> None:
     assert hexotica.RobotFailed is RobotFailed
     assert callable(hexotica.simulated_robot)
     assert StopLeg(0xFF).leg == 0xFF
+
+
+def test_a_leg_taken_out_is_lifted_and_the_robot_walks_on_five_legs_stably() -> None:
+    async def body(robot: Robot) -> None:
+        await robot.walk("tripod")
+        await robot.wait(seconds=3)
+        x = robot.sim.pose.x if robot.sim else 0.0
+        await robot.disable_leg("MID LEFT")
+        await robot.wait(seconds=15)
+        assert robot.gait == "wave (5 legs)"
+        assert [name for _, name, _ in robot.legs_lost] == ["MID LEFT"]
+        assert robot.sim is not None
+        assert robot.sim.pose.x > x + 0.1  # it walked on
+        lifted = robot.legs[robot.names.index("MID LEFT")]
+        assert lifted.phase is LegPhase.LIFTED
+        assert not robot.sim.truth().on_ground[robot.names.index("MID LEFT")]
+        margins = [m for m in robot.sim.observation.margins if not math.isnan(m)]
+        assert min(margins) > 0
+        with pytest.raises(ValueError, match="only the wave"):
+            await robot.change_gait("tripod")
+
+    on_robot(body)
+
+
+def test_a_dead_motor_takes_its_leg_out_and_a_corner_leg_stops_the_robot_saying_why() -> None:
+    async def body(robot: Robot) -> None:
+        from hexotica.devices import JointFault
+
+        assert robot.sim is not None
+        await robot.walk("tripod")
+        await robot.wait(seconds=2)
+        robot.sim.joints[robot.names.index("MID RIGHT")][2].inject(JointFault.DEAD_MOTOR)
+        await robot.wait(seconds=15)
+        assert [name for _, name, _ in robot.legs_lost] == ["MID RIGHT"]
+        robot.sim.joints[robot.names.index("FRONT RIGHT")][1].inject(JointFault.BLOCKED)
+        with pytest.raises(RobotFailed, match="no statically stable gait is left without "
+                                              "FRONT RIGHT, MID RIGHT"):
+            await robot.wait(seconds=30)
+        assert not any(leg.moving for node in robot.sim.nodes for leg in node.legs)
+
+    on_robot(body)
