@@ -61,6 +61,10 @@ DEFAULT_SPEED = {name: GAITS[name].default_speed for name in WALKING_GAITS}
 #: is left is the loop's own scheduling (the 20 ms default is for USB adapters' latency)
 SIM_MARGIN = 0.002
 JOINTS = ("coxa", "femur", "tibia")
+#: odometry and the simulated feet disagree grossly when their end points are further apart than
+#: this (m) and than this share of the distance moved: the walk then fails
+DISAGREE_M = 0.05
+DISAGREE_SHARE = 0.5
 
 
 @dataclass(frozen=True)
@@ -524,6 +528,16 @@ class RobotSim:
         keep = sum(1 for t in obs.t if t <= sim_end - t0 + 1e-9)
         del obs.t[keep:], obs.feet[keep:], obs.poses[keep:], obs.margins[keep:]
         obs.errors = [e for e in obs.errors if e[0] <= sim_end - t0 + 1e-9]
+        odo_end = poses[-1] if poses else (0.0, 0.0, 0.0, 0.0)
+        feet_end = obs.poses[-1] if obs.poses else (0.0, 0.0, 0.0, 0.0)
+        gap = math.dist(odo_end[1:3], feet_end[1:3])
+        moved = max(math.hypot(*odo_end[1:3]), math.hypot(*feet_end[1:3]))
+        if failure is None and gap > DISAGREE_M and gap > DISAGREE_SHARE * moved:
+            # the master believes it walked somewhere the feet did not go: legs that report in
+            # position without being there (a tolerance as wide as the stroke, say)
+            failure = (f"odometry and the simulated feet disagree: the master counted "
+                       f"({odo_end[1] * 100:+.1f}, {odo_end[2] * 100:+.1f}) cm, the feet "
+                       f"carried the body ({feet_end[1] * 100:+.1f}, {feet_end[2] * 100:+.1f}) cm")
         tipped = [(t, m) for t, m in zip(obs.t, obs.margins, strict=True) if m < 0]
         if failure is None and tipped:
             t, m = min(tipped, key=lambda x: x[1])

@@ -235,3 +235,16 @@ def test_walk_joint_fault_bad_specs_exit_2_saying_what_is_wrong(
         main(["walk", "--joint-fault", spec])
     assert exc.value.code == 2
     assert message in capsys.readouterr().err
+
+
+def test_a_walk_whose_odometry_the_feet_do_not_bear_out_fails() -> None:
+    # every leg "in position" within 3 cm, half the stroke (built past the loader, which
+    # refuses it): the master counts strokes the feet never made; that is no walk
+    import dataclasses
+
+    desc = description.load()
+    wide = dataclasses.replace(desc, leg=dataclasses.replace(desc.leg, in_position_tolerance=0.03))
+    r = walk(WalkConfig(gait="tripod", seconds=8.0), desc=wide)
+    assert r.failure is not None
+    assert "odometry and the simulated feet disagree" in r.failure
+    assert r.distance > 0.2 > r.plant_distance()
