@@ -41,7 +41,7 @@ import contextlib
 import enum
 import math
 import random
-from collections.abc import AsyncIterator, Sequence
+from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
 from types import TracebackType
@@ -204,7 +204,8 @@ class Robot:
         self._stopped: asyncio.Event | None = None  # set when a drain for stop() is done
         self._command = Twist()
         self._speed = 0.0  # the gait's stance speed, mm/s
-        self._steps_before = 0  # steps of the gaits before this one
+        self._steps_before = 0  # steps and cycles of the gaits before this one
+        self._cycles_before = 0
         #: what failed the robot (the error itself: a StepTimeout, a LegFault...), and why in
         #: words (the error's own text, or more)
         self.failure: HexoticaError | None = None
@@ -495,9 +496,8 @@ class Robot:
 
     @property
     def cycles(self) -> int:
-        return self._gait.cycles + self._cycles_before
-
-    _cycles_before = 0
+        """Full gait cycles completed, over every gait walked."""
+        return self._cycles_before + self._gait.cycles
 
     @property
     def odometry(self) -> Pose:
@@ -650,9 +650,8 @@ class Robot:
                 self._replace_gait(gait)
         elif gait != (self._next_gait or self._gait.name):
             await self.change_gait(gait)
-        for gaits_track in self._tracks_to_command():
-            gaits_track.alpha = alphas[gaits_track.index]
-            gaits_track.scale = scales[gaits_track.index]
+        for track in self._gait.tracks:
+            track.alpha, track.scale = alphas[track.index], scales[track.index]
         self._set_gait_speed()
         if self._mode is _Mode.STANDING:
             self._mode = _Mode.WALKING
@@ -664,9 +663,6 @@ class Robot:
         swing would pass 255 mm/s walks at the fastest speed it can)."""
         speed = self._speed or gait_spec(self._gait.name.split(" ")[0]).default_speed
         self._gait.set_speed(min(speed, self._gait.max_speed))
-
-    def _tracks_to_command(self) -> Sequence[LegTrack]:
-        return self._gait.tracks
 
     def leg_commands(self, twist: Twist) -> tuple[list[float], list[float], float]:
         """Per leg, the direction of travel (rad) and stance-speed scale for body velocity
