@@ -40,18 +40,16 @@ from dataclasses import dataclass, field
 
 from cobs import cobs
 
+from hexotica.proto import decoders
 from hexotica.proto import schema as sc
-from hexotica.proto.constants import MAX_PAYLOAD, VERSION, DropReason, Instruction, NakReason
+from hexotica.proto.constants import MAX_PAYLOAD, VERSION, DropReason
 from hexotica.proto.errors import LocalProtocolError, RemoteProtocolError
 from hexotica.proto.messages import (
     REPLIES,
     REQUESTS,
-    Ack,
     Invalid,
     Message,
     Nak,
-    SndStatus,
-    WireStruct,
     broadcastable,
 )
 
@@ -182,36 +180,12 @@ def _packers() -> dict[type, tuple[Callable[..., bytes], int]]:
 
 _PACK = _packers()
 _CRC_PACK = sc.CRC_STRUCT.pack
-_new = object.__new__
-_set = object.__setattr__
-_UNKNOWN = NakReason.UNKNOWN_INSTRUCTION
-_BAD = NakReason.BAD_VALUE
-_INSTRUCTIONS = frozenset(int(i) for i in Instruction)
-_SND = int(Instruction.SND_STATUS)
-
-
-def _message(payload: bytes, reply: bool, broadcast: bool, nak: bool) -> Message:
-    instruction = payload[0]
-    if nak:
-        cls: type[WireStruct] = Nak
-    elif reply:
-        if instruction not in _INSTRUCTIONS:
-            return Invalid(instruction, _UNKNOWN)
-        cls = SndStatus if instruction == _SND else Ack
-    else:
-        found = REQUESTS.get(instruction)
-        if found is None:
-            return Invalid(instruction, _UNKNOWN)
-        cls = found
-    layout = cls.LAYOUT
-    if len(payload) != layout.size:
-        return Invalid(instruction, _BAD)
-    message: Message | None = cls._decode(layout.struct.unpack(payload))
-    if message is None:
-        return Invalid(instruction, _BAD)
-    if broadcast and not broadcastable(message):
-        return Invalid(instruction, _BAD)
-    return message
+# Header fields are one byte each (decoders.table refuses others): a field's index is its offset.
+_LENGTH_AT = _HEADER.index("length")
+_CTL_AT = _HEADER.index("ctl")
+_INSTRUCTION_AT = _HEADER.size
+_JUDGE, _JUDGES, SOURCES = decoders.table(Frame, _HEADER, _OVERHEAD, _CTL_MEANING)
+decoders.self_check(Frame, _HEADER, _OVERHEAD, _CTL_MEANING, _JUDGE)
 
 
 def decode_piece(piece: bytes) -> Frame | DropReason:
@@ -219,33 +193,17 @@ def decode_piece(piece: bytes) -> Frame | DropReason:
     if len(piece) > MAX_WIRE_RUN:
         return DropReason.OVERFLOW
     try:
-        raw = _cobs_decode(piece)
+        raw: bytes = _cobs_decode(piece)
     except _CobsError:
         return DropReason.COBS
-    if len(raw) < _OVERHEAD + 1:
-        return DropReason.LENGTH
-    ctl: int
-    addr: int
-    ctl, addr, seq, length = _HEADER.struct.unpack_from(raw)
-    if length not in _LENGTHS or len(raw) != length + _OVERHEAD:
+    size = len(raw)
+    if size <= _OVERHEAD or raw[_LENGTH_AT] not in _LENGTHS or size != raw[_LENGTH_AT] + _OVERHEAD:
         return DropReason.LENGTH
     if _crc(raw, 0xFFFF):
         return DropReason.CRC
-    meaning = _CTL_MEANING[ctl]
-    if isinstance(meaning, DropReason):
-        return meaning
-    reply, broadcast, nak = meaning
-    if (addr == 0) != broadcast:
-        return DropReason.ADDRESS
-    message = _message(raw[4:-2], reply, broadcast, nak)
-    # A consistent frame by construction (checked above and in _message): skip __post_init__.
-    frame = _new(Frame)
-    _set(frame, "addr", addr)
-    _set(frame, "seq", seq)
-    _set(frame, "message", message)
-    _set(frame, "reply", reply)
-    _set(frame, "broadcast", broadcast)
-    return frame
+    # ctl and instruction select a generated judge: the ctl checks, the address, the message.
+    result: Frame | DropReason = _JUDGE[raw[_CTL_AT]][raw[_INSTRUCTION_AT]](raw)
+    return result
 
 
 def decode(wire: bytes) -> Frame:

@@ -147,6 +147,14 @@ class Field:
     table: Any = None  #: the one-byte construct whose values are tabulated (``ctl``)
 
     @property
+    def narrower(self) -> bool:
+        """Whether fewer values are allowed than the struct code can hold (decoding checks it)."""
+        wire = _CODE_RANGES[self.code]
+        if isinstance(self.valids, range) and self.valids.step == 1:
+            return self.valids.start > wire.start or self.valids.stop < wire.stop
+        return not frozenset(wire) <= frozenset(self.valids)
+
+    @property
     def allowed(self) -> Collection[int]:
         """``valids`` as the fastest container to test: a frozenset when small."""
         if isinstance(self.valids, range) and len(self.valids) > 256:
@@ -190,6 +198,11 @@ _CODE_RANGES = {
         ("h", -(1 << 15), 1 << 15),
     ]
 }
+
+
+def code_range(code: str) -> range:
+    """The values a struct code can hold (``B``: 0..255)."""
+    return _CODE_RANGES[code]
 
 
 def _fields(con: Any, prefix: str) -> list[Field]:
