@@ -262,7 +262,22 @@ class Decoder:
         """Decode ``data``, continuing the previous call's partial frame; return whole frames."""
         if len(data) > _FEED_CHUNK:
             return self._feed_chunked(data)
-        pieces = bytes(data).split(b"\0")
+        pieces = (data if type(data) is bytes else bytes(data)).split(b"\0")
+        if len(pieces) == 3 and not (pieces[0] or pieces[2] or self._partial or self._discarding):
+            # The common case, one whole frame per call (0x00 piece 0x00, nothing carried over
+            # or left): what the loop below does for it, without the loop.
+            piece = pieces[1]
+            if not piece:
+                return []
+            result = decode_piece(piece)
+            if type(result) is Frame:
+                if type(result.message) is Invalid:
+                    self.stats.invalid += 1
+                else:
+                    self.stats.frames += 1
+                return [result]
+            self.stats.dropped[result] += 1  # type: ignore[index]
+            return []
         tail = pieces.pop()
         frames: list[Frame] = []
         if pieces:
