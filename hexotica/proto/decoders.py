@@ -46,6 +46,8 @@ from hexotica.proto.messages import (
     WireStruct,
     broadcastable,
     draft,
+    field_source,
+    shape,
 )
 
 #: ``(reply, broadcast, nak)`` as tabulated from the ctl BitStruct, or why the ctl is refused
@@ -174,9 +176,13 @@ class _Generator:
             "args": cls._args,
             "broadcastable": broadcastable,
         }
-        if cls._maps_by_name():
+        if cls._default_args:  # inlined: the wire values are already in local variables
+            wire = {f.name: names[i] for i, f in enumerate(layout.fields)}
+            statements, exprs, used = field_source(cls, wire)
+            namespace |= used
             stores = [
-                f"m.{n} = {names[i]}" for n, i in zip(cls._names, cls._same_named, strict=True)
+                *statements,
+                *(f"m.{n} = {e}" for n, e in zip(cls._names, exprs, strict=True)),
             ]
         elif cls._names:
             stores = [f"{', '.join(f'm.{n}' for n in cls._names)}, = args(w)"]
@@ -324,22 +330,9 @@ def self_check(
                         want = _expected(frame_cls, m, addr, 7, values, not extra)
                         if got != want or (
                             isinstance(want, frame_cls)
-                            and _shape(got.message) != _shape(want.message)
+                            and shape(got.message) != shape(want.message)
                         ):
                             raise AssertionError(
                                 f"generated decoder for ctl {ctl:#04x} instruction"
                                 f" {instruction:#04x} gave {got!r} for {raw.hex()}, not {want!r}"
                             )
-
-
-def _shape(message: Any) -> tuple[Any, ...]:
-    # The exact class and the type of every stored value: equality alone lets 1 pass for True.
-    return (
-        type(message),
-        *(
-            (type(getattr(message, s)), _shape(getattr(message, s)))
-            if isinstance(getattr(message, s), WireStruct)
-            else type(getattr(message, s))
-            for s in type(message).__slots__
-        ),
-    )
