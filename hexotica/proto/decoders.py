@@ -30,9 +30,10 @@ reference codec on arbitrary CRC-valid pieces.
 
 from __future__ import annotations
 
+import math
 import struct
 from collections.abc import Callable
-from dataclasses import fields
+from dataclasses import dataclass, fields
 from typing import Any, cast
 
 from hexotica.proto import schema as sc
@@ -54,6 +55,9 @@ from hexotica.proto.messages import (
 CtlMeaning = DropReason | tuple[bool, bool, bool]
 #: judges a raw frame whose length and CRC are right: the frame, or why it was dropped
 Judge = Callable[[bytes], Any]
+#: A class with at most this many valid payloads is interned (REQ_STATUS, STOP_LEG, QUIT, ACK,
+#: NAK): its cache can hold every message it will ever see, so it is bounded without eviction.
+INTERN_LIMIT = 1024
 
 _INSTRUCTIONS = frozenset(int(i) for i in Instruction)
 _SND = int(Instruction.SND_STATUS)
@@ -98,6 +102,8 @@ class _Generator:
         if set(self.frame_fields) != set(frame_cls.__slots__):
             raise TypeError(f"{frame_cls.__name__}: every slot must be a dataclass field")
         self.sources: dict[str, str] = {}
+        #: the interned messages of each class that is interned, by payload bytes
+        self.interned: dict[type, dict[bytes, Any]] = {}
         self._made: dict[tuple[Any, ...], Judge] = {}
 
     def _frame_lines(self, message: str, reply: bool, broadcast: bool) -> list[str]:
@@ -190,27 +196,31 @@ class _Generator:
             stores = []
         # A refused message: the kind's BAD_VALUE judge (its address check has passed already).
         namespace["bad"] = self.invalid(reply, broadcast, NakReason.BAD_VALUE)
-        bad = ["return bad(raw)"]
-        body = [
-            "m = Draft()",
-            *stores,
-            "m._wire = w",
-            "m.__class__ = Cls",
-        ]
-        if broadcast:
-            body += ["if not broadcastable(m):", *_indent(bad)]
-        body += self._frame_lines("m", reply, broadcast)
+        decode = [f"w = unpack(raw, {self.header_size})", f"{', '.join(names)}, = w"]
+        if checks:
+            decode += [f"if not ({' and '.join(checks)}):", "    return bad(raw)"]
+        decode += ["m = Draft()", *stores, "m._wire = w", "m.__class__ = Cls"]
         lines = [
             *self._address_check(broadcast),
             f"if len(raw) != {layout.size + self.overhead}:",
-            *_indent(bad),
-            f"w = unpack(raw, {self.header_size})",
-            f"{', '.join(names)}, = w",
+            "    return bad(raw)",
         ]
-        if checks:
-            lines += [f"if {' and '.join(checks)}:", *_indent(body), *bad]
+        if math.prod(len(f.valids) for f in layout.fields) <= INTERN_LIMIT:
+            # Every valid payload of this class fits the cache: keep each message the first
+            # time it is decoded, and hand out that (immutable) object when the bytes recur.
+            namespace["cache"] = self.interned.setdefault(cls, {})
+            lines += [
+                f"key = raw[{self.header_size}:{self.header_size + layout.size}]",
+                "m = cache.get(key)",
+                "if m is None:",
+                *_indent(decode),
+                "    cache[key] = m",
+            ]
         else:
-            lines += body
+            lines += decode
+        if broadcast:
+            lines += ["if not broadcastable(m):", "    return bad(raw)"]
+        lines += self._frame_lines("m", reply, broadcast)
         judge = self._compile(f"{_kind(reply, broadcast, nak)}_{cls.__name__}", lines, namespace)
         self._made[key] = judge
         return judge
@@ -238,10 +248,20 @@ def _refuse(reason: DropReason) -> Judge:
     return refuse
 
 
+@dataclass(frozen=True)
+class Table:
+    """What :func:`table` generated."""
+
+    judge: list[list[Judge]]  #: indexed ``[ctl][instruction]``
+    judges: list[Judge]  #: every distinct generated function
+    sources: dict[str, str]  #: their source text, by function name
+    interned: dict[type, dict[bytes, Any]]  #: the interned messages, by class and payload
+
+
 def table(
     frame_cls: type[Any], header: sc.Layout, overhead: int, meaning: list[CtlMeaning]
-) -> tuple[list[list[Judge]], list[Judge], dict[str, str]]:
-    """The judges indexed ``[ctl][instruction]``, every distinct one, and their sources."""
+) -> Table:
+    """The generated judges for every ``ctl`` byte and instruction byte."""
     gen = _Generator(frame_cls, header, overhead)
     rows: dict[CtlMeaning, list[Judge]] = {}
     for m in meaning:
@@ -259,7 +279,7 @@ def table(
             else:
                 row.append(gen.message(cls, reply, broadcast, nak, instruction))
         rows[m] = row
-    return [rows[m] for m in meaning], gen.judges, gen.sources
+    return Table([rows[m] for m in meaning], gen.judges, gen.sources, gen.interned)
 
 
 def _expected(

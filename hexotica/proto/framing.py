@@ -184,7 +184,9 @@ _CRC_PACK = sc.CRC_STRUCT.pack
 _LENGTH_AT = _HEADER.index("length")
 _CTL_AT = _HEADER.index("ctl")
 _INSTRUCTION_AT = _HEADER.size
-_JUDGE, _JUDGES, SOURCES = decoders.table(Frame, _HEADER, _OVERHEAD, _CTL_MEANING)
+#: the generated decoders (their sources in ``GENERATED.sources``) and the interned messages
+GENERATED = decoders.table(Frame, _HEADER, _OVERHEAD, _CTL_MEANING)
+_JUDGE = GENERATED.judge
 decoders.self_check(Frame, _HEADER, _OVERHEAD, _CTL_MEANING, _JUDGE)
 
 
