@@ -103,7 +103,7 @@ class _Generator:
             raise TypeError(f"{frame_cls.__name__}: every slot must be a dataclass field")
         self.sources: dict[str, str] = {}
         #: the interned messages of each class that is interned, by payload bytes
-        self.interned: dict[type, dict[bytes, Any]] = {}
+        self.interned: dict[type[WireStruct], dict[bytes, Any]] = {}
         self._made: dict[tuple[Any, ...], Judge] = {}
 
     def _frame_lines(self, message: str, reply: bool, broadcast: bool) -> list[str]:
@@ -255,7 +255,9 @@ class Table:
     judge: list[list[Judge]]  #: indexed ``[ctl][instruction]``
     judges: list[Judge]  #: every distinct generated function
     sources: dict[str, str]  #: their source text, by function name
-    interned: dict[type, dict[bytes, Any]]  #: the interned messages, by class and payload
+    interned: dict[
+        type[WireStruct], dict[bytes, Any]
+    ]  #: the interned messages, by class and payload
 
 
 def table(

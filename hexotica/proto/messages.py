@@ -127,8 +127,10 @@ def draft(cls: type[Any]) -> type:
     An instance built in it and then given ``__class__ = cls`` *is* a ``cls`` (equal, same hash,
     frozen from then on). Refused here, at import, if CPython would refuse the assignment.
     """
-    base = cls.__base__ or object
-    twin = type(f"{cls.__name__}Draft", (base,), {"__slots__": cls.__slots__})
+    slots = cls.__dict__.get("__slots__")
+    if slots is None:
+        raise TypeError(f"{cls.__name__} has no __slots__ of its own: no draft can mirror it")
+    twin = type(f"{cls.__name__}Draft", (cls.__base__ or object,), {"__slots__": slots})
     probe: Any = twin()
     try:
         probe.__class__ = cls
