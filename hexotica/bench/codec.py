@@ -18,22 +18,32 @@ Each per-frame figure is the best of ``--repeat`` passes over the traffic, with 
 collector off. Our traffic is the mix the issue names (MOVE_LEG, REQ_STATUS, SND_STATUS, ACK);
 pymodbus gets read/write holding-register requests and responses (8-9 byte frames), pymavlink
 HEARTBEAT, COMMAND_ACK, ATTITUDE and PARAM_REQUEST_READ. The construct reference codec runs
-too, on a fiftieth of the traffic, to show what deriving the fast path buys. Peers that are
-not installed (the ``bench`` extra) are skipped and the skip is said.
+too, on a fiftieth of the traffic, to show what deriving the fast path buys, and so does the
+"C floor": only the C calls a decode cannot avoid (split, COBS, CRC, one struct unpack) and an
+encode's (struct, CRC, COBS), on the same frames, to show what is left to Python. Peers that
+are not installed (the ``bench`` extra) are skipped and the skip is said.
+
+Targets (issue 10): decode at most 1.5 us per frame and at most 0.3x pymodbus's RTU decode in
+the same run; encode at most pymodbus's build. By message, the table says which messages the
+decoder interns (their classes have so few valid payloads that every one is cached).
 """
 
 from __future__ import annotations
 
 import argparse
+import binascii
 import gc
 import json
 import platform
 import random
+import struct
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, TypeVar
+
+from cobs import cobs
 
 from hexotica.app.options import check_output, integer, write_output
 from hexotica.errors import HexoticaError
@@ -48,6 +58,7 @@ from hexotica.proto import (
     Severity,
     SndStatus,
     encode,
+    framing,
     reference,
 )
 
@@ -59,6 +70,9 @@ T = TypeVar("T")
 MAX_FRAMES = 1_000_000
 #: passes per figure; more only makes "best of" less noisy, and the run longer
 MAX_REPEAT = 100
+#: issue 10's targets: our decode per frame, and as a fraction of pymodbus's RTU decode
+DECODE_TARGET_US = 1.5
+DECODE_TARGET_VS_PYMODBUS = 0.3
 
 
 @dataclass
@@ -72,6 +86,7 @@ class Row:
     stream_recovered: int | None = None
     stream_sent: int | None = None
     note: str = ""
+    interned: bool | None = None
 
 
 def _per_item(op: Callable[[T], object], items: Sequence[T], repeat: int) -> float:
@@ -133,7 +148,35 @@ def our_traffic(n: int, rng: random.Random) -> list[Frame]:
     return out
 
 
-def bench_ours(n: int, repeat: int, rng: random.Random) -> tuple[Row, Row, dict[str, Row]]:
+def _floor(frames: list[Frame], wires: list[bytes], repeat: int) -> Row:
+    """The C calls that no pure-Python codec of this wire format can avoid, per frame."""
+    structs = {len(w): struct.Struct(f">{len(cobs.decode(w[1:-1])) - 2}BH") for w in wires}
+    raws = [cobs.decode(w[1:-1]) for w in wires]
+    packs = [
+        (structs[len(w)].pack, structs[len(w)].unpack(r)) for w, r in zip(wires, raws, strict=True)
+    ]
+    crc, cobs_encode, cobs_decode = binascii.crc_hqx, cobs.encode, cobs.decode
+
+    def encode_floor(item: tuple[Any, tuple[int, ...]]) -> bytes:
+        body = item[0](*item[1])[:-2]
+        stuffed: bytes = cobs_encode(body + crc(body, 0xFFFF).to_bytes(2, "big"))
+        return stuffed
+
+    def decode_floor(wire: bytes) -> object:
+        raw = cobs_decode(wire.split(b"\0")[1])
+        crc(raw, 0xFFFF)
+        return structs[len(wire)].unpack(raw)
+
+    return Row(
+        "C floor (COBS, CRC, struct)",
+        _per_item(encode_floor, packs, repeat),
+        _per_item(decode_floor, wires, repeat),
+        note="split, COBS, CRC and one struct call alone, on our frames, checking nothing:"
+        " what a decode costs above this is Python",
+    )
+
+
+def bench_ours(n: int, repeat: int, rng: random.Random) -> tuple[Row, Row, Row, dict[str, Row]]:
     frames = our_traffic(n, rng)
     wires = [encode(f) for f in frames]
     decoder = Decoder()
@@ -150,7 +193,10 @@ def bench_ours(n: int, repeat: int, rng: random.Random) -> tuple[Row, Row, dict[
         fs = [f for f in frames if type(f.message) is kind]
         ws = [encode(f) for f in fs]
         by_message[kind.__name__] = Row(
-            kind.__name__, _per_item(encode, fs, repeat), _per_item(Decoder().feed, ws, repeat)
+            kind.__name__,
+            _per_item(encode, fs, repeat),
+            _per_item(Decoder().feed, ws, repeat),
+            interned=kind in framing.GENERATED.interned,
         )
     few = max(1, n // 50)
     pieces = [w[1:-1] for w in wires[:few]]
@@ -160,7 +206,7 @@ def bench_ours(n: int, repeat: int, rng: random.Random) -> tuple[Row, Row, dict[
         _per_item(reference.decode_piece, pieces, repeat),
         note=f"{few:,} frames; the codec the fast path is derived from and tested against",
     )
-    return row, slow, by_message
+    return row, slow, _floor(frames, wires, repeat), by_message
 
 
 def bench_pymodbus(n: int, repeat: int, rng: random.Random) -> Row:
@@ -302,25 +348,31 @@ def measure(
     import importlib.util
 
     progress("hexotica")
-    ours, slow, by_message = bench_ours(frames, repeat, random.Random(seed))
-    rows, skipped = [ours, slow], {}
+    ours, slow, floor, by_message = bench_ours(frames, repeat, random.Random(seed))
+    peers: list[Row] = []
+    skipped = {}
     for name, (module, bench) in PEERS.items():
         if importlib.util.find_spec(module) is None:
             skipped[name] = f"{module} is not installed (pip install -e '.[bench]')"
             continue
         progress(name)
-        rows.append(bench(frames, repeat, random.Random(seed)))
+        peers.append(bench(frames, repeat, random.Random(seed)))
+    rows = [ours, slow, floor, *peers]
     ratios: dict[str, float | None] = {}
-    for row in rows[2:]:
+    for row in peers:
         key = row.codec.split()[0]
         ratios[f"decode_vs_{key}"] = _ratio(ours.decode_us, row.decode_us)
         ratios[f"encode_vs_{key}"] = _ratio(ours.encode_us, row.encode_us)
         ratios[f"stream_vs_{key}"] = _ratio(ours.stream_us, row.stream_us)
     ratios["decode_vs_construct_reference"] = _ratio(ours.decode_us, slow.decode_us)
-    targets = {}
+    ratios["decode_vs_c_floor"] = _ratio(ours.decode_us, floor.decode_us)
+    assert ours.decode_us is not None
+    targets = {f"decode_at_most_{DECODE_TARGET_US}_us": ours.decode_us <= DECODE_TARGET_US}
     if "decode_vs_pymodbus" in ratios:
-        targets = {
-            "decode_at_most_pymodbus_rtu": (ratios["decode_vs_pymodbus"] or 2) <= 1,
+        targets |= {
+            f"decode_at_most_{DECODE_TARGET_VS_PYMODBUS}x_pymodbus_rtu": (
+                (ratios["decode_vs_pymodbus"] or 2) <= DECODE_TARGET_VS_PYMODBUS
+            ),
             "encode_at_most_pymodbus_rtu": (ratios["encode_vs_pymodbus"] or 2) <= 1,
         }
     return {
@@ -367,10 +419,15 @@ def print_result(result: dict[str, Any], console: Any) -> None:
         )
     console.print(table)
     by = Table(title="hexotica by message")
-    for col in ("message", "encode", "decode"):
+    for col in ("message", "encode", "decode", "interned"):
         by.add_column(col, justify="left" if col == "message" else "right")
     for row in result["hexotica_by_message"]:
-        by.add_row(row["codec"], _fmt(row["encode_us"]), _fmt(row["decode_us"]))
+        by.add_row(
+            row["codec"],
+            _fmt(row["encode_us"]),
+            _fmt(row["decode_us"]),
+            "yes" if row["interned"] else "no",
+        )
     console.print(by)
     for row in result["rows"]:
         if row["note"]:

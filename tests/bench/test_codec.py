@@ -25,14 +25,21 @@ def test_bench_codec_prints_a_table_and_writes_json(
         assert row["encode_us"] > 0
         assert row["decode_us"] > 0
     installed = {name for name, (mod, _) in codec.PEERS.items() if importlib.util.find_spec(mod)}
-    assert set(rows) == {"hexotica", "hexotica, construct reference", *installed}
+    assert set(rows) == {
+        "hexotica",
+        "hexotica, construct reference",
+        "C floor (COBS, CRC, struct)",
+        *installed,
+    }
     assert set(result["skipped"]) == set(codec.PEERS) - installed
+    assert result["ratios"]["decode_vs_c_floor"] > 0
+    by_message = {r["codec"]: r["interned"] for r in result["hexotica_by_message"]}
+    assert by_message == {"MoveLeg": False, "ReqStatus": True, "SndStatus": False, "Ack": True}
+    targets = {"decode_at_most_1.5_us"}
     if "pymodbus RTU framer" in installed:
-        assert set(result["targets"]) == {
-            "decode_at_most_pymodbus_rtu",
-            "encode_at_most_pymodbus_rtu",
-        }
+        targets |= {"decode_at_most_0.3x_pymodbus_rtu", "encode_at_most_pymodbus_rtu"}
         assert result["ratios"]["decode_vs_pymodbus"] > 0
+    assert set(result["targets"]) == targets
 
 
 def test_a_missing_peer_is_skipped_and_said(
