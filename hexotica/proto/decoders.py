@@ -12,19 +12,23 @@ rest of the frame is one indexed call, with nothing looked up or looped over at 
 A generated function, for one kind of frame and one message class:
 
 * checks the address (addr 0 exactly when broadcast) and the payload length (the layout's size);
-* unpacks header-free payload with the layout's ``struct`` (the wire tuple the message keeps);
+* unpacks the payload with the layout's ``struct`` (the wire tuple the message keeps);
 * range-checks only the fields whose allowed values are narrower than their wire code's (leg
   0..254 in a ``B``, via 0..3, alpha within int16): what the wire guarantees is not checked
   again, and the instruction byte is known from the table's index;
 * stores the fields in a draft of the class (:func:`~hexotica.proto.messages.draft`) and then
   the frame in a draft of ``Frame``: plain slot stores instead of one ``object.__setattr__`` per
-  field, and no constructor, whose checks these values already passed.
+  field, and no constructor, whose checks these values already passed;
+* for a class with at most :data:`INTERN_LIMIT` valid payloads, looks the payload bytes up
+  first: such a class's messages are interned, each decoded, checked and kept the first time
+  its bytes arrive (the cache can hold every valid payload, so it needs no eviction).
 
 A refused value gives ``Frame(message=Invalid(instruction, BAD_VALUE))`` exactly as the generic
 path would; the recognition rules (which class an instruction means in which kind of frame)
-are :func:`recognise`, written once. :func:`self_check` runs every distinct generated function
-at import on values at both ends of every range, and one past each checked range, against the
-validating constructors; the property tests compare the whole path with the construct
+are :func:`recognise`, written once. :func:`self_check` runs every (ctl kind, instruction)
+entry at import on values at both ends of every range, one past each checked range, a wrong
+length and both kinds of address, against the validating constructors, comparing the exact
+types stored; the property tests compare the whole path with the construct
 reference codec on arbitrary CRC-valid pieces.
 """
 

@@ -21,6 +21,11 @@ How a payload is recognised (the choices PROTOCOL.md leaves to us, see docs/prot
 * reply with the NAK bit: always a :class:`Nak`, whatever its instruction byte;
 * reply without it: instruction SND_STATUS means :class:`SndStatus`, anything else :class:`Ack`.
 
+Everything after the CRC (the ctl checks, the address, recognising and checking the message,
+building the frame) is one call into a table indexed by the ``ctl`` and instruction bytes,
+whose functions :mod:`hexotica.proto.decoders` generates at import from the derived layouts
+and checks there against the validating constructors.
+
 The CRC check runs the CRC over ``raw`` *including* its two CRC bytes: for a CRC without final
 XOR, sent most significant byte first, the result is 0 exactly when the CRC matches.
 
@@ -28,7 +33,8 @@ The decoder keeps at most one frame's worth of bytes (:data:`MAX_WIRE_RUN`) betw
 A longer run without 0x00 is counted once as OVERFLOW and discarded up to the next 0x00. Work
 per call is linear in the bytes given: one ``split``, and per piece a bounded amount of C work
 (COBS, CRC, ``struct``) plus a fixed number of Python steps. The same bytes yield the same
-frames and the same counters however they are cut into calls.
+frames and the same counters however they are cut into calls; a call that holds exactly one
+whole frame (the common read) skips the general loop, with the same result.
 """
 
 from __future__ import annotations
