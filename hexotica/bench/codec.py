@@ -14,8 +14,15 @@ something on a noisy machine (absolute microseconds do not travel). Three figure
   (RTU delimits frames by line silence; fed two at once it keeps the first): its stream is
   the responses a master receives, each split into random chunks of its own.
 
-Each per-frame figure is the best of ``--repeat`` passes over the traffic, with the garbage
-collector off. Our traffic is the mix the issue names (MOVE_LEG, REQ_STATUS, SND_STATUS, ACK);
+Each per-frame figure comes from ``--repeat`` passes over the traffic, with the garbage
+collector off, timed in slices of about half a millisecond and *interleaved*: a pass times
+every slice of every codec's every figure once, in one shuffled order (:class:`_Timer`). Each
+slice counts its best pass, and a figure is the sum of its slices. On a shared machine a whole
+pass of 100,000 frames rarely escapes every other process's burst, and codecs timed a minute
+apart meet different loads; slices of equal duration taken side by side share the same load,
+so the ratios compare like with like. The stream figures are one pass each, as before.
+
+Our traffic is the mix the issue names (MOVE_LEG, REQ_STATUS, SND_STATUS, ACK);
 pymodbus gets read/write holding-register requests and responses (8-9 byte frames), pymavlink
 HEARTBEAT, COMMAND_ACK, ATTITUDE and PARAM_REQUEST_READ. The construct reference codec runs
 too, on a fiftieth of the traffic, to show what deriving the fast path buys, and so does the
@@ -70,6 +77,11 @@ T = TypeVar("T")
 MAX_FRAMES = 1_000_000
 #: passes per figure; more only makes "best of" less noisy, and the run longer
 MAX_REPEAT = 100
+#: how long one timed slice of a figure takes (each slice keeps its best pass): shorter than
+#: a scheduler's time slice, so that the best of a few passes usually ran undisturbed
+SLICE_SECONDS = 0.0005
+#: items timed (three times) per figure, before the passes, to size its slices and warm it up
+CALIBRATION_ITEMS = 50
 #: issue 10's targets: our decode per frame, and as a fraction of pymodbus's RTU decode
 DECODE_TARGET_US = 1.5
 DECODE_TARGET_VS_PYMODBUS = 0.3
@@ -89,21 +101,71 @@ class Row:
     interned: bool | None = None
 
 
-def _per_item(op: Callable[[T], object], items: Sequence[T], repeat: int) -> float:
-    """Best of ``repeat`` passes of ``op`` over ``items``, microseconds per item."""
-    best = float("inf")
-    enabled = gc.isenabled()
-    gc.disable()
-    try:
-        for _ in range(repeat):
+class _Timer:
+    """Times every per-frame figure of a run, interleaved, so that all share the same load.
+
+    A figure is ``op`` over ``items``, cut into slices that each take about
+    :data:`SLICE_SECONDS` (from a first timed look at a few items): a slice of one codec takes
+    as long as a slice of any other, so none is likelier than another to be preempted. A pass
+    times every slice of every figure once, all in one shuffled order; after ``repeat`` passes
+    each slice keeps its best time, and a figure is the sum of its slices per item. The garbage
+    collector is off while timing.
+    """
+
+    def __init__(self, repeat: int, rng: random.Random) -> None:
+        self.repeat = repeat
+        self.rng = rng
+        self._figures: list[tuple[Callable[[Any], object], Sequence[Any], Callable[[float], None]]]
+        self._figures = []
+        self._after: list[Callable[[], None]] = []
+
+    def add(
+        self, op: Callable[[T], object], items: Sequence[T], done: Callable[[float], None]
+    ) -> None:
+        """Time ``op`` over ``items``; ``done`` gets microseconds per item after :meth:`run`."""
+        self._figures.append((op, items, done))
+
+    def after(self, check: Callable[[], None]) -> None:
+        """Run ``check`` once everything is timed (e.g. that a decoder decoded every pass)."""
+        self._after.append(check)
+
+    def _slices(self, op: Callable[[Any], object], items: Sequence[Any]) -> list[Sequence[Any]]:
+        look = items[:CALIBRATION_ITEMS]
+        per_item = float("inf")
+        for _ in range(3):  # the best of three looks: one that was preempted must not count
             start = time.perf_counter()
-            for item in items:
+            for item in look:
                 op(item)
-            best = min(best, time.perf_counter() - start)
-    finally:
-        if enabled:
-            gc.enable()
-    return best / len(items) * 1e6
+            per_item = min(per_item, (time.perf_counter() - start) / len(look))
+        size = max(1, int(SLICE_SECONDS / per_item)) if per_item > 0 else len(items)
+        return [items[i : i + size] for i in range(0, len(items), size)]
+
+    def run(self) -> None:
+        enabled = gc.isenabled()
+        gc.disable()
+        try:
+            slices = [self._slices(op, items) for op, items, _ in self._figures]
+            best = [[float("inf")] * len(s) for s in slices]
+            work = [(i, k) for i, s in enumerate(slices) for k in range(len(s))]
+            for _ in range(self.repeat):
+                self.rng.shuffle(work)
+                for i, k in work:
+                    op, part = self._figures[i][0], slices[i][k]
+                    start = time.perf_counter()
+                    for item in part:
+                        op(item)
+                    best[i][k] = min(best[i][k], time.perf_counter() - start)
+        finally:
+            if enabled:
+                gc.enable()
+        for (_, items, done), times in zip(self._figures, best, strict=True):
+            done(sum(times) / len(items) * 1e6)
+        for check in self._after:
+            check()
+
+
+def _setter(row: Row, name: str) -> Callable[[float], None]:
+    return lambda us: setattr(row, name, us)
 
 
 def _chunks(data: bytes, rng: random.Random, limit: int = 256) -> list[bytes]:
@@ -148,7 +210,7 @@ def our_traffic(n: int, rng: random.Random) -> list[Frame]:
     return out
 
 
-def _floor(frames: list[Frame], wires: list[bytes], repeat: int) -> Row:
+def _floor(wires: list[bytes], timer: _Timer) -> Row:
     """The C calls that no pure-Python codec of this wire format can avoid, per frame."""
     structs = {len(w): struct.Struct(f">{len(cobs.decode(w[1:-1])) - 2}BH") for w in wires}
     raws = [cobs.decode(w[1:-1]) for w in wires]
@@ -167,23 +229,35 @@ def _floor(frames: list[Frame], wires: list[bytes], repeat: int) -> Row:
         crc(raw, 0xFFFF)
         return structs[len(wire)].unpack(raw)
 
-    return Row(
+    row = Row(
         "C floor (COBS, CRC, struct)",
-        _per_item(encode_floor, packs, repeat),
-        _per_item(decode_floor, wires, repeat),
+        None,
+        None,
         note="split, COBS, CRC and one struct call alone, on our frames, checking nothing:"
         " what a decode costs above this is Python",
     )
+    timer.add(encode_floor, packs, _setter(row, "encode_us"))
+    timer.add(decode_floor, wires, _setter(row, "decode_us"))
+    return row
 
 
-def bench_ours(n: int, repeat: int, rng: random.Random) -> tuple[Row, Row, Row, dict[str, Row]]:
+def bench_ours(n: int, timer: _Timer, rng: random.Random) -> tuple[Row, Row, Row, dict[str, Row]]:
     frames = our_traffic(n, rng)
     wires = [encode(f) for f in frames]
     decoder = Decoder()
-    feed = decoder.feed
-    row = Row("hexotica", _per_item(encode, frames, repeat), _per_item(feed, wires, repeat))
-    if decoder.stats.frames != n * repeat:  # a codec that drops its own traffic measures nothing
-        raise HexoticaError(f"only {decoder.stats.frames} of {n * repeat} benchmark frames decoded")
+    row = Row("hexotica", None, None)
+    timer.add(encode, frames, _setter(row, "encode_us"))
+    timer.add(decoder.feed, wires, _setter(row, "decode_us"))
+
+    def all_decoded() -> None:  # a codec that drops its own traffic measures nothing
+        stats = decoder.stats
+        if stats.total_dropped or stats.invalid or stats.frames < n * timer.repeat:
+            raise HexoticaError(
+                f"only {stats.frames} of the benchmark frames decoded ({stats.invalid} invalid,"
+                f" {stats.total_dropped} dropped)"
+            )
+
+    timer.after(all_decoded)
     chunks = _chunks(b"".join(wires), rng)
     stream_decoder = Decoder()
     seconds, got = _stream(lambda c: len(stream_decoder.feed(c)), chunks)
@@ -192,24 +266,25 @@ def bench_ours(n: int, repeat: int, rng: random.Random) -> tuple[Row, Row, Row, 
     for kind in (MoveLeg, ReqStatus, SndStatus, Ack):
         fs = [f for f in frames if type(f.message) is kind]
         ws = [encode(f) for f in fs]
-        by_message[kind.__name__] = Row(
-            kind.__name__,
-            _per_item(encode, fs, repeat),
-            _per_item(Decoder().feed, ws, repeat),
-            interned=kind in framing.GENERATED.interned,
+        by_message[kind.__name__] = r = Row(
+            kind.__name__, None, None, interned=kind in framing.GENERATED.interned
         )
+        timer.add(encode, fs, _setter(r, "encode_us"))
+        timer.add(Decoder().feed, ws, _setter(r, "decode_us"))
     few = max(1, n // 50)
     pieces = [w[1:-1] for w in wires[:few]]
     slow = Row(
         "hexotica, construct reference",
-        _per_item(reference.encode, frames[:few], repeat),
-        _per_item(reference.decode_piece, pieces, repeat),
+        None,
+        None,
         note=f"{few:,} frames; the codec the fast path is derived from and tested against",
     )
-    return row, slow, _floor(frames, wires, repeat), by_message
+    timer.add(reference.encode, frames[:few], _setter(slow, "encode_us"))
+    timer.add(reference.decode_piece, pieces, _setter(slow, "decode_us"))
+    return row, slow, _floor(wires, timer), by_message
 
 
-def bench_pymodbus(n: int, repeat: int, rng: random.Random) -> Row:
+def bench_pymodbus(n: int, timer: _Timer, rng: random.Random) -> Row:
     from pymodbus.framer import FramerRTU
     from pymodbus.pdu import DecodePDU
     from pymodbus.pdu import register_message as rm
@@ -242,9 +317,7 @@ def bench_pymodbus(n: int, repeat: int, rng: random.Random) -> Row:
                     rm.WriteSingleRegisterResponse(address=address, registers=[value], dev_id=dev),
                 )
             )
-    encode_us = _per_item(lambda fp: fp[0].buildFrame(fp[1]), pdus, repeat)
     wires = [(framer, framer.buildFrame(pdu)) for framer, pdu in pdus]
-    decode_us = _per_item(lambda fw: fw[0].handleFrame(fw[1], 0, 0), wires, repeat)
     # A stream is what one side receives: the master's view, every response. RTU delimits
     # frames by silence, so a read never spans two frames: each one arrives in random chunks.
     responses = [w for framer, w in wires if framer is client]
@@ -264,19 +337,22 @@ def bench_pymodbus(n: int, repeat: int, rng: random.Random) -> Row:
         return got
 
     seconds, got = _stream(feed, chunks)
-    return Row(
+    row = Row(
         "pymodbus RTU framer",
-        encode_us,
-        decode_us,
+        None,
+        None,
         seconds / len(responses) * 1e6,
         got,
         len(responses),
         note="stream: the responses, each in random chunks of its own (RTU frames are"
         " delimited by silence, so no read spans two)",
     )
+    timer.add(lambda fp: fp[0].buildFrame(fp[1]), pdus, _setter(row, "encode_us"))
+    timer.add(lambda fw: fw[0].handleFrame(fw[1], 0, 0), wires, _setter(row, "decode_us"))
+    return row
 
 
-def bench_pymavlink(n: int, repeat: int, rng: random.Random) -> Row:
+def bench_pymavlink(n: int, timer: _Timer, rng: random.Random) -> Row:
     from pymavlink.dialects.v20 import common as mavlink
 
     mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
@@ -292,18 +368,19 @@ def bench_pymavlink(n: int, repeat: int, rng: random.Random) -> Row:
             messages.append(mav.attitude_encode(i, r(), r(), r(), r(), r(), r()))
         else:
             messages.append(mav.param_request_read_encode(1, 1, b"GAIT_SPEED", -1))
-    encode_us = _per_item(lambda m: m.pack(mav), messages, repeat)
     wires = [m.pack(mav) for m in messages]
     parser = mavlink.MAVLink(None)
-    decode_us = _per_item(parser.parse_buffer, wires, repeat)
     stream_parser = mavlink.MAVLink(None)
     seconds, got = _stream(
         lambda c: len(stream_parser.parse_buffer(c) or ()), _chunks(b"".join(wires), rng)
     )
-    return Row("pymavlink v2", encode_us, decode_us, seconds / n * 1e6, got, n)
+    row = Row("pymavlink v2", None, None, seconds / n * 1e6, got, n)
+    timer.add(lambda m: m.pack(mav), messages, _setter(row, "encode_us"))
+    timer.add(parser.parse_buffer, wires, _setter(row, "decode_us"))
+    return row
 
 
-PEERS: dict[str, tuple[str, Callable[[int, int, random.Random], Row]]] = {
+PEERS: dict[str, tuple[str, Callable[[int, _Timer, random.Random], Row]]] = {
     "pymodbus RTU framer": ("pymodbus", bench_pymodbus),
     "pymavlink v2": ("pymavlink", bench_pymavlink),
 }
@@ -347,8 +424,9 @@ def measure(
     """Run the whole benchmark; the JSON-ready result."""
     import importlib.util
 
+    timer = _Timer(repeat, random.Random(seed))
     progress("hexotica")
-    ours, slow, floor, by_message = bench_ours(frames, repeat, random.Random(seed))
+    ours, slow, floor, by_message = bench_ours(frames, timer, random.Random(seed))
     peers: list[Row] = []
     skipped = {}
     for name, (module, bench) in PEERS.items():
@@ -356,7 +434,9 @@ def measure(
             skipped[name] = f"{module} is not installed (pip install -e '.[bench]')"
             continue
         progress(name)
-        peers.append(bench(frames, repeat, random.Random(seed)))
+        peers.append(bench(frames, timer, random.Random(seed)))
+    progress("every codec, interleaved")
+    timer.run()
     rows = [ours, slow, floor, *peers]
     ratios: dict[str, float | None] = {}
     for row in peers:
@@ -379,6 +459,7 @@ def measure(
         "benchmark": "codec",
         "frames": frames,
         "repeat": repeat,
+        "slice_ms": SLICE_SECONDS * 1e3,
         "seed": seed,
         "python": platform.python_version(),
         "machine": platform.machine(),
@@ -399,7 +480,8 @@ def print_result(result: dict[str, Any], console: Any) -> None:
     from rich.table import Table
 
     table = Table(
-        title=f"codec: {result['frames']:,} frames per codec, best of {result['repeat']}, "
+        title=f"codec: {result['frames']:,} frames per codec, best of {result['repeat']} per"
+        f" {result['slice_ms']} ms slice, interleaved, "
         f"{result['unit']}"
     )
     for col in ("codec", "encode", "decode", "stream", "stream recovered"):
