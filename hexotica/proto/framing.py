@@ -21,6 +21,11 @@ How a payload is recognised (the choices PROTOCOL.md leaves to us, see docs/prot
 * reply with the NAK bit: always a :class:`Nak`, whatever its instruction byte;
 * reply without it: instruction SND_STATUS means :class:`SndStatus`, anything else :class:`Ack`.
 
+Everything after the CRC (the ctl checks, the address, recognising and checking the message,
+building the frame) is one call into a table indexed by the ``ctl`` and instruction bytes,
+whose functions :mod:`hexotica.proto.decoders` generates at import from the derived layouts
+and checks there against the validating constructors.
+
 The CRC check runs the CRC over ``raw`` *including* its two CRC bytes: for a CRC without final
 XOR, sent most significant byte first, the result is 0 exactly when the CRC matches.
 
@@ -28,7 +33,8 @@ The decoder keeps at most one frame's worth of bytes (:data:`MAX_WIRE_RUN`) betw
 A longer run without 0x00 is counted once as OVERFLOW and discarded up to the next 0x00. Work
 per call is linear in the bytes given: one ``split``, and per piece a bounded amount of C work
 (COBS, CRC, ``struct``) plus a fixed number of Python steps. The same bytes yield the same
-frames and the same counters however they are cut into calls.
+frames and the same counters however they are cut into calls; a call that holds exactly one
+whole frame (the common read) skips the general loop, with the same result.
 """
 
 from __future__ import annotations
@@ -40,18 +46,16 @@ from dataclasses import dataclass, field
 
 from cobs import cobs
 
+from hexotica.proto import decoders
 from hexotica.proto import schema as sc
-from hexotica.proto.constants import MAX_PAYLOAD, VERSION, DropReason, Instruction, NakReason
+from hexotica.proto.constants import MAX_PAYLOAD, VERSION, DropReason
 from hexotica.proto.errors import LocalProtocolError, RemoteProtocolError
 from hexotica.proto.messages import (
     REPLIES,
     REQUESTS,
-    Ack,
     Invalid,
     Message,
     Nak,
-    SndStatus,
-    WireStruct,
     broadcastable,
 )
 
@@ -182,36 +186,14 @@ def _packers() -> dict[type, tuple[Callable[..., bytes], int]]:
 
 _PACK = _packers()
 _CRC_PACK = sc.CRC_STRUCT.pack
-_new = object.__new__
-_set = object.__setattr__
-_UNKNOWN = NakReason.UNKNOWN_INSTRUCTION
-_BAD = NakReason.BAD_VALUE
-_INSTRUCTIONS = frozenset(int(i) for i in Instruction)
-_SND = int(Instruction.SND_STATUS)
-
-
-def _message(payload: bytes, reply: bool, broadcast: bool, nak: bool) -> Message:
-    instruction = payload[0]
-    if nak:
-        cls: type[WireStruct] = Nak
-    elif reply:
-        if instruction not in _INSTRUCTIONS:
-            return Invalid(instruction, _UNKNOWN)
-        cls = SndStatus if instruction == _SND else Ack
-    else:
-        found = REQUESTS.get(instruction)
-        if found is None:
-            return Invalid(instruction, _UNKNOWN)
-        cls = found
-    layout = cls.LAYOUT
-    if len(payload) != layout.size:
-        return Invalid(instruction, _BAD)
-    message: Message | None = cls._decode(layout.struct.unpack(payload))
-    if message is None:
-        return Invalid(instruction, _BAD)
-    if broadcast and not broadcastable(message):
-        return Invalid(instruction, _BAD)
-    return message
+# Header fields are one byte each (decoders.table refuses others): a field's index is its offset.
+_LENGTH_AT = _HEADER.index("length")
+_CTL_AT = _HEADER.index("ctl")
+_INSTRUCTION_AT = _HEADER.size
+#: the generated decoders (their sources in ``GENERATED.sources``) and the interned messages
+GENERATED = decoders.table(Frame, _HEADER, _OVERHEAD, _CTL_MEANING)
+_JUDGE = GENERATED.judge
+decoders.self_check(Frame, _HEADER, _OVERHEAD, _CTL_MEANING, _JUDGE)
 
 
 def decode_piece(piece: bytes) -> Frame | DropReason:
@@ -219,33 +201,17 @@ def decode_piece(piece: bytes) -> Frame | DropReason:
     if len(piece) > MAX_WIRE_RUN:
         return DropReason.OVERFLOW
     try:
-        raw = _cobs_decode(piece)
+        raw: bytes = _cobs_decode(piece)
     except _CobsError:
         return DropReason.COBS
-    if len(raw) < _OVERHEAD + 1:
-        return DropReason.LENGTH
-    ctl: int
-    addr: int
-    ctl, addr, seq, length = _HEADER.struct.unpack_from(raw)
-    if length not in _LENGTHS or len(raw) != length + _OVERHEAD:
+    size = len(raw)
+    if size <= _OVERHEAD or raw[_LENGTH_AT] not in _LENGTHS or size != raw[_LENGTH_AT] + _OVERHEAD:
         return DropReason.LENGTH
     if _crc(raw, 0xFFFF):
         return DropReason.CRC
-    meaning = _CTL_MEANING[ctl]
-    if isinstance(meaning, DropReason):
-        return meaning
-    reply, broadcast, nak = meaning
-    if (addr == 0) != broadcast:
-        return DropReason.ADDRESS
-    message = _message(raw[4:-2], reply, broadcast, nak)
-    # A consistent frame by construction (checked above and in _message): skip __post_init__.
-    frame = _new(Frame)
-    _set(frame, "addr", addr)
-    _set(frame, "seq", seq)
-    _set(frame, "message", message)
-    _set(frame, "reply", reply)
-    _set(frame, "broadcast", broadcast)
-    return frame
+    # ctl and instruction select a generated judge: the ctl checks, the address, the message.
+    result: Frame | DropReason = _JUDGE[raw[_CTL_AT]][raw[_INSTRUCTION_AT]](raw)
+    return result
 
 
 def decode(wire: bytes) -> Frame:
@@ -304,7 +270,22 @@ class Decoder:
         """Decode ``data``, continuing the previous call's partial frame; return whole frames."""
         if len(data) > _FEED_CHUNK:
             return self._feed_chunked(data)
-        pieces = bytes(data).split(b"\0")
+        pieces = (data if type(data) is bytes else bytes(data)).split(b"\0")
+        if len(pieces) == 3 and not (pieces[0] or pieces[2] or self._partial or self._discarding):
+            # The common case, one whole frame per call (0x00 piece 0x00, nothing carried over
+            # or left): what the loop below does for it, without the loop.
+            piece = pieces[1]
+            if not piece:
+                return []
+            result = decode_piece(piece)
+            if type(result) is Frame:
+                if type(result.message) is Invalid:
+                    self.stats.invalid += 1
+                else:
+                    self.stats.frames += 1
+                return [result]
+            self.stats.dropped[result] += 1  # type: ignore[index]
+            return []
         tail = pieces.pop()
         frames: list[Frame] = []
         if pieces:
