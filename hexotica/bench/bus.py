@@ -83,20 +83,39 @@ async def next_frame(stream: ByteStream, decoder: Decoder, queue: Pending) -> Fr
 
 # -- part 1: transaction rate over SimBus -------------------------------------------------
 
-async def _transactions(n: int, precise: bool) -> dict[str, float]:
+#: the rows of part 1: (name, loop, writes timed with Drop.write_at, bus delivery spin)
+RATE_RUNS: tuple[tuple[str, str, bool, float], ...] = (
+    ("virtual", "virtual", True, 0.0),
+    ("precise", "precise", True, SPIN),
+    ("precise_as_handed", "precise", False, SPIN),
+    ("default", "default", False, 0.0),
+)
+
+
+async def _transactions(n: int, timed: bool, spin: float) -> dict[str, float]:
+    """``n`` transactions; ``timed``: both nodes write at their deadlines (``Drop.write_at``),
+    else as handed (the slave sleeps out its turnaround: a hybrid wait when ``spin``)."""
     loop = asyncio.get_running_loop()
-    real_precise = precise and not getattr(loop, "is_virtual", False)
-    bus = SimBus(BAUD, spin=SPIN if real_precise else 0.0)
+    real = not getattr(loop, "is_virtual", False)
+    bus = SimBus(BAUD, spin=spin if real else 0.0)
     master, slave = bus.attach("master"), bus.attach("slave1")
     gap = turnaround(BAUD)
     wait: Callable[[float], Coroutine[Any, Any, None]]
-    if real_precise:
+    if spin > 0 and real:
         from hexotica.runtime import HybridWait
 
         wait = HybridWait().sleep_until
     else:
         async def wait(deadline: float) -> None:
             await asyncio.sleep(max(0.0, deadline - loop.time()))
+    #: per write of either node, seconds after its deadline: when the code handed it over
+    #: (real clock), and when it started on the line (what the line's timeline paid)
+    handed: list[float] = []
+    pushed: list[float] = []
+
+    def account(deadline: float, line_start: float) -> None:
+        handed.append(max(0.0, loop.time() - deadline))
+        pushed.append(max(0.0, line_start - deadline))
 
     async def slave_node() -> None:
         frames, queue = Decoder(), Pending()
@@ -105,8 +124,14 @@ async def _transactions(n: int, precise: bool) -> dict[str, float]:
                 got = await next_frame(slave, frames, queue)
                 if not got.reply:
                     # turnaround from the request's last stop bit, as a UART interrupt sees it
-                    await wait(slave.rx_time + gap)
-                    await slave.write(ack(got.seq))
+                    deadline = slave.rx_time + gap
+                    if timed:
+                        account(deadline, slave.line_now())
+                        await slave.write_at(ack(got.seq), deadline)
+                    else:
+                        await wait(deadline)
+                        account(deadline, loop.time())
+                        await slave.write(ack(got.seq))
 
     server = asyncio.create_task(slave_node())
     frames, queue = Decoder(), Pending()
@@ -117,7 +142,14 @@ async def _transactions(n: int, precise: bool) -> dict[str, float]:
         seq = i & 0xFF
         t0 = loop.time()
         async with asyncio.timeout(TIMEOUT):  # not wait_for: that adds a task per frame
-            await master.write(request(seq))
+            if timed and i:
+                # as soon as the ACK's last byte is in (plus what this code took since)
+                account(master.rx_time, master.line_now())
+                await master.write_at(request(seq), master.rx_time)
+            else:
+                if i:
+                    account(master.rx_time, loop.time())
+                await master.write(request(seq))
             while True:
                 got = await next_frame(master, frames, queue)
                 if got.reply and got.seq == seq:
@@ -140,17 +172,24 @@ async def _transactions(n: int, precise: bool) -> dict[str, float]:
             "p99_transaction_us": durations[int(0.99 * (len(durations) - 1))] * 1e6,
             "of_limit_at_median": 1.0 / limit / median, "wire_s": wire,
             "turnaround_s": gap, "utilisation": bus.stats.utilisation,
-            "collisions": bus.stats.collisions}
+            "collisions": bus.stats.collisions, "timed_writes": timed, "spin_s": spin,
+            "handed_late_mean_us": statistics.fmean(handed) * 1e6 if handed else 0.0,
+            "handed_late_max_us": max(handed, default=0.0) * 1e6,
+            "line_pushed_mean_us": statistics.fmean(pushed) * 1e6 if pushed else 0.0,
+            "line_pushed_max_us": max(pushed, default=0.0) * 1e6}
 
 
-def transaction_rate(loop_kind: str, n: int) -> dict[str, float]:
+def transaction_rate(kind: str, n: int) -> dict[str, float]:
+    """Part 1 on one of :data:`RATE_RUNS` (``virtual``, ``precise``, ``precise_as_handed``,
+    ``default``)."""
     from hexotica.runtime import precise_loop_factory, virtual_loop_factory
 
+    _, loop_kind, timed, spin = next(r for r in RATE_RUNS if r[0] == kind)
     factory: Callable[[], asyncio.AbstractEventLoop] | None = {
         "virtual": virtual_loop_factory, "precise": precise_loop_factory, "default": None,
     }[loop_kind]
     with asyncio.Runner(loop_factory=factory) as runner:
-        return runner.run(_transactions(n, precise=loop_kind == "precise"))
+        return runner.run(_transactions(n, timed, spin))
 
 
 # -- part 2: round trips between processes ------------------------------------------------
@@ -314,7 +353,7 @@ def run(args: argparse.Namespace) -> int:
                                "ack_bytes": len(ack(0)), "turnaround_s": turnaround(BAUD)}
     steps: list[tuple[str, Callable[[], Any]]] = [
         *((f"rate {kind}", lambda kind=kind: transaction_rate(kind, args.transactions))
-          for kind in ("virtual", "precise", "default")),
+          for kind, *_ in RATE_RUNS),
         ("rtt hub", lambda: _summary(asyncio.run(_via_hub(args.round_trips, None)))),
         ("rtt direct", lambda: _summary(asyncio.run(_direct(args.round_trips)))),
         ("rtt hub@115200", lambda: _summary(asyncio.run(_via_hub(args.round_trips // 2, BAUD)))),
@@ -328,16 +367,24 @@ def run(args: argparse.Namespace) -> int:
 
     rate = Table(title=f"Transactions over SimBus at {BAUD} baud: 4-byte MOVE_LEG + ACK, "
                        f"turnaround {turnaround(BAUD) * 1e3:.1f} ms")
-    for col in ("loop", "tx/s", "limit/s", "of limit", "median tx", "p99 tx",
-                "of limit at median", "line busy"):
-        rate.add_column(col, justify="right")
-    for kind in ("virtual", "precise", "default"):
+    for col in ("loop", "writes", "tx/s", "limit/s", "of limit", "median tx", "p99 tx",
+                "at median", "line busy", "late", "pushed"):
+        rate.add_column(col, justify="right", no_wrap=True)
+    for kind, loop_kind, timed, _ in RATE_RUNS:
         r = results[f"rate_{kind}"]
-        rate.add_row(kind, f"{r['rate_per_s']:.1f}", f"{r['limit_per_s']:.1f}",
+        rate.add_row(loop_kind + (" (peer)" if kind == "default" else ""),
+                     "deadline" if timed else "handed",
+                     f"{r['rate_per_s']:.1f}", f"{r['limit_per_s']:.1f}",
                      f"{100 * r['of_limit']:.1f}%", f"{r['median_transaction_us']:.0f} us",
                      f"{r['p99_transaction_us']:.0f} us", f"{100 * r['of_limit_at_median']:.1f}%",
-                     f"{100 * r['utilisation']:.1f}%")
+                     f"{100 * r['utilisation']:.1f}%", f"{r['handed_late_mean_us']:.0f} us",
+                     f"{r['line_pushed_mean_us']:.0f} us")
     console.print(rate)
+    console.print("writes: 'deadline' = Drop.write_at its deadline (a late wake-up does not push "
+                  "the line; the code's own time after its bytes came does), 'handed' = "
+                  "Drop.write when the code gets to it. at median: of limit at the median tx. "
+                  "late / pushed: mean per write of how long after its deadline (turnaround end; "
+                  "the ACK's last stop bit) the code handed it over / it started on the line")
 
     rtt = Table(title="Round trip, request -> ACK, master and responder in separate processes")
     for col in ("path", "n", "median", "p99", "max", "median vs direct"):

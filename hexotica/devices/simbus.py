@@ -15,6 +15,16 @@ Time is the running loop's: ``loop.time()`` and ``loop.call_at``. The bus owns n
 the noise generator (only when garbage bursts are configured), so it runs the same on the real
 loop and on a virtual-time loop, where its timing is exact to the byte.
 
+On a real clock a timer fires late when the process was not running at the time (a loaded
+machine wakes it milliseconds late). A drop whose code knows when it means to talk writes with
+:meth:`Drop.write_at`: the burst starts at that absolute line time, or at the line time the
+drop's code has reached (:meth:`Drop.line_now`: its last received stop bit plus the real time
+its code has run since the bus handed it those bytes), whichever is later. So the bus's own late
+delivery does not push the line's timeline, and a late wake-up is not carried forward from one
+transaction to the next: the loop catches up. A node's own work still counts in full, bytes
+still take their wire time, no byte reaches a drop before its last stop bit's line time, and a
+timed burst never starts before the end of a burst already delivered (so delivery stays exact).
+
 Faults (:class:`BusFaults`) draw from the bus's own seeded ``random.Random``, so a run replays
 exactly: line noise (bit error rate, dropped bytes) is applied to each burst as it is delivered
 and is heard the same by every drop; garbage bursts arrive as a Poisson process and occupy the
@@ -63,12 +73,34 @@ class Drop:
         #: line time at which the last burst this drop heard ended (its last stop bit): what a
         #: UART's receive interrupt would timestamp, whenever the reader gets to run
         self.rx_time = -math.inf
+        #: how late the bus handed this drop those bytes: the delivery timer's lateness on a
+        #: real clock (0 on virtual time; injected latency is not lateness)
+        self.rx_lateness = 0.0
+
+    def line_now(self) -> float:
+        """The line time this drop's code has reached: the loop's time less ``rx_lateness``.
+
+        That is when the bytes were due to it (``rx_time`` plus any injected latency) plus the
+        real time since the bus handed them over: what its code did after it got them counts,
+        the bus's late delivery does not.
+        """
+        return self.bus.time() - self.rx_lateness
 
     async def read(self) -> bytes:
         return await self._inbox.get()
 
     async def write(self, data: bytes) -> None:
         self.bus._transmit(self, bytes(data))
+        await asyncio.sleep(0)
+
+    async def write_at(self, data: bytes, at: float) -> None:
+        """Send ``data`` starting at line time ``at``, as a UART started by a hardware timer.
+
+        The burst starts at the latest of ``at``, :meth:`line_now` (the code was late in its own
+        right), the end of what this drop is still sending, and the end of the last burst the bus
+        delivered. ``at`` in the future: the bus holds the bytes until then.
+        """
+        self.bus._transmit(self, bytes(data), at)
         await asyncio.sleep(0)
 
     async def drain(self) -> None:
@@ -114,6 +146,8 @@ class SimBus:
         self._t0 = 0.0
         self._busy_until = -math.inf
         self._last_delivery = -math.inf
+        #: line time at which the last delivered burst ended: no timed write starts before it
+        self._delivered_until = -math.inf
         self._garbage_end = -math.inf
         self._ber_skip = geometric_skip(self.rng, self.faults.ber)
         self._drop_skip = geometric_skip(self.rng, self.faults.drop)
@@ -185,13 +219,16 @@ class SimBus:
 
     # -- the line ------------------------------------------------------------------------
 
-    def _transmit(self, drop: Drop, data: bytes) -> None:
+    def _transmit(self, drop: Drop, data: bytes, at: float | None = None) -> None:
         if self.closed or self._drops.get(drop.name) is not drop:
             raise LinkClosed(f"{drop.name}: not on the bus")
         if not data:
             return
         now = self.time()
-        start = max(now, drop.tx_end)
+        if at is None:
+            start = max(now, drop.tx_end)
+        else:
+            start = max(at, drop.line_now(), drop.tx_end, self._delivered_until)
         end = start + len(data) * self.byte_time
         drop.tx_end = end
         st = self._stats
@@ -205,7 +242,8 @@ class SimBus:
         self._put_on_line(_Burst(drop, start, end, data), now)
 
     def _put_on_line(self, burst: _Burst, now: float) -> None:
-        self._active = [b for b in self._active if b.end > now]
+        # keep every burst a timed write could still overlap (none before the last delivery)
+        self._active = [b for b in self._active if b.end > min(now, self._delivered_until)]
         for other in self._active:
             if other.source is not burst.source and other.start < burst.end \
                     and burst.start < other.end:
@@ -244,7 +282,7 @@ class SimBus:
             self._timer = _SPINNING
             return
         while pending and pending[0][0] <= due:
-            self._deliver(pending.popleft()[1])
+            self._deliver(*pending.popleft())
         if pending:
             self._arm()
 
@@ -291,13 +329,16 @@ class SimBus:
         kept += data[i:]
         return bytes(kept)
 
-    def _deliver(self, burst: _Burst) -> None:
+    def _deliver(self, due: float, burst: _Burst) -> None:
         if self.closed:
             return
+        self._delivered_until = max(self._delivered_until, burst.end)
         data = self._line_noise(burst.data)
         if not data:
             return
         now = burst.end
+        assert self._loop is not None
+        handed = self._loop.time()
         for drop in self._drops.values():
             if drop is burst.source and not self.echo:
                 continue
@@ -306,6 +347,7 @@ class SimBus:
                 continue
             drop._inbox.put(data)
             drop.rx_time = now
+            drop.rx_lateness = max(0.0, handed - due)
             drop.bytes_received += len(data)
             self._stats.bytes_delivered += len(data)
 

@@ -1,4 +1,5 @@
 import json
+import random
 from pathlib import Path
 
 import pytest
@@ -29,6 +30,24 @@ def test_on_virtual_time_the_bus_reaches_the_wire_time_limit_exactly() -> None:
     assert r["wire_s"] == pytest.approx(23 * 10 / 115200)
 
 
+def test_on_a_late_waking_loop_deadline_writes_keep_the_wire_timeline_handed_ones_lose_it() -> None:
+    from hexotica.runtime import run_virtual
+
+    def of_limit(timed: bool) -> dict[str, float]:
+        rng = random.Random(0)
+        return run_virtual(bus._transactions(300, timed, spin=0.0),
+                           wake_latency=lambda: rng.expovariate(1 / 400e-6))
+
+    timed, handed = of_limit(True), of_limit(False)
+    # the loop clock's elapsed time includes the last wake's lateness, nothing accumulated
+    assert timed["of_limit"] > 0.995
+    assert timed["line_pushed_mean_us"] == 0.0
+    assert timed["handed_late_mean_us"] > 100
+    assert handed["of_limit"] < 0.9
+    assert handed["line_pushed_mean_us"] == handed["handed_late_mean_us"]
+    assert timed["collisions"] == handed["collisions"] == 0
+
+
 def test_bench_command_runs_end_to_end_and_writes_json(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -36,7 +55,7 @@ def test_bench_command_runs_end_to_end_and_writes_json(
     argv = ["bench", "bus", "--transactions", "20", "--round-trips", "10", "--json", str(out)]
     assert cli.main(argv) == 0
     results = json.loads(out.read_text())
-    for key in ("rate_virtual", "rate_precise", "rate_default"):
+    for key in ("rate_virtual", "rate_precise", "rate_precise_as_handed", "rate_default"):
         assert results[key]["transactions"] == 20
     for key in ("rtt_hub", "rtt_direct", "rtt_hub_115200"):
         assert results[key]["median_us"] > 0

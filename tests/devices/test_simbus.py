@@ -297,3 +297,128 @@ def test_bursts_that_touch_within_float_rounding_share_no_byte_and_do_not_collid
         assert bus.stats.collided_bytes == 0
 
     run_virtual(main())
+
+
+# -- timed writes (Drop.write_at) --------------------------------------------------------
+
+LATE = 2e-3  # every clock jump of the loops below wakes this late: a loaded machine
+
+
+def test_a_timed_write_is_held_until_its_deadline_and_takes_its_wire_time() -> None:
+    async def main() -> None:
+        bus = SimBus(BAUD)
+        a, b = bus.attach("a"), bus.attach("b")
+        t0 = asyncio.get_running_loop().time()
+        await a.write_at(b"abcd", t0 + 1e-3)
+        (when, data), = await arrivals(b, 4)
+        assert data == b"abcd"
+        assert when - t0 == pytest.approx(1e-3 + 4 * BT, abs=1e-12)
+        assert b.rx_time == pytest.approx(when, abs=1e-12)
+        # a second timed write behind one still being sent queues behind it
+        t1 = asyncio.get_running_loop().time()
+        await a.write_at(b"ab", t1)
+        await a.write_at(b"cd", t1)
+        got = await arrivals(b, 4)
+        assert got[-1][0] - t1 == pytest.approx(4 * BT, abs=1e-12)
+
+    run_virtual(main())
+
+
+def _reply_line_time(timed: bool, late: float) -> float:
+    """A request, and a reply a turnaround after it, on a loop whose every wake is ``late``:
+    from the request's last stop bit to the reply's, in line time."""
+    async def main() -> float:
+        bus = SimBus(BAUD)
+        m, s = bus.attach("m"), bus.attach("s")
+        await m.write(b"\x00req\x00")
+        assert await s.read() == b"\x00req\x00"
+        assert s.rx_lateness == pytest.approx(late)
+        deadline = s.rx_time + 1e-3
+        if timed:
+            await s.write_at(b"\x00ack\x00", deadline)
+        else:
+            await asyncio.sleep(deadline - asyncio.get_running_loop().time())
+            await s.write(b"\x00ack\x00")
+        assert await m.read() == b"\x00ack\x00"
+        return m.rx_time - s.rx_time
+
+    return run_virtual(main(), wake_latency=lambda: late)
+
+
+@pytest.mark.parametrize("late", [0.5e-3, LATE])
+def test_a_late_wake_up_does_not_push_a_timed_reply_on_the_line(late: float) -> None:
+    assert _reply_line_time(True, late) == pytest.approx(1e-3 + 5 * BT, abs=1e-12)
+    # the same reply written when the late code gets to it is pushed by the lateness
+    assert _reply_line_time(False, late) > 1e-3 + 5 * BT + 0.4e-3
+
+
+@pytest.mark.parametrize("late", [0.0, LATE])
+def test_a_timed_write_pays_for_the_code_s_own_time_after_its_bytes_came(late: float) -> None:
+    async def main() -> float:
+        bus = SimBus(BAUD)
+        m, s = bus.attach("m"), bus.attach("s")
+        await m.write(b"req")
+        await s.read()
+        await asyncio.sleep(3e-3)  # the slave's work, longer than its turnaround
+        # the delivery's lateness is not the slave's; the sleep's is (it is the code's)
+        assert s.line_now() == pytest.approx(s.rx_time + 3e-3 + late, abs=1e-12)
+        await s.write_at(b"ack", s.rx_time + 1e-3)
+        await m.read()
+        return m.rx_time - s.rx_time
+
+    assert run_virtual(main(), wake_latency=lambda: late) == \
+        pytest.approx(3e-3 + late + 3 * BT, abs=1e-12)
+
+
+def test_a_timed_write_into_the_past_collides_with_a_burst_not_delivered_yet() -> None:
+    async def main() -> None:
+        bus = SimBus(BAUD, rng=random.Random(1))
+        a, b, c = bus.attach("a"), bus.attach("b"), bus.attach("c")
+        await a.write(b"x")
+        await b.read()
+        await c.read()  # both were handed the byte LATE late: their code is at line time BT
+        assert b.line_now() == pytest.approx(BT, abs=1e-12)
+        await c.write_at(bytes(range(1, 6)), c.rx_time)  # [BT, 6 BT): ended in real time,
+        await b.write_at(bytes(range(11, 16)), b.rx_time + 2 * BT)  # not delivered; [3, 8) BT
+        heard = b"".join(d for _, d in await arrivals(a, 10))
+        assert bus.stats.collisions == 1
+        assert heard[:2] == bytes(range(1, 3))  # c's bytes before b started are intact
+        assert heard[2:5] != bytes(range(3, 6))
+        assert heard[5:7] != bytes(range(11, 13))
+
+    run_virtual(main(), wake_latency=lambda: LATE)
+
+
+def test_a_timed_write_never_starts_before_a_burst_already_delivered_ends() -> None:
+    lateness = iter([5e-3])  # the first wake 5 ms late, the others on time
+
+    async def main() -> None:
+        bus = SimBus(BAUD)
+        a, b, c = bus.attach("a"), bus.attach("b"), bus.attach("c")
+        await a.write(b"x")
+        await c.read()
+        bus.silence("c")
+        await a.write(b"yyy")  # c does not hear it: its code stays at line time BT
+        assert await b.read() + await b.read() == b"xyyy"
+        heard_yyy = b.rx_time
+        bus.silence("c", False)
+        assert c.line_now() < heard_yyy
+        await c.write_at(b"zz", c.rx_time)
+        assert await b.read() == b"zz"
+        # after what the line already delivered, in line order
+        assert b.rx_time == pytest.approx(heard_yyy + 2 * BT, abs=1e-12)
+        assert bus.stats.collisions == 0
+
+    run_virtual(main(), wake_latency=lambda: next(lateness, 0.0))
+
+
+def test_injected_latency_is_not_lateness_a_timed_write_would_skip() -> None:
+    async def main() -> None:
+        bus = SimBus(BAUD, faults=BusFaults(latency=2e-3))
+        m, s = bus.attach("m"), bus.attach("s")
+        await m.write(b"req")
+        await s.read()
+        assert s.rx_lateness == 0.0
+        assert s.line_now() == pytest.approx(s.rx_time + 2e-3, abs=1e-12)
+
+    run_virtual(main())
