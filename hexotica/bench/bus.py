@@ -6,12 +6,23 @@ Part 1, **transaction rate over SimBus at 115200 baud.** A master drop sends a M
 (4-byte payload, 13 bytes framed per PROTOCOL.md) and waits for the slave's ACK (10 bytes); the
 slave replies a turnaround (max(1 ms, 3.5 character times)) after the request's last byte, and
 the master sends the next request as soon as the ACK's last byte is in. The limit is therefore
-``1 / (23 bytes * 10 bits / baud + turnaround)``. The same code runs on three loops in one run:
-the virtual-time loop (the bus model alone: any dead time it added would show), the project's
-precise loop (real time; a hybrid wait for the turnaround and a short spin before each bus
-delivery), and asyncio's default loop with plain timers (the peer: what plain asyncio gets).
+``1 / (23 bytes * 10 bits / baud + turnaround)``. The same code runs in four rows of one run:
+
+- ``virtual``: the virtual-time loop, the bus model alone (any dead time it added would show);
+- ``precise``: the project's precise loop, real time, both nodes writing at their deadlines
+  (``Drop.write_at``: the slave at its turnaround's end, the master at the ACK's last stop bit),
+  so that a late wake-up (a loaded machine runs this process milliseconds late) does not push
+  the line's timeline; what the nodes' code takes after their bytes came still counts in full,
+  and the bus still delivers no byte before its line time (0.3 ms spin before each delivery);
+- ``precise_as_handed``: the same loop with the writes made when the code gets to them (the
+  slave sleeps out its turnaround with a hybrid wait): every late wake-up pushes the line;
+- ``default``: asyncio's default loop with plain timers, writes as handed (the peer: what plain
+  asyncio gets).
+
 The slave counts its turnaround from the request's last stop bit (``Drop.rx_time``), as a UART
-interrupt would timestamp it, not from when its task got to run.
+interrupt would timestamp it, not from when its task got to run. Each row also reports how late
+the writes were handed over after their deadlines on the real clock (``late``), and how late
+they started on the line (``pushed``): the waiting, and what of it the line paid.
 
 Part 2, **round trip between two processes over the hub.** ``hexotica bus`` runs as a child
 process; a responder process joins it with ``open_serial("socket://...")`` and ACKs every
@@ -365,16 +376,17 @@ def run(args: argparse.Namespace) -> int:
             results[name.replace(" ", "_").replace("@", "_")] = step()
             progress.advance(task)
 
+    limit = results["rate_virtual"]["limit_per_s"]
     rate = Table(title=f"Transactions over SimBus at {BAUD} baud: 4-byte MOVE_LEG + ACK, "
-                       f"turnaround {turnaround(BAUD) * 1e3:.1f} ms")
-    for col in ("loop", "writes", "tx/s", "limit/s", "of limit", "median tx", "p99 tx",
-                "at median", "line busy", "late", "pushed"):
+                       f"turnaround {turnaround(BAUD) * 1e3:.1f} ms, limit {limit:.1f}/s")
+    for col in ("loop", "writes", "tx/s", "of limit", "median tx", "p99 tx", "at median",
+                "line busy", "late", "pushed"):
         rate.add_column(col, justify="right", no_wrap=True)
     for kind, loop_kind, timed, _ in RATE_RUNS:
         r = results[f"rate_{kind}"]
         rate.add_row(loop_kind + (" (peer)" if kind == "default" else ""),
                      "deadline" if timed else "handed",
-                     f"{r['rate_per_s']:.1f}", f"{r['limit_per_s']:.1f}",
+                     f"{r['rate_per_s']:.1f}",
                      f"{100 * r['of_limit']:.1f}%", f"{r['median_transaction_us']:.0f} us",
                      f"{r['p99_transaction_us']:.0f} us", f"{100 * r['of_limit_at_median']:.1f}%",
                      f"{100 * r['utilisation']:.1f}%", f"{r['handed_late_mean_us']:.0f} us",
