@@ -9,6 +9,17 @@ unknown key, a missing key, a wrong type or a value out of range raises
 (``slaves[1].legs[0].side``) and says what is allowed. The topology must name each of the six
 (module, side) pairs exactly once, on slaves with distinct addresses 1..255.
 
+The via points bound each other: no two closer than :data:`MIN_VIA_SPACING` (a zero stroke
+would divide every speed ratio by zero), and ``leg.in_position_tolerance`` at most
+:data:`TOLERANCE_FRACTION` of the shortest spacing, so that every move covers at least half of
+its path (a tolerance of half the stroke made every leg "in position" at once: the gait ran
+through its phases while no foot moved).
+
+The file itself is bounded before it is parsed: at most :data:`MAX_FILE_BYTES` (``/dev/zero``
+would be read until memory ran out), UTF-8 text (a byte-order mark is accepted), nested at most
+as deep as the parser's recursion allows; each of these is the same one-line error naming the
+file.
+
 Hardware addressing is fixed by convention rather than by the file: a slave's local leg ``i`` is
 on chip select ``i``; joint ``j`` (0 coxa, 1 femur, 2 tibia) is ADC device ``j`` and motor device
 ``j`` on that chip select.
@@ -16,6 +27,7 @@ on chip select ``i``; joint ``j`` (0 coxa, 1 femur, 2 tibia) is ADC device ``j``
 
 from __future__ import annotations
 
+import math
 import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -52,6 +64,13 @@ __all__ = [
 ]
 
 Vec3 = tuple[float, float, float]
+
+#: the largest robot description file read (the packaged one is about 4 KB)
+MAX_FILE_BYTES = 1 << 20
+#: m: the closest two via points may be
+MIN_VIA_SPACING = 1e-3
+#: the in-position tolerance may be at most this fraction of the shortest via-point spacing
+TOLERANCE_FRACTION = 0.25
 
 
 class Module(Enum):
@@ -308,6 +327,7 @@ def parse(doc: Mapping[str, Any], source: str = "<memory>") -> RobotDescription:
             source=source,
         )
         _check_reachable(desc)
+        _check_spacing(desc)
     except ValueError as exc:
         raise RobotDescriptionError(f"{source}: leg.via_points: {exc}") from None
     return desc
@@ -331,21 +351,70 @@ def _check_reachable(desc: RobotDescription) -> None:
             )
 
 
+def _check_spacing(desc: RobotDescription) -> None:
+    points = desc.leg.via_points
+    pairs = [(i, j) for i in range(len(points)) for j in range(i + 1, len(points))]
+    dist = {(i, j): math.dist(points[i], points[j]) for i, j in pairs}
+    (i, j), closest = min(dist.items(), key=lambda item: item[1])
+    if not closest >= MIN_VIA_SPACING:
+        raise RobotDescriptionError(
+            f"{desc.source}: leg.via_points[{j}]: {closest * 1e3:g} mm from leg.via_points[{i}]; "
+            f"via points must be at least {MIN_VIA_SPACING * 1e3:g} mm apart (a step needs a "
+            "stroke, a lift and a swing)"
+        )
+    tol = desc.leg.in_position_tolerance
+    if not tol <= TOLERANCE_FRACTION * closest:
+        raise RobotDescriptionError(
+            f"{desc.source}: leg.in_position_tolerance: expected at most "
+            f"{TOLERANCE_FRACTION * closest:.4g} m ({TOLERANCE_FRACTION:g} of the {closest:.4g} m "
+            f"between leg.via_points[{i}] and [{j}]), got {tol:g}; a larger tolerance is in "
+            "position before the foot has moved"
+        )
+
+
+def _read(path: str | Path) -> bytes:
+    """The file's bytes, at most :data:`MAX_FILE_BYTES` (a device such as /dev/zero never ends)."""
+    try:
+        with open(path, "rb") as f:
+            data = f.read(MAX_FILE_BYTES + 1)
+    except OSError as exc:
+        raise RobotDescriptionError(f"cannot read {path}: {exc.strerror or exc}") from None
+    if len(data) > MAX_FILE_BYTES:
+        raise RobotDescriptionError(
+            f"{path}: larger than {MAX_FILE_BYTES >> 20} MiB; not a robot description"
+        )
+    return data
+
+
+def _decode(data: bytes, source: str) -> str:
+    """UTF-8 text, with or without a byte-order mark; the first bad byte is named."""
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        raise RobotDescriptionError(
+            f"{source}: not UTF-8 text: byte 0x{data[exc.start]:02x} at line {line} "
+            "(save the file as UTF-8)"
+        ) from None
+
+
 def load(path: str | Path | None = None) -> RobotDescription:
     """Load and validate a robot description file; ``None`` loads the packaged default."""
     if path is None:
-        text = resources.files("hexotica").joinpath("data/robot.toml").read_text("utf-8")
+        data = resources.files("hexotica").joinpath("data/robot.toml").read_bytes()
         source = "robot.toml (packaged)"
     else:
-        try:
-            text = Path(path).read_text("utf-8")
-        except OSError as exc:
-            raise RobotDescriptionError(f"cannot read {path}: {exc.strerror}") from None
         source = str(path)
+        data = _read(path)
+    text = _decode(data, source)
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise RobotDescriptionError(f"{source}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise RobotDescriptionError(
+            f"{source}: not valid TOML: arrays or tables nested too deeply"
+        ) from None
     return parse(doc, source)
 
 

@@ -211,3 +211,62 @@ def test_a_value_error_while_building_becomes_the_description_error(
     monkeypatch.setattr(description, "inverse", refuse)
     with pytest.raises(RobotDescriptionError, match=r"^my.toml: leg.via_points: point is not fin"):
         description.parse(packaged(), "my.toml")
+
+
+def packaged_text() -> str:
+    return resources.files("hexotica").joinpath("data/robot.toml").read_text("utf-8")
+
+
+def test_a_tolerance_as_large_as_half_the_stroke_is_refused_naming_the_key() -> None:
+    with pytest.raises(RobotDescriptionError) as exc:
+        description.parse(mutate(["leg", "in_position_tolerance"], 0.03), "my.toml")
+    said = "my.toml: leg.in_position_tolerance: expected at most 0.0075 m"
+    assert str(exc.value).startswith(said)
+
+
+def test_the_largest_tolerance_allowed_still_loads() -> None:
+    closest = 0.03  # lift and lower of the packaged via points
+    doc = mutate(["leg", "in_position_tolerance"], description.TOLERANCE_FRACTION * closest)
+    assert description.parse(doc).leg.in_position_tolerance == pytest.approx(0.0075)
+
+
+@pytest.mark.parametrize("copy_to", [1, 2, 3])
+def test_coincident_via_points_are_refused_before_anything_divides_by_a_path(copy_to: int) -> None:
+    doc = packaged()
+    doc["leg"]["via_points"][copy_to] = list(doc["leg"]["via_points"][copy_to - 1])
+    with pytest.raises(RobotDescriptionError) as exc:
+        description.parse(doc, "my.toml")
+    assert str(exc.value).startswith(
+        f"my.toml: leg.via_points[{copy_to}]: 0 mm from leg.via_points[{copy_to - 1}]"
+    )
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        (b"# caf\xe9\n", r"^bad.toml: not UTF-8 text: byte 0xe9 at line 1"),
+        (bytes(range(256)), r"^bad.toml: not UTF-8 text: byte 0x80 at line 2"),
+        (b"x = " + b"[" * 100_000 + b"]" * 100_000, r"^bad.toml: not valid TOML: .*nested too"),
+        (b" " * (description.MAX_FILE_BYTES + 1), r"^bad.toml: larger than 1 MiB"),
+    ],
+    ids=["latin-1", "binary", "deep", "huge"],
+)
+def test_files_that_are_not_a_description_are_one_line_errors_naming_the_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, content: bytes, message: str
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "bad.toml").write_bytes(content + packaged_text().encode())
+    with pytest.raises(RobotDescriptionError, match=message) as exc:
+        description.load("bad.toml")
+    assert "\n" not in str(exc.value)
+
+
+def test_an_endless_device_is_read_only_up_to_the_bound() -> None:
+    with pytest.raises(RobotDescriptionError, match=r"^/dev/zero: larger than 1 MiB"):
+        description.load("/dev/zero")
+
+
+def test_a_byte_order_mark_is_accepted(tmp_path: Path) -> None:
+    bom = tmp_path / "bom.toml"
+    bom.write_bytes(b"\xef\xbb\xbf" + packaged_text().encode())
+    assert description.load(bom).leg == description.load().leg
