@@ -50,7 +50,7 @@ from hexotica.bench._cyclictest import find_cyclictest
 from hexotica.bench._jitter_samples import BenchError, Recorder, Result, Slice, pool
 from hexotica.bench._jitter_schedule import MIN_SLICE_TICKS, SEED, Slot, rounds_for, schedule
 from hexotica.cli import UsageError
-from hexotica.cli.options import check_output, integer, real, write_output
+from hexotica.cli.options import check_output, check_plot, integer, real, write_output
 from hexotica.runtime import (
     FixedRateTask,
     HybridWait,
@@ -328,7 +328,7 @@ def run(args: argparse.Namespace) -> int:
             f"per slice; at least {MIN_SLICE_TICKS} are needed (raise --slice or --rate)"
         )
     check_output(args.json, "--json")
-    check_output(args.plot, "--plot")
+    check_plot(args.plot, "--plot")
     if args.plot and importlib.util.find_spec("matplotlib") is None:
         raise UsageError("--plot needs matplotlib, which is not installed: "
                          "pip install 'hexotica[plots]'")

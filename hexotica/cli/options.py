@@ -12,6 +12,8 @@ Bad command-line use exits 2 with a message that says what is allowed, before an
   minutes must not end in a traceback because ``--json`` named a directory. The path must not
   be a directory, and its parent directory must exist (missing parents are created now, as
   the write would) and be writable; otherwise :class:`~hexotica.cli.UsageError` (exit 2).
+- :func:`check_plot` is :func:`check_output` for a picture: the file name's suffix must also be
+  a format matplotlib writes (``--plot x.txt`` used to fail in ``savefig`` after the whole run).
 - :func:`add_loop_option` / :func:`run_on_loop`: the ``--loop precise|default`` choice of the
   commands that talk to a real line (precise by default: the stock epoll loop rounds timers up
   to whole milliseconds, which makes a 1 kHz task skip about one tick in eight).
@@ -128,6 +130,41 @@ def check_output(path: Path | None, option: str) -> None:
             ) from None
     if not os.access(parent, os.W_OK | os.X_OK):
         raise UsageError(f"{option} {path}: cannot write in {parent}")
+
+
+#: formats matplotlib lists but cannot write on its own (pgf needs a LaTeX installation)
+_NEEDS_MORE = frozenset({"pgf"})
+
+
+def plot_formats() -> list[str] | None:
+    """File suffixes (no dot) matplotlib can write here; ``None`` when it is not installed."""
+    import importlib.util
+
+    if importlib.util.find_spec("matplotlib") is None:
+        return None
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    return sorted(set(FigureCanvasBase.get_supported_filetypes()) - _NEEDS_MORE)
+
+
+def check_plot(path: Path | None, option: str = "--plot") -> None:
+    """:func:`check_output`, and the suffix must name a picture format matplotlib writes.
+
+    Without matplotlib only :func:`check_output` applies (the command says it draws nothing,
+    or refuses ``option`` itself).
+    """
+    from hexotica.cli import UsageError
+
+    check_output(path, option)
+    if path is None or (formats := plot_formats()) is None:
+        return
+    suffix = path.suffix.lower().removeprefix(".")
+    if suffix not in formats:
+        what = f".{suffix} files" if suffix else "a file name without a suffix"
+        raise UsageError(
+            f"{option} {path}: cannot draw {what}; expected a name ending in "
+            + ", ".join(f".{f}" for f in formats)
+        )
 
 
 def write_output(path: Path, write: str | Callable[[Path], object]) -> None:

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from hexotica.cli import UsageError
-from hexotica.cli.options import check_output, write_output
+from hexotica.cli.options import check_output, check_plot, write_output
 
 if TYPE_CHECKING:
     from rich.progress import Progress, TaskID
@@ -76,7 +76,7 @@ def _config(args: argparse.Namespace) -> WalkConfig:
         faults = BusFaults.parse(args.faults)
     except ValueError as exc:
         raise UsageError(f"--faults: {exc}") from None
-    check_output(args.plot, "--plot")
+    check_plot(args.plot, "--plot")
     check_output(args.json, "--json")
     return WalkConfig(gait=args.gait, seconds=args.seconds, alpha=args.alpha, speed=args.speed,
                       seed=args.seed, faults=faults)

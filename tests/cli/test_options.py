@@ -128,3 +128,34 @@ def test_bench_defaults_name_a_file_in_the_current_directory() -> None:
         parser = argparse.ArgumentParser()
         mod.configure(parser)
         assert parser.parse_args([]).json == Path(f"bench-{name}.json")
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [["bench", "jitter", "--virtual-seconds", "0", "--plot"], ["walk", "--seconds", "1", "--plot"]],
+)
+@pytest.mark.parametrize("name", ["x.txt", "walk", "x.pgf"])
+def test_a_plot_in_a_format_matplotlib_cannot_write_exits_2_before_measuring(
+    argv: list[str], name: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from hexotica.bench import jitter
+    from hexotica.cli import walk
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(jitter, "_strategies", _boom)
+    monkeypatch.setattr(walk, "_walk", _boom)
+    with pytest.raises(SystemExit) as exc:
+        cli.main([*argv, name])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert f"--plot {name}: cannot draw" in err
+    assert ".png" in err
+    assert err.count("\n") == 1
+
+
+@pytest.mark.parametrize("name", ["w.png", "w.SVG", "w.pdf"])
+def test_check_plot_accepts_what_matplotlib_writes(name: str, tmp_path: Path) -> None:
+    from hexotica.cli.options import check_plot
+
+    check_plot(tmp_path / name)
