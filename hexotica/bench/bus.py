@@ -39,12 +39,14 @@ from collections.abc import Callable, Coroutine
 from pathlib import Path
 from typing import Any
 
-from hexotica.cli.options import check_output, write_output
+from hexotica.cli.options import check_output, integer, write_output
 from hexotica.devices import ByteStream, LinkClosed, SimBus, open_serial
 from hexotica.errors import HexoticaError
 from hexotica.proto import Ack, Decoder, Frame, Instruction, MoveLeg, encode
 
 HELP = "bus: transaction rate over SimBus vs the wire-time limit, and hub round-trip latency"
+#: most transactions or round trips one part runs (1000 take about 3 s per real loop)
+MAX_COUNT = 1_000_000
 
 BAUD = 115200
 #: how early the precise run's bus wakes before a delivery to spin until it is due
@@ -291,9 +293,9 @@ def _summary(times: list[float]) -> dict[str, float]:
 # -- the command --------------------------------------------------------------------------
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--transactions", type=int, default=1000,
+    parser.add_argument("--transactions", type=integer(1, MAX_COUNT), default=1000, metavar="N",
                         help="transactions per loop in part 1 (default 1000, ~3 s per real loop)")
-    parser.add_argument("--round-trips", type=int, default=1000,
+    parser.add_argument("--round-trips", type=integer(1, MAX_COUNT), default=1000, metavar="N",
                         help="round trips per path in part 2 (default 1000)")
     parser.add_argument("--json", type=Path, default=Path("bench-bus.json"), metavar="FILE",
                         help="where to write the results (default ./bench-bus.json)")

@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from hexotica.cli.options import check_output, write_output
+from hexotica.cli.options import check_output, real, write_output
 from hexotica.control import description
 from hexotica.control.kinematics import (
     LegKinematics,
@@ -43,10 +43,14 @@ from hexotica.control.kinematics import (
 )
 
 HELP = "per-tick cost of the leg kinematics (FK + joint velocities), one leg and six"
+#: longest time per measurement (there are eleven)
+MAX_SECONDS = 60.0
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--seconds", type=float, default=0.2, help="time per measurement (0.2)")
+    parser.add_argument("--seconds", type=real(0.0, MAX_SECONDS, lo_open=True), default=0.2,
+                        metavar="S", help=f"time per measurement, at most {MAX_SECONDS:g} "
+                        "(default 0.2; eleven measurements)")
     parser.add_argument("--json", type=Path, default=Path("bench-kinematics.json"), metavar="FILE",
                         help="where to write the results (default ./bench-kinematics.json)")
     parser.add_argument("--seed", type=int, default=1)

@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from hexotica.cli.options import check_output, write_output
+from hexotica.cli.options import check_output, real, write_output
 from hexotica.control import description
 from hexotica.devices import Drop, SimBus
 from hexotica.node.bus_master import BusMaster, SlaveUnreachable
@@ -47,6 +47,8 @@ from hexotica.proto import Decoder, Frame, ReqStatus, encode
 from hexotica.runtime import precise_loop_factory, virtual_loop_factory
 
 HELP = "master: BusMaster transactions vs the wire-time limit and a bare master, 3 slaves"
+#: longest line time per row (the run is about four rows of it)
+MAX_SECONDS = 600.0
 
 BAUD = 115200
 ADDRESSES = (1, 2, 3)
@@ -143,8 +145,9 @@ def _run_on(factory: Callable[[], asyncio.AbstractEventLoop],
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--seconds", type=float, default=1.5,
-                        help="line time per real-clock row (default 1.5)")
+    parser.add_argument("--seconds", type=real(0.0, MAX_SECONDS, lo_open=True), default=1.5,
+                        metavar="S", help=f"line time per real-clock row, at most {MAX_SECONDS:g} "
+                        "(default 1.5)")
     parser.add_argument("--json", type=Path, default=Path("bench-master.json"), metavar="FILE",
                         help="where to write the results (default ./bench-master.json)")
 

@@ -159,3 +159,27 @@ def test_check_plot_accepts_what_matplotlib_writes(name: str, tmp_path: Path) ->
     from hexotica.cli.options import check_plot
 
     check_plot(tmp_path / name)
+
+
+@pytest.mark.parametrize(
+    ("argv", "module", "func"),
+    [
+        (["bench", "kinematics", "--seconds"], "hexotica.bench.kinematics", "measure"),
+        (["bench", "master", "--seconds"], "hexotica.bench.master", "_run_on"),
+        (["bench", "bus", "--transactions"], "hexotica.bench.bus", "transaction_rate"),
+        (["bench", "bus", "--round-trips"], "hexotica.bench.bus", "transaction_rate"),
+    ],
+)
+@pytest.mark.parametrize("value", ["nan", "inf", "0", "-1"])
+def test_a_bench_length_that_is_not_a_finite_positive_number_exits_2(
+    argv: list[str], module: str, func: str, value: str, monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    import importlib
+
+    monkeypatch.setattr(importlib.import_module(module), func, _boom)
+    with pytest.raises(SystemExit) as exc:
+        cli.main([*argv, value])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert f"{argv[-1]}: expected a" in err
