@@ -24,6 +24,7 @@ import sys
 from collections.abc import Callable
 
 from hexotica.cli import UsageError
+from hexotica.cli.options import BAUD
 from hexotica.devices import BusFaults
 from hexotica.node.hub import Hub, is_loopback
 from hexotica.runtime import run_precise
@@ -86,8 +87,8 @@ async def serve(hub: Hub, host: str, port: int, out: Callable[[str], None]) -> N
 
 def run(args: argparse.Namespace) -> int:
     host, port = parse_listen(args.listen)
-    if args.baud is not None and args.baud <= 0:
-        raise UsageError(f"--baud {args.baud}: must be a positive baud rate")
+    if args.baud is not None and not BAUD.holds(args.baud):
+        raise UsageError(f"--baud must be {BAUD}, got {args.baud}")
     try:
         faults = BusFaults.parse(args.faults) if args.faults is not None else None
     except ValueError as exc:

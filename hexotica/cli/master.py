@@ -6,7 +6,8 @@ master's view of the six legs from the robot description (LEG_INFO.LIB over a
 not answer ends the run there, exit 1), sends the direction of travel, then drives a gait:
 its handler is called by a fixed-rate task (``--rate``, 50 Hz by default) until ``--steps`` steps
 are done or ``--seconds`` have passed. Then it broadcasts QUIT (unless ``--keep-slaves``) and
-prints the transaction statistics; exit 0.
+prints the transaction statistics; exit 0 (exit 1 when no step completed: the robot did not
+walk).
 
 - Ctrl-C: STOP_LEG is broadcast (the legs brake where they are), exit 130. The slaves keep
   serving.
@@ -33,7 +34,16 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Protocol
 
 from hexotica.cli import UsageError
-from hexotica.cli.options import add_loop_option, check_output, run_on_loop, write_output
+from hexotica.cli.options import (
+    BAUD,
+    MARGIN_S,
+    RATE_HZ,
+    RETRIES,
+    add_loop_option,
+    check_output,
+    run_on_loop,
+    write_output,
+)
 
 if TYPE_CHECKING:
     from hexotica.control.description import RobotDescription
@@ -115,14 +125,14 @@ def _check(args: argparse.Namespace) -> None:
         raise UsageError(f"--speed must be 1..255 mm/s, got {args.speed}")
     if not abs(args.alpha) <= 3.1416:
         raise UsageError(f"--alpha must be within -3.1416..3.1416 rad, got {args.alpha}")
-    if not (math.isfinite(args.rate) and args.rate > 0):
-        raise UsageError(f"--rate must be a finite number > 0, got {args.rate}")
-    if args.baud is not None and args.baud <= 0:
-        raise UsageError(f"--baud must be positive, got {args.baud}")
-    if args.margin is not None and not (math.isfinite(args.margin) and args.margin >= 0):
-        raise UsageError(f"--margin must be a finite number >= 0, got {args.margin}")
-    if args.retries < 0:
-        raise UsageError(f"--retries must not be negative, got {args.retries}")
+    if not RATE_HZ.holds(args.rate):
+        raise UsageError(f"--rate must be {RATE_HZ}, got {args.rate}")
+    if args.baud is not None and not BAUD.holds(args.baud):
+        raise UsageError(f"--baud must be {BAUD}, got {args.baud}")
+    if args.margin is not None and not MARGIN_S.holds(args.margin):
+        raise UsageError(f"--margin must be {MARGIN_S}, got {args.margin}")
+    if not RETRIES.holds(args.retries):
+        raise UsageError(f"--retries must be {RETRIES}, got {args.retries}")
 
 
 class HandlerGait:
@@ -179,7 +189,8 @@ async def drive(
 ) -> tuple[int, float]:
     """Call ``gait.step()`` at ``rate`` Hz until ``steps`` are done or ``seconds`` passed.
 
-    Returns (steps done, seconds taken) on the running loop's clock. A gait's exception
+    Returns (steps done, seconds taken) on the running loop's clock. ``seconds`` ends the run
+    on time even between two calls (a running call finishes first). A gait's exception
     propagates.
     """
     from hexotica.runtime import FixedRateTask
@@ -198,7 +209,13 @@ async def drive(
             task.stop()
 
     task = FixedRateTask(tick, rate, name="gait handler")
-    await task.run()
+    # The time limit is kept between handler calls too (a call every 20 s must not run 20 s).
+    limit = None if seconds is None else loop.call_at(end, task.stop)
+    try:
+        await task.run()
+    finally:
+        if limit is not None:
+            limit.cancel()
     return done, loop.time() - t0
 
 
@@ -267,6 +284,10 @@ async def _main(args: argparse.Namespace, desc: RobotDescription) -> int:
             result = await _run_with_progress(args, bus, desc)
         print(f"hexotica master: {result.steps} steps in {result.seconds:.1f} s"
               + ("; QUIT sent" if result.quit_sent else "; slaves left running"))
+        if result.steps == 0:  # nothing failed, yet the robot did not walk: not a success
+            print(f"hexotica: no step completed in {result.seconds:.1f} s "
+                  f"(--rate {args.rate:g} Hz)", file=err)
+            return 1
     finally:
         _report(bus, args)
         await stream.close()

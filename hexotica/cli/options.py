@@ -12,6 +12,9 @@ Bad command-line use exits 2 with a message that says what is allowed, before an
   minutes must not end in a traceback because ``--json`` named a directory. The path must not
   be a directory, and its parent directory must exist (missing parents are created now, as
   the write would) and be writable; otherwise :class:`~hexotica.cli.UsageError` (exit 2).
+- :class:`Bound` and the bounds below are the ranges shared by the commands that drive a line
+  (``--rate``, ``--margin``, ``--retries``, ``--baud``): one home for each, so that the master,
+  the slave and the hub refuse the same values in the same words.
 - :func:`check_plot` is :func:`check_output` for a picture: the file name's suffix must also be
   a format matplotlib writes (``--plot x.txt`` used to fail in ``savefig`` after the whole run).
 - :func:`add_loop_option` / :func:`run_on_loop`: the ``--loop precise|default`` choice of the
@@ -28,6 +31,7 @@ import asyncio
 import math
 import os
 from collections.abc import Callable, Coroutine
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -70,6 +74,41 @@ def _range_text(lo: float | None, hi: float | None, lo_open: bool) -> str:
     if hi is not None:
         parts.append(f"<= {_num(hi)}")
     return " and ".join(parts)
+
+
+@dataclass(frozen=True)
+class Bound:
+    """A closed range (``lo`` excluded with ``lo_open``) for an option's value.
+
+    :meth:`holds` is false for NaN and the infinities; ``str()`` is the allowed range in the
+    words :func:`real` and :func:`integer` use ("a finite number > 0 and <= 1000").
+    """
+
+    lo: float
+    hi: float
+    lo_open: bool = False
+    whole: bool = False
+
+    def holds(self, value: float) -> bool:
+        if not math.isfinite(value) or (self.whole and not float(value).is_integer()):
+            return False
+        above = value > self.lo if self.lo_open else value >= self.lo
+        return above and value <= self.hi
+
+    def __str__(self) -> str:
+        kind = "an integer" if self.whole else "a finite number"
+        return f"{kind} {_range_text(self.lo, self.hi, self.lo_open)}"
+
+
+#: Hz, gait handler calls: a period of 100 s at most; above 1 kHz a call cannot even wait for
+#: one bus transaction (a period under one tick of the line does not advance the schedule)
+RATE_HZ = Bound(0.01, 1000.0)
+#: s, the reply deadline allowance for USB/TCP latency (20 ms by default)
+MARGIN_S = Bound(0.0, 1.0)
+#: retries of one request before its slave counts as unreachable
+RETRIES = Bound(0, 100, whole=True)
+#: bits per second of a serial line: the range of the robot description's ``bus.baud``
+BAUD = Bound(300, 4_000_000, whole=True)
 
 
 def real(

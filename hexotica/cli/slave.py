@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from hexotica.cli import UsageError
-from hexotica.cli.options import add_loop_option, run_on_loop
+from hexotica.cli.options import BAUD, add_loop_option, run_on_loop
 
 if TYPE_CHECKING:
     from hexotica.control.description import RobotDescription
@@ -58,8 +58,8 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--address must be 1..255, got {args.address}")
     if args.legs is not None and not 1 <= args.legs <= 6:
         raise UsageError(f"--legs must be 1..6, got {args.legs}")
-    if args.baud is not None and args.baud <= 0:
-        raise UsageError(f"--baud must be positive, got {args.baud}")
+    if args.baud is not None and not BAUD.holds(args.baud):
+        raise UsageError(f"--baud must be {BAUD}, got {args.baud}")
     from hexotica.control import description
 
     desc = description.load(args.robot)

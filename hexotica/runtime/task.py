@@ -28,6 +28,8 @@ Lifecycle: IDLE -> (STARTING, after :meth:`start`) -> RUNNING (inside :meth:`run
 and then makes :meth:`run` return; cancelling the task running :meth:`run` cancels the pending
 timer (and, for a coroutine step, the step itself) and leaves nothing scheduled. An exception
 from the step stops the task and propagates out of :meth:`run`. A stopped task may run again.
+:meth:`run` refuses (ValueError) a rate whose period is too small to move a deadline at the
+loop's time (``start + period == start`` in floats: 1e300 Hz), which would otherwise spin.
 """
 
 from __future__ import annotations
@@ -159,10 +161,17 @@ class FixedRateTask:
             self._stop_requested = False
             self.state = TaskState.STOPPED
             return
+        start = loop.time() if self.start_at is None else self.start_at
+        if not start + self.period > start:
+            # Tick k's deadline would equal tick 0's for every k: _slot_at would count forever.
+            raise ValueError(
+                f"{self.name}: a period of {self.period:g} s does not advance a deadline at "
+                f"loop time {start:g} (rate {self.rate_hz:g} Hz is too high for this clock)"
+            )
         self.state = TaskState.RUNNING
         self._loop = loop
         self._wait = self._choose_wait(loop)
-        self._start = loop.time() if self.start_at is None else self.start_at
+        self._start = start
         self._k = 0
         self._error = None
         try:

@@ -121,7 +121,7 @@ def test_listen_accepts_names_and_bracketed_ipv6() -> None:
     ("argv", "message"),
     [
         (["bus", "--listen", "nope"], "--listen 'nope': expected HOST:PORT"),
-        (["bus", "--baud", "0"], "--baud 0: must be a positive baud rate"),
+        (["bus", "--baud", "0"], "--baud must be an integer >= 300 and <= 4000000, got 0"),
         (["bus", "--faults", "ber=9"], "--faults: fault ber must be a probability"),
         (["bus", "--faults", "garbage=inf"], "--faults: fault garbage must be finite and >= 0"),
     ],

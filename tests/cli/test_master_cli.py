@@ -128,13 +128,17 @@ def test_the_walk_gaits_drive_the_slaves(gait: str) -> None:
         (["--alpha", "4"], "--alpha must be within -3.1416..3.1416 rad"),
         (["--steps", "2", "--seconds", "3"], "not allowed with argument"),
         (["--gait", "canter"], "invalid choice: 'canter'"),
-        (["--retries", "-1"], "--retries must not be negative"),
+        (["--retries", "-1"], "--retries must be an integer >= 0 and <= 100, got -1"),
+        (["--retries", "1000000"], "--retries must be an integer >= 0 and <= 100, got 1000000"),
+        (["--baud", "1"], "--baud must be an integer >= 300 and <= 4000000, got 1"),
+        (["--margin", "1e9"], "--margin must be a finite number >= 0 and <= 1, got 1000000000.0"),
+        (["--rate", "1e300"], "--rate must be a finite number >= 0.01 and <= 1000, got 1e+300"),
         # NaN fails every comparison and inf never comes: --margin nan|inf used to hang
-        (["--margin", "nan"], "--margin must be a finite number >= 0, got nan"),
-        (["--margin", "inf"], "--margin must be a finite number >= 0, got inf"),
-        (["--margin", "-0.1"], "--margin must be a finite number >= 0, got -0.1"),
-        (["--rate", "inf"], "--rate must be a finite number > 0, got inf"),
-        (["--rate", "nan"], "--rate must be a finite number > 0, got nan"),
+        (["--margin", "nan"], "--margin must be a finite number >= 0 and <= 1, got nan"),
+        (["--margin", "inf"], "--margin must be a finite number >= 0 and <= 1, got inf"),
+        (["--margin", "-0.1"], "--margin must be a finite number >= 0 and <= 1, got -0.1"),
+        (["--rate", "inf"], "--rate must be a finite number >= 0.01 and <= 1000, got inf"),
+        (["--rate", "nan"], "--rate must be a finite number >= 0.01 and <= 1000, got nan"),
         (["--seconds", "inf"], "--seconds must be a finite number > 0, got inf"),
         (["--seconds", "nan"], "--seconds must be a finite number > 0, got nan"),
         (["--alpha", "nan"], "--alpha must be within -3.1416..3.1416 rad, got nan"),
@@ -147,6 +151,33 @@ def test_bad_command_lines_exit_2_saying_what_is_wrong(
         cli.main(["master", "--port", "loop://", *argv])
     assert exc.value.code == 2
     assert message in capsys.readouterr().err
+
+
+def test_the_time_limit_holds_between_two_slow_handler_calls() -> None:
+    async def t(rig: Rig) -> None:
+        loop = asyncio.get_running_loop()
+        t0 = loop.time()
+        result = await run_robot(rig.master, rig.desc, gait="tripod", steps=None, seconds=3.0,
+                                 rate=0.05)
+        assert result.steps == 0
+        assert result.seconds == pytest.approx(3.0, abs=0.5)  # virtual time, not 20 s
+        assert loop.time() - t0 < 5.0
+
+    on_bus(t)
+
+
+def test_a_run_in_which_no_step_completed_exits_1(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from hexotica.cli import master
+
+    async def no_steps(*_: object) -> master.RunResult:
+        return master.RunResult(steps=0, seconds=3.0, quit_sent=True)
+
+    monkeypatch.setattr(master, "_run_with_progress", no_steps)
+    assert cli.main(["master", "--port", "loop://", "--seconds", "3", "--rate", "0.05"]) == 1
+    err = capsys.readouterr().err
+    assert err.strip().splitlines()[-1] == "hexotica: no step completed in 3.0 s (--rate 0.05 Hz)"
 
 
 def test_no_slave_on_the_line_is_one_line_and_exit_1(

@@ -114,6 +114,8 @@ def test_ctrl_c_stops_the_slave_cleanly(pty: Pty) -> None:
         (["--port", "loop://", "--address", "0"], "--address must be 1..255, got 0"),
         (["--port", "loop://", "--address", "1", "--legs", "7"], "--legs must be 1..6, got 7"),
         (["--port", "loop://", "--address", "9"], "--address 9 is not in"),
+        (["--port", "loop://", "--address", "1", "--baud", "5"],
+         "--baud must be an integer >= 300 and <= 4000000, got 5"),
         (["--address", "1"], "the following arguments are required: --port"),
     ],
 )

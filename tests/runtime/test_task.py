@@ -1,5 +1,8 @@
 import asyncio
+import contextlib
 import random
+import signal
+from collections.abc import Callable, Iterator
 
 import numpy as np
 import pytest
@@ -382,3 +385,39 @@ def test_callable_step_overrun_catch_up_runs_every_tick_on_virtual_time() -> Non
     assert task.stats.missed == 0
     assert task.stats.overruns == 3  # ticks 2, 3 and 4 each end after the next deadline
     assert task.ticks == 10
+
+
+@contextlib.contextmanager
+def alarm(seconds: float) -> Iterator[None]:
+    """Turn a spin that never yields (the bug under test) into a failure, not a hung suite."""
+
+    def ring(*_: object) -> None:
+        # SystemExit: asyncio hands any other exception of a callback to its exception handler
+        raise SystemExit(f"still running after {seconds} s of wall time")
+
+    old = signal.signal(signal.SIGALRM, ring)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+
+
+async def _async_nothing() -> None:
+    pass
+
+
+@pytest.mark.parametrize("step", [lambda: None, _async_nothing], ids=["callable", "coroutine"])
+def test_a_rate_whose_period_does_not_move_the_deadline_is_refused_by_run(
+    step: Callable[[], object],
+) -> None:
+    task = FixedRateTask(step, 1e300)
+
+    async def main() -> None:
+        await task.run()
+
+    with alarm(20.0), pytest.raises(ValueError, match="does not advance a deadline"):
+        run_virtual(main(), start=1e5)
+    assert task.state is TaskState.IDLE
+    assert task.ticks == 0
