@@ -123,10 +123,13 @@ class EchoFilter:
     """Drops the bytes we just wrote when a two-wire line hands them back (local echo).
 
     A two-wire RS-485 adapter hears its own transmitter. :meth:`sent` records what went out;
-    :meth:`strip` removes it from the head of what comes in, byte for byte. The first byte that
+    :meth:`strip` removes it from the head of what comes in, byte for byte, once the whole of it
+    has come back. Bytes that match only so far are held back, not dropped: the first byte that
     differs (a collision garbled the echo, or the adapter does not echo at all) ends the
-    expectation, and everything from there on is delivered: better a garbage byte to the
-    decoder, which resynchronises, than a swallowed reply.
+    expectation, and the held bytes and everything after them are delivered. A reply shares its
+    first bytes with the request (the delimiter, at least), so stripping a matching prefix
+    would cut the head off every reply on a line that does not echo; better a garbage byte to
+    the decoder, which resynchronises, than a swallowed reply.
     """
 
     #: the most bytes kept waiting for their echo (a line that never echoes must not grow this)
@@ -134,6 +137,8 @@ class EchoFilter:
 
     def __init__(self) -> None:
         self._expected = bytearray()
+        #: bytes that matched the head of the expectation so far, not yet known to be the echo
+        self._held = bytearray()
         #: echo bytes removed so far
         self.stripped = 0
         #: times an expected echo failed to match
@@ -152,13 +157,22 @@ class EchoFilter:
         limit = min(len(data), len(exp))
         while n < limit and data[n] == exp[n]:
             n += 1
-        self.stripped += n
-        if n < limit:  # a byte differs: the echo is not coming back as sent
-            self.mismatches += 1
+        held = self._held
+        if n == len(exp):  # the whole of what we sent came back: it was the echo
+            self.stripped += len(held) + n
+            held.clear()
             exp.clear()
-        else:
+            return data[n:]
+        if n == len(data):  # all of it matches so far: hold it until the rest decides
+            held += data
             del exp[:n]
-        return data[n:]
+            return b""
+        # a byte differs: the echo is not coming back as sent (or at all); deliver what was held
+        self.mismatches += 1
+        out = bytes(held) + data
+        held.clear()
+        exp.clear()
+        return out
 
 
 class EchoSuppressed:

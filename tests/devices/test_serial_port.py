@@ -111,6 +111,36 @@ def test_echo_filter_strips_only_a_matching_prefix() -> None:
     assert f.strip(b"ab") == b""
     assert f.strip(b"cX") == b"X"
     f.sent(b"def")
-    assert f.strip(b"dZf") == b"Zf"  # a garbled echo ends the expectation
+    assert f.strip(b"dZf") == b"dZf"  # a garbled echo ends the expectation, nothing is lost
     assert f.mismatches == 1
     assert f.strip(b"ef") == b"ef"
+    f.sent(b"ghi")
+    assert f.strip(b"g") == b""  # held: it may be the echo
+    assert f.strip(b"X") == b"gX"  # it was not
+    assert f.stripped == 3
+
+
+def test_echo_filter_on_a_line_that_does_not_echo_delivers_every_reply_whole() -> None:
+    from hexotica.proto import Ack, Decoder, Frame, Instruction, MoveLeg, encode
+
+    f = EchoFilter()
+    decoder = Decoder()
+    for seq in range(5):
+        f.sent(encode(Frame(1, seq, MoveLeg(0, 1, 50))))
+        reply = encode(Frame(1, seq, Ack(Instruction.MOVE_LEG), reply=True))
+        got = f.strip(reply[:1]) + f.strip(reply[1:])  # the delimiter first, as a UART may
+        assert got == reply
+        assert [fr.seq for fr in decoder.feed(got)] == [seq]
+    assert f.stripped == 0
+
+
+def test_echo_filter_strips_an_echo_that_comes_back_in_pieces() -> None:
+    from hexotica.proto import Frame, MoveLeg, encode
+
+    f = EchoFilter()
+    request = encode(Frame(1, 3, MoveLeg(0, 1, 50)))
+    f.sent(request)
+    assert f.strip(request[:4]) == b""
+    assert f.strip(request[4:] + b"\x00reply") == b"\x00reply"
+    assert f.stripped == len(request)
+    assert f.mismatches == 0

@@ -297,3 +297,20 @@ def test_bursts_that_touch_within_float_rounding_share_no_byte_and_do_not_collid
         assert bus.stats.collided_bytes == 0
 
     run_virtual(main())
+
+
+def test_echo_suppression_on_a_line_that_does_not_echo_hears_the_whole_reply() -> None:
+    from hexotica.devices import EchoSuppressed
+
+    async def main() -> None:
+        bus = SimBus(BAUD, echo=False)  # docs/devices.md: --echo works without echo too
+        master = EchoSuppressed(bus.attach("m"))
+        slave = bus.attach("s")
+        for _ in range(3):
+            await master.write(b"\x00request\x00")
+            assert await slave.read() == b"\x00request\x00"
+            await slave.write(b"\x00reply\x00")  # shares "\x00re" with the request
+            assert await master.read() == b"\x00reply\x00"
+        assert master.echo.stripped == 0
+
+    run_virtual(main())
