@@ -24,6 +24,7 @@ import asyncio
 import contextlib
 import re
 import socket
+import urllib.parse
 from typing import Any
 
 import serial
@@ -54,6 +55,29 @@ def _reason(exc: BaseException) -> str:
     return re.sub(r"^\[Errno -?\d+\] ", "", text) or type(exc).__name__
 
 
+#: pyserial URL schemes that name a TCP endpoint, HOST:PORT
+_NETWORK_SCHEMES = ("socket", "rfc2217")
+
+
+def _network_url_problem(url: str) -> str | None:
+    """Why a ``socket://`` or ``rfc2217://`` URL names no TCP endpoint, or None if it does.
+
+    pyserial's own messages for these are a TypeError's text or its logging option list.
+    """
+    scheme, sep, rest = url.partition("://")
+    if not sep or scheme.lower() not in _NETWORK_SCHEMES:
+        return None
+    expected = f"expected {scheme}://HOST:PORT with PORT 1..65535"
+    try:
+        parts = urllib.parse.urlsplit(url)
+        port = parts.port
+    except ValueError:  # a port that is not a number, or out of 0..65535
+        return f"{expected}, got {rest!r}"
+    if not parts.hostname or port is None or not 1 <= port <= 65535:
+        return f"{expected}, got {rest!r}"
+    return None
+
+
 def _make_port(url: str, baudrate: int, rs485: bool) -> serial.SerialBase:
     port = serial.serial_for_url(url, baudrate=baudrate, bytesize=serial.EIGHTBITS,
                                  parity=serial.PARITY_NONE, stopbits=serial.STOPBITS_ONE,
@@ -72,6 +96,9 @@ def open_serial(url_or_path: str, baudrate: int, *, rs485: bool = False,
     """Open a port or pyserial URL, 8N1 at ``baudrate``; raises :class:`SerialPortError`."""
     if baudrate <= 0:
         raise SerialPortError(f"cannot open {url_or_path}: baud rate {baudrate} is not positive")
+    problem = _network_url_problem(url_or_path)
+    if problem is not None:
+        raise SerialPortError(f"cannot open {url_or_path}: {problem}")
     rs485_on = rs485
     try:
         try:
@@ -81,7 +108,7 @@ def open_serial(url_or_path: str, baudrate: int, *, rs485: bool = False,
                 raise
             port = _make_port(url_or_path, baudrate, False)  # no kernel RS-485 on this port
             rs485_on = False
-    except (serial.SerialException, ValueError, OSError) as exc:
+    except (serial.SerialException, ValueError, OSError, TypeError) as exc:
         raise SerialPortError(f"cannot open {url_or_path}: {_reason(exc)}") from exc
     return SerialStream(port, url_or_path, rs485=rs485_on, echo=echo)
 

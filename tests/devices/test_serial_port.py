@@ -39,6 +39,21 @@ def test_a_refused_socket_url_names_the_url() -> None:
         open_serial("socket://127.0.0.1:1", 115200)
 
 
+@pytest.mark.parametrize(
+    "url",
+    ["socket://", "socket://127.0.0.1:99999", "socket://127.0.0.1:0", "socket://host",
+     "socket://127.0.0.1:abc", "rfc2217://", "socket://:80"],
+)
+def test_a_socket_url_without_host_and_port_says_what_is_expected(url: str) -> None:
+    with pytest.raises(SerialPortError) as exc:
+        open_serial(url, 115200)
+    scheme = url.partition(":")[0]
+    rest = url.partition("://")[2]
+    assert str(exc.value) == (
+        f"cannot open {url}: expected {scheme}://HOST:PORT with PORT 1..65535, got {rest!r}"
+    )
+
+
 def test_a_bad_baud_rate_is_a_port_error() -> None:
     with pytest.raises(SerialPortError, match="baud rate 0"):
         open_serial("loop://", 0)
