@@ -9,6 +9,10 @@ import math
 import random
 from dataclasses import dataclass, field, fields
 
+#: garbage bursts per second at most: more than a 4 Mbaud line can carry (about 89,000 bursts
+#: of 1..8 bytes a second back to back); each burst is one timer callback of the bus
+MAX_GARBAGE = 100_000.0
+
 
 @dataclass(frozen=True)
 class BusFaults:
@@ -37,6 +41,9 @@ class BusFaults:
         for name in ("garbage", "latency", "jitter", "silence"):
             if not 0.0 <= (v := getattr(self, name)) < math.inf:
                 raise ValueError(f"fault {name} must be finite and >= 0, got {v}")
+        if self.garbage > MAX_GARBAGE:
+            raise ValueError(f"fault garbage must be finite and at most {MAX_GARBAGE:g} bursts/s "
+                             f"(more than a 4 Mbaud line carries), got {self.garbage:g}")
         if self.garbage_len < 1:
             raise ValueError(f"fault garbage_len must be >= 1, got {self.garbage_len}")
         if not 0 < self.silence_time < math.inf:
@@ -85,6 +92,10 @@ class BusStats:
     dropped_bytes: int = 0
     garbage_bursts: int = 0
     garbage_bytes: int = 0
+    #: times a burst came while the line already had GARBAGE_BACKLOG of noise queued: it is
+    #: absorbed (a noisier line, not a longer queue), and so is every arrival until the backlog
+    #: falls below the bound (skipped at once, not counted one by one)
+    garbage_absorbed: int = 0
     silences: int = 0
     silenced_bytes: int = 0
     #: bytes per drop name, as written

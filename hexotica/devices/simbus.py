@@ -18,7 +18,9 @@ loop and on a virtual-time loop, where its timing is exact to the byte.
 Faults (:class:`BusFaults`) draw from the bus's own seeded ``random.Random``, so a run replays
 exactly: line noise (bit error rate, dropped bytes) is applied to each burst as it is delivered
 and is heard the same by every drop; garbage bursts arrive as a Poisson process and occupy the
-line like any sender (so they collide too); latency is added to deliveries, never reordering
+line like any sender (so they collide too; a burst that finds :data:`GARBAGE_BACKLOG` byte
+times of garbage already queued is absorbed, so noise beyond the line's capacity saturates it
+rather than queueing for ever); latency is added to deliveries, never reordering
 them; a drop can go silent (it neither drives nor hears the line) at random, as a Poisson
 process with exponential episodes, or by :meth:`SimBus.silence`.
 """
@@ -32,6 +34,11 @@ from collections import deque
 
 from hexotica.devices.bus_faults import BusFaults, BusStats, geometric_skip
 from hexotica.devices.streams import Inbox, LinkClosed
+
+#: byte times of garbage the line may have queued ahead of now; a burst beyond that is absorbed
+#: (the line is all noise already). Without the bound, garbage faster than the line carries
+#: queued without end, and every new burst scanned the queue: quadratic, a walk that never ended.
+GARBAGE_BACKLOG = 64
 
 #: stands in for the delivery timer while a spin is in progress
 _SPINNING = object()
@@ -311,15 +318,22 @@ class SimBus:
 
     # -- noise ---------------------------------------------------------------------------
 
-    def _schedule_noise(self) -> None:
+    def _schedule_noise(self, after: float = -math.inf) -> None:
         assert self._loop is not None
-        at = self._loop.time() + self.rng.expovariate(self.faults.garbage)
+        at = max(self._loop.time(), after) + self.rng.expovariate(self.faults.garbage)
         self._noise = self._loop.call_at(at, self._garbage_burst)
 
     def _garbage_burst(self) -> None:
         if self.closed:
             return
         now = self.time()
+        backlog = GARBAGE_BACKLOG * self.byte_time
+        if self._garbage_end > now + backlog:
+            # Every arrival until the backlog falls below the bound would be absorbed too; the
+            # process is memoryless, so it restarts then, without a timer per lost burst.
+            self._stats.garbage_absorbed += 1
+            self._schedule_noise(after=self._garbage_end - backlog)
+            return
         n = self.rng.randint(1, self.faults.garbage_len)
         data = bytes(self.rng.randrange(256) for _ in range(n))
         start = max(now, self._garbage_end)

@@ -155,6 +155,7 @@ def test_without_matplotlib_the_walk_still_runs_and_says_why_there_is_no_picture
         (["--alpha", "4"], "--alpha"),
         (["--faults", "bogus=1"], "--faults"),
         (["--faults", "garbage=inf"], "--faults: fault garbage must be finite"),
+        (["--faults", "garbage=1e6"], "--faults: fault garbage must be finite and at most 100000"),
         (["--faults", "latency=nan"], "--faults: fault latency must be finite"),
         (["--gait", "crawl"], "--gait"),
         (["--seed", "x"], "--seed"),

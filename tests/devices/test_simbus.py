@@ -314,3 +314,36 @@ def test_echo_suppression_on_a_line_that_does_not_echo_hears_the_whole_reply() -
         assert master.echo.stripped == 0
 
     run_virtual(main())
+
+
+def test_garbage_beyond_the_line_capacity_saturates_it_instead_of_queueing() -> None:
+    from hexotica.devices.simbus import GARBAGE_BACKLOG
+
+    async def main() -> None:
+        bus = SimBus(BAUD, faults=BusFaults(garbage=1e5))  # about 40x what 115200 baud carries
+        listener = bus.attach("listener")
+        bus.time()  # the noise starts when the bus first sees its loop
+        await asyncio.sleep(0.2)
+        now = bus.time()
+        st = bus.stats
+        assert st.garbage_absorbed > 0.5 * st.garbage_bursts  # most of it found the line full
+        assert bus._garbage_end <= now + (GARBAGE_BACKLOG + 8) * bus.byte_time
+        assert len(bus._pending) <= GARBAGE_BACKLOG
+        assert st.busy_time <= st.elapsed + (GARBAGE_BACKLOG + 8) * bus.byte_time
+        assert listener.bytes_received > 0.9 * 0.2 / bus.byte_time - GARBAGE_BACKLOG
+        bus.close()
+
+    run_virtual(main())
+
+
+def test_garbage_the_line_can_carry_is_never_absorbed() -> None:
+    async def main() -> None:
+        bus = SimBus(BAUD, faults=BusFaults(garbage=500.0), rng=random.Random(1))
+        bus.attach("listener")
+        bus.time()
+        await asyncio.sleep(20.0)
+        assert bus.stats.garbage_bursts > 9000
+        assert bus.stats.garbage_absorbed == 0
+        bus.close()
+
+    run_virtual(main())
