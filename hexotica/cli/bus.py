@@ -12,7 +12,9 @@ with ``--echo``), so a master and slaves in separate processes share a line by o
   seeded faults apply. Without ``--baud``, faults pace at 115200.
 
 The hub listens on loopback unless told otherwise, prints where, and prints the drop count
-whenever it changes. SIGINT (Ctrl-C) or SIGTERM closes every connection and exits 0.
+whenever it changes. SIGINT (Ctrl-C) or SIGTERM drops every connection (aborted: nothing
+buffered for a drop is waited for) and exits 0. Floods, slow and stalled drops: see
+:mod:`hexotica.node.hub`.
 """
 
 from __future__ import annotations

@@ -167,6 +167,38 @@ class SimBus:
     def _detach(self, drop: Drop) -> None:
         if self._drops.get(drop.name) is drop:
             del self._drops[drop.name]
+        self._unplug(drop)
+
+    def _unplug(self, drop: Drop) -> None:
+        """A drop that leaves stops driving the line after the byte it is sending.
+
+        Its bursts not yet begun are withdrawn and the one on the line ends with the current
+        byte (its delivery keeps its time). Otherwise what a departed drop had queued on its
+        UART would still occupy the line, and collide with the others, for as long as it lasted.
+        """
+        if self._loop is None or drop.tx_end <= (now := self._loop.time()):
+            return
+        drop.tx_end = now
+        bt = self.byte_time
+        for burst in self._active:
+            if burst.source is drop and burst.start < now < burst.end:
+                sent = math.ceil((now - burst.start) / bt - 1e-6)
+                del burst.data[sent:]
+                burst.end = burst.start + sent * bt
+
+        def withdrawn(burst: _Burst) -> bool:
+            return burst.source is drop and burst.start >= now
+
+        kept = deque(item for item in self._pending if not withdrawn(item[1]))
+        if len(kept) == len(self._pending):
+            return
+        self._pending = kept
+        self._active = [b for b in self._active if not withdrawn(b)]
+        if isinstance(self._timer, asyncio.TimerHandle):  # the head may have gone: re-arm
+            self._timer.cancel()
+            self._timer = None
+            if kept:
+                self._arm()
 
     def _update_silence(self, drop: Drop, now: float) -> None:
         f = self.faults
@@ -240,9 +272,9 @@ class SimBus:
 
     def _flush(self) -> None:
         self._timer = None
-        if self.closed:
-            return
         pending = self._pending
+        if self.closed or not pending:  # empty: a departed drop's bursts were withdrawn
+            return
         due = pending[0][0]
         assert self._loop is not None
         if self.spin > 0 and self._loop.time() < due and \

@@ -1,8 +1,12 @@
 import asyncio
+import contextlib
 import os
 import re
 import signal
+import subprocess
 import sys
+import threading
+from collections.abc import Iterator
 
 import pytest
 
@@ -179,3 +183,168 @@ def test_bus_command_exits_1_with_one_line_when_the_address_is_taken(
         assert cli.main(["bus", "--listen", f"127.0.0.1:{port}"]) == 1
     err = capsys.readouterr().err
     assert err == f"hexotica: cannot listen on 127.0.0.1:{port}: Address already in use\n"
+
+
+# -- bad drops: floods, slow and stalled readers, churn ------------------------------------------
+
+QUIT_FRAME = b"\x00QUIT\x00"
+
+
+async def test_a_paced_flood_is_held_back_and_its_sender_leaving_frees_the_line() -> None:
+    from hexotica.node.hub import PACED_BACKLOG, PACED_READ_CHUNK
+
+    changes = Changes()
+    hub = Hub(baud=1_000_000, on_change=changes)
+    host, port = await hub.start("127.0.0.1", 0)
+    listen_r, listen_w = await asyncio.open_connection(host, port)
+    _master_r, master_w = await asyncio.open_connection(host, port)
+    _flood_r, flood_w = await asyncio.open_connection(host, port)
+    await changes.until(3)
+    flood_w.write(b"\x55" * 4_000_000)  # 40 s of line time at 1 Mbaud
+    heard = 0
+    while heard < 20_000:
+        heard += len(await asyncio.wait_for(listen_r.read(65536), TIMEOUT))
+    assert hub.bus is not None
+    queued = max(d.tx_end for d in hub.bus._drops.values()) - hub.bus.time()
+    assert queued <= (PACED_BACKLOG + PACED_READ_CHUNK) * hub.bus.byte_time
+    # The flooder leaves; what its kernel still holds must not keep the line jammed.
+    flood_w.transport.abort()
+    await changes.until(2)
+    master_w.write(QUIT_FRAME)
+    got = b""
+    while QUIT_FRAME not in got:
+        got = got[-len(QUIT_FRAME):] + await asyncio.wait_for(listen_r.read(65536), TIMEOUT)
+    for writer in (listen_w, master_w):
+        writer.transport.abort()
+    await asyncio.wait_for(hub.close(), TIMEOUT)
+
+
+async def test_the_unpaced_hub_slows_a_babbler_for_a_slow_drop_instead_of_dropping_it() -> None:
+    changes = Changes()
+    hub = Hub(on_change=changes)
+    host, port = await hub.start("127.0.0.1", 0)
+    slow_r, slow_w = await asyncio.open_connection(host, port, limit=4096)
+    _fast_r, fast_w = await asyncio.open_connection(host, port)
+    await changes.until(2)
+    total = 16_000_000  # far more than the 1 MiB the hub buffers for a drop
+    fast_w.write(b"\x55" * total)
+    await asyncio.sleep(0.5)  # the slow drop is busy elsewhere for a while
+    got = 0
+    while got < total:
+        chunk = await asyncio.wait_for(slow_r.read(1 << 20), TIMEOUT)
+        assert chunk, f"the slow drop was dropped after {got} bytes"
+        got += len(chunk)
+    assert got == total
+    assert hub.drop_count == 2
+    assert hub.stalled == 0
+    for writer in (slow_w, fast_w):
+        writer.transport.abort()
+    await asyncio.wait_for(hub.close(), TIMEOUT)
+
+
+async def test_a_drop_that_stops_reading_is_dropped_after_the_stall_timeout() -> None:
+    changes = Changes()
+    hub = Hub(on_change=changes, stall=0.2)
+    host, port = await hub.start("127.0.0.1", 0)
+    _stuck_r, stuck_w = await asyncio.open_connection(host, port, limit=1024)  # never reads
+    other_r, other_w = await asyncio.open_connection(host, port)
+    _fast_r, fast_w = await asyncio.open_connection(host, port)
+    await changes.until(3)
+    total = 16_000_000
+    fast_w.write(b"\x55" * total)
+    got = 0
+    while got < total:  # the others hear everything: the line goes on without the stuck drop
+        got += len(await asyncio.wait_for(other_r.read(1 << 20), TIMEOUT))
+    await changes.until(2)
+    assert hub.stalled == 1
+    stuck_name = changes.seen[0][1][1:]
+    assert changes.seen[-1] == (2, f"-{stuck_name}")
+    for writer in (stuck_w, other_w, fast_w):
+        writer.transport.abort()
+    await asyncio.wait_for(hub.close(), TIMEOUT)
+
+
+@contextlib.contextmanager
+def hub_process(*args: str) -> Iterator[tuple[subprocess.Popen[str], int, list[str]]]:
+    """``hexotica bus`` in a child: it, its port, and a list its stderr lines gather in."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "hexotica", "bus", "--listen", "127.0.0.1:0", *args],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+    out, errs = proc.stdout, proc.stderr
+    assert out is not None
+    assert errs is not None
+    err: list[str] = []
+    readers = [threading.Thread(target=lambda: [None for _ in out], daemon=True),
+               threading.Thread(target=lambda: err.extend(errs), daemon=True)]
+    try:
+        match = re.search(r"listening on 127\.0\.0\.1:(\d+)", out.readline())
+        assert match
+        for thread in readers:
+            thread.start()
+        yield proc, int(match[1]), err
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait()
+        for thread in readers:
+            if thread.is_alive() or thread.ident is not None:
+                thread.join(TIMEOUT)
+        out.close()
+        errs.close()
+
+
+def _babble(port: int, stop: threading.Event) -> None:
+    import socket
+
+    with socket.create_connection(("127.0.0.1", port)) as sock:
+        sock.settimeout(0.2)
+        while not stop.is_set():
+            # a full buffer times out: the hub holds the babbler back
+            with contextlib.suppress(OSError):
+                sock.send(b"\x55" * 4096)
+
+
+@pytest.mark.parametrize("baud", [[], ["--baud", "115200"]], ids=["unpaced", "paced"])
+def test_sigterm_stops_the_hub_while_a_drop_has_stopped_reading(baud: list[str]) -> None:
+    import socket
+    import time
+
+    stop = threading.Event()
+    with hub_process(*baud) as (proc, port, err), socket.socket() as stuck:
+        stuck.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        stuck.connect(("127.0.0.1", port))  # connected, never reads
+        babbler = threading.Thread(target=_babble, args=(port, stop), daemon=True)
+        babbler.start()
+        try:
+            time.sleep(2.0)  # the hub's buffer towards the stuck drop fills
+            proc.send_signal(signal.SIGTERM)
+            assert proc.wait(TIMEOUT) == 0, "".join(err)
+        finally:
+            stop.set()
+            babbler.join(TIMEOUT)
+    assert not any("Traceback" in line for line in err), "".join(err)
+
+
+def test_connect_and_close_churn_beside_a_babbler_logs_nothing() -> None:
+    import socket
+    import time
+
+    stop = threading.Event()
+    with hub_process() as (proc, port, err):
+        babbler = threading.Thread(target=_babble, args=(port, stop), daemon=True)
+        babbler.start()
+        try:
+            t0 = time.monotonic()
+            connections = 0
+            while time.monotonic() - t0 < 3.0:
+                socket.create_connection(("127.0.0.1", port)).close()
+                connections += 1
+        finally:
+            stop.set()
+            babbler.join(TIMEOUT)
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(TIMEOUT) == 0
+    assert connections > 10
+    assert err == [], f"{len(err)} lines, first: {err[:2]}"

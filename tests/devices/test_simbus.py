@@ -347,3 +347,24 @@ def test_garbage_the_line_can_carry_is_never_absorbed() -> None:
         bus.close()
 
     run_virtual(main())
+
+
+def test_a_drop_that_leaves_stops_driving_the_line_after_its_current_byte() -> None:
+    async def main() -> None:
+        bus = SimBus(BAUD)
+        talker, other, listener = bus.attach("talker"), bus.attach("other"), bus.attach("l")
+        await talker.write(b"\x55" * 100)
+        await talker.write(b"\x55" * 1000)  # queued behind the first on its UART
+        await asyncio.sleep(10.5 * bus.byte_time)  # in the middle of the 11th byte
+        await talker.close()
+        await asyncio.sleep(bus.byte_time)  # the 11th byte ends; then the line is free
+        await other.write(b"\x00QUIT\x00")
+        await asyncio.sleep(20 * bus.byte_time)
+        heard = b""
+        while len(heard) < 11 + 6:
+            heard += await listener.read()
+        assert heard == b"\x55" * 11 + b"\x00QUIT\x00"
+        assert bus.stats.collisions == 0
+        bus.close()
+
+    run_virtual(main())
