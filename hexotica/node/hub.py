@@ -58,6 +58,8 @@ PACED_BACKLOG = 512
 #: a sender's kernel keeps megabytes it accepted before the hub stopped reading, and delivers
 #: them after the sender has closed (3 MB: 4 minutes of line time at 115200 baud).
 BABBLE_TIME = 1.0
+#: paced: a babbling drop is one again once its UART has been empty this long
+BABBLE_QUIET = 0.1
 #: bytes buffered towards one drop before the senders wait for it (the write buffer's high mark)
 WRITE_BUFFER_LIMIT = 1 << 20
 #: seconds a drop may leave a full buffer undrained before it counts as stalled and is dropped
@@ -212,26 +214,28 @@ class Hub:
         drop = bus.attach(name)
         out = asyncio.create_task(self._to_tcp(drop, name, writer))
         backlog = PACED_BACKLOG * bus.byte_time
-        full_since: float | None = None  # when the drop's UART last became full
+        full_since: float | None = None  # since when the drop has kept its UART full
+        babbling = False
         try:
-            while data := await reader.read(PACED_READ_CHUNK):
+            while data := await reader.read(READ_CHUNK if babbling else PACED_READ_CHUNK):
                 self.bytes_in += len(data)
                 now = bus.time()
-                if drop.tx_end - now > backlog and full_since is not None \
-                        and now - full_since > BABBLE_TIME:
-                    self.overrun += len(data)  # babbling: its UART overruns
+                if full_since is not None and drop.tx_end < now - BABBLE_QUIET:
+                    full_since, babbling = None, False  # it went quiet: an ordinary drop again
+                if babbling and drop.tx_end - now > backlog:
+                    self.overrun += len(data)  # its UART overruns
                     continue
                 await drop.write(data)
                 # Backpressure: a drop may not queue more on its UART than PACED_BACKLOG bytes;
                 # the rest waits in TCP (a 50 MB flood used to be read at once and jammed the
                 # line for 72 minutes after its sender left).
                 ahead = drop.tx_end - bus.time() - backlog
-                if ahead <= 0:
-                    full_since = None
+                if ahead <= 0 or babbling:
                     continue
                 if full_since is None:
                     full_since = now
-                if now - full_since <= BABBLE_TIME:
+                babbling = now - full_since > BABBLE_TIME
+                if not babbling:
                     await asyncio.sleep(ahead)
         finally:
             out.cancel()

@@ -34,6 +34,7 @@ class FakeLeg:
     pos: tuple[float, float, float] = NEUTRAL
     arrive_at: float = 0.0
     sent_at: float = 0.0
+    alpha: float = 0.0  # the last direction of travel it was sent (radians)
     calls: list[tuple[float, str, int | None]] = field(default_factory=list)
 
     def _now(self) -> float:
@@ -47,6 +48,10 @@ class FakeLeg:
         self.pos = self.position()
         self.via, self.speed, self.sent_at = via, speed, now
         self.arrive_at = now + math.dist(self.pos, VIAS[via]) / (speed / 1000.0) + SETTLE
+
+    async def dirn(self, alpha: float) -> None:
+        self.calls.append((self._now(), "dirn", None))
+        self.alpha = alpha
 
     async def start(self, speed: int) -> None:
         raise AssertionError("the gaits step with MOVE_LEG, never START_LEG")
