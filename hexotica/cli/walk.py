@@ -8,8 +8,9 @@ end it prints a summary, writes the picture (``--plot``, default ``walk.png``) a
 ``--json``, the summary as JSON. Same ``--seed``, same walk.
 
 Exit status: 0 when the walk completed; 1 when it failed (a phase timed out, a leg fault, a slave
-unreachable, also while setting up: the summary says which, and the picture is still written)
-or when no step completed ("no step completed in S s"); 2 for bad options.
+unreachable, also while setting up: the summary says which, and the picture is still written),
+when no step completed ("no step completed in S s"), or when a leg ends the walk with a STOP
+error still latched ("ended with a STOP error latched on LEG: ..."); 2 for bad options.
 """
 
 from __future__ import annotations
@@ -111,14 +112,35 @@ def run(args: argparse.Namespace) -> int:
 
         write_output(args.plot, lambda path: write_plot(result, path))
         console.print(f"picture: {args.plot}")
+    failure = verdict(result)
     if args.json is not None:
-        doc = {**result.summary(), "wall_seconds": round(result.wall_seconds, 3)}
+        doc = {**result.summary(), "wall_seconds": round(result.wall_seconds, 3),
+               "failure": failure}
         write_output(args.json, json.dumps(doc, indent=2) + "\n")
         console.print(f"summary: {args.json}")
-    if result.failure is not None:
-        print(f"hexotica: walk failed: {result.failure}", file=sys.stderr)
+    if failure is not None:
+        print(f"hexotica: walk failed: {failure}", file=sys.stderr)
         return 1
     return 0
+
+
+def verdict(result: WalkResult) -> str | None:
+    """Why the walk failed, or None.
+
+    The simulation's failure; else the legs that end the walk stopped by a STOP error still
+    latched (the gait had not resumed them): the robot did not end walking, whatever distance
+    it covered. A FATAL error at the end is the simulation's to judge (a leg lost).
+    """
+    if result.failure is not None:
+        return result.failure
+    from hexotica.control.latch import display
+    from hexotica.proto import Severity
+
+    stopped = [f"{name}: {display(rec)}" for name, rec in result.latched_at_end
+               if rec.severity == Severity.STOP]
+    if stopped:
+        return "ended with a STOP error latched on " + "; ".join(stopped)
+    return None
 
 
 def _walk(desc: RobotDescription, cfg: WalkConfig, *, realtime: bool) -> WalkResult:
@@ -205,8 +227,9 @@ def print_summary(result: WalkResult, console: object, *, realtime: bool = False
     table.add_row("recoveries", f"{s['recoveries']} moves re-sent by chk_pos, "
                                 f"{s['stop_errors_resumed']} STOP errors resumed, "
                                 f"{s['warnings_heard']} warnings heard")
-    if result.failure is not None:
-        table.add_row("result", f"[red]FAILED: {result.failure}")
+    failure = verdict(result)
+    if failure is not None:
+        table.add_row("result", f"[red]FAILED: {failure}")
     else:
         table.add_row("result", "walked")
     console.print(table)

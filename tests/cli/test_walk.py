@@ -210,3 +210,37 @@ def test_a_bad_robot_file_is_one_line_and_exit_1(tmp_path: Path,
     err = capsys.readouterr().err
     assert err.startswith("hexotica: ")
     assert err.count("\n") == 1
+
+
+def test_a_walk_that_ends_with_a_stop_error_latched_is_not_walked_but_exit_1(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import dataclasses
+
+    from hexotica.cli import walk as walk_cli
+    from hexotica.proto import ErrorCode, ErrorRecord, Severity
+
+    real_walk = walk_cli._walk
+    stop = ErrorRecord(ErrorCode.POS_OUT_OF_RNG, 1, 2, Severity.STOP, True)
+    warning = ErrorRecord(ErrorCode.MTR_SPD_LTD, 0, 1, Severity.WARNING, True)
+
+    def ends_stopped(*args: object, **kw: object) -> WalkResult:
+        result = real_walk(*args, **kw)  # type: ignore[arg-type]
+        assert result.failure is None
+        # as the slaves' status reported it after the walk: one leg still stopped
+        return dataclasses.replace(
+            result, latched_at_end=[("MID LEFT", stop), ("FRONT RIGHT", warning)]
+        )
+
+    monkeypatch.setattr(walk_cli, "_walk", ends_stopped)
+    js = tmp_path / "w.json"
+    assert main(["walk", "--seconds", "3", "--plot", str(tmp_path / "w.png"),
+                 "--json", str(js)]) == 1
+    out, err = capsys.readouterr()
+    assert "FAILED: ended with a STOP error latched on MID LEFT" in out
+    assert "walked" not in out.split("result")[-1]
+    said = err.strip().splitlines()[-1]
+    assert said.startswith("hexotica: walk failed: ended with a STOP error latched on MID LEFT: ")
+    assert "ERR_POS_OUT_OF_RNG" in said
+    assert "FRONT RIGHT" not in said  # a warning is no failure
+    assert json.loads(js.read_text())["failure"] == said.removeprefix("hexotica: walk failed: ")
