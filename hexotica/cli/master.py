@@ -10,6 +10,9 @@ completed: the robot did not walk).
 
 - Ctrl-C or SIGTERM: STOP_LEG is broadcast (the legs brake where they are), exit 130. The
   slaves keep serving.
+- Two slaves answering to one address (both replies heard: more replies than copies of a
+  request, :mod:`hexotica.node.duplicates`): a warning when first seen, a count in the
+  statistics (``duplicate replies: ...``, JSON ``duplicate_replies``); the run goes on.
 - A leg fault (NAK, FATAL error, a slave that stops answering, a phase that times out):
   STOP_LEG is broadcast, one line says what happened, exit 1. The slaves keep serving.
 
@@ -42,6 +45,7 @@ from hexotica.cli.options import (
 
 if TYPE_CHECKING:
     from hexotica.control.description import RobotDescription
+    from hexotica.node.duplicates import DuplicateWatch
     from hexotica.node.robot import Robot
 
 HELP = "walk the robot: drive slaves in other processes over the bus (master controller)"
@@ -156,9 +160,16 @@ async def _main(args: argparse.Namespace, desc: RobotDescription) -> int:
 
     from hexotica.devices import open_serial
     from hexotica.node.bus_master import DEFAULT_MARGIN, BusMaster
+    from hexotica.node.duplicates import DuplicateWatch
+
+    def twice(addr: int) -> None:
+        print(f"hexotica master: warning: address {addr} answered one request twice: two slaves "
+              "on the line have that address? (both execute every command to it)",
+              file=sys.stderr, flush=True)
 
     stream = open_serial(args.port, baud, rs485=args.rs485, echo=args.echo)
-    master = BusMaster(stream, baud=baud, retries=args.retries,
+    watch = DuplicateWatch(stream, on_duplicate=twice)
+    master = BusMaster(watch, baud=baud, retries=args.retries,
                        margin=DEFAULT_MARGIN if args.margin is None else args.margin,
                        turnaround=desc.turnaround_s(baud))
     robot = Robot(master, desc, rate=args.rate, quit_on_close=not args.keep_slaves)
@@ -182,7 +193,7 @@ async def _main(args: argparse.Namespace, desc: RobotDescription) -> int:
     finally:
         if with_signal:
             loop.remove_signal_handler(signal.SIGTERM)
-        _report(robot, args)
+        _report(robot, args, watch)
         await stream.close()
     return 0
 
@@ -222,7 +233,7 @@ async def _walk(robot: Robot, args: argparse.Namespace, steps: int | None) -> No
         waiting.result()
 
 
-def _report(robot: Robot, args: argparse.Namespace) -> None:
+def _report(robot: Robot, args: argparse.Namespace, watch: DuplicateWatch | None = None) -> None:
     st = robot.master_stats
     ms = [st.rtt(q) * 1e3 for q in (50, 99, 100)]
     pose = robot.odometer.pose_at(asyncio.get_running_loop().time())
@@ -237,6 +248,10 @@ def _report(robot: Robot, args: argparse.Namespace) -> None:
           f"{st.broadcasts} broadcasts")
     print(f"round trip: p50 {ms[0]:.2f} ms, p99 {ms[1]:.2f} ms, max {ms[2]:.2f} ms "
           f"(deadline {robot.master.reply_window(13) * 1e3:.2f} ms for a MOVE_LEG)")
+    twice = {} if watch is None else dict(sorted(watch.duplicates.items()))
+    if twice:
+        print("duplicate replies: " + ", ".join(f"address {a} answered {n} requests twice"
+                                                for a, n in twice.items()))
     if args.json is not None:
         data = {
             "gait": robot.gait, "steps": robot.steps, "cycles": robot.cycles,
@@ -245,6 +260,7 @@ def _report(robot: Robot, args: argparse.Namespace) -> None:
             "heading_deg": round(math.degrees(pose[3]), 4),
             "failure": None if robot.failure is None else str(robot.failure),
             "summary": st.summary(),
+            "duplicate_replies": {str(a): n for a, n in twice.items()},
             "per_slave": {str(a): vars(c) for a, c in sorted(st.per_slave.items())},
         }
         write_output(args.json, json.dumps(data, indent=2) + "\n")

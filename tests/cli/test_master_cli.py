@@ -21,6 +21,7 @@ from hexotica.control.leg_info import LegErrorLatched, LegUnreachable
 from hexotica.node.robot import Robot, RobotFailed
 from hexotica.proto import ErrorCode, Quit, Severity, StopLeg
 from tests.cli.procs import end, readline
+from tests.node.test_duplicates import Late
 from tests.rigs import BusRig, on_bus
 
 TIMEOUT = 60.0
@@ -183,9 +184,9 @@ def test_the_time_limit_holds_between_two_slow_handler_calls() -> None:
     on_bus(t)
 
 
-def _simulated_line(monkeypatch: pytest.MonkeyPatch) -> None:
-    """``--port`` opens a SimBus with the three simulated slaves; the command runs on
-    virtual time."""
+def _simulated_line(monkeypatch: pytest.MonkeyPatch, twin: bool = False) -> None:
+    """``--port`` opens a SimBus with the three simulated slaves (``twin``: and a second slave
+    at address 1 that answers 4 ms after the first); the command runs on virtual time."""
     from hexotica.cli import master
     from hexotica.devices import SimBus
     from hexotica.node.slave import simulated_slave
@@ -195,8 +196,11 @@ def _simulated_line(monkeypatch: pytest.MonkeyPatch) -> None:
         desc = description.load()
         bus = SimBus(desc.baud)
         loop = asyncio.get_running_loop()
-        for addr in (1, 2, 3):
-            node, _joints = simulated_slave(bus.attach(f"slave{addr}"), desc, addr, seed=addr)
+        links: list[object] = [bus.attach(f"slave{addr}") for addr in (1, 2, 3)]
+        if twin:
+            links.append(Late(bus.attach("twin"), 0.004))
+        for link, addr in zip(links, (1, 2, 3, 1), strict=False):
+            node, _joints = simulated_slave(link, desc, addr, seed=addr)  # type: ignore[arg-type]
             task = loop.create_task(node.serve())
             task.add_done_callback(lambda t: t.cancelled() or t.exception())
         return bus.attach("master")
@@ -215,12 +219,31 @@ def test_a_run_in_which_no_step_completed_exits_1(
     assert err.strip().splitlines()[-1] == "hexotica: no step completed in 3.0 s (--rate 0.05 Hz)"
 
 
+def test_two_slaves_at_one_address_are_a_warning_and_a_count(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    _simulated_line(monkeypatch, twin=True)
+    out_json = tmp_path / "m.json"
+    cli.main(["master", "--port", "sim", "--gait", "exercise", "--steps", "1", "--keep-slaves",
+              "--json", str(out_json)])
+    out, err = capsys.readouterr()
+    warnings = [line for line in err.splitlines() if "warning: address" in line]
+    assert warnings == ["hexotica master: warning: address 1 answered one request twice: two "
+                        "slaves on the line have that address? (both execute every command to it)"]
+    twice = json.loads(out_json.read_text())["duplicate_replies"]
+    assert set(twice) == {"1"}
+    assert twice["1"] >= 1
+    assert f"duplicate replies: address 1 answered {twice['1']} requests twice" in out
+
+
 def test_a_run_that_walks_exits_0_on_the_simulated_line(
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     _simulated_line(monkeypatch)
     assert cli.main(["master", "--port", "sim", "--steps", "2", "--keep-slaves"]) == 0
-    assert "hexotica master: 2 steps in" in capsys.readouterr().out
+    out, err = capsys.readouterr()
+    assert "hexotica master: 2 steps in" in out
+    assert "duplicate" not in out + err
 
 
 def test_no_slave_on_the_line_is_one_line_and_exit_1(
