@@ -21,6 +21,7 @@ from hexotica.control.leg_info import LegErrorLatched, LegUnreachable
 from hexotica.node.robot import Robot, RobotFailed
 from hexotica.proto import ErrorCode, Quit, Severity, StopLeg
 from tests.cli.procs import end, readline
+from tests.node.test_duplicates import Late
 from tests.rigs import BusRig, on_bus
 
 TIMEOUT = 60.0
@@ -147,13 +148,17 @@ def test_the_walk_gaits_drive_the_slaves(gait: str) -> None:
         (["--alpha", "4"], "--alpha must be within -3.1416..3.1416 rad"),
         (["--steps", "2", "--seconds", "3"], "not allowed with argument"),
         (["--gait", "canter"], "invalid choice: 'canter'"),
-        (["--retries", "-1"], "--retries must not be negative"),
+        (["--retries", "-1"], "--retries must be an integer >= 0 and <= 100, got -1"),
+        (["--retries", "1000000"], "--retries must be an integer >= 0 and <= 100, got 1000000"),
+        (["--baud", "1"], "--baud must be an integer >= 300 and <= 4000000, got 1"),
+        (["--margin", "1e9"], "--margin must be a finite number >= 0 and <= 1, got 1000000000.0"),
+        (["--rate", "1e300"], "--rate must be a finite number >= 0.01 and <= 1000, got 1e+300"),
         # NaN fails every comparison and inf never comes: --margin nan|inf used to hang
-        (["--margin", "nan"], "--margin must be a finite number >= 0, got nan"),
-        (["--margin", "inf"], "--margin must be a finite number >= 0, got inf"),
-        (["--margin", "-0.1"], "--margin must be a finite number >= 0, got -0.1"),
-        (["--rate", "inf"], "--rate must be a finite number > 0, got inf"),
-        (["--rate", "nan"], "--rate must be a finite number > 0, got nan"),
+        (["--margin", "nan"], "--margin must be a finite number >= 0 and <= 1, got nan"),
+        (["--margin", "inf"], "--margin must be a finite number >= 0 and <= 1, got inf"),
+        (["--margin", "-0.1"], "--margin must be a finite number >= 0 and <= 1, got -0.1"),
+        (["--rate", "inf"], "--rate must be a finite number >= 0.01 and <= 1000, got inf"),
+        (["--rate", "nan"], "--rate must be a finite number >= 0.01 and <= 1000, got nan"),
         (["--seconds", "inf"], "--seconds must be a finite number > 0, got inf"),
         (["--seconds", "nan"], "--seconds must be a finite number > 0, got nan"),
         (["--alpha", "nan"], "--alpha must be within -3.1416..3.1416 rad, got nan"),
@@ -166,6 +171,79 @@ def test_bad_command_lines_exit_2_saying_what_is_wrong(
         cli.main(["master", "--port", "loop://", *argv])
     assert exc.value.code == 2
     assert message in capsys.readouterr().err
+
+
+def test_the_time_limit_holds_between_two_slow_handler_calls() -> None:
+    async def t(rig: BusRig) -> None:
+        async with _robot(rig, rate=0.05) as robot:  # one handler call every 20 s
+            await robot.walk("tripod", speed=50)
+            await robot.wait(seconds=3.0)
+            assert robot.steps == 0
+            assert robot.now == pytest.approx(3.0, abs=0.5)  # virtual time, not 20 s
+
+    on_bus(t)
+
+
+def _simulated_line(monkeypatch: pytest.MonkeyPatch, twin: bool = False) -> None:
+    """``--port`` opens a SimBus with the three simulated slaves (``twin``: and a second slave
+    at address 1 that answers 4 ms after the first); the command runs on virtual time."""
+    from hexotica.cli import master
+    from hexotica.devices import SimBus
+    from hexotica.node.slave import simulated_slave
+    from hexotica.runtime import run_virtual
+
+    def open_line(*_: object, **__: object) -> object:
+        desc = description.load()
+        bus = SimBus(desc.baud)
+        loop = asyncio.get_running_loop()
+        links: list[object] = [bus.attach(f"slave{addr}") for addr in (1, 2, 3)]
+        if twin:
+            links.append(Late(bus.attach("twin"), 0.004))
+        for link, addr in zip(links, (1, 2, 3, 1), strict=False):
+            node, _joints = simulated_slave(link, desc, addr, seed=addr)  # type: ignore[arg-type]
+            task = loop.create_task(node.serve())
+            task.add_done_callback(lambda t: t.cancelled() or t.exception())
+        return bus.attach("master")
+
+    monkeypatch.setattr("hexotica.devices.open_serial", open_line)
+    monkeypatch.setattr(master, "run_on_loop", lambda _loop, main: run_virtual(main))
+
+
+def test_a_run_in_which_no_step_completed_exits_1(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    _simulated_line(monkeypatch)
+    argv = ["master", "--port", "sim", "--seconds", "3", "--rate", "0.05", "--keep-slaves"]
+    assert cli.main(argv) == 1
+    err = capsys.readouterr().err
+    assert err.strip().splitlines()[-1] == "hexotica: no step completed in 3.0 s (--rate 0.05 Hz)"
+
+
+def test_two_slaves_at_one_address_are_a_warning_and_a_count(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    _simulated_line(monkeypatch, twin=True)
+    out_json = tmp_path / "m.json"
+    cli.main(["master", "--port", "sim", "--gait", "exercise", "--steps", "1", "--keep-slaves",
+              "--json", str(out_json)])
+    out, err = capsys.readouterr()
+    warnings = [line for line in err.splitlines() if "warning: address" in line]
+    assert warnings == ["hexotica master: warning: address 1 answered one request twice: two "
+                        "slaves on the line have that address? (both execute every command to it)"]
+    twice = json.loads(out_json.read_text())["duplicate_replies"]
+    assert set(twice) == {"1"}
+    assert twice["1"] >= 1
+    assert f"duplicate replies: address 1 answered {twice['1']} requests twice" in out
+
+
+def test_a_run_that_walks_exits_0_on_the_simulated_line(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    _simulated_line(monkeypatch)
+    assert cli.main(["master", "--port", "sim", "--steps", "2", "--keep-slaves"]) == 0
+    out, err = capsys.readouterr()
+    assert "hexotica master: 2 steps in" in out
+    assert "duplicate" not in out + err
 
 
 def test_no_slave_on_the_line_is_one_line_and_exit_1(
