@@ -5,10 +5,14 @@ A thin command over :class:`hexotica.Robot` (:meth:`~hexotica.Robot.connect`): i
 its status (a slave that does not answer ends the run there, exit 1), then walks the gait
 (``--gait``, at ``--speed`` in direction ``--alpha``, turning at ``--turn``) until ``--steps``
 steps are done or ``--seconds`` have passed. Then it broadcasts QUIT (unless ``--keep-slaves``)
-and prints the walk's figures and the transaction statistics; exit 0.
+and prints the walk's figures and the transaction statistics; exit 0 (exit 1 when no step
+completed: the robot did not walk).
 
 - Ctrl-C or SIGTERM: STOP_LEG is broadcast (the legs brake where they are), exit 130. The
   slaves keep serving.
+- Two slaves answering to one address (both replies heard: more replies than copies of a
+  request, :mod:`hexotica.node.duplicates`): a warning when first seen, a count in the
+  statistics (``duplicate replies: ...``, JSON ``duplicate_replies``); the run goes on.
 - A leg fault (NAK, FATAL error, a slave that stops answering, a phase that times out):
   STOP_LEG is broadcast, one line says what happened, exit 1. The slaves keep serving.
 
@@ -29,6 +33,10 @@ from typing import TYPE_CHECKING
 
 from hexotica.cli import UsageError
 from hexotica.cli.options import (
+    BAUD,
+    MARGIN_S,
+    RATE_HZ,
+    RETRIES,
     add_loop_option,
     check_output,
     real,
@@ -39,6 +47,7 @@ from hexotica.proto import ALPHA_MAX
 
 if TYPE_CHECKING:
     from hexotica.control.description import RobotDescription
+    from hexotica.node.duplicates import DuplicateWatch
     from hexotica.node.robot import Robot
 
 HELP = "walk the robot: drive slaves in other processes over the bus (master controller)"
@@ -118,14 +127,14 @@ def _check(args: argparse.Namespace) -> None:
         raise UsageError("--turn needs a walking gait; the exercise does not walk")
     if not abs(args.alpha) <= ALPHA_MAX:
         raise UsageError(f"--alpha must be within -{ALPHA_MAX}..{ALPHA_MAX} rad, got {args.alpha}")
-    if not (math.isfinite(args.rate) and args.rate > 0):
-        raise UsageError(f"--rate must be a finite number > 0, got {args.rate}")
-    if args.baud is not None and args.baud <= 0:
-        raise UsageError(f"--baud must be positive, got {args.baud}")
-    if args.margin is not None and not (math.isfinite(args.margin) and args.margin >= 0):
-        raise UsageError(f"--margin must be a finite number >= 0, got {args.margin}")
-    if args.retries < 0:
-        raise UsageError(f"--retries must not be negative, got {args.retries}")
+    if not RATE_HZ.holds(args.rate):
+        raise UsageError(f"--rate must be {RATE_HZ}, got {args.rate}")
+    if args.baud is not None and not BAUD.holds(args.baud):
+        raise UsageError(f"--baud must be {BAUD}, got {args.baud}")
+    if args.margin is not None and not MARGIN_S.holds(args.margin):
+        raise UsageError(f"--margin must be {MARGIN_S}, got {args.margin}")
+    if not RETRIES.holds(args.retries):
+        raise UsageError(f"--retries must be {RETRIES}, got {args.retries}")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -157,9 +166,16 @@ async def _main(args: argparse.Namespace, desc: RobotDescription) -> int:
 
     from hexotica.devices import open_serial
     from hexotica.node.bus_master import DEFAULT_MARGIN, BusMaster
+    from hexotica.node.duplicates import DuplicateWatch
+
+    def twice(addr: int) -> None:
+        print(f"hexotica master: warning: address {addr} answered one request twice: two slaves "
+              "on the line have that address? (both execute every command to it)",
+              file=sys.stderr, flush=True)
 
     stream = open_serial(args.port, baud, rs485=args.rs485, echo=args.echo)
-    master = BusMaster(stream, baud=baud, retries=args.retries,
+    watch = DuplicateWatch(stream, on_duplicate=twice)
+    master = BusMaster(watch, baud=baud, retries=args.retries,
                        margin=DEFAULT_MARGIN if args.margin is None else args.margin,
                        turnaround=desc.turnaround_s(baud),
                        give_up=desc.give_up if args.give_up is None else args.give_up)
@@ -172,6 +188,11 @@ async def _main(args: argparse.Namespace, desc: RobotDescription) -> int:
             await _walk(robot, args, steps)
             print(f"hexotica master: {robot.steps} steps in {robot.now:.1f} s"
                   + ("; slaves left running" if args.keep_slaves else "; QUIT sent"))
+            steps_done, took = robot.steps, robot.now
+        if steps_done == 0:  # nothing failed, yet the robot did not walk: not a success
+            print(f"hexotica: no step completed in {took:.1f} s (--rate {args.rate:g} Hz)",
+                  file=sys.stderr)
+            return 1
     except asyncio.CancelledError:
         if terminated:
             raise KeyboardInterrupt from None  # exit 130, as for Ctrl-C
@@ -179,7 +200,7 @@ async def _main(args: argparse.Namespace, desc: RobotDescription) -> int:
     finally:
         if with_signal:
             loop.remove_signal_handler(signal.SIGTERM)
-        _report(robot, args)
+        _report(robot, args, watch)
         await stream.close()
     return 0
 
@@ -219,7 +240,7 @@ async def _walk(robot: Robot, args: argparse.Namespace, steps: int | None) -> No
         waiting.result()
 
 
-def _report(robot: Robot, args: argparse.Namespace) -> None:
+def _report(robot: Robot, args: argparse.Namespace, watch: DuplicateWatch | None = None) -> None:
     st = robot.master_stats
     ms = [st.rtt(q) * 1e3 for q in (50, 99, 100)]
     pose = robot.odometer.pose_at(asyncio.get_running_loop().time())
@@ -234,6 +255,10 @@ def _report(robot: Robot, args: argparse.Namespace) -> None:
           f"{st.broadcasts} broadcasts")
     print(f"round trip: p50 {ms[0]:.2f} ms, p99 {ms[1]:.2f} ms, max {ms[2]:.2f} ms "
           f"(deadline {robot.master.reply_window(13) * 1e3:.2f} ms for a MOVE_LEG)")
+    twice = {} if watch is None else dict(sorted(watch.duplicates.items()))
+    if twice:
+        print("duplicate replies: " + ", ".join(f"address {a} answered {n} requests twice"
+                                                for a, n in twice.items()))
     if args.json is not None:
         data = {
             "gait": robot.gait, "steps": robot.steps, "cycles": robot.cycles,
@@ -242,6 +267,7 @@ def _report(robot: Robot, args: argparse.Namespace) -> None:
             "heading_deg": round(math.degrees(pose[3]), 4),
             "failure": None if robot.failure is None else str(robot.failure),
             "summary": st.summary(),
+            "duplicate_replies": {str(a): n for a, n in twice.items()},
             "per_slave": {str(a): vars(c) for a, c in sorted(st.per_slave.items())},
         }
         write_output(args.json, json.dumps(data, indent=2) + "\n")

@@ -8,8 +8,9 @@ end it prints a summary, writes the picture (``--plot``, default ``walk.png``) a
 ``--json``, the summary as JSON. Same ``--seed``, same walk.
 
 Exit status: 0 when the walk completed; 1 when it failed (a phase timed out, a leg fault, a slave
-unreachable, also while setting up: the summary says which, and the picture is still written)
-or when no step completed ("no step completed in S s"); 2 for bad options.
+unreachable, also while setting up: the summary says which, and the picture is still written),
+when no step completed ("no step completed in S s"), or when a leg ends the walk with a STOP
+error still latched ("ended with a STOP error latched on LEG: ..."); 2 for bad options.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from hexotica.cli import UsageError
-from hexotica.cli.options import check_output, real, write_output
+from hexotica.cli.options import check_output, check_plot, real, write_output
 from hexotica.proto import ALPHA_MAX
 
 if TYPE_CHECKING:
@@ -69,6 +70,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="seconds a slave may stay silent before the master gives it up "
                         "(default: the robot description's bus.give_up, 0.5; 0: after one "
                         "request's 4 attempts)")
+    parser.add_argument("--joint-fault", action="append", default=[], metavar="LEG:JOINT:FAULT@S",
+                        help="break a simulated joint during the walk, e.g. "
+                        "'MID LEFT:tibia:dead_motor@5' (faults: blocked, pot_disconnected, "
+                        "dead_motor, runaway); repeatable")
     parser.add_argument("--plot", type=Path, default=Path("walk.png"), metavar="FILE",
                         help="the picture to write (default: walk.png)")
     parser.add_argument("--json", type=Path, metavar="FILE", help="write the summary as JSON")
@@ -93,11 +98,27 @@ def _config(args: argparse.Namespace) -> WalkConfig:
         faults = BusFaults.parse(args.faults)
     except ValueError as exc:
         raise UsageError(f"--faults: {exc}") from None
-    check_output(args.plot, "--plot")
+    from hexotica.node.simulation import JointFaultAt
+
+    names = {f"{m} {side}" for m in ("FRONT", "MID", "REAR") for side in ("RIGHT", "LEFT")}
+    joint_faults = []
+    for text in args.joint_fault:
+        try:
+            jf = JointFaultAt.parse(text)
+        except ValueError as exc:
+            raise UsageError(f"--joint-fault {exc}") from None
+        if jf.leg not in names:
+            raise UsageError(f"--joint-fault {text!r}: no leg {jf.leg!r}; one of "
+                             f"{', '.join(sorted(names))}")
+        if jf.at > args.seconds:
+            raise UsageError(f"--joint-fault {text!r}: at {jf.at:g} s, after the walk's "
+                             f"{args.seconds:g} s")
+        joint_faults.append(jf)
+    check_plot(args.plot, "--plot")
     check_output(args.json, "--json")
     return WalkConfig(gait=args.gait, seconds=args.seconds, alpha=args.alpha, speed=args.speed,
                       seed=args.seed, faults=faults, turn=args.turn,
-                      give_up=args.give_up)
+                      joint_faults=tuple(joint_faults), give_up=args.give_up)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -117,14 +138,37 @@ def run(args: argparse.Namespace) -> int:
 
         write_output(args.plot, lambda path: write_plot(result, path))
         console.print(f"picture: {args.plot}")
+    failure = verdict(result)
     if args.json is not None:
-        doc = {**result.summary(), "wall_seconds": round(result.wall_seconds, 3)}
+        doc = {**result.summary(), "wall_seconds": round(result.wall_seconds, 3),
+               "failure": failure}
         write_output(args.json, json.dumps(doc, indent=2) + "\n")
         console.print(f"summary: {args.json}")
-    if result.failure is not None:
-        print(f"hexotica: walk failed: {result.failure}", file=sys.stderr)
+    if failure is not None:
+        print(f"hexotica: walk failed: {failure}", file=sys.stderr)
         return 1
     return 0
+
+
+def verdict(result: WalkResult) -> str | None:
+    """Why the walk failed, or None.
+
+    The simulation's failure; else the legs that end the walk stopped by a STOP error still
+    latched (the gait had not resumed them): the robot did not end walking, whatever distance
+    it covered. A leg the robot took out of service (``legs_lost``: it walked on without it)
+    and a FATAL error are the simulation's to judge.
+    """
+    if result.failure is not None:
+        return result.failure
+    from hexotica.control.latch import display
+    from hexotica.proto import Severity
+
+    lost = {name for _, name, _ in result.legs_lost}
+    stopped = [f"{name}: {display(rec)}" for name, rec in result.latched_at_end
+               if rec.severity == Severity.STOP and name not in lost]
+    if stopped:
+        return "ended with a STOP error latched on " + "; ".join(stopped)
+    return None
 
 
 def _walk(desc: RobotDescription, cfg: WalkConfig, *, realtime: bool) -> WalkResult:
@@ -208,11 +252,16 @@ def print_summary(result: WalkResult, console: object, *, realtime: bool = False
         table.add_row("errors latched", f"[red]{len(errors)}: {text}{more}")
     else:
         table.add_row("errors latched", "none")
+    if result.legs_lost:
+        table.add_row("legs lost", "; ".join(f"{t:.2f} s {name}: {why}"
+                                             for t, name, why in result.legs_lost)
+                      + f"; walked on in {result.gait.name}")
     table.add_row("recoveries", f"{s['recoveries']} moves re-sent by chk_pos, "
                                 f"{s['stop_errors_resumed']} STOP errors resumed, "
                                 f"{s['warnings_heard']} warnings heard")
-    if result.failure is not None:
-        table.add_row("result", f"[red]FAILED: {result.failure}")
+    failure = verdict(result)
+    if failure is not None:
+        table.add_row("result", f"[red]FAILED: {failure}")
     else:
         table.add_row("result", "walked")
     console.print(table)

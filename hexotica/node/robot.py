@@ -41,7 +41,7 @@ import contextlib
 import enum
 import math
 import random
-from collections.abc import AsyncIterator, Sequence
+from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
 from types import TracebackType
@@ -49,10 +49,18 @@ from typing import TYPE_CHECKING, Generic, TypeVar
 
 from hexotica.control import body, description
 from hexotica.control.description import RobotDescription
-from hexotica.control.gait import GaitBase, LegTrack, Paths
-from hexotica.control.gaits import WALKING_GAITS, gait_spec, make_gait
-from hexotica.control.leg_info import LegInfo, RemoteLegs, survey
+from hexotica.control.gait import RAISED_AHEAD, GaitBase, LegTrack, Paths, StepTimeout
+from hexotica.control.gaits import GAITS, WALKING_GAITS, gait_spec, make_gait
+from hexotica.control.leg_info import (
+    LegErrorLatched,
+    LegFault,
+    LegInfo,
+    RemoteLegs,
+    survey,
+)
 from hexotica.control.odometry import Odometer
+from hexotica.control.stability import wave_order
+from hexotica.control.wave import Wave
 from hexotica.devices import BusFaults, SimBus
 from hexotica.errors import HexoticaError
 from hexotica.node.bus_master import BusMaster, MasterStats
@@ -85,6 +93,9 @@ MAX_FOOT_SPEED = 0.255  # m/s
 STOP_COPIES = 2
 #: how long closing waits for the gait step under way before cancelling it (s)
 STEP_GRACE = 2.0
+#: the least static stability margin (m, in the nominal model of
+#: :func:`~hexotica.control.stability.wave_order`) a gait without some legs must keep
+MIN_MARGIN = 0.003
 
 
 class RobotFailed(HexoticaError):
@@ -193,8 +204,16 @@ class Robot:
         self._stopped: asyncio.Event | None = None  # set when a drain for stop() is done
         self._command = Twist()
         self._speed = 0.0  # the gait's stance speed, mm/s
-        self._steps_before = 0  # steps of the gaits before this one
+        self._steps_before = 0  # steps and cycles of the gaits before this one
+        self._cycles_before = 0
+        #: what failed the robot (the error itself: a StepTimeout, a LegFault...), and why in
+        #: words (the error's own text, or more)
         self.failure: HexoticaError | None = None
+        self.failure_text = ""
+        #: legs taken out of service: (time since start, leg name, why)
+        self.legs_lost: list[tuple[float, str, str]] = []
+        self._order: list[int] | None = None  # the wave order while legs are out
+        self._to_lift: list[int] = []  # legs taken out, to lift once the others stand
         self.rate = rate
         self._task = FixedRateTask(self._tick, rate, name="robot gait")
         self._ticking: asyncio.Task[None] | None = None
@@ -341,6 +360,9 @@ class Robot:
             return
         if not spec.walks and self.walking:
             raise ValueError(f"{name} is not a walk: stop the robot first")
+        if self._order is not None and name != "wave":
+            raise ValueError(f"with {len(self.legs_lost)} leg(s) out of service only the wave "
+                             f"walks; not {name}")
         if self._mode is _Mode.WALKING or self._mode is _Mode.DRAINING:
             self._next_gait = name
             self._mode = _Mode.DRAINING
@@ -361,6 +383,61 @@ class Robot:
             self._check_alive()
         else:
             await self.remote.stop_all()
+
+    async def disable_leg(self, name: str) -> None:
+        """Take leg ``name`` (e.g. ``"MID LEFT"``) out of service: lift it clear of the ground
+        (where its joints still allow it) and walk on in a wave over the others, in the order
+        that keeps the body statically stable. ValueError if no such leg; the robot fails
+        (:class:`RobotFailed`) if no stable gait is left without it."""
+        if name not in self.names:
+            raise ValueError(f"no leg {name!r}; one of {', '.join(self.names)}")
+        self._check_alive()
+        await self._take_out([self.names.index(name)], "taken out of service")
+        self._check_alive()
+
+    async def _take_out(self, legs: list[int], why: str,
+                        error: HexoticaError | None = None) -> None:
+        tracks = self._gait.tracks
+        if self._gait.name in GAITS and not GAITS[self._gait.name].walks:
+            # a bring-up routine on a stand: nothing to walk on with
+            await self._fail(error or RobotFailed(why))
+            return
+        out = {t.index for t in tracks if not t.enabled} | set(legs)
+        keep = [i for i in range(len(tracks)) if i not in out]
+        order, margin = wave_order(self.centres, keep, self.stroke)
+        lost = ", ".join(self.names[i] for i in sorted(out))
+        if margin < MIN_MARGIN:
+            text = (f"{why}; no statically stable gait is left without {lost} "
+                    f"(best margin {margin * 100:.1f} cm): stopped")
+            await self._fail(error or RobotFailed(text), text)
+            return
+        for i in sorted(set(legs)):
+            if not tracks[i].enabled:
+                continue
+            tracks[i].enabled = False
+            self.legs_lost.append((self.now, self.names[i], why))
+            self._to_lift.append(i)
+        self._order = order
+        if self._mode is _Mode.WALKING or self._mode is _Mode.DRAINING:
+            # lifted once every other foot is down (now it may be holding the body up)
+            self._next_gait = "wave"
+            self._mode = _Mode.DRAINING
+        else:
+            await self._lift()
+            self._replace_gait("wave")
+
+    async def _lift(self) -> None:
+        """Send the legs taken out clear of the ground (a dead leg may refuse: it is left)."""
+        while self._to_lift:
+            i = self._to_lift.pop(0)
+            with contextlib.suppress(LegFault):
+                await self.remote[i].move(RAISED_AHEAD, max(self._gait.air_speed, 60))
+
+    def _index_of(self, slave: int, leg: int) -> int:
+        for i, info in enumerate(self.remote):
+            if info.slave_num == slave and info.leg_num == leg:
+                return i
+        raise ValueError(f"no leg {leg} on slave {slave}")
 
     async def halt(self) -> None:
         """Stop driving the gait at once, without bringing the feet down first, and brake
@@ -421,9 +498,8 @@ class Robot:
 
     @property
     def cycles(self) -> int:
-        return self._gait.cycles + self._cycles_before
-
-    _cycles_before = 0
+        """Full gait cycles completed, over every gait walked."""
+        return self._cycles_before + self._gait.cycles
 
     @property
     def odometry(self) -> Pose:
@@ -478,10 +554,18 @@ class Robot:
 
     async def _tick(self) -> None:
         try:
-            if self._mode is _Mode.WALKING:
-                await self._gait.step()
-            elif self._mode is _Mode.DRAINING and await self._gait.drain_step():
-                await self._drained()
+            try:
+                if self._mode is _Mode.WALKING:
+                    await self._gait.step()
+                elif self._mode is _Mode.DRAINING and await self._gait.drain_step():
+                    await self._drained()
+            except StepTimeout as exc:
+                late = [self.names.index(name) for name, _, _ in exc.late]
+                await self._take_out(late, str(exc), exc)
+            except LegErrorLatched as exc:
+                if exc.severity is not Severity.FATAL:
+                    raise
+                await self._take_out([self._index_of(exc.slave, exc.leg or 0)], str(exc), exc)
         except HexoticaError as exc:
             await self._fail(exc)
         if self._telemetry:
@@ -490,11 +574,12 @@ class Robot:
         event.set()
 
     async def _drained(self) -> None:
+        await self._lift()
         if self._next_gait is not None:
             old = self._gait
             self._replace_gait(self._next_gait)
             self._gait.adopt(old.tracks)
-            self._gait.set_speed(self._speed or gait_spec(self._gait.name).default_speed)
+            self._set_gait_speed()
             self._next_gait = None
             self._mode = _Mode.WALKING
             return
@@ -506,7 +591,15 @@ class Robot:
 
     def _replace_gait(self, name: str) -> None:
         old = self._gait
-        new = make_gait(name, list(self.remote), paths=self.paths)
+        if self._order is not None:
+            if name != "wave":
+                raise ValueError(f"with {len(self.legs_lost)} leg(s) out of service only the "
+                                 f"wave walks; not {name}")
+            new: GaitBase = Wave(list(self.remote), paths=self.paths,
+                                 order=[(self.ids[i].module, self.ids[i].side)
+                                        for i in self._order])
+        else:
+            new = make_gait(name, list(self.remote), paths=self.paths)
         for mine, theirs in zip(new.tracks, old.tracks, strict=True):
             mine.take_state(theirs)
         new.log = old.log
@@ -515,8 +608,9 @@ class Robot:
         self._cycles_before += old.cycles
         self._gait = new
 
-    async def _fail(self, exc: HexoticaError) -> None:
+    async def _fail(self, exc: HexoticaError, text: str | None = None) -> None:
         self.failure = exc
+        self.failure_text = str(exc) if text is None else text
         self._mode = _Mode.FAILED
         self._task.stop()
         await asyncio.shield(self._brake(quit=False))
@@ -530,6 +624,7 @@ class Robot:
         if exc is not None:  # a bug, not a leg fault: the robot is no longer driven
             self.failure = RobotFailed(f"the gait task died: {exc!r}")
             self.failure.__cause__ = exc
+            self.failure_text = str(self.failure)
             self._mode = _Mode.FAILED
             self._tick_event.set()
 
@@ -538,13 +633,14 @@ class Robot:
         brakes every leg and :meth:`wait` raises."""
         if self.failure is None:
             self.failure = RobotFailed(reason)
+            self.failure_text = reason
             self._mode = _Mode.FAILED
             self._task.stop()
             self._tick_event.set()
 
     def _check_alive(self) -> None:
         if self.failure is not None:
-            raise RobotFailed(f"robot failed: {self.failure}") from self.failure
+            raise RobotFailed(f"robot failed: {self.failure_text}") from self.failure
 
     async def _command_twist(self, twist: Twist, gait: str) -> None:
         self._check_alive()
@@ -556,17 +652,19 @@ class Robot:
                 self._replace_gait(gait)
         elif gait != (self._next_gait or self._gait.name):
             await self.change_gait(gait)
-        for gaits_track in self._tracks_to_command():
-            gaits_track.alpha = alphas[gaits_track.index]
-            gaits_track.scale = scales[gaits_track.index]
-        self._gait.set_speed(self._speed)
+        for track in self._gait.tracks:
+            track.alpha, track.scale = alphas[track.index], scales[track.index]
+        self._set_gait_speed()
         if self._mode is _Mode.STANDING:
             self._mode = _Mode.WALKING
         elif self._mode is _Mode.DRAINING and self._next_gait is None:
             self._next_gait = self._gait.name  # a stop under way: walk on instead
 
-    def _tracks_to_command(self) -> Sequence[LegTrack]:
-        return self._gait.tracks
+    def _set_gait_speed(self) -> None:
+        """The commanded speed, as far as the gait's swing can keep up with it (a gait whose
+        swing would pass 255 mm/s walks at the fastest speed it can)."""
+        speed = self._speed or gait_spec(self._gait.name.split(" ")[0]).default_speed
+        self._gait.set_speed(min(speed, self._gait.max_speed))
 
     def leg_commands(self, twist: Twist) -> tuple[list[float], list[float], float]:
         """Per leg, the direction of travel (rad) and stance-speed scale for body velocity

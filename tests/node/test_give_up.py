@@ -20,7 +20,8 @@ from hexotica.proto import (
     encode,
 )
 from hexotica.runtime import run_virtual
-from tests.node.master_rig import Rig, on_bus
+from tests.rigs import BusRig as Rig
+from tests.rigs import on_bus
 
 EPS = 1e-9
 WINDOW = 0.5
