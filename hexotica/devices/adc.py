@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-from hexotica.devices.backend import Backend
+from hexotica.devices.backend import Backend, direct_reader
 
 #: the largest count an 8-bit converter returns
 ADC_MAX = 255
@@ -32,22 +32,25 @@ class Adc:
         self.k = k
         self.offset = offset
         backend.adc_reset(cs)
+        # the backend's fast reader for this channel if it offers one (see backend.py)
+        self._read = direct_reader(backend, cs, device)
 
     def read_count(self) -> int:
         """The raw conversion, 0..255."""
-        return self.backend.adc_read(self.cs, self.device)
+        return self._read()
 
     def read_value(self) -> float:
         """One conversion in the caller's units (seed ``adc_read_value``)."""
-        return self.read_count() * self.k + self.offset
+        return self._read() * self.k + self.offset
 
     def read_smooth(self, n: int) -> float:
         """The mean of ``n`` conversions (seed ``adc_read_smooth``: a box-car low-pass filter)."""
         if n < 1:
             raise ValueError(f"read_smooth needs at least one sample, got {n}")
         total = 0
+        read = self._read
         for _ in range(n):
-            total += self.read_count()
+            total += read()
         return total / n * self.k + self.offset
 
     def to_count(self, value: float) -> int:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from hexotica.devices.backend import Backend
+from hexotica.devices.backend import Backend, direct_writer
 
 #: the largest motor command word
 WORD_MAX = 255
@@ -43,6 +43,13 @@ class Motor:
         self.device = device
         self.k = k
         self.offset = offset
+        # the backend's fast writer for this motor if it offers one (see backend.py)
+        self._write = direct_writer(backend, cs, device)
+        # every command this motor can give, made once (set_speed runs at 1 kHz per joint)
+        self._commands = [MotorCommand(w, False) for w in range(WORD_MAX + 1)]
+        self._high = MotorCommand(WORD_MAX, True)
+        self._low = MotorCommand(0, True)
+        self._nan = MotorCommand(offset, True)
         #: the last command written (the zero word, brake off, until the first one)
         self.last = MotorCommand(offset, False)
         self.braked = False
@@ -55,15 +62,14 @@ class Motor:
     def word_for(self, speed: float) -> MotorCommand:
         """The word for ``speed`` without writing it. NaN gives the zero word, limited."""
         if math.isnan(speed):
-            return MotorCommand(self.offset, True)
+            return self._nan
         raw = self.k * speed + self.offset
         if raw > WORD_MAX:
-            return MotorCommand(WORD_MAX, True)
+            return self._high
         if raw < 0:
-            return MotorCommand(0, True)
-        word = round(raw)
+            return self._low
         # round() can only carry raw up to the rails, never past them, so no clamp here.
-        return MotorCommand(word, False)
+        return self._commands[round(raw)]
 
     def set_speed(self, speed: float) -> MotorCommand:
         """Write the word for ``speed`` and release the brake (seed ``motor_set_speed``).
@@ -71,7 +77,7 @@ class Motor:
         The word goes out before the brake is released, so the driver never runs on a stale word.
         """
         cmd = self.word_for(speed)
-        self.backend.motor_write(self.cs, self.device, cmd.word)
+        self._write(cmd.word)
         if self.braked:
             self.backend.motor_brake(self.cs, self.device, False)
             self.braked = False
@@ -87,4 +93,4 @@ class Motor:
         self.backend.motor_brake(self.cs, self.device, True)
         self.braked = True
         self.backend.motor_write(self.cs, self.device, self.offset)
-        self.last = MotorCommand(self.offset, False)
+        self.last = self._commands[self.offset]

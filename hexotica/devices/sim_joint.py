@@ -36,7 +36,7 @@ import random
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from hexotica.devices.adc import count_for
+from hexotica.devices.adc import ADC_MAX
 
 
 class JointFault(enum.Flag):
@@ -108,7 +108,16 @@ class JointParams:
 
 
 class SimJoint:
-    """One simulated joint, integrated lazily up to ``clock()`` (see the module docstring)."""
+    """One simulated joint, integrated lazily up to ``clock()`` (see the module docstring).
+
+    The hot path (:meth:`pot_count`, :meth:`command`, :meth:`advance`) keeps to plain floats
+    and booleans: the fault flags are mirrored into four booleans when they change, the target
+    speed of each of the 256 words is computed once, and the pot's Gaussian noise is drawn
+    inline with :meth:`random.Random.gauss`'s own algorithm (Box-Muller, its second value
+    kept for the next call), so the numbers are those of
+    :class:`~hexotica.devices.sim_joint_reference.ReferenceJoint` to the bit, given a
+    ``rng`` that only this joint draws from.
+    """
 
     def __init__(self, params: JointParams, rng: random.Random,
                  clock: Callable[[], float]) -> None:
@@ -121,9 +130,25 @@ class SimJoint:
         self._word = params.zero_word
         self._brake = False
         self._faults = JointFault.NONE
+        # the fault flags as booleans (enum.Flag membership costs about a microsecond a test)
+        self._blocked = False
+        self._pot_open = False
+        self._no_drive = False  # DEAD_MOTOR or RUNAWAY: the brake line does nothing
+        self._runaway = False
         self._target = 0.0
+        self._tau = params.time_constant
+        self._brake_tau = params.brake_time_constant
+        self._lo = params.min_angle
+        self._hi = params.max_angle
+        self._dt = params.dt
+        self._pot_k = params.pot_k
+        self._pot_offset = params.pot_offset
+        self._sigma = params.pot_noise_counts
+        self._gauss_next: float | None = None
         self._decay_run = math.exp(-params.dt / params.time_constant)
         self._decay_brake = math.exp(-params.dt / params.brake_time_constant)
+        #: the steady speed each word 0..255 asks for (no fault, no brake)
+        self._word_speed = [self._speed_for_word(w) for w in range(256)]
 
     # -- what the world sees -------------------------------------------------------------
 
@@ -155,13 +180,30 @@ class SimJoint:
     def pot_count(self) -> int:
         """One ADC conversion of the pot, 0..255."""
         self.advance()
-        p = self.params
-        if JointFault.POT_DISCONNECTED in self._faults:
+        if self._pot_open:
             return 0
         angle = self._angle
-        if p.pot_noise_counts > 0:
-            angle += self._rng.gauss(0.0, p.pot_noise_counts) * p.pot_k
-        return count_for(angle, p.pot_k, p.pot_offset)
+        sigma = self._sigma
+        if sigma > 0:
+            # random.Random.gauss(0.0, sigma), inline: the same two draws, the same arithmetic
+            z = self._gauss_next
+            self._gauss_next = None
+            if z is None:
+                draw = self._rng.random
+                x2pi = draw() * math.tau
+                g2rad = math.sqrt(-2.0 * math.log(1.0 - draw()))
+                z = math.cos(x2pi) * g2rad
+                self._gauss_next = math.sin(x2pi) * g2rad
+            angle += (0.0 + z * sigma) * self._pot_k
+        # adc.count_for, inline
+        raw = (angle - self._pot_offset) / self._pot_k
+        if raw != raw:  # NaN reads as the 0 rail
+            return 0
+        if raw >= ADC_MAX:
+            return ADC_MAX
+        if raw <= 0:
+            return 0
+        return round(raw)
 
     # -- inputs --------------------------------------------------------------------------
 
@@ -169,7 +211,12 @@ class SimJoint:
         """Latch a motor word (0..255); it acts from now on."""
         self.advance()
         self._word = word
-        self._retarget()
+        if self._runaway or self._no_drive or self._brake:
+            self._retarget()
+        elif 0 <= word <= 255:
+            self._target = self._word_speed[word]
+        else:
+            self._target = self._speed_for_word(word)
 
     def set_brake(self, on: bool) -> None:
         self.advance()
@@ -179,7 +226,7 @@ class SimJoint:
     def inject(self, fault: JointFault) -> None:
         """Add ``fault`` (one or several flags) from now on."""
         self.advance()
-        self._faults |= fault
+        self._set_faults(self._faults | fault)
         if JointFault.BLOCKED in fault:
             self._velocity = 0.0
         self._retarget()
@@ -187,28 +234,37 @@ class SimJoint:
     def clear(self, fault: JointFault | None = None) -> None:
         """Remove ``fault``, or every fault when None."""
         self.advance()
-        self._faults = JointFault.NONE if fault is None else self._faults & ~fault
+        self._set_faults(JointFault.NONE if fault is None else self._faults & ~fault)
         self._retarget()
 
     def set_angle(self, angle: float) -> None:
         """Move the joint by hand (tests, resets); velocity becomes zero."""
         self.advance()
-        p = self.params
-        self._angle = min(max(angle, p.min_angle), p.max_angle)
+        self._angle = min(max(angle, self._lo), self._hi)
         self._velocity = 0.0
 
     # -- integration ---------------------------------------------------------------------
 
-    def _retarget(self) -> None:
+    def _set_faults(self, faults: JointFault) -> None:
+        self._faults = faults
+        self._blocked = JointFault.BLOCKED in faults
+        self._pot_open = JointFault.POT_DISCONNECTED in faults
+        self._runaway = JointFault.RUNAWAY in faults
+        self._no_drive = self._runaway or JointFault.DEAD_MOTOR in faults
+
+    def _speed_for_word(self, word: int) -> float:
         p = self.params
-        f = self._faults
-        if JointFault.RUNAWAY in f:
+        duty = (word - p.zero_word) / p.full_scale_words
+        return p.steady_speed(max(-1.0, min(1.0, duty)))
+
+    def _retarget(self) -> None:
+        if self._runaway:
+            p = self.params
             self._target = p.steady_speed(p.runaway_duty)
-        elif JointFault.DEAD_MOTOR in f or self._brake:
+        elif self._no_drive or self._brake:
             self._target = 0.0
         else:
-            duty = (self._word - p.zero_word) / p.full_scale_words
-            self._target = p.steady_speed(max(-1.0, min(1.0, duty)))
+            self._target = self._speed_for_word(self._word)
 
     def advance(self) -> None:
         """Integrate from the last update up to ``clock()``."""
@@ -216,15 +272,15 @@ class SimJoint:
         span = now - self._t
         if span <= 0.0:
             return
-        p = self.params
-        if JointFault.BLOCKED in self._faults:
+        if self._blocked:
             self._t = now
             return
-        braking = self._brake and not self._faults & (JointFault.RUNAWAY | JointFault.DEAD_MOTOR)
-        tau = p.brake_time_constant if braking else p.time_constant
-        full_decay = self._decay_brake if braking else self._decay_run
+        if self._brake and not self._no_drive:
+            tau, full_decay = self._brake_tau, self._decay_brake
+        else:
+            tau, full_decay = self._tau, self._decay_run
         target, v, angle = self._target, self._velocity, self._angle
-        lo, hi = p.min_angle, p.max_angle
+        lo, hi = self._lo, self._hi
         if v * target >= 0.0:
             # Fast path, exact: with v and target on one side of zero the angle moves one way,
             # so if the closed-form end point is inside the stops no stop was touched on the way.
@@ -234,14 +290,17 @@ class SimJoint:
                 v = target + (v - target) * decay
                 if target == 0.0 and abs(v) < 1e-9:
                     v = 0.0  # at rest
-                self._angle, self._velocity, self._t = end, v, now
+                self._angle = end
+                self._velocity = v
+                self._t = now
                 return
-        steps = int(span / p.dt)
-        rest = span - steps * p.dt
+        dt = self._dt
+        steps = int(span / dt)
+        rest = span - steps * dt
         full_gain = tau * (1.0 - full_decay)  # integral of the decay over one dt
         for i in range(steps + 1):
             if i < steps:
-                h, decay, gain = p.dt, full_decay, full_gain
+                h, decay, gain = dt, full_decay, full_gain
             elif rest > 0.0:
                 h = rest
                 decay = math.exp(-h / tau)
@@ -262,4 +321,6 @@ class SimJoint:
             if target == 0.0 and abs(v) < 1e-9:
                 v = 0.0
                 break  # at rest: nothing more can happen until an input changes
-        self._velocity, self._angle, self._t = v, angle, now
+        self._velocity = v
+        self._angle = angle
+        self._t = now
