@@ -13,6 +13,11 @@ Two engines, picked from the step:
   virtual time, and the one meant for control steps);
 - a coroutine function runs inside :meth:`FixedRateTask.run`'s own task, awaited once per tick.
 
+On a :class:`~hexotica.runtime.VirtualEventLoop` the callable engine re-arms one
+:class:`~hexotica.runtime.virtual.TickTimer` on the loop's tick heap instead of calling
+``call_at`` (no Handle per tick); ticks due at the same instant then run faster rates first
+(docs/runtime.md, "Ties"). Everything else, the API and the statistics included, is the same.
+
 Waiting for a deadline is a plain timer, or a :class:`~hexotica.runtime.HybridWait` (sleep to a
 margin before it, then yield until due). The default, ``wait="auto"``, is hybrid on a
 :class:`~hexotica.runtime.PreciseEventLoop` and a plain timer elsewhere: on a host's ordinary
@@ -42,6 +47,7 @@ from typing import Literal, cast, final
 
 from hexotica.runtime.precise import HybridWait
 from hexotica.runtime.stats import DEFAULT_WINDOW, TaskStats
+from hexotica.runtime.virtual import TickTimer
 
 
 class Overrun(enum.Enum):
@@ -104,7 +110,8 @@ class FixedRateTask:
         self._start = 0.0
         self._k = 0
         self._stop_requested = False
-        self._handle: asyncio.Handle | None = None
+        self._handle: asyncio.Handle | TickTimer | None = None
+        self._tick: TickTimer | None = None
         self._done: asyncio.Future[None] | None = None
         # The callable engine's step error, kept apart from _done: a step that calls stop()
         # and then raises has already resolved _done, and the error must not be lost.
@@ -170,6 +177,9 @@ class FixedRateTask:
                 await self._run_coroutine(loop)
             else:
                 self._done = loop.create_future()
+                if self._wait is None:
+                    make = getattr(loop, "tick_timer", None)
+                    self._tick = None if make is None else make(self._fire, self.rate_hz)
                 self._arm(self._start)
                 await self._done
                 if self._error is not None:
@@ -179,6 +189,7 @@ class FixedRateTask:
             if self._handle is not None:
                 self._handle.cancel()
                 self._handle = None
+            self._tick = None
             self._done = None
             self._stop_requested = False
             self.state = TaskState.STOPPED
@@ -219,6 +230,11 @@ class FixedRateTask:
     # -- callback engine (plain callables) -----------------------------------------------------
 
     def _arm(self, deadline: float) -> None:
+        tick = self._tick
+        if tick is not None:
+            tick.arm(deadline)
+            self._handle = tick
+            return
         wait = self._wait
         if wait is None:
             self._handle = self._loop.call_at(deadline, self._fire)

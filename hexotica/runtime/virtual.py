@@ -25,14 +25,40 @@ Rules kept:
   busy-wait can be tested too.
 - Real I/O is data the kernel already holds (a socketpair's peer wrote it): it is seen by the
   zero-timeout poll before any jump, so it arrives at the same virtual instant on every run.
+
+Periodic ticks (the fast path)
+------------------------------
+A periodic job (a :class:`~hexotica.runtime.FixedRateTask` with a plain callable step) asks
+:meth:`VirtualEventLoop.tick_timer` for a :class:`TickTimer`: one re-armable timer on the
+loop's own *tick heap*, beside asyncio's. No ``TimerHandle`` per tick, no trip through the
+ready queue: when the loop would wait (nothing ready), the selector first runs, back to back,
+every tick due no later than asyncio's earliest timer, setting the clock to each tick's time;
+it hands control back to the loop as soon as a tick queued a callback (``call_soon``, a future
+resolved) or made an earlier timer, so everything else runs at the same virtual instant as it
+would have. The order at one instant is explicit and the same on every run:
+
+1. callbacks already ready (what the loop's ready queue holds) run first;
+2. then the ticks due at that instant, **faster rates first** (a 1 kHz PD step before a
+   100 Hz trajectory step before a 50 Hz gait handler), equal rates in the order their timers
+   were made (the order the tasks started);
+3. then asyncio timers due at that instant (``call_at``, ``sleep``, timeouts), in asyncio's
+   own order.
+
+A tick runs in the :mod:`contextvars` context its timer was made in; an exception from it goes
+to the loop's exception handler, as a callback's would. The fast path is off (tick_timer
+returns None and tasks use plain ``call_at``) in debug mode and with ``wake_latency`` or
+``poll_cost``, which model a loop that wakes per timer.
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextvars
+import heapq
+import math
 import selectors
 from collections.abc import Callable, Coroutine, Mapping
-from typing import TYPE_CHECKING, Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar, final
 
 if TYPE_CHECKING:
     from _typeshed import FileDescriptorLike as _FileObj
@@ -49,6 +75,56 @@ class _Clock:
         self.now = start
         #: how many times the clock advanced (one per timer-wait that found nothing ready)
         self.jumps = 0
+
+
+#: one entry of the tick heap: (when, -rate, timer serial, arm generation, timer)
+_TickEntry = tuple[float, float, int, int, "TickTimer"]
+
+
+@final
+class TickTimer:
+    """A re-armable timer for one periodic callback on a :class:`VirtualEventLoop`'s tick heap.
+
+    :meth:`arm` schedules one call of ``callback`` at loop time ``when`` (replacing any call
+    armed before); :meth:`cancel` drops the armed call. Ties at one instant run faster
+    ``rate_hz`` first, then older timers first (see the module docstring).
+    """
+
+    __slots__ = ("_callback", "_context", "_gen", "_heap", "_key", "_serial", "armed", "when")
+
+    def __init__(self, heap: list[_TickEntry], serial: int, callback: Callable[[], object],
+                 rate_hz: float) -> None:
+        self._heap = heap
+        self._callback = callback
+        self._context = contextvars.copy_context()
+        self._key = -rate_hz
+        self._serial = serial
+        self._gen = 0
+        self.armed = False
+        self.when = math.nan
+
+    def arm(self, when: float) -> None:
+        self._gen += 1
+        self.armed = True
+        self.when = when
+        heapq.heappush(self._heap, (when, self._key, self._serial, self._gen, self))
+
+    def cancel(self) -> None:
+        if self.armed:
+            self.armed = False
+            self._gen += 1  # the entry left in the heap is now stale and is skipped
+
+    def _run(self, loop: asyncio.AbstractEventLoop) -> None:
+        self.armed = False
+        try:
+            self._context.run(self._callback)
+        except (SystemExit, KeyboardInterrupt):
+            raise
+        except BaseException as exc:
+            loop.call_exception_handler({
+                "message": f"Exception in tick callback {self._callback!r}",
+                "exception": exc,
+            })
 
 
 class VirtualSelector(selectors.BaseSelector):
@@ -72,6 +148,10 @@ class VirtualSelector(selectors.BaseSelector):
         self._poll_cost = poll_cost
         self._loop: Any = None
         self._baseline = 0
+        #: the tick heap (see the module docstring), shared with the loop's TickTimers
+        self.ticks: list[_TickEntry] = []
+        #: ticks run from the heap so far
+        self.ticks_run = 0
 
     def attach(self, loop: asyncio.AbstractEventLoop) -> None:
         """Bind to the loop whose timer heap the clock jumps to; the current fds are its own."""
@@ -102,10 +182,40 @@ class VirtualSelector(selectors.BaseSelector):
             ready = self._real.select(0)
             if ready:
                 return ready
+        if self.ticks and self._run_ticks(timeout):
+            return []
         if timeout is None:
             return self._real.select(None)
         self._advance(timeout)
         return []
+
+    def _run_ticks(self, timeout: float | None) -> bool:
+        """Run the ticks due before anything else can happen; whether any ran."""
+        loop, clock, ticks = self._loop, self._clock, self.ticks
+        limit = math.inf if timeout is None else clock.now + timeout
+        ran = 0
+        while ticks:
+            scheduled = loop._scheduled
+            if scheduled:
+                when = scheduled[0].when()
+                if when < limit:
+                    limit = when
+            entry = ticks[0]
+            if entry[0] > limit:
+                break
+            heapq.heappop(ticks)
+            timer = entry[4]
+            if entry[3] != timer._gen:
+                continue  # cancelled or re-armed since
+            if entry[0] > clock.now:
+                clock.now = entry[0]
+                clock.jumps += 1
+            ran += 1
+            timer._run(loop)
+            if loop._ready or loop._stopping:
+                break
+        self.ticks_run += ran
+        return ran > 0
 
     def _advance(self, timeout: float) -> None:
         clock = self._clock
@@ -146,6 +256,10 @@ class VirtualEventLoop(asyncio.SelectorEventLoop):
         selector = VirtualSelector(self._clock, wake_latency, poll_cost)
         super().__init__(selector)
         selector.attach(self)
+        self._ticks = selector
+        self._tick_serial = 0
+        #: whether :meth:`tick_timer` offers the periodic fast path (see the module docstring)
+        self.fast_ticks = wake_latency is None and not poll_cost
 
     def time(self) -> float:
         return self._clock.now
@@ -154,6 +268,20 @@ class VirtualEventLoop(asyncio.SelectorEventLoop):
     def jumps(self) -> int:
         """How many times the clock advanced so far."""
         return self._clock.jumps
+
+    @property
+    def ticks_run(self) -> int:
+        """How many periodic ticks ran from the tick heap so far."""
+        return self._ticks.ticks_run
+
+    def tick_timer(self, callback: Callable[[], object], rate_hz: float) -> TickTimer | None:
+        """A :class:`TickTimer` for a periodic ``callback`` at ``rate_hz`` (which orders ties),
+        or None when the fast path is off (debug mode, ``wake_latency``, ``poll_cost``, or
+        :attr:`fast_ticks` set False): then schedule with ``call_at``."""
+        if not self.fast_ticks or self.get_debug():
+            return None
+        self._tick_serial += 1
+        return TickTimer(self._ticks.ticks, self._tick_serial, callback, rate_hz)
 
 
 def virtual_loop_factory(
