@@ -100,6 +100,7 @@ class Leg:
         self._t_traj = now  # when jt_angle was last integrated
         self._t_pd = now
         self._t_kin = now
+        self._filter_gains: dict[float, tuple[float, float]] = {}
         self.act_jt_angle = [p.read_smooth(IDLE_SAMPLES) for p in self.pots]
         self.prv_angle = list(self.act_jt_angle)
         self.cart_pos: Vec3 = self.kin.forward(*self.act_jt_angle)
@@ -190,12 +191,16 @@ class Leg:
     def read_joint_angles(self, samples: int = 1) -> list[float]:
         """Read the pots (radians, through the ADC conversion) into the low-pass filtered
         measured angles (seed ``leg_read_jt_angs``); also updates the velocity estimate."""
-        now = self.clock()
+        return self._read_pots(self.clock(), samples)
+
+    def _read_pots(self, now: float, samples: int) -> list[float]:
         dt = now - self._t_pd
         if dt <= 0:
             return self.act_jt_angle
-        a = 1.0 - math.exp(-dt / self.pot_filter) if self.pot_filter > 0 else 1.0
-        av = 1.0 - math.exp(-dt / (4 * self.pot_filter)) if self.pot_filter > 0 else 1.0
+        gains = self._filter_gains.get(dt)
+        if gains is None:
+            gains = self._filter_gains_for(dt)
+        a, av = gains
         act, prv, vel = self.act_jt_angle, self.prv_angle, self.act_jvel
         for j, pot in enumerate(self.pots):
             raw = pot.read_value() if samples == 1 else pot.read_smooth(samples)
@@ -204,6 +209,17 @@ class Leg:
             prv[j] = act[j]
         self._t_pd = now
         return act
+
+    def _filter_gains_for(self, dt: float) -> tuple[float, float]:
+        """The pot filter's two gains for a step of ``dt``, kept per ``dt``: the PD tick's
+        steps take a few dozen distinct float values, so two ``exp`` a read become a lookup."""
+        pf = self.pot_filter
+        a = 1.0 - math.exp(-dt / pf) if pf > 0 else 1.0
+        av = 1.0 - math.exp(-dt / (4 * pf)) if pf > 0 else 1.0
+        if len(self._filter_gains) >= 256:
+            self._filter_gains.clear()
+        self._filter_gains[dt] = (a, av)
+        return a, av
 
     def command_joint_velocities(self) -> bool:
         """Check the desired joint velocities before the PD tick sends them (seed
@@ -325,16 +341,18 @@ class Leg:
     def pd_tick(self) -> None:
         """What ``leg_handler_pid`` does for this leg: read the pots and command each motor
         toward the reference angle and velocity (PD), if the leg is moving."""
-        if not self.moving:
+        if not (self.move_flag or self.step_flag):
             return
-        act = self.read_joint_angles()
-        since = self.clock() - self._t_traj
+        now = self.clock()
+        act = self._read_pots(now, 1)
+        since = now - self._t_traj
         ja, jv, vel, cmd = self.jt_angle, self.des_jvel, self.act_jvel, self.cmd_speed
         kp, kd = self.kp, self.kd
+        motors = self.motors
         for j in range(3):
             u = jv[j] + kp * (ja[j] + jv[j] * since - act[j]) + kd * (jv[j] - vel[j])
             cmd[j] = u
-            if self.motors[j].set_speed(u).limited:
+            if motors[j].set_speed(u).limited:
                 self.errors.notify(ErrorCode.MTR_SPD_LTD, self.number, j)
 
     def _monitor(self) -> None:

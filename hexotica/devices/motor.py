@@ -76,7 +76,16 @@ class Motor:
 
         The word goes out before the brake is released, so the driver never runs on a stale word.
         """
-        cmd = self.word_for(speed)
+        # word_for, inline (this runs at 1 kHz per joint)
+        raw = self.k * speed + self.offset
+        if raw > WORD_MAX:
+            cmd = self._high
+        elif raw < 0:
+            cmd = self._low
+        elif raw != raw:  # NaN
+            cmd = self._nan
+        else:
+            cmd = self._commands[round(raw)]
         self._write(cmd.word)
         if self.braked:
             self.backend.motor_brake(self.cs, self.device, False)

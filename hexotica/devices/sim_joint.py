@@ -179,7 +179,9 @@ class SimJoint:
 
     def pot_count(self) -> int:
         """One ADC conversion of the pot, 0..255."""
-        self.advance()
+        now = self._clock()
+        if now > self._t:
+            self._advance_to(now)
         if self._pot_open:
             return 0
         angle = self._angle
@@ -209,7 +211,9 @@ class SimJoint:
 
     def command(self, word: int) -> None:
         """Latch a motor word (0..255); it acts from now on."""
-        self.advance()
+        now = self._clock()
+        if now > self._t:
+            self._advance_to(now)
         self._word = word
         if self._runaway or self._no_drive or self._brake:
             self._retarget()
@@ -269,6 +273,10 @@ class SimJoint:
     def advance(self) -> None:
         """Integrate from the last update up to ``clock()``."""
         now = self._clock()
+        if now > self._t:
+            self._advance_to(now)
+
+    def _advance_to(self, now: float) -> None:
         span = now - self._t
         if span <= 0.0:
             return

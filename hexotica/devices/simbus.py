@@ -21,6 +21,11 @@ and is heard the same by every drop; garbage bursts arrive as a Poisson process 
 line like any sender (so they collide too); latency is added to deliveries, never reordering
 them; a drop can go silent (it neither drives nor hears the line) at random, as a Poisson
 process with exponential episodes, or by :meth:`SimBus.silence`.
+
+A drop is read either as a :class:`~hexotica.devices.streams.ByteStream` (``await read()``)
+or, cheaper, by a receiver: :meth:`Drop.set_receiver` has each delivery handed to a callback
+at the instant it arrives (no task wake-up, no ``Event``), and :meth:`Drop.send` puts bytes on
+the line from plain code. The simulated slave serves its drop that way (node/slave.py).
 """
 
 from __future__ import annotations
@@ -29,6 +34,7 @@ import asyncio
 import math
 import random
 from collections import deque
+from collections.abc import Callable
 
 from hexotica.devices.bus_faults import BusFaults, BusStats, geometric_skip
 from hexotica.devices.streams import Inbox, LinkClosed
@@ -63,6 +69,8 @@ class Drop:
         #: line time at which the last burst this drop heard ended (its last stop bit): what a
         #: UART's receive interrupt would timestamp, whenever the reader gets to run
         self.rx_time = -math.inf
+        self._on_data: Callable[[bytes], None] | None = None
+        self._on_close: Callable[[], None] | None = None
 
     async def read(self) -> bytes:
         return await self._inbox.get()
@@ -70,6 +78,21 @@ class Drop:
     async def write(self, data: bytes) -> None:
         self.bus._transmit(self, bytes(data))
         await asyncio.sleep(0)
+
+    def send(self, data: bytes) -> None:
+        """Put ``data`` on the line now, from plain code (``write`` without the yield)."""
+        self.bus._transmit(self, bytes(data))
+
+    def set_receiver(self, on_data: Callable[[bytes], None] | None,
+                     on_close: Callable[[], None] | None = None) -> None:
+        """Hand every delivery to ``on_data(bytes)`` as it arrives (``rx_time`` already set),
+        instead of the inbox that :meth:`read` drains; ``on_close()`` is called once if the
+        drop is closed meanwhile. None restores :meth:`read`. A receiver must not put bytes on
+        the line from inside ``on_data`` (schedule them: the bus is delivering)."""
+        if on_data is not None and self._inbox.pending():
+            on_data(self._inbox.take())
+        self._on_data = on_data
+        self._on_close = on_close if on_data is not None else None
 
     async def drain(self) -> None:
         """Wait until the last byte this drop wrote has left its UART."""
@@ -79,7 +102,13 @@ class Drop:
 
     async def close(self) -> None:
         self.bus._detach(self)
+        self._closed()
+
+    def _closed(self) -> None:
         self._inbox.close()
+        on_close, self._on_data, self._on_close = self._on_close, None, None
+        if on_close is not None:
+            on_close()
 
     def silent(self, now: float) -> bool:
         return self.forced_silent or now < self.silent_until
@@ -179,9 +208,10 @@ class SimBus:
             if isinstance(timer, asyncio.TimerHandle):
                 timer.cancel()
         self._pending.clear()
-        for drop in list(self._drops.values()):
-            drop._inbox.close()
+        drops = list(self._drops.values())
         self._drops.clear()
+        for drop in drops:
+            drop._closed()
 
     # -- the line ------------------------------------------------------------------------
 
@@ -304,10 +334,13 @@ class SimBus:
             self._update_silence(drop, now)
             if drop.silent(now):
                 continue
-            drop._inbox.put(data)
             drop.rx_time = now
             drop.bytes_received += len(data)
             self._stats.bytes_delivered += len(data)
+            if drop._on_data is not None:
+                drop._on_data(data)
+            else:
+                drop._inbox.put(data)
 
     # -- noise ---------------------------------------------------------------------------
 

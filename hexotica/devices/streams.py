@@ -71,6 +71,12 @@ class Inbox:
         """Bytes that arrived and were not read yet."""
         return len(self._buf)
 
+    def take(self) -> bytes:
+        """Everything that arrived and was not read yet (maybe nothing), without waiting."""
+        data = bytes(self._buf)
+        self._buf.clear()
+        return data
+
     async def get(self) -> bytes:
         while not self._buf:
             if self.closed:

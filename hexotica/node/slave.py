@@ -27,6 +27,14 @@ before driving it. The node notes when the chunk holding the frame's end arrived
 bit; otherwise the loop time at which the read returned) and sends the reply no earlier than
 that plus ``turnaround`` (an absolute deadline on the loop's clock).
 
+On a simulated bus drop (a stream with ``set_receiver`` and ``send``, see
+:class:`~hexotica.devices.simbus.Drop`) the node is driven by callbacks instead of a reading
+coroutine: each delivery is decoded at the instant it arrives and each reply is a timer at its
+turnaround deadline (no task wake-up, ``Event`` or ``sleep`` per frame). The order is the
+coroutine's: frames are handled one after the other, and a frame that arrives while a reply
+waits for its turnaround is handled after that reply has gone out. Set
+:attr:`SlaveNode.callback_reads` False to serve a drop with the coroutine anyway.
+
 Ours, where PROTOCOL.md is silent: a request for every leg (leg 0xFF) is refused as a whole
 with NAK 4 if any of its legs has a FATAL error latched (nothing is executed); STOP_LEG, DIRN
 and REQ_STATUS are served whatever is latched (stopping is always allowed; status is how the
@@ -40,7 +48,8 @@ from __future__ import annotations
 
 import asyncio
 import math
-from collections.abc import Sequence
+from collections import deque
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from hexotica.control import description
@@ -48,7 +57,7 @@ from hexotica.control.description import RobotDescription
 from hexotica.control.handlers import LegHandlers
 from hexotica.control.leg import Leg
 from hexotica.control.simulated import simulated_backend
-from hexotica.devices import ByteStream, SimJoint
+from hexotica.devices import ByteStream, LinkClosed, SimJoint
 from hexotica.proto import (
     ALL_LEGS,
     Ack,
@@ -85,6 +94,9 @@ class SlaveStats:
 class SlaveNode:
     """Serve ``legs`` at ``address`` on ``stream`` until QUIT (see the module docstring)."""
 
+    #: serve a stream that offers ``set_receiver`` with callbacks (see the module docstring)
+    callback_reads = True
+
     def __init__(
         self,
         stream: ByteStream,
@@ -107,6 +119,11 @@ class SlaveNode:
         self.stats = SlaveStats()
         self.quit = asyncio.Event()
         self._cache: tuple[int, Message, Message] | None = None
+        # the callback engine's state (see _serve_callbacks)
+        self._queue: deque[tuple[Frame, float]] = deque()
+        self._served: asyncio.Future[None] | None = None
+        self._reply_timer: asyncio.TimerHandle | None = None
+        self._send: Callable[[bytes], None] = self._not_serving
 
     async def serve(self) -> None:
         """Run the legs and answer requests until QUIT; then stop the legs and return.
@@ -115,6 +132,11 @@ class SlaveNode:
         """
         self.handlers.start()
         try:
+            set_receiver = getattr(self.stream, "set_receiver", None)
+            send = getattr(self.stream, "send", None)
+            if self.callback_reads and set_receiver is not None and send is not None:
+                await self._serve_callbacks(set_receiver, send)
+                return
             while not self.quit.is_set():
                 data = await self.stream.read()
                 arrived = self._arrival_time()
@@ -126,15 +148,102 @@ class SlaveNode:
             await self.handlers.stop()
 
     async def _handle(self, frame: Frame, arrived: float) -> None:
+        reply = self._answer(frame)
+        if reply is None:
+            return
+        await self._sleep_until(arrived + self.turnaround)
+        await self.stream.write(self._reply_bytes(frame, reply))
+
+    # -- the callback engine (a simulated bus drop) ----------------------------------------
+
+    async def _serve_callbacks(
+        self,
+        set_receiver: Callable[[Callable[[bytes], None] | None, Callable[[], None] | None],
+                               None],
+        send: Callable[[bytes], None],
+    ) -> None:
+        loop = asyncio.get_running_loop()
+        self._served = served = loop.create_future()
+        self._queue.clear()
+        self._send = send
+        if self.quit.is_set():
+            return
+        set_receiver(self._on_data, self._on_close)
+        try:
+            await served
+        finally:
+            set_receiver(None, None)
+            if self._reply_timer is not None:
+                self._reply_timer.cancel()
+                self._reply_timer = None
+            self._served = None
+
+    def _not_serving(self, data: bytes) -> None:
+        raise RuntimeError("the callback engine is not serving")
+
+    def _on_data(self, data: bytes) -> None:
+        try:
+            arrived = self._arrival_time()
+            for frame in self.decoder.feed(data):
+                self._queue.append((frame, arrived))
+            self._pump()
+        except Exception as exc:  # a crash ends serve(), as it would end the coroutine
+            self._finish(exc)
+
+    def _on_close(self) -> None:
+        self._finish(LinkClosed("link closed"))
+
+    def _pump(self) -> None:
+        """Handle queued frames in order until one needs a reply (sent at its deadline)."""
+        queue = self._queue
+        while queue and self._reply_timer is None and self._served is not None:
+            frame, arrived = queue.popleft()
+            reply = self._answer(frame)
+            if reply is not None:
+                loop = asyncio.get_running_loop()
+                self._reply_timer = loop.call_at(arrived + self.turnaround, self._send_reply,
+                                                 frame, reply)
+            elif self.quit.is_set():
+                self._finish(None)
+
+    def _send_reply(self, frame: Frame, reply: Message) -> None:
+        self._reply_timer = None
+        try:
+            self._send(self._reply_bytes(frame, reply))
+        except Exception as exc:
+            self._finish(exc)
+            return
+        if self.quit.is_set():
+            self._finish(None)
+        else:
+            self._pump()
+
+    def _finish(self, exc: BaseException | None) -> None:
+        served = self._served
+        if served is not None and not served.done():
+            if exc is None:
+                served.set_result(None)
+            else:
+                served.set_exception(exc)
+        self._served = None
+        self._queue.clear()
+
+    # -- what a frame asks for -------------------------------------------------------------
+
+    def _reply_bytes(self, frame: Frame, reply: Message) -> bytes:
+        return encode(Frame(addr=self.address, seq=frame.seq, message=reply, reply=True))
+
+    def _answer(self, frame: Frame) -> Message | None:
+        """Carry out one frame; the reply to send after the turnaround, or None."""
         if frame.reply:
             self.stats.ignored += 1
-            return
+            return None
         if frame.broadcast:
             self._broadcast(frame.message)
-            return
+            return None
         if frame.addr != self.address:
             self.stats.ignored += 1
-            return
+            return None
         self.stats.requests += 1
         cache = self._cache
         if cache is not None and cache[0] == frame.seq and cache[1] == frame.message:
@@ -145,10 +254,7 @@ class SlaveNode:
             self._cache = (frame.seq, frame.message, reply)
         if isinstance(reply, Nak):
             self.stats.naks += 1
-        await self._sleep_until(arrived + self.turnaround)
-        await self.stream.write(
-            encode(Frame(addr=self.address, seq=frame.seq, message=reply, reply=True))
-        )
+        return reply
 
     def _broadcast(self, message: Message) -> None:
         if isinstance(message, StopLeg) and message.leg == ALL_LEGS:
