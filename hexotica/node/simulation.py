@@ -102,6 +102,14 @@ class WalkResult:
     latched_at_end: list[tuple[str, ErrorRecord]]
     failure: str | None = None
 
+    def __repr__(self) -> str:
+        # Short on purpose: the generated repr of every sample ran to hundreds of KB, and
+        # asyncio formats it (twice, in Python 3.11) when run_virtual hands the result back.
+        outcome = "walked" if self.failure is None else f"failed: {self.failure}"
+        return (f"<WalkResult {self.config.gait} seed {self.config.seed}: "
+                f"{self.sim_seconds:.2f} s simulated, {self.gait.steps} steps, "
+                f"{len(self.observation.t)} samples, {outcome}>")
+
     @property
     def names(self) -> list[str]:
         return self.gait.log.names

@@ -47,7 +47,7 @@ from typing import Literal, cast, final
 
 from hexotica.runtime.precise import HybridWait
 from hexotica.runtime.stats import DEFAULT_WINDOW, TaskStats
-from hexotica.runtime.virtual import TickTimer
+from hexotica.runtime.ticks import TickTimer
 
 
 class Overrun(enum.Enum):

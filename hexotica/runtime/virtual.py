@@ -53,78 +53,17 @@ returns None and tasks use plain ``call_at``) in debug mode and with ``wake_late
 from __future__ import annotations
 
 import asyncio
-import contextvars
-import heapq
 import math
 import selectors
 from collections.abc import Callable, Coroutine, Mapping
-from typing import TYPE_CHECKING, Any, TypeVar, final
+from typing import TYPE_CHECKING, Any, TypeVar
+
+from hexotica.runtime.ticks import TickHeap, TickTimer, VirtualClock
 
 if TYPE_CHECKING:
     from _typeshed import FileDescriptorLike as _FileObj
 
 T = TypeVar("T")
-
-
-class _Clock:
-    """The virtual clock shared by a loop and its selector."""
-
-    __slots__ = ("jumps", "now")
-
-    def __init__(self, start: float) -> None:
-        self.now = start
-        #: how many times the clock advanced (one per timer-wait that found nothing ready)
-        self.jumps = 0
-
-
-#: one entry of the tick heap: (when, -rate, timer serial, arm generation, timer)
-_TickEntry = tuple[float, float, int, int, "TickTimer"]
-
-
-@final
-class TickTimer:
-    """A re-armable timer for one periodic callback on a :class:`VirtualEventLoop`'s tick heap.
-
-    :meth:`arm` schedules one call of ``callback`` at loop time ``when`` (replacing any call
-    armed before); :meth:`cancel` drops the armed call. Ties at one instant run faster
-    ``rate_hz`` first, then older timers first (see the module docstring).
-    """
-
-    __slots__ = ("_callback", "_context", "_gen", "_heap", "_key", "_serial", "armed", "when")
-
-    def __init__(self, heap: list[_TickEntry], serial: int, callback: Callable[[], object],
-                 rate_hz: float) -> None:
-        self._heap = heap
-        self._callback = callback
-        self._context = contextvars.copy_context()
-        self._key = -rate_hz
-        self._serial = serial
-        self._gen = 0
-        self.armed = False
-        self.when = math.nan
-
-    def arm(self, when: float) -> None:
-        self._gen += 1
-        self.armed = True
-        self.when = when
-        heapq.heappush(self._heap, (when, self._key, self._serial, self._gen, self))
-
-    def cancel(self) -> None:
-        if self.armed:
-            self.armed = False
-            self._gen += 1  # the entry left in the heap is now stale and is skipped
-
-    def _run(self, loop: asyncio.AbstractEventLoop) -> None:
-        self.armed = False
-        try:
-            self._context.run(self._callback)
-        except (SystemExit, KeyboardInterrupt):
-            raise
-        except BaseException as exc:
-            loop.call_exception_handler({
-                "message": f"Exception in tick callback {self._callback!r}",
-                "exception": exc,
-            })
 
 
 class VirtualSelector(selectors.BaseSelector):
@@ -138,7 +77,7 @@ class VirtualSelector(selectors.BaseSelector):
 
     def __init__(
         self,
-        clock: _Clock,
+        clock: VirtualClock,
         wake_latency: Callable[[], float] | None = None,
         poll_cost: float = 0.0,
     ) -> None:
@@ -148,10 +87,8 @@ class VirtualSelector(selectors.BaseSelector):
         self._poll_cost = poll_cost
         self._loop: Any = None
         self._baseline = 0
-        #: the tick heap (see the module docstring), shared with the loop's TickTimers
-        self.ticks: list[_TickEntry] = []
-        #: ticks run from the heap so far
-        self.ticks_run = 0
+        #: the periodic ticks (see the module docstring)
+        self.ticks = TickHeap()
 
     def attach(self, loop: asyncio.AbstractEventLoop) -> None:
         """Bind to the loop whose timer heap the clock jumps to; the current fds are its own."""
@@ -182,7 +119,7 @@ class VirtualSelector(selectors.BaseSelector):
             ready = self._real.select(0)
             if ready:
                 return ready
-        if self.ticks and self._run_ticks(timeout):
+        if self.ticks.entries and self._run_ticks(timeout):
             return []
         if timeout is None:
             return self._real.select(None)
@@ -191,31 +128,8 @@ class VirtualSelector(selectors.BaseSelector):
 
     def _run_ticks(self, timeout: float | None) -> bool:
         """Run the ticks due before anything else can happen; whether any ran."""
-        loop, clock, ticks = self._loop, self._clock, self.ticks
-        limit = math.inf if timeout is None else clock.now + timeout
-        ran = 0
-        while ticks:
-            scheduled = loop._scheduled
-            if scheduled:
-                when = scheduled[0].when()
-                if when < limit:
-                    limit = when
-            entry = ticks[0]
-            if entry[0] > limit:
-                break
-            heapq.heappop(ticks)
-            timer = entry[4]
-            if entry[3] != timer._gen:
-                continue  # cancelled or re-armed since
-            if entry[0] > clock.now:
-                clock.now = entry[0]
-                clock.jumps += 1
-            ran += 1
-            timer._run(loop)
-            if loop._ready or loop._stopping:
-                break
-        self.ticks_run += ran
-        return ran > 0
+        limit = math.inf if timeout is None else self._clock.now + timeout
+        return self.ticks.run(self._loop, self._clock, limit)
 
     def _advance(self, timeout: float) -> None:
         clock = self._clock
@@ -252,16 +166,18 @@ class VirtualEventLoop(asyncio.SelectorEventLoop):
         wake_latency: Callable[[], float] | None = None,
         poll_cost: float = 0.0,
     ) -> None:
-        self._clock = _Clock(start)
+        self._clock = VirtualClock(start)
+        # The clock's own reader is the loop's time(): one call less for every reader of it
+        # (asyncio itself, and the simulated joints and legs, thousands of times a second).
+        self.time = self._clock.read  # type: ignore[method-assign]
         selector = VirtualSelector(self._clock, wake_latency, poll_cost)
         super().__init__(selector)
         selector.attach(self)
-        self._ticks = selector
-        self._tick_serial = 0
+        self._ticks = selector.ticks
         #: whether :meth:`tick_timer` offers the periodic fast path (see the module docstring)
         self.fast_ticks = wake_latency is None and not poll_cost
 
-    def time(self) -> float:
+    def time(self) -> float:  # replaced per instance by the clock's reader (see __init__)
         return self._clock.now
 
     @property
@@ -280,8 +196,7 @@ class VirtualEventLoop(asyncio.SelectorEventLoop):
         :attr:`fast_ticks` set False): then schedule with ``call_at``."""
         if not self.fast_ticks or self.get_debug():
             return None
-        self._tick_serial += 1
-        return TickTimer(self._ticks.ticks, self._tick_serial, callback, rate_hz)
+        return self._ticks.timer(callback, rate_hz)
 
 
 def virtual_loop_factory(
