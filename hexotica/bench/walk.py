@@ -286,7 +286,8 @@ def _layers(prof: cProfile.Profile, sim_seconds: float) -> dict[str, Any]:
     by_layer: dict[str, float] = {}
     for (path, _line, func), (_cc, _nc, tottime, _ct, _callers) in raw.items():
         where = path.replace("\\", "/") if path != "~" else func
-        layer = next((name for frag, name in LAYERS if frag in where), "other")
+        layer = next((name for frag, name in LAYERS if frag in where),
+                     "C builtins (math, round, heapq, ...)" if path == "~" else "other")
         by_layer[layer] = by_layer.get(layer, 0.0) + tottime
         total += tottime
     return {

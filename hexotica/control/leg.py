@@ -40,6 +40,7 @@ from hexotica.control.latch import ErrorLatch
 from hexotica.control.monitors import JointMonitor
 from hexotica.devices import Adc, Backend, Motor
 from hexotica.proto import ErrorCode
+from hexotica.runtime import virtual_clock_of
 
 #: number of ADC samples averaged when the pots are read at the trajectory rate
 IDLE_SAMPLES = 4
@@ -63,6 +64,8 @@ class Leg:
         self.module = ident.module
         self.side = ident.side
         self.clock = clock
+        # a virtual loop's clock is read as a field in the PD tick, not called (same number)
+        self._vclock = virtual_clock_of(clock)
         self.kin = LegKinematics(lp.geometry)
         self.geometry = lp.geometry
         self.kp, self.kd = cp.kp, cp.kd
@@ -343,7 +346,8 @@ class Leg:
         toward the reference angle and velocity (PD), if the leg is moving."""
         if not (self.move_flag or self.step_flag):
             return
-        now = self.clock()
+        vclock = self._vclock
+        now = vclock.now if vclock is not None else self.clock()
         act = self._read_pots(now, 1)
         since = now - self._t_traj
         ja, jv, vel, cmd = self.jt_angle, self.des_jvel, self.act_jvel, self.cmd_speed

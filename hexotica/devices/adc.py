@@ -7,8 +7,12 @@ seed's; the reset pulse that ``adc_init`` gives belongs to the :class:`Backend`.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
-from hexotica.devices.backend import Backend, direct_reader
+from hexotica.devices.backend import Backend
+
+if TYPE_CHECKING:
+    from hexotica.devices.sim_joint import SimJoint
 
 #: the largest count an 8-bit converter returns
 ADC_MAX = 255
@@ -32,25 +36,31 @@ class Adc:
         self.k = k
         self.offset = offset
         backend.adc_reset(cs)
-        # the backend's fast reader for this channel if it offers one (see backend.py)
-        self._read = direct_reader(backend, cs, device)
+        # a simulated backend's joint at this address, called directly (see backend.py)
+        offer = getattr(backend, "adc_joint", None)
+        self._joint: SimJoint | None = None if offer is None else offer(cs, device)
 
     def read_count(self) -> int:
         """The raw conversion, 0..255."""
-        return self._read()
+        joint = self._joint
+        if joint is not None:
+            return joint.pot_count()
+        return self.backend.adc_read(self.cs, self.device)
 
     def read_value(self) -> float:
         """One conversion in the caller's units (seed ``adc_read_value``)."""
-        return self._read() * self.k + self.offset
+        joint = self._joint
+        if joint is not None:
+            return joint.pot_count() * self.k + self.offset
+        return self.backend.adc_read(self.cs, self.device) * self.k + self.offset
 
     def read_smooth(self, n: int) -> float:
         """The mean of ``n`` conversions (seed ``adc_read_smooth``: a box-car low-pass filter)."""
         if n < 1:
             raise ValueError(f"read_smooth needs at least one sample, got {n}")
         total = 0
-        read = self._read
         for _ in range(n):
-            total += read()
+            total += self.read_count()
         return total / n * self.k + self.offset
 
     def to_count(self, value: float) -> int:

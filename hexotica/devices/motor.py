@@ -9,9 +9,12 @@ ERR_MTR_SPD_LTD.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
-from hexotica.devices.backend import Backend, direct_writer
+from hexotica.devices.backend import Backend
+
+if TYPE_CHECKING:
+    from hexotica.devices.sim_joint import SimJoint
 
 #: the largest motor command word
 WORD_MAX = 255
@@ -43,8 +46,9 @@ class Motor:
         self.device = device
         self.k = k
         self.offset = offset
-        # the backend's fast writer for this motor if it offers one (see backend.py)
-        self._write = direct_writer(backend, cs, device)
+        # a simulated backend's joint at this address, called directly (see backend.py)
+        offer = getattr(backend, "motor_joint", None)
+        self._joint: SimJoint | None = None if offer is None else offer(cs, device)
         # every command this motor can give, made once (set_speed runs at 1 kHz per joint)
         self._commands = [MotorCommand(w, False) for w in range(WORD_MAX + 1)]
         self._high = MotorCommand(WORD_MAX, True)
@@ -86,7 +90,11 @@ class Motor:
             cmd = self._nan
         else:
             cmd = self._commands[round(raw)]
-        self._write(cmd.word)
+        joint = self._joint
+        if joint is not None:
+            joint.command(cmd.word)
+        else:
+            self.backend.motor_write(self.cs, self.device, cmd.word)
         if self.braked:
             self.backend.motor_brake(self.cs, self.device, False)
             self.braked = False

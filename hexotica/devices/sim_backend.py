@@ -7,8 +7,6 @@ the command words. One joint owns two addresses, its pot's ADC device and its mo
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 from hexotica.devices.backend import DeviceError
 from hexotica.devices.sim_joint import SimJoint
 
@@ -63,15 +61,11 @@ class SimBackend:
     def motor_brake(self, cs: int, device: int, on: bool) -> None:
         self.joint_at_motor(cs, device).set_brake(on)
 
-    def adc_reader(self, cs: int, device: int) -> Callable[[], int] | None:
-        """The joint's ``pot_count`` for ADC (cs, device), or None if none is wired there."""
-        joint = self._adcs.get((cs, device))
-        return None if joint is None else joint.pot_count
+    def adc_joint(self, cs: int, device: int) -> SimJoint | None:
+        """The joint whose pot ADC (cs, device) reads, or None if none is wired there."""
+        return self._adcs.get((cs, device))
 
-    def motor_writer(self, cs: int, device: int) -> Callable[[int], None] | None:
-        """The joint's ``command`` for motor (cs, device), or None if none is wired there.
-
-        The caller guarantees words 0..255 (:class:`~hexotica.devices.Motor` clamps them).
-        """
-        joint = self._motors.get((cs, device))
-        return None if joint is None else joint.command
+    def motor_joint(self, cs: int, device: int) -> SimJoint | None:
+        """The joint motor (cs, device) drives, or None if none is wired there. The caller
+        guarantees words 0..255 (:class:`~hexotica.devices.Motor` clamps them)."""
+        return self._motors.get((cs, device))

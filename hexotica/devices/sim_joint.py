@@ -37,6 +37,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from hexotica.devices.adc import ADC_MAX
+from hexotica.runtime import virtual_clock_of
 
 
 class JointFault(enum.Flag):
@@ -123,7 +124,10 @@ class SimJoint:
                  clock: Callable[[], float]) -> None:
         self.params = params
         self._rng = rng
+        self._random = rng.random
         self._clock = clock
+        # a virtual loop's clock is read as a field, not called (the same number)
+        self._vclock = virtual_clock_of(clock)
         self._t = clock()
         self._angle = min(max(params.initial_angle, params.min_angle), params.max_angle)
         self._velocity = 0.0
@@ -179,7 +183,8 @@ class SimJoint:
 
     def pot_count(self) -> int:
         """One ADC conversion of the pot, 0..255."""
-        now = self._clock()
+        vclock = self._vclock
+        now = vclock.now if vclock is not None else self._clock()
         if now > self._t:
             self._advance_to(now)
         if self._pot_open:
@@ -191,7 +196,7 @@ class SimJoint:
             z = self._gauss_next
             self._gauss_next = None
             if z is None:
-                draw = self._rng.random
+                draw = self._random
                 x2pi = draw() * math.tau
                 g2rad = math.sqrt(-2.0 * math.log(1.0 - draw()))
                 z = math.cos(x2pi) * g2rad
@@ -211,7 +216,8 @@ class SimJoint:
 
     def command(self, word: int) -> None:
         """Latch a motor word (0..255); it acts from now on."""
-        now = self._clock()
+        vclock = self._vclock
+        now = vclock.now if vclock is not None else self._clock()
         if now > self._t:
             self._advance_to(now)
         self._word = word
@@ -272,7 +278,8 @@ class SimJoint:
 
     def advance(self) -> None:
         """Integrate from the last update up to ``clock()``."""
-        now = self._clock()
+        vclock = self._vclock
+        now = vclock.now if vclock is not None else self._clock()
         if now > self._t:
             self._advance_to(now)
 

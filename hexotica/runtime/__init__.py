@@ -11,6 +11,7 @@ the next timer, deterministic). See docs/runtime.md.
 from hexotica.runtime.precise import HybridWait, PreciseEventLoop, precise_loop_factory, run_precise
 from hexotica.runtime.stats import StatsSummary, TaskStats
 from hexotica.runtime.task import FixedRateTask, Overrun, TaskState
+from hexotica.runtime.ticks import TickTimer, VirtualClock, virtual_clock_of
 from hexotica.runtime.virtual import (
     VirtualEventLoop,
     VirtualSelector,
@@ -26,10 +27,13 @@ __all__ = [
     "StatsSummary",
     "TaskState",
     "TaskStats",
+    "TickTimer",
+    "VirtualClock",
     "VirtualEventLoop",
     "VirtualSelector",
     "precise_loop_factory",
     "run_precise",
     "run_virtual",
+    "virtual_clock_of",
     "virtual_loop_factory",
 ]

@@ -47,7 +47,7 @@ from typing import Literal, cast, final
 
 from hexotica.runtime.precise import HybridWait
 from hexotica.runtime.stats import DEFAULT_WINDOW, TaskStats
-from hexotica.runtime.ticks import TickTimer
+from hexotica.runtime.ticks import TickTimer, VirtualClock, virtual_clock_of
 
 
 class Overrun(enum.Enum):
@@ -112,6 +112,7 @@ class FixedRateTask:
         self._stop_requested = False
         self._handle: asyncio.Handle | TickTimer | None = None
         self._tick: TickTimer | None = None
+        self._vclock: VirtualClock | None = None
         self._done: asyncio.Future[None] | None = None
         # The callable engine's step error, kept apart from _done: a step that calls stop()
         # and then raises has already resolved _done, and the error must not be lost.
@@ -180,6 +181,7 @@ class FixedRateTask:
                 if self._wait is None:
                     make = getattr(loop, "tick_timer", None)
                     self._tick = None if make is None else make(self._fire, self.rate_hz)
+                    self._vclock = virtual_clock_of(loop.time)
                 self._arm(self._start)
                 await self._done
                 if self._error is not None:
@@ -190,6 +192,7 @@ class FixedRateTask:
                 self._handle.cancel()
                 self._handle = None
             self._tick = None
+            self._vclock = None
             self._done = None
             self._stop_requested = False
             self.state = TaskState.STOPPED
@@ -271,8 +274,8 @@ class FixedRateTask:
     def _fire(self) -> None:
         # The hot path of the whole runtime: keep it to plain arithmetic and attribute access.
         self._handle = None
-        time = self._loop.time
-        now = time()
+        vclock = self._vclock
+        now = vclock.now if vclock is not None else self._loop.time()
         start, rate = self._start, self.rate_hz
         k = self._k
         if now >= start + (k + 1) / rate:
@@ -298,7 +301,7 @@ class FixedRateTask:
         self.stats.record(now - deadline, perf_counter() - t0)
         if self._stop_requested:
             return
-        end = time()
+        end = vclock.now if vclock is not None else self._loop.time()
         k += 1
         if end > start + k / rate:
             self.stats.overruns += 1

@@ -42,6 +42,16 @@ class VirtualClock:
         return self.now
 
 
+def virtual_clock_of(clock: Callable[[], float]) -> VirtualClock | None:
+    """The :class:`VirtualClock` whose reader ``clock`` is (a virtual loop's ``time``), or None.
+
+    A hot reader may keep it and read :attr:`VirtualClock.now` instead of calling ``clock``:
+    the same number, without a call.
+    """
+    owner = getattr(clock, "__self__", None)
+    return owner if isinstance(owner, VirtualClock) else None
+
+
 #: one entry of the tick heap: (when, -rate, timer serial, arm generation, timer)
 TickEntry = tuple[float, float, int, int, "TickTimer"]
 

@@ -1,0 +1,39 @@
+import json
+from pathlib import Path
+
+import pytest
+
+from hexotica import cli
+
+
+def test_bench_walk_prints_every_variant_and_the_checks_and_writes_json(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "walk.json"
+    argv = ["bench", "walk", "--seconds", "2", "--runs", "1", "--profile-seconds", "0.5",
+            "--json", str(out)]
+    assert cli.main(argv) == 0
+    printed = capsys.readouterr().out
+    for name in ("reference", "+plant", "+ticks", "pure"):
+        assert f"\n{name} " in printed
+    assert "where a simulated second goes" in printed
+    doc = json.loads(out.read_text())
+    rows = {row["variant"]: row for row in doc["variants"]}
+    assert {"reference", "+plant", "+ticks", "pure"} <= set(rows)
+    assert all(row["x_real_time_best"] > 0 and row["us_per_sim_pd_tick"] > 0
+               for row in rows.values())
+    checks = {c["check"]: c["ok"] for c in doc["checks"]}
+    assert checks["fast plant = reference plant, bit for bit (reference vs +plant)"] is True
+    assert checks["every run of a variant walks the same walk (same seed)"] is True
+    assert sum(doc["profile"]["share"].values()) == pytest.approx(1.0, abs=1e-3)
+    assert doc["repr"]["short_chars"] < 200 < doc["repr"]["generated_chars"]
+
+
+def test_bench_walk_refuses_a_compiled_dir_without_a_build(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["bench", "walk", "--compiled", str(tmp_path), "--json", str(tmp_path / "w.json")]
+    with pytest.raises(SystemExit) as exit_:
+        cli.main(argv)
+    assert exit_.value.code == 2
+    assert "--compiled" in capsys.readouterr().err
