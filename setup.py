@@ -36,7 +36,6 @@ COMPILED = [
     "hexotica/runtime/ticks.py",
     "hexotica/devices/simbus.py",
     "hexotica/devices/bus_faults.py",
-    "hexotica/node/slave.py",
 ]
 
 

@@ -184,8 +184,9 @@ class FixedRateTask:
                     self._vclock = virtual_clock_of(loop.time)
                 self._arm(self._start)
                 await self._done
-                if self._error is not None:
-                    raise self._error
+                error = self._step_error()  # read afresh: the step set it while we waited
+                if error is not None:
+                    raise error
         finally:
             self._error = None
             if self._handle is not None:
@@ -196,6 +197,9 @@ class FixedRateTask:
             self._done = None
             self._stop_requested = False
             self.state = TaskState.STOPPED
+
+    def _step_error(self) -> BaseException | None:
+        return self._error
 
     def __repr__(self) -> str:
         state = self.state.value

@@ -4,11 +4,14 @@ from pathlib import Path
 import pytest
 
 from hexotica import cli
+from hexotica.bench.walk import is_compiled, package_parent
 
 
 def test_bench_walk_prints_every_variant_and_the_checks_and_writes_json(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    if is_compiled(package_parent()):
+        pytest.skip("the benchmark runs from a pure install (it refuses the compiled one)")
     out = tmp_path / "walk.json"
     argv = ["bench", "walk", "--seconds", "2", "--runs", "1", "--profile-seconds", "0.5",
             "--json", str(out)]
