@@ -245,7 +245,8 @@ def child_main(cfg: dict[str, Any]) -> dict[str, Any]:
         if prof is not None:
             prof.disable()
         cpu = time.process_time() - cpu0
-    nodes = getattr(sim, "_nodes", [])
+    robot = getattr(sim, "robot", None)
+    nodes = robot.sim.nodes if robot is not None and robot.sim is not None else []
     pd_ticks = sum(n.handlers.pd.stats.ticks for n in nodes)
     pd_exec = sum(n.handlers.pd.stats.exec_total for n in nodes)
     out: dict[str, Any] = {

@@ -21,18 +21,21 @@ What the gaits can act on is typed: every failure is a :class:`LegFault` naming 
 - :class:`LegErrorLatched`: SND_STATUS reports a STOP or FATAL error (the leg has stopped).
   A STOP is cleared by the next move once reported, and reporting is what just happened, so
   ``await leg.resume()`` (or any ``move``) continues; a FATAL one makes the slave NAK motion
-  until it restarts. WARNINGs do not raise: the leg keeps moving; they are kept in
-  :attr:`LegInfo.last_error` and counted;
+  until it restarts (ERR_CTL_LOOP_FAILED is the FATAL a slave latches on every leg when its
+  control loop dies: the message says so, naming the slave and leg). WARNINGs do not raise:
+  the leg keeps moving; they are kept in :attr:`LegInfo.last_error` and counted;
 - :class:`LegUnreachable`: the slave did not answer (the requester's :class:`NoAnswer` is
   its ``__cause__``).
 """
 
 from __future__ import annotations
 
+import enum
 from collections.abc import Iterable, Iterator, Sequence
 from typing import Protocol
 
 from hexotica.control.description import LegId, Module, RobotDescription, Side
+from hexotica.control.latch import display
 from hexotica.errors import HexoticaError
 from hexotica.proto import (
     ALL_LEGS,
@@ -94,12 +97,7 @@ class LegErrorLatched(LegFault):
     def __init__(self, slave: int, leg: int, error: ErrorRecord) -> None:
         self.error = error
         self.severity = error.severity
-        super().__init__(
-            f"slave {slave} leg {leg}: {error.severity.name} error {error.num} "
-            f"(joint {error.angle}){' new' if error.new else ''}",
-            slave,
-            leg,
-        )
+        super().__init__(f"slave {slave} leg {leg}: {display(error)}", slave, leg)
 
 
 class LegUnreachable(LegFault):
@@ -125,6 +123,17 @@ async def _ask(bus: Requester, slave: int, leg: int | None, message: Message) ->
         raise LegUnreachable(said, slave, leg) from exc
 
 
+class LegMode(enum.Enum):
+    """What the master last told a leg to do (:attr:`LegInfo.mode`)."""
+
+    #: stopped, or never commanded: nothing to check or to recover
+    IDLE = "idle"
+    #: ``move()``: going to one via point (``LegInfo.via_ndx``) and stopping there
+    MOVE = "move"
+    #: ``start()``: stepping through the via points on its own
+    STEP = "step"
+
+
 class LegInfo:
     """One remote leg as the master sees it (seed ``leg_info``)."""
 
@@ -143,8 +152,8 @@ class LegInfo:
         self.speed = 0
         #: direction of travel last sent to this leg's slave (re-sent on crash recovery)
         self.alpha: float | None = None
-        #: "move" after move(), "step" after start(), None when stopped or never commanded
-        self.mode: str | None = None
+        #: what it was last told: MOVE after move(), STEP after start(), IDLE when stopped
+        self.mode = LegMode.IDLE
         #: the last status heard, and the last error it carried (WARNINGs included)
         self.last_status: SndStatus | None = None
         self.last_error = ErrorRecord.NONE
@@ -165,17 +174,17 @@ class LegInfo:
     async def move(self, via: int, speed: int) -> None:
         """Move the leg to via point ``via`` at ``speed`` mm/s and remember both (seed
         ``leg_info_move``); raises :class:`LegRefused` on NAK."""
-        self.via_ndx, self.speed, self.mode = via, speed, "move"
+        self.via_ndx, self.speed, self.mode = via, speed, LegMode.MOVE
         await self._command(MoveLeg(self.leg_num, via, speed))
 
     async def start(self, speed: int) -> None:
         """Start stepping through the via points at ``speed`` mm/s (seed ``leg_info_start``)."""
-        self.speed, self.mode = speed, "step"
+        self.speed, self.mode = speed, LegMode.STEP
         await self._command(StartLeg(self.leg_num, speed))
 
     async def stop(self) -> None:
         """Stop the leg (seed ``leg_info_stop``)."""
-        self.mode = None
+        self.mode = LegMode.IDLE
         await self._command(StopLeg(self.leg_num))
 
     async def dirn(self, alpha: float) -> None:
@@ -206,14 +215,17 @@ class LegInfo:
         """Whether the leg has reached the via point it was last moved to, with crash recovery
         (seed ``leg_info_chk_pos``).
 
-        If the reply names another via point, or the leg is neither moving nor in position, the
-        slave has lost the move (it restarted, or the move never arrived): the remembered
-        direction (if any) and move are sent again and False is returned. After ``start`` (the
-        leg steps on its own) a leg that is not moving is restarted the same way.
+        True when the leg reports the via point it was sent, in position, whatever its move
+        flag (the seed's rule: a slave may keep the flag set after arriving). If the reply
+        names another via point, or the leg is not moving and not there, the slave has lost
+        the move (it restarted, or the move never arrived): the remembered direction (if any)
+        and move are sent again and False is returned. After ``start`` (the leg steps on its
+        own) True means the leg reports a via point it has reached (it goes on to the next);
+        a leg that is not moving is restarted the same way.
         Raises :class:`LegErrorLatched` when a STOP or FATAL error has stopped the leg,
         :class:`LegRefused`/:class:`LegUnreachable` as the requests do.
         """
-        if self.mode is None or (self.mode == "move" and self.via_ndx is None):
+        if self.mode is LegMode.IDLE or (self.mode is LegMode.MOVE and self.via_ndx is None):
             raise LegFault(
                 f"slave {self.slave_num} leg {self.leg_num}: chk_pos without a move",
                 self.slave_num,
@@ -222,13 +234,15 @@ class LegInfo:
         st = await self.status()
         if st.error.severity >= Severity.STOP:
             raise LegErrorLatched(self.slave_num, self.leg_num, st.error)
-        if self.mode == "step":
+        if self.mode is LegMode.STEP:
             if not st.moving:
                 await self._recover()
                 return False
             return st.in_pos
-        if st.via == self.via_ndx and (st.in_pos or st.moving):
-            return st.in_pos and not st.moving
+        if st.via == self.via_ndx and st.in_pos:
+            return True
+        if st.via == self.via_ndx and st.moving:
+            return False  # on its way
         await self._recover()
         return False
 
@@ -241,7 +255,7 @@ class LegInfo:
             self.recoveries += 1
         if self.alpha is not None:
             await self.dirn(self.alpha)
-        if self.mode == "step":
+        if self.mode is LegMode.STEP:
             await self.start(self.speed)
         elif self.via_ndx is not None:
             await self.move(self.via_ndx, self.speed)
@@ -303,7 +317,7 @@ class RemoteLegs(Sequence[LegInfo]):
         down, and reaches them all at once)."""
         await self.bus.broadcast(StopLeg(ALL_LEGS))
         for leg in self.legs:
-            leg.mode = None
+            leg.mode = LegMode.IDLE
 
     async def quit_all(self, *, broadcast: bool = True) -> None:
         """QUIT every slave: one broadcast, or a QUIT to each, acknowledged."""
@@ -324,6 +338,7 @@ __all__ = [
     "LegErrorLatched",
     "LegFault",
     "LegInfo",
+    "LegMode",
     "LegRefused",
     "LegUnreachable",
     "NoAnswer",

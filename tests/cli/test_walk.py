@@ -1,6 +1,7 @@
 """The whole robot walking on virtual time: gait, master, bus and simulated slaves."""
 
 import json
+import re
 import sys
 import tomllib
 from importlib import resources
@@ -171,17 +172,17 @@ def test_bad_options_exit_2(argv: list[str], complaint: str,
 def test_a_slave_unreachable_during_setup_fails_the_walk_with_summary_picture_and_json(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    # 1% bit errors: the DIRN sent to each slave before the walk finds slave 2 unreachable
+    # 1% bit errors: the status asked of every leg before the walk finds a slave unreachable
     png, js = tmp_path / "w.png", tmp_path / "w.json"
     argv = ["walk", "--gait", "ripple", "--seconds", "10", "--faults", "ber=1e-2",
             "--plot", str(png), "--json", str(js)]
     assert main(argv) == 1
     out, err = capsys.readouterr()
-    assert "FAILED: slave 2 did not answer Dirn (4 attempts)" in out
-    assert err.strip().splitlines()[-1].startswith("hexotica: walk failed: slave 2 did not")
+    assert "FAILED: slave" in out
+    assert re.match(r"hexotica: walk failed: slave \d", err.strip().splitlines()[-1])
     assert png.stat().st_size > 0
     doc = json.loads(js.read_text())
-    assert doc["failure"].startswith("slave 2 did not answer Dirn")
+    assert re.match(r"slave \d( leg \d)? did not answer", doc["failure"])
     assert doc["steps"] == 0
 
 
@@ -208,3 +209,42 @@ def test_a_bad_robot_file_is_one_line_and_exit_1(tmp_path: Path,
     err = capsys.readouterr().err
     assert err.startswith("hexotica: ")
     assert err.count("\n") == 1
+
+
+def test_walk_joint_fault_walks_on_five_legs_and_lists_the_leg_lost(tmp_path: Path) -> None:
+    js = tmp_path / "w.json"
+    assert main(["walk", "--seconds", "16", "--joint-fault", "MID LEFT:tibia:dead_motor@3",
+                 "--plot", str(tmp_path / "w.png"), "--json", str(js)]) == 0
+    doc = json.loads(js.read_text())
+    assert [lost["leg"] for lost in doc["legs_lost"]] == ["MID LEFT"]
+    assert doc["min_stability_margin_m"] > 0
+    assert doc["joint_faults"] == ["MID LEFT:tibia:dead_motor@3"]
+    assert doc["failure"] is None
+
+
+@pytest.mark.parametrize(("spec", "message"), [
+    ("MID LEFT:knee:blocked@1", "joint 'knee' is not one of coxa, femur, tibia"),
+    ("MID LEFT:tibia:melted@1", "fault 'melted' is not one of"),
+    ("MIDDLE LEFT:tibia:blocked@1", "no leg 'MIDDLE LEFT'"),
+    ("MID LEFT:tibia:blocked", "expected LEG:JOINT:FAULT@SECONDS"),
+    ("MID LEFT:tibia:blocked@99", "after the walk's 10 s"),
+])
+def test_walk_joint_fault_bad_specs_exit_2_saying_what_is_wrong(
+        spec: str, message: str, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["walk", "--joint-fault", spec])
+    assert exc.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+def test_a_walk_whose_odometry_the_feet_do_not_bear_out_fails() -> None:
+    # every leg "in position" within 3 cm, half the stroke (built past the loader, which
+    # refuses it): the master counts strokes the feet never made; that is no walk
+    import dataclasses
+
+    desc = description.load()
+    wide = dataclasses.replace(desc, leg=dataclasses.replace(desc.leg, in_position_tolerance=0.03))
+    r = walk(WalkConfig(gait="tripod", seconds=8.0), desc=wide)
+    assert r.failure is not None
+    assert "odometry and the simulated feet disagree" in r.failure
+    assert r.distance > 0.2 > r.plant_distance()

@@ -53,7 +53,7 @@ def test_slaves_reading_in_a_coroutine_walk_the_same_walk(
 def test_a_walk_result_repr_is_short() -> None:
     result = walk()
     text = repr(result)
-    assert text.startswith("<WalkResult tripod seed 0: 2.00 s simulated")
+    assert text.startswith("WalkResult(tripod, 2.00 s")
     assert len(text) < 200
 
 

@@ -1,6 +1,7 @@
 """The virtual loop's periodic-tick fast path: the tie order, hand-over to the loop, errors."""
 
 import asyncio
+import functools
 from typing import Any
 
 import pytest
@@ -19,7 +20,8 @@ def record_ticks(rates: list[tuple[str, float]], seconds: float,
         def step(name: str) -> None:
             log.append((loop.time(), name))
 
-        tasks = [FixedRateTask(lambda n=name: step(n), hz, name=name) for name, hz in rates]
+        tasks = [FixedRateTask(functools.partial(step, name), hz, name=name)
+                 for name, hz in rates]
         running = [t.start() for t in tasks]
         if callable(extra):
             extra(loop, log)
@@ -62,8 +64,11 @@ def test_a_callback_a_tick_queues_runs_before_the_next_tick_at_the_same_instant(
 
     async def main() -> None:
         loop = asyncio.get_running_loop()
-        fast = FixedRateTask(lambda: (log.append("pd"), loop.call_soon(log.append, "soon")),
-                             1000.0)
+        def pd() -> None:
+            log.append("pd")
+            loop.call_soon(log.append, "soon")
+
+        fast = FixedRateTask(pd, 1000.0)
         slow = FixedRateTask(lambda: log.append("traj"), 100.0)
         tasks = [slow.start(), fast.start()]
         await asyncio.sleep(0.0005)
@@ -87,7 +92,7 @@ def test_ticks_come_from_the_tick_heap_and_not_from_asyncio_timers() -> None:
             timers += 1
             return call_at(*args, **kwargs)
 
-        loop.call_at = counting  # type: ignore[method-assign]
+        loop.call_at = counting  # type: ignore[method-assign, assignment]
         task = FixedRateTask(lambda: None, 1000.0)
         running = task.start()
         await asyncio.sleep(0.0995)  # one timer of our own
