@@ -16,8 +16,10 @@ sees the same machine:
   ``HEXOTICA_MYPYC``), from a build directory (``--compiled DIR``; ``--build`` makes it).
 
 Per variant: x real time (the walk's own ``sim_seconds / wall_seconds``, best and median of the
-rounds), CPU seconds, microseconds of wall per simulated PD tick (all the robot's work for one
-millisecond of simulated time) and the cost of one slave's PD step alone. Each walk is reduced
+rounds), the same on CPU time, microseconds of wall per simulated PD tick (all the robot's work
+for one millisecond of simulated time), the cost of one slave's PD step alone, and the speed-up
+over ``reference``: per round, the reference's seconds over the variant's (the two ran back to
+back), the median of the rounds, on wall and on CPU time. Each walk is reduced
 to a digest (SHA-256 of its summary and every observed foot position, bit for bit), and the
 checks compare them: every run of a variant gives the same walk; the fast plant walks
 bit-identically to the reference plant; the compiled build walks bit-identically to the pure
@@ -345,7 +347,14 @@ def _report(args: argparse.Namespace, variants: list[tuple[str, str, bool, bool]
          "ok": same("pure", "compiled")},
         {"check": "every walk completed", "ok": all(not row["failures"] for row in table)},
     ]
-    ref = by["reference"]["x_real_time_best"]
+    refs = rows["reference"]
+
+    def ratio(name: str, key: str) -> float:
+        """Median over the rounds of this variant's speed over the reference's in that round."""
+        ratios: list[float] = [float(base[key]) / float(run[key])
+                               for run, base in zip(rows[name], refs, strict=True)]
+        return round(statistics.median(ratios), 2)
+
     doc: dict[str, Any] = {
         "benchmark": "walk",
         "walk": {"gait": "tripod", "seconds": args.seconds, "seed": args.seed,
@@ -357,8 +366,11 @@ def _report(args: argparse.Namespace, variants: list[tuple[str, str, bool, bool]
         "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
         "compiled_dir": str(compiled_dir) if compiled_dir else None,
         "variants": table,
-        "speedup_over_reference": {row["variant"]: round(row["x_real_time_best"] / ref, 2)
-                                   for row in table},
+        # per round, wall (and CPU) seconds of the reference over the variant's: same machine
+        # state for both; the median of the rounds
+        "speedup_over_reference": {name: ratio(name, "wall_seconds") for name, *_ in variants},
+        "speedup_over_reference_cpu": {name: ratio(name, "cpu_seconds")
+                                       for name, *_ in variants},
         "checks": checks,
         "targets": {"pure_x_real_time": 16.0, "compiled_x_real_time": 50.0},
     }
@@ -383,7 +395,7 @@ def _print(doc: dict[str, Any]) -> None:
     print(f"walk benchmark: {w['gait']}, {w['seconds']:g} s simulated, seed {w['seed']}, "
           f"{doc['runs']} rounds, {doc['cpus']} CPUs, load {doc['load_average']}")
     head = (f"{'variant':<10} {'x real (best)':>13} {'median':>7} {'x cpu':>6} "
-            f"{'us/sim PD tick':>15} {'PD step us':>10} {'vs ref':>7}  digest")
+            f"{'us/sim PD tick':>15} {'PD step us':>10} {'vs ref':>7} {'(cpu)':>6}  digest")
     print(head)
     print("-" * len(head))
     for row in doc["variants"]:
@@ -391,7 +403,8 @@ def _print(doc: dict[str, Any]) -> None:
         print(f"{row['variant']:<10} {row['x_real_time_best']:>13.1f} "
               f"{row['x_real_time_median']:>7.1f} {row['x_real_time_cpu_best']:>6.1f} "
               f"{row['us_per_sim_pd_tick']:>15.1f} {'-' if pd is None else f'{pd:.1f}':>10} "
-              f"{doc['speedup_over_reference'][row['variant']]:>6.2f}x  "
+              f"{doc['speedup_over_reference'][row['variant']]:>6.2f}x "
+              f"{doc['speedup_over_reference_cpu'][row['variant']]:>5.2f}x  "
               f"{','.join(row['digests'])}")
     if "compiled" not in doc["speedup_over_reference"]:
         print("compiled: not available (hexotica bench walk --build, or "
