@@ -12,7 +12,9 @@ with ``--echo``), so a master and slaves in separate processes share a line by o
   seeded faults apply. Without ``--baud``, faults pace at 115200.
 
 The hub listens on loopback unless told otherwise, prints where, and prints the drop count
-whenever it changes. SIGINT (Ctrl-C) or SIGTERM closes every connection and exits 0.
+whenever it changes. SIGINT (Ctrl-C) or SIGTERM drops every connection (aborted: nothing
+buffered for a drop is waited for) and exits 0. Floods, slow and stalled drops: see
+:mod:`hexotica.node.hub`.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ import sys
 from collections.abc import Callable
 
 from hexotica.cli import UsageError
+from hexotica.cli.options import BAUD
 from hexotica.devices import BusFaults
 from hexotica.node.hub import Hub, is_loopback
 from hexotica.runtime import run_precise
@@ -86,8 +89,8 @@ async def serve(hub: Hub, host: str, port: int, out: Callable[[str], None]) -> N
 
 def run(args: argparse.Namespace) -> int:
     host, port = parse_listen(args.listen)
-    if args.baud is not None and args.baud <= 0:
-        raise UsageError(f"--baud {args.baud}: must be a positive baud rate")
+    if args.baud is not None and not BAUD.holds(args.baud):
+        raise UsageError(f"--baud must be {BAUD}, got {args.baud}")
     try:
         faults = BusFaults.parse(args.faults) if args.faults is not None else None
     except ValueError as exc:
