@@ -33,6 +33,11 @@ times of garbage already queued is absorbed, so noise beyond the line's capacity
 rather than queueing for ever); latency is added to deliveries, never reordering
 them; a drop can go silent (it neither drives nor hears the line) at random, as a Poisson
 process with exponential episodes, or by :meth:`SimBus.silence`.
+
+A drop is read either as a :class:`~hexotica.devices.streams.ByteStream` (``await read()``)
+or, cheaper, by a receiver: :meth:`Drop.set_receiver` has each delivery handed to a callback
+at the instant it arrives (no task wake-up, no ``Event``), and :meth:`Drop.send` puts bytes on
+the line from plain code. The simulated slave serves its drop that way (node/slave.py).
 """
 
 from __future__ import annotations
@@ -41,6 +46,7 @@ import asyncio
 import math
 import random
 from collections import deque
+from collections.abc import Callable
 
 from hexotica.devices.bus_faults import BusFaults, BusStats, geometric_skip
 from hexotica.devices.streams import Inbox, LinkClosed
@@ -83,6 +89,8 @@ class Drop:
         #: how late the bus handed this drop those bytes: the delivery timer's lateness on a
         #: real clock (0 on virtual time; injected latency is not lateness)
         self.rx_lateness = 0.0
+        self._on_data: Callable[[bytes], None] | None = None
+        self._on_close: Callable[[], None] | None = None
 
     def line_now(self) -> float:
         """The line time this drop's code has reached: the loop's time less ``rx_lateness``.
@@ -110,6 +118,21 @@ class Drop:
         self.bus._transmit(self, bytes(data), at)
         await asyncio.sleep(0)
 
+    def send(self, data: bytes) -> None:
+        """Put ``data`` on the line now, from plain code (``write`` without the yield)."""
+        self.bus._transmit(self, bytes(data))
+
+    def set_receiver(self, on_data: Callable[[bytes], None] | None,
+                     on_close: Callable[[], None] | None = None) -> None:
+        """Hand every delivery to ``on_data(bytes)`` as it arrives (``rx_time`` already set),
+        instead of the inbox that :meth:`read` drains; ``on_close()`` is called once if the
+        drop is closed meanwhile. None restores :meth:`read`. A receiver must not put bytes on
+        the line from inside ``on_data`` (schedule them: the bus is delivering)."""
+        if on_data is not None and self._inbox.pending():
+            on_data(self._inbox.take())
+        self._on_data = on_data
+        self._on_close = on_close if on_data is not None else None
+
     async def drain(self) -> None:
         """Wait until the last byte this drop wrote has left its UART."""
         delay = self.tx_end - self.bus.time()
@@ -118,7 +141,13 @@ class Drop:
 
     async def close(self) -> None:
         self.bus._detach(self)
+        self._closed()
+
+    def _closed(self) -> None:
         self._inbox.close()
+        on_close, self._on_data, self._on_close = self._on_close, None, None
+        if on_close is not None:
+            on_close()
 
     def silent(self, now: float) -> bool:
         return self.forced_silent or now < self.silent_until
@@ -252,9 +281,10 @@ class SimBus:
             if isinstance(timer, asyncio.TimerHandle):
                 timer.cancel()
         self._pending.clear()
-        for drop in list(self._drops.values()):
-            drop._inbox.close()
+        drops = list(self._drops.values())
         self._drops.clear()
+        for drop in drops:
+            drop._closed()
 
     # -- the line ------------------------------------------------------------------------
 
@@ -384,11 +414,14 @@ class SimBus:
             self._update_silence(drop, now)
             if drop.silent(now):
                 continue
-            drop._inbox.put(data)
             drop.rx_time = now
             drop.rx_lateness = max(0.0, handed - due)
             drop.bytes_received += len(data)
             self._stats.bytes_delivered += len(data)
+            if drop._on_data is not None:
+                drop._on_data(data)
+            else:
+                drop._inbox.put(data)
 
     # -- noise ---------------------------------------------------------------------------
 
