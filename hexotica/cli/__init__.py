@@ -30,6 +30,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "slave": ("hexotica.cli.slave", "run one leg slave on simulated joints until QUIT"),
     "master": ("hexotica.cli.master", "walk the robot: drive slaves in other processes"),
     "walk": ("hexotica.cli.walk", "walk the simulated robot: bus, slaves, master and gait"),
+    "urdf": ("hexotica.cli.urdf", "write the URDF of the robot description (for RViz, Foxglove)"),
 }
 
 #: ``hexotica bench NAME`` -> (module, one-line help).
