@@ -1,0 +1,229 @@
+"""Record a robot's run as MCAP: ``async with Recorder(robot, "run.mcap"): ...``.
+
+Theory of operation
+-------------------
+The recorder is a consumer of the robot's own feeds, :meth:`Robot.telemetry` (one
+:class:`~hexotica.node.telemetry.Snapshot` per gait tick, 50 Hz) and
+:meth:`Robot.transactions` (every bus transaction): two tasks, started on entry, turn each
+value into ROS 2 messages (:mod:`hexotica.record.codec`) and hand them to the ``mcap``
+package's writer. Nothing runs on the 1 kHz path; each feed has its own bounded queue in the
+robot, so a recorder that falls behind loses snapshots (the summary counts what was written),
+never slows the robot.
+
+Every message is stamped in the run's own time: ``log_time`` = ``publish_time`` = the
+snapshot's or transaction's ``t`` (seconds since the robot started, on the robot's loop clock;
+virtual time in a simulation) in nanoseconds. The per-snapshot messages share the MCAP
+``sequence`` (the snapshot's number, from 1), so a reader puts the snapshot back together.
+
+On entry the recorder writes the ``hexotica.run`` metadata (version, wall-clock start, the
+robot description, the hips), the URDF as an attachment and on ``/robot_description``. On exit
+it lets the feeds' queues drain, records the robot's snapshot of that moment (so the last pose
+is the robot's final odometry), writes the ``hexotica.summary`` metadata (messages per topic,
+snapshots and transactions written, the last pose and bus figures, and whatever the command
+added with :meth:`Recorder.note`) and closes the file. A recording cut short (the process
+killed) has no summary section; ``mcap recover`` rebuilds its index.
+
+A failure to write (disk full) stops the recording and is raised on exit as
+:class:`RecordingError`; the robot is not disturbed.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import datetime
+import json
+from collections import Counter
+from collections.abc import AsyncIterator
+from pathlib import Path
+from types import TracebackType
+from typing import IO, Any, Protocol
+
+from mcap.records import Schema
+from mcap.writer import CompressionType
+from mcap_ros2.writer import Writer
+
+import hexotica
+from hexotica.control.body import hip
+from hexotica.control.description import RobotDescription
+from hexotica.errors import HexoticaError
+from hexotica.node.telemetry import Snapshot, Transaction, as_dict
+from hexotica.record import codec
+from hexotica.record.names import leg_id
+from hexotica.record.schemas import TOPIC, definition
+from hexotica.record.urdf import urdf
+
+#: MCAP chunk size: small enough that compressing one (zstd) is a short stall on the loop
+CHUNK_SIZE = 256 * 1024
+#: how many loop passes to give the feeds' queues to drain on exit
+_DRAIN_PASSES = 20
+
+
+class RecordingError(HexoticaError):
+    """A recording could not be opened or written."""
+
+
+class Recordable(Protocol):
+    """What the recorder uses of :class:`hexotica.Robot`."""
+
+    @property
+    def desc(self) -> RobotDescription: ...
+
+    def telemetry(self) -> AsyncIterator[Snapshot]: ...
+
+    def transactions(self) -> AsyncIterator[Transaction]: ...
+
+    def snapshot(self) -> Snapshot: ...
+
+
+class Recorder:
+    """Records ``robot`` to the MCAP file ``path`` while the ``async with`` block runs."""
+
+    def __init__(self, robot: Recordable, path: str | Path, *,
+                 compression: CompressionType = CompressionType.ZSTD) -> None:
+        self._robot = robot
+        self.path = Path(path)
+        self._compression = compression
+        self._file: IO[bytes] | None = None
+        self._writer: Writer | None = None
+        self._schemas: dict[str, Schema] = {}
+        self._tasks: list[asyncio.Task[None]] = []
+        self._last: Snapshot | None = None
+        self._failure: BaseException | None = None
+        self._notes: dict[str, Any] = {}
+        #: messages written, by topic
+        self.counts: Counter[str] = Counter()
+        #: snapshots and transactions written
+        self.snapshots = 0
+        self.transactions = 0
+
+    # -- lifecycle ---------------------------------------------------------------------
+
+    async def __aenter__(self) -> Recorder:
+        try:
+            self._file = self.path.open("wb")
+            self._writer = Writer(self._file, chunk_size=CHUNK_SIZE,
+                                  compression=self._compression)
+            self._start()
+        except OSError as exc:
+            self._close_file()
+            raise RecordingError(f"cannot write {self.path}: {exc.strerror or exc}") from None
+        self._tasks = [asyncio.create_task(self._pump_snapshots(), name="record-telemetry"),
+                       asyncio.create_task(self._pump_transactions(), name="record-bus")]
+        return self
+
+    async def __aexit__(self, kind: type[BaseException] | None, exc: BaseException | None,
+                        tb: TracebackType | None) -> None:
+        await self._drain()
+        for task in self._tasks:
+            task.cancel()
+        if self._tasks:
+            await asyncio.wait(self._tasks)
+        for task in self._tasks:  # a pump's own failure is in _failure; anything else is a bug
+            if not task.cancelled() and (bug := task.exception()) is not None:
+                self._close_file()
+                raise bug
+        try:
+            if self._failure is None:
+                now = self._robot.snapshot()
+                if self._last is None or now.t > self._last.t:
+                    self._write_snapshot(now)
+                self._finish()
+        except OSError as failure:
+            self._failure = failure
+        finally:
+            self._close_file()
+        if self._failure is not None and kind is None:
+            err = self._failure
+            reason = err.strerror if isinstance(err, OSError) and err.strerror else err
+            raise RecordingError(f"recording {self.path} failed: {reason}") from err
+
+    def note(self, **data: Any) -> None:
+        """Add ``data`` (plain, JSON-ready values) to the summary written on exit."""
+        self._notes.update(data)
+
+    # -- the feeds ---------------------------------------------------------------------
+
+    async def _drain(self) -> None:
+        # A feed with queued values hands them over without suspending, so a pump that did
+        # not advance during one pass of the loop has caught up.
+        for _ in range(_DRAIN_PASSES):
+            before = (self.snapshots, self.transactions)
+            await asyncio.sleep(0)
+            if (self.snapshots, self.transactions) == before:
+                break
+
+    async def _pump_snapshots(self) -> None:
+        try:
+            async for s in self._robot.telemetry():
+                self._write_snapshot(s)
+        except (OSError, ValueError) as exc:  # ValueError: the file closed under us
+            self._failure = exc
+
+    async def _pump_transactions(self) -> None:
+        try:
+            async for tx in self._robot.transactions():
+                self._write("/hexotica/transactions", codec.transaction_message(tx),
+                            codec.time_ns(tx.t), self.transactions + 1)
+                self.transactions += 1
+        except (OSError, ValueError) as exc:
+            self._failure = exc
+
+    # -- writing -----------------------------------------------------------------------
+
+    def _write(self, topic: str, message: dict[str, Any], ns: int, sequence: int) -> None:
+        assert self._writer is not None
+        schema = self._schemas.get(topic)
+        if schema is None:
+            kind = TOPIC[topic].type
+            schema = self._schemas[topic] = self._writer.register_msgdef(kind, definition(kind))
+        self._writer.write_message(topic, schema, message, log_time=ns, publish_time=ns,
+                                   sequence=sequence)
+        self.counts[topic] += 1
+
+    def _write_snapshot(self, s: Snapshot) -> None:
+        ns = codec.time_ns(s.t)
+        sequence = self.snapshots + 1
+        for topic, message in codec.snapshot_messages(s, self._last):
+            self._write(topic, message, ns, sequence)
+        self._last = s
+        self.snapshots += 1
+
+    def _start(self) -> None:
+        assert self._writer is not None
+        desc = self._robot.desc
+        text = urdf(desc)
+        hips = [hip(desc, leg_id(leg.name)) for leg in self._robot.snapshot().legs]
+        self._writer.add_metadata("hexotica.run", {
+            "hexotica": hexotica.__version__,
+            "started_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+            "robot": desc.source,
+            "hips": json.dumps(hips),
+            "description": json.dumps(as_dict(desc)),
+        })
+        self._writer.add_attachment(0, 0, "robot.urdf", "application/xml", text.encode())
+        self._write("/robot_description", {"data": text}, 0, 0)
+
+    def _finish(self) -> None:
+        assert self._writer is not None
+        last = self._last
+        summary: dict[str, Any] = {
+            "snapshots": self.snapshots,
+            "transactions": self.transactions,
+            "messages": dict(sorted(self.counts.items())),
+            "simulated": last is not None and last.sim is not None,
+        }
+        if last is not None:
+            summary |= {"t_end": last.t, "gait": last.gait, "steps": last.steps,
+                        "cycles": last.cycles, "odometry": as_dict(last.pose),
+                        "bus": as_dict(last.bus)}
+            if last.sim is not None:
+                summary["truth"] = as_dict(last.sim.pose)
+        summary |= self._notes
+        self._writer.add_metadata("hexotica.summary",
+                                  {k: json.dumps(v) for k, v in summary.items()})
+        self._writer.finish()  # type: ignore[no-untyped-call]
+
+    def _close_file(self) -> None:
+        if self._file is not None:
+            self._file.close()
+            self._file = None

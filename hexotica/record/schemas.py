@@ -1,0 +1,140 @@
+"""The recordings' message types: ROS 2 ``.msg`` definitions and the topic table.
+
+Theory of operation
+-------------------
+A recording is MCAP with the ``ros2`` profile: every channel's schema is a ``ros2msg``
+definition, concatenated with the definitions it uses the way rosbag2 writes them (the main
+type, then ``====`` lines and ``MSG: pkg/Type`` sections), and every message is CDR. So any
+MCAP reader with a ROS 2 decoder (Foxglove, PlotJuggler, ``mcap-ros2-support``, ``ros2 bag``)
+decodes every topic from the file alone, without this package.
+
+Standard ROS 2 types carry whatever has one (joint states, poses, the velocity command, tf);
+the rest are ``hexotica_msgs/msg/*`` types whose ``.msg`` files ship in
+``hexotica/record/msg/`` (copy them into a ROS package of that name to have ``ros2 bag play``
+publish those topics too). The standard definitions below are the upstream ones without their
+comments and constants (the wire form is the same).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from functools import cache
+from importlib import resources
+
+#: standard ROS 2 definitions used here, by short name
+STANDARD = {
+    "builtin_interfaces/Time": "int32 sec\nuint32 nanosec",
+    "std_msgs/Header": "builtin_interfaces/Time stamp\nstring frame_id",
+    "std_msgs/String": "string data",
+    "geometry_msgs/Point": "float64 x\nfloat64 y\nfloat64 z",
+    "geometry_msgs/Vector3": "float64 x\nfloat64 y\nfloat64 z",
+    "geometry_msgs/Quaternion": "float64 x\nfloat64 y\nfloat64 z\nfloat64 w",
+    "geometry_msgs/Pose": "Point position\nQuaternion orientation",
+    "geometry_msgs/PoseStamped": "std_msgs/Header header\nPose pose",
+    "geometry_msgs/PoseArray": "std_msgs/Header header\nPose[] poses",
+    "geometry_msgs/Twist": "Vector3 linear\nVector3 angular",
+    "geometry_msgs/TwistStamped": "std_msgs/Header header\nTwist twist",
+    "geometry_msgs/Transform": "Vector3 translation\nQuaternion rotation",
+    "geometry_msgs/TransformStamped":
+        "std_msgs/Header header\nstring child_frame_id\nTransform transform",
+    "tf2_msgs/TFMessage": "geometry_msgs/TransformStamped[] transforms",
+    "sensor_msgs/JointState": "std_msgs/Header header\nstring[] name\nfloat64[] position\n"
+                              "float64[] velocity\nfloat64[] effort",
+}
+OURS = "hexotica_msgs"
+_PRIMITIVES = frozenset({
+    "bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32",
+    "uint32", "int64", "uint64", "string", "wstring",
+})
+
+
+@cache
+def _ours() -> dict[str, str]:
+    folder = resources.files("hexotica.record").joinpath("msg")
+    return {f"{OURS}/{p.name.removesuffix('.msg')}": p.read_text("utf-8").strip()
+            for p in folder.iterdir() if p.name.endswith(".msg")}
+
+
+def _text(short: str) -> str:
+    found = STANDARD.get(short) or _ours().get(short)
+    if found is None:
+        raise KeyError(f"no message definition for {short}")
+    return found
+
+
+def _uses(short: str) -> list[str]:
+    """The complex types that ``short``'s fields name, as short names, in order of use."""
+    package = short.split("/")[0]
+    out: list[str] = []
+    for line in _text(short).splitlines():
+        line = line.split("#", 1)[0].strip()
+        if not line:
+            continue
+        kind = re.sub(r"\[.*\]$", "", line.split()[0])
+        if kind in _PRIMITIVES:
+            continue
+        out.append(kind if "/" in kind else f"{package}/{kind}")
+    return out
+
+
+@cache
+def definition(name: str) -> str:
+    """The concatenated ``ros2msg`` definition of ``name`` (``pkg/msg/Type``), with every
+    type it uses, depth first, each once."""
+    package, _, kind = name.split("/")
+    short = f"{package}/{kind}"
+    seen = [short]
+    todo = list(_uses(short))
+    while todo:
+        dep = todo.pop(0)
+        if dep not in seen:
+            seen.append(dep)
+            todo.extend(_uses(dep))
+    parts = [_text(short)]
+    parts += [f"{'=' * 80}\nMSG: {dep}\n{_text(dep)}" for dep in seen[1:]]
+    return "\n".join(parts) + "\n"
+
+
+@dataclass(frozen=True, slots=True)
+class Topic:
+    """One channel of a recording."""
+
+    name: str
+    type: str  # pkg/msg/Type
+    what: str  # one line, for docs/recording.md
+    sim_only: bool = False
+
+
+#: every topic a recording may hold (docs/recording.md is this table)
+TOPICS = (
+    Topic("/robot_description", "std_msgs/msg/String", "the URDF (hexotica urdf), once at start"),
+    Topic("/tf", "tf2_msgs/msg/TFMessage", "odom -> base_link from the odometry, per snapshot"),
+    Topic("/joint_states", "sensor_msgs/msg/JointState",
+          "18 joints: measured angle (rad) and velocity (rad/s)", sim_only=True),
+    Topic("/joint_commands", "sensor_msgs/msg/JointState",
+          "18 joints: commanded (reference) angle (rad)", sim_only=True),
+    Topic("/hexotica/motor_words", f"{OURS}/msg/MotorWords",
+          "18 joints: the last motor command word (0..255)", sim_only=True),
+    Topic("/hexotica/pose/odometry", "geometry_msgs/msg/PoseStamped",
+          "the body pose from the stance strokes commanded (frame odom)"),
+    Topic("/hexotica/pose/truth", "geometry_msgs/msg/PoseStamped",
+          "the true body pose (frame odom)", sim_only=True),
+    Topic("/hexotica/feet/commanded", "geometry_msgs/msg/PoseArray",
+          "the via point each leg was last sent, leg order (frame base_link)"),
+    Topic("/hexotica/feet/true", "geometry_msgs/msg/PoseArray",
+          "the true feet, leg order (frame base_link)", sim_only=True),
+    Topic("/cmd_vel", "geometry_msgs/msg/TwistStamped",
+          "the velocity command vx, vy (m/s), wz (rad/s) (frame base_link)"),
+    Topic("/hexotica/state", f"{OURS}/msg/GaitState",
+          "gait, walking, speed, steps, cycles, task lateness"),
+    Topic("/hexotica/legs", f"{OURS}/msg/LegStates",
+          "each leg: via point, phase, in position, alpha, speed, last error, enabled"),
+    Topic("/hexotica/errors", f"{OURS}/msg/LegError", "a leg's latched error, when it changes"),
+    Topic("/hexotica/bus", f"{OURS}/msg/BusFigures", "the master's transaction counters"),
+    Topic("/hexotica/sim", f"{OURS}/msg/SimTruth",
+          "feet on the ground, stability margin", sim_only=True),
+    Topic("/hexotica/transactions", f"{OURS}/msg/BusTransaction",
+          "every bus transaction: request, reply or timeout, attempts, NAK, round trip"),
+)
+TOPIC = {t.name: t for t in TOPICS}
