@@ -39,6 +39,7 @@ BENCHES: dict[str, tuple[str, str]] = {
     "bus": ("hexotica.bench.bus", "transactions over SimBus vs the wire-time limit; hub latency"),
     "kinematics": ("hexotica.bench.kinematics", "per-tick cost of leg kinematics, 1 and 6 legs"),
     "master": ("hexotica.bench.master", "BusMaster transactions vs the wire-time limit, 3 slaves"),
+    "record": ("hexotica.bench.record", "cost of --record on a simulated walk; file size, topics"),
     "jitter": ("hexotica.bench.jitter", "fixed-rate timer lateness vs asyncio, uvloop, cyclictest"),
 }
 

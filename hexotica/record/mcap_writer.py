@@ -5,9 +5,9 @@ Theory of operation
 The recorder is a consumer of the robot's own feeds, :meth:`Robot.telemetry` (one
 :class:`~hexotica.node.telemetry.Snapshot` per gait tick, 50 Hz) and
 :meth:`Robot.transactions` (every bus transaction): two tasks, started on entry, turn each
-value into ROS 2 messages (:mod:`hexotica.record.codec`) and hand them to the ``mcap``
-package's writer. Nothing runs on the 1 kHz path; each feed has its own bounded queue in the
-robot, so a recorder that falls behind loses snapshots (the summary counts what was written),
+value into ROS 2 messages (:mod:`hexotica.record.codec`, CDR bytes from
+:mod:`hexotica.record.cdr`) and hand them to the ``mcap`` package's writer. Nothing runs on
+the 1 kHz path; each feed has its own bounded queue in the robot, so a recorder that falls behind loses snapshots (the summary counts what was written),
 never slows the robot.
 
 Every message is stamped in the run's own time: ``log_time`` = ``publish_time`` = the
@@ -38,9 +38,8 @@ from pathlib import Path
 from types import TracebackType
 from typing import IO, Any, Protocol
 
-from mcap.records import Schema
-from mcap.writer import CompressionType
-from mcap_ros2.writer import Writer
+from mcap.well_known import MessageEncoding, SchemaEncoding
+from mcap.writer import CompressionType, Writer
 
 import hexotica
 from hexotica.control.body import hip
@@ -48,6 +47,7 @@ from hexotica.control.description import RobotDescription
 from hexotica.errors import HexoticaError
 from hexotica.node.telemetry import Snapshot, Transaction, as_dict
 from hexotica.record import codec
+from hexotica.record.cdr import Encoder, encoder
 from hexotica.record.names import leg_id
 from hexotica.record.schemas import TOPIC, definition
 from hexotica.record.urdf import urdf
@@ -85,7 +85,7 @@ class Recorder:
         self._compression = compression
         self._file: IO[bytes] | None = None
         self._writer: Writer | None = None
-        self._schemas: dict[str, Schema] = {}
+        self._channels: dict[str, tuple[int, Encoder]] = {}
         self._tasks: list[asyncio.Task[None]] = []
         self._last: Snapshot | None = None
         self._failure: BaseException | None = None
@@ -103,6 +103,7 @@ class Recorder:
             self._file = self.path.open("wb")
             self._writer = Writer(self._file, chunk_size=CHUNK_SIZE,
                                   compression=self._compression)
+            self._writer.start(profile="ros2", library=f"hexotica {hexotica.__version__}")
             self._start()
         except OSError as exc:
             self._close_file()
@@ -172,12 +173,15 @@ class Recorder:
 
     def _write(self, topic: str, message: dict[str, Any], ns: int, sequence: int) -> None:
         assert self._writer is not None
-        schema = self._schemas.get(topic)
-        if schema is None:
+        channel = self._channels.get(topic)
+        if channel is None:
             kind = TOPIC[topic].type
-            schema = self._schemas[topic] = self._writer.register_msgdef(kind, definition(kind))
-        self._writer.write_message(topic, schema, message, log_time=ns, publish_time=ns,
-                                   sequence=sequence)
+            schema = self._writer.register_schema(kind, SchemaEncoding.ROS2,
+                                                  definition(kind).encode())
+            ident = self._writer.register_channel(topic, MessageEncoding.CDR, schema)
+            channel = self._channels[topic] = (ident, encoder(kind))
+        self._writer.add_message(channel[0], log_time=ns, data=channel[1](message),
+                                 publish_time=ns, sequence=sequence)
         self.counts[topic] += 1
 
     def _write_snapshot(self, s: Snapshot) -> None:

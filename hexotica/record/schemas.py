@@ -56,7 +56,8 @@ def _ours() -> dict[str, str]:
             for p in folder.iterdir() if p.name.endswith(".msg")}
 
 
-def _text(short: str) -> str:
+def text(short: str) -> str:
+    """The definition of one type (``pkg/Type``), without those it uses."""
     found = STANDARD.get(short) or _ours().get(short)
     if found is None:
         raise KeyError(f"no message definition for {short}")
@@ -67,7 +68,7 @@ def _uses(short: str) -> list[str]:
     """The complex types that ``short``'s fields name, as short names, in order of use."""
     package = short.split("/")[0]
     out: list[str] = []
-    for line in _text(short).splitlines():
+    for line in text(short).splitlines():
         line = line.split("#", 1)[0].strip()
         if not line:
             continue
@@ -78,12 +79,8 @@ def _uses(short: str) -> list[str]:
     return out
 
 
-@cache
-def definition(name: str) -> str:
-    """The concatenated ``ros2msg`` definition of ``name`` (``pkg/msg/Type``), with every
-    type it uses, depth first, each once."""
-    package, _, kind = name.split("/")
-    short = f"{package}/{kind}"
+def dependencies(short: str) -> list[str]:
+    """Every type ``short`` (``pkg/Type``) uses, directly or not, each once, breadth first."""
     seen = [short]
     todo = list(_uses(short))
     while todo:
@@ -91,8 +88,17 @@ def definition(name: str) -> str:
         if dep not in seen:
             seen.append(dep)
             todo.extend(_uses(dep))
-    parts = [_text(short)]
-    parts += [f"{'=' * 80}\nMSG: {dep}\n{_text(dep)}" for dep in seen[1:]]
+    return seen[1:]
+
+
+@cache
+def definition(name: str) -> str:
+    """The concatenated ``ros2msg`` definition of ``name`` (``pkg/msg/Type``), with every
+    type it uses, each once."""
+    package, _, kind = name.split("/")
+    short = f"{package}/{kind}"
+    parts = [text(short)]
+    parts += [f"{'=' * 80}\nMSG: {dep}\n{text(dep)}" for dep in dependencies(short)]
     return "\n".join(parts) + "\n"
 
 
