@@ -7,8 +7,8 @@ The recorder is a consumer of the robot's own feeds, :meth:`Robot.telemetry` (on
 :meth:`Robot.transactions` (every bus transaction): two tasks, started on entry, turn each
 value into ROS 2 messages (:mod:`hexotica.record.codec`, CDR bytes from
 :mod:`hexotica.record.cdr`) and hand them to the ``mcap`` package's writer. Nothing runs on
-the 1 kHz path; each feed has its own bounded queue in the robot, so a recorder that falls behind loses snapshots (the summary counts what was written),
-never slows the robot.
+the 1 kHz path; each feed has its own bounded queue in the robot, so a recorder that falls
+behind loses snapshots (the summary counts what was written), never slows the robot.
 
 Every message is stamped in the run's own time: ``log_time`` = ``publish_time`` = the
 snapshot's or transaction's ``t`` (seconds since the robot started, on the robot's loop clock;
