@@ -42,13 +42,11 @@ from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
 
 import hexotica
-from hexotica.control.body import hip
 from hexotica.control.description import RobotDescription
 from hexotica.errors import HexoticaError
 from hexotica.node.telemetry import Snapshot, Transaction, as_dict
 from hexotica.record import codec
 from hexotica.record.cdr import Encoder, encoder
-from hexotica.record.names import leg_id
 from hexotica.record.schemas import TOPIC, definition
 from hexotica.record.urdf import urdf
 
@@ -196,7 +194,7 @@ class Recorder:
         assert self._writer is not None
         desc = self._robot.desc
         text = urdf(desc)
-        hips = [hip(desc, leg_id(leg.name)) for leg in self._robot.snapshot().legs]
+        hips = [list(h) for h in self._robot.snapshot().hips]
         self._writer.add_metadata("hexotica.run", {
             "hexotica": hexotica.__version__,
             "started_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),

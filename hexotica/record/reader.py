@@ -2,8 +2,9 @@
 
 Theory of operation
 -------------------
-The reader decodes every message with the ROS 2 decoder of ``mcap-ros2-support`` (the same
-one any other tool would use: the file's own schemas, nothing of ours), gathers the
+The reader goes through the file once, record by record (so a file cut short is read up to
+the damage), decodes every message with the ROS 2 decoder of ``mcap-ros2-support`` (the
+file's own schemas, nothing of ours), gathers the
 per-snapshot messages by their MCAP ``sequence`` and rebuilds the
 :class:`~hexotica.node.telemetry.Snapshot` values (:func:`hexotica.record.codec.snapshot`),
 in time order; ``/hexotica/transactions`` become
@@ -11,23 +12,26 @@ in time order; ``/hexotica/transactions`` become
 back as plain data: ``run`` (``hexotica.run``: version, start, the robot description) and
 ``summary`` (``hexotica.summary``: what was written, the last pose, the command's own notes).
 
-A recording whose writer was killed has no summary section: its ``summary`` is empty, and
-what the file holds up to its last complete chunk is read (``mcap recover`` repairs it first
-if even that fails).
+A recording whose writer was killed has no summary: its ``summary`` is empty, and what the
+file holds up to its last complete chunk is read.
 """
 
 from __future__ import annotations
 
 import bisect
 import json
+import struct
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mcap.exceptions import McapError
-from mcap.reader import make_reader
+from mcap.exceptions import EndOfFile, McapError
+from mcap.records import Attachment, Channel, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
+from zstandard import ZstdError
 
 from hexotica.errors import HexoticaError
 from hexotica.node.telemetry import Snapshot, Transaction, Vec3
@@ -36,6 +40,8 @@ from hexotica.record import codec
 
 _NOT_PER_SNAPSHOT = frozenset({"/robot_description", "/hexotica/transactions",
                                "/hexotica/errors"})
+_REQUIRED = frozenset({"/hexotica/state", "/hexotica/bus", "/hexotica/legs", "/cmd_vel",
+                       "/hexotica/pose/odometry", "/hexotica/feet/commanded"})
 
 
 class RecordingReadError(HexoticaError):
@@ -80,44 +86,67 @@ class Recording:
         return self.snapshots[max(0, bisect.bisect_right(self._times, t) - 1)]
 
 
-def _metadata(reader: Any, name: str) -> dict[str, Any]:
-    for record in reader.iter_metadata():
-        if record.name == name:
-            return {k: json.loads(v) if k not in ("hexotica", "started_utc", "robot") else v
-                    for k, v in record.metadata.items()}
-    return {}
+_PLAIN_TEXT = frozenset({"hexotica", "started_utc", "robot"})
+
+
+def _values(metadata: dict[str, str]) -> dict[str, Any]:
+    return {k: v if k in _PLAIN_TEXT else json.loads(v) for k, v in metadata.items()}
 
 
 def read_recording(path: str | Path) -> Recording:
     """Read the recording at ``path``; raises :class:`RecordingReadError` with one line if
     it cannot be read as one."""
     path = Path(path)
+    run: dict[str, Any] = {}
+    summary: dict[str, Any] = {}
+    urdf = ""
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, tuple[str, Callable[[bytes], Any]]] = {}
+    groups: dict[int, dict[str, Any]] = {}
+    transactions: list[Transaction] = []
+    counts: Counter[str] = Counter()
+    factory = DecoderFactory()
     try:
         with path.open("rb") as f:
-            reader = make_reader(f, decoder_factories=[DecoderFactory()])
-            run = _metadata(reader, "hexotica.run")
-            summary = _metadata(reader, "hexotica.summary")
-            urdf = next((a.data.decode() for a in reader.iter_attachments()
-                         if a.name == "robot.urdf"), "")
-            hips: tuple[Vec3, ...] = tuple(tuple(h) for h in run.get("hips", ()))
-            groups: dict[int, dict[str, Any]] = {}
-            transactions: list[Transaction] = []
-            counts: Counter[str] = Counter()
-            for _schema, channel, message, decoded in reader.iter_decoded_messages():
-                topic = channel.topic
-                counts[topic] += 1
-                if topic == "/hexotica/transactions":
-                    transactions.append(codec.transaction(decoded))
-                elif topic not in _NOT_PER_SNAPSHOT:
-                    groups.setdefault(message.sequence, {})[topic] = decoded
+            records = StreamReader(f).records
+            while True:
+                try:
+                    record = next(records)
+                except StopIteration:
+                    break
+                except (EndOfFile, struct.error, ZstdError, RuntimeError) as exc:
+                    if not run:  # nothing of ours before the damage
+                        raise McapError(str(exc) or type(exc).__name__) from None
+                    break  # cut short: keep what came before
+                if isinstance(record, Message):
+                    topic, decode = channels[record.channel_id]
+                    counts[topic] += 1
+                    if topic == "/hexotica/transactions":
+                        transactions.append(codec.transaction(decode(record.data)))
+                    elif topic not in _NOT_PER_SNAPSHOT:
+                        groups.setdefault(record.sequence, {})[topic] = decode(record.data)
+                elif isinstance(record, Schema):
+                    schemas[record.id] = record
+                elif isinstance(record, Channel) and record.id not in channels:
+                    decoder = factory.decoder_for(record.message_encoding,
+                                                  schemas.get(record.schema_id))
+                    if decoder is None:
+                        raise McapError(f"{record.topic} is not ROS 2 (CDR with a ros2msg schema)")
+                    channels[record.id] = (record.topic, decoder)
+                elif isinstance(record, Metadata) and record.name == "hexotica.run":
+                    run = _values(record.metadata)
+                elif isinstance(record, Metadata) and record.name == "hexotica.summary":
+                    summary = _values(record.metadata)
+                elif isinstance(record, Attachment) and record.name == "robot.urdf":
+                    urdf = record.data.decode()
     except OSError as exc:
         raise RecordingReadError(f"cannot read {path}: {exc.strerror or exc}") from None
-    except (McapError, ProtocolError, ValueError, KeyError, AttributeError, EOFError) as exc:
+    except (McapError, ProtocolError, ValueError, KeyError, AttributeError) as exc:
         raise RecordingReadError(f"{path}: not a hexotica recording ({exc})") from None
-    try:
-        snapshots = [codec.snapshot(g, hips) for _, g in sorted(groups.items())]
-    except (KeyError, ValueError, AttributeError) as exc:
-        raise RecordingReadError(f"{path}: a snapshot is incomplete ({exc})") from None
+    hips: tuple[Vec3, ...] = tuple(tuple(h) for h in run.get("hips", ()))
+    # a snapshot cut in two by the end of a truncated file is left out
+    snapshots = [codec.snapshot(g, hips) for _, g in sorted(groups.items())
+                 if g.keys() >= _REQUIRED]
     snapshots.sort(key=lambda s: s.t)
     transactions.sort(key=lambda tx: tx.t)
     return Recording(path=path, snapshots=snapshots, transactions=transactions,

@@ -145,3 +145,17 @@ def test_a_file_that_is_not_a_recording_is_refused_in_one_line(tmp_path: Path) -
         read_recording(bad)
     with pytest.raises(RecordingReadError, match="cannot read"):
         read_recording(tmp_path / "none.mcap")
+
+
+def test_a_recording_cut_short_reads_up_to_the_damage(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    record_fake(path, ticks=200)
+    whole = read_recording(path)
+    cut = tmp_path / "cut.mcap"
+    data = path.read_bytes()
+    cut.write_bytes(data[: len(data) * 2 // 3])
+    back = read_recording(cut)
+    assert back.summary == {}
+    assert back.run == whole.run
+    assert 0 < len(back.snapshots) < len(whole.snapshots)
+    assert back.snapshots == whole.snapshots[: len(back.snapshots)]
