@@ -16,8 +16,8 @@ virtual time in a simulation) in nanoseconds. The per-snapshot messages share th
 ``sequence`` (the snapshot's number, from 1), so a reader puts the snapshot back together.
 
 On entry the recorder writes the ``hexotica.run`` metadata (version, wall-clock start, the
-robot description, the hips), the URDF as an attachment and on ``/robot_description``. On exit
-it lets the feeds' queues drain, records the robot's snapshot of that moment (so the last pose
+robot description as data and as its TOML text, the hips), the URDF as an attachment and on
+``/robot_description``. On exit it lets the feeds' queues drain, records the robot's snapshot of that moment (so the last pose
 is the robot's final odometry), writes the ``hexotica.summary`` metadata (messages per topic,
 snapshots and transactions written, the last pose and bus figures, and whatever the command
 added with :meth:`Recorder.note`) and closes the file. A recording cut short (the process
@@ -32,8 +32,10 @@ from __future__ import annotations
 import asyncio
 import datetime
 import json
+import tomllib
 from collections import Counter
 from collections.abc import AsyncIterator
+from importlib import resources
 from pathlib import Path
 from types import TracebackType
 from typing import IO, Any, Protocol
@@ -42,6 +44,7 @@ from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
 
 import hexotica
+from hexotica.control import description
 from hexotica.control.description import RobotDescription
 from hexotica.errors import HexoticaError
 from hexotica.node.telemetry import Snapshot, Transaction, as_dict
@@ -71,6 +74,21 @@ class Recordable(Protocol):
     def transactions(self) -> AsyncIterator[Transaction]: ...
 
     def snapshot(self) -> Snapshot: ...
+
+
+def _description_text(desc: RobotDescription) -> str | None:
+    """The TOML text ``desc`` was loaded from, if it can still be found and still says the
+    same (so a replay can load the very description); None otherwise."""
+    try:
+        path = Path(desc.source)
+        if path.is_file():
+            text = path.read_text("utf-8")
+        else:
+            text = resources.files("hexotica").joinpath("data/robot.toml").read_text("utf-8")
+        same = description.parse(tomllib.loads(text), desc.source) == desc
+    except (OSError, ValueError, HexoticaError):
+        return None
+    return text if same else None
 
 
 class Recorder:
@@ -201,6 +219,7 @@ class Recorder:
             "robot": desc.source,
             "hips": json.dumps(hips),
             "description": json.dumps(as_dict(desc)),
+            "robot_toml": json.dumps(_description_text(desc)),
         })
         self._writer.add_attachment(0, 0, "robot.urdf", "application/xml", text.encode())
         self._write("/robot_description", {"data": text}, 0, 0)

@@ -9,7 +9,8 @@ per-snapshot messages by their MCAP ``sequence`` and rebuilds the
 :class:`~hexotica.node.telemetry.Snapshot` values (:func:`hexotica.record.codec.snapshot`),
 in time order; ``/hexotica/transactions`` become
 :class:`~hexotica.node.telemetry.Transaction` values. The metadata the recorder wrote comes
-back as plain data: ``run`` (``hexotica.run``: version, start, the robot description) and
+back as plain data: ``run`` (``hexotica.run``: version, start, the robot description; ``desc``
+is that description loaded again) and
 ``summary`` (``hexotica.summary``: what was written, the last pose, the command's own notes).
 
 A recording whose writer was killed has no summary: its ``summary`` is empty, and what the
@@ -21,6 +22,7 @@ from __future__ import annotations
 import bisect
 import json
 import struct
+import tomllib
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -33,6 +35,8 @@ from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
 from zstandard import ZstdError
 
+from hexotica.control import description
+from hexotica.control.description import RobotDescription
 from hexotica.errors import HexoticaError
 from hexotica.node.telemetry import Snapshot, Transaction, Vec3
 from hexotica.proto import ProtocolError
@@ -63,6 +67,8 @@ class Recording:
     urdf: str
     #: messages in the file, by topic
     messages: dict[str, int] = field(default_factory=dict)
+    #: the robot description recorded with the run (None if the recording has none)
+    desc: RobotDescription | None = None
     _times: list[float] = field(default_factory=list, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -150,4 +156,15 @@ def read_recording(path: str | Path) -> Recording:
     snapshots.sort(key=lambda s: s.t)
     transactions.sort(key=lambda tx: tx.t)
     return Recording(path=path, snapshots=snapshots, transactions=transactions,
-                     summary=summary, run=run, urdf=urdf, messages=dict(counts))
+                     summary=summary, run=run, urdf=urdf, messages=dict(counts),
+                     desc=_description(run, path))
+
+
+def _description(run: dict[str, Any], path: Path) -> RobotDescription | None:
+    text = run.get("robot_toml")
+    if not isinstance(text, str):
+        return None
+    try:
+        return description.parse(tomllib.loads(text), str(run.get("robot", path)))
+    except (tomllib.TOMLDecodeError, HexoticaError):
+        return None

@@ -103,6 +103,7 @@ def test_any_ros2_reader_decodes_every_topic_and_counts_match_the_summary(
     assert counts["/robot_description"] == 1
     assert counts["/hexotica/errors"] == 2  # leg 2's error appeared, then cleared
     same(back.summary["odometry"], as_dict(back.snapshots[-1].pose))
+    assert back.desc == robot.desc
     assert "<robot" in back.urdf
     assert back.run["hips"][0] == [0.15, -0.06, 0.0]
 
