@@ -17,11 +17,12 @@ virtual time in a simulation) in nanoseconds. The per-snapshot messages share th
 
 On entry the recorder writes the ``hexotica.run`` metadata (version, wall-clock start, the
 robot description as data and as its TOML text, the hips), the URDF as an attachment and on
-``/robot_description``. On exit it lets the feeds' queues drain, records the robot's snapshot of that moment (so the last pose
-is the robot's final odometry), writes the ``hexotica.summary`` metadata (messages per topic,
-snapshots and transactions written, the last pose and bus figures, and whatever the command
-added with :meth:`Recorder.note`) and closes the file. A recording cut short (the process
-killed) has no summary section; ``mcap recover`` rebuilds its index.
+``/robot_description``. On exit it lets the feeds' queues drain, records the robot's snapshot
+of that moment (so the last pose is the robot's final odometry), writes the
+``hexotica.summary`` metadata (messages per topic, snapshots and transactions written, the
+last pose and bus figures, and whatever the command added with :meth:`Recorder.note`) and
+closes the file. A recording cut short (the process killed) has no summary; the reader reads
+it up to the damage.
 
 A failure to write (disk full) stops the recording and is raised on exit as
 :class:`RecordingError`; the robot is not disturbed.
