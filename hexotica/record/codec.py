@@ -21,6 +21,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Mapping, Sequence
+from functools import lru_cache
 from typing import Any
 
 from hexotica.node.telemetry import (
@@ -167,16 +168,23 @@ def _fields(message: Message | None) -> str:
     return json.dumps(data, separators=(", ", ": "))
 
 
+@lru_cache(maxsize=4096)
+def _described(addr: int, message: Message | None, reply: bool) -> tuple[str, str, bytes]:
+    # A walk repeats a few hundred distinct messages: each is described once.
+    kind = "" if message is None else type(message).__name__
+    return kind, _fields(message), _frame(addr, message, reply)
+
+
 def transaction_message(tx: Transaction) -> Msg:
     """The ``/hexotica/transactions`` message of ``tx``."""
     reply = tx.reply
+    request_type, request, request_frame = _described(tx.addr, tx.request, False)
+    reply_type, reply_fields, reply_frame = _described(tx.addr, reply, True)
     return {"header": _header(tx.t, ""), "t": tx.t, "addr": tx.addr,
-            "request_type": type(tx.request).__name__, "request": _fields(tx.request),
-            "request_frame": _frame(tx.addr, tx.request, False),
-            "reply_type": "" if reply is None else type(reply).__name__,
-            "reply": _fields(reply), "reply_frame": _frame(tx.addr, reply, True),
+            "request_type": request_type, "request": request, "request_frame": request_frame,
+            "reply_type": reply_type, "reply": reply_fields, "reply_frame": reply_frame,
             "attempts": tx.attempts, "timeout": reply is None and tx.addr != 0,
-            "nak": type(reply).__name__ == "Nak", "rtt": tx.rtt}
+            "nak": reply_type == "Nak", "rtt": tx.rtt}
 
 
 # -- back from decoded messages (objects with the fields as attributes) --------------------

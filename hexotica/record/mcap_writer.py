@@ -121,12 +121,18 @@ class Recorder:
             self._writer = Writer(self._file, chunk_size=CHUNK_SIZE,
                                   compression=self._compression)
             self._writer.start(profile="ros2", library=f"hexotica {hexotica.__version__}")
-            self._start()
         except OSError as exc:
             self._close_file()
             raise RecordingError(f"cannot write {self.path}: {exc.strerror or exc}") from None
         self._tasks = [asyncio.create_task(self._pump_snapshots(), name="record-telemetry"),
                        asyncio.create_task(self._pump_transactions(), name="record-bus")]
+        # One pass of the loop: the pumps subscribe to the feeds. What the robot does from
+        # here on is recorded, so the figures at the start are taken now.
+        await asyncio.sleep(0)
+        try:
+            self._start(self._robot.snapshot())
+        except OSError as exc:
+            self._failure = exc
         return self
 
     async def __aexit__(self, kind: type[BaseException] | None, exc: BaseException | None,
@@ -209,12 +215,14 @@ class Recorder:
         self._last = s
         self.snapshots += 1
 
-    def _start(self) -> None:
+    def _start(self, now: Snapshot) -> None:
         assert self._writer is not None
         desc = self._robot.desc
         text = urdf(desc)
-        hips = [list(h) for h in self._robot.snapshot().hips]
+        hips = [list(h) for h in now.hips]
         self._writer.add_metadata("hexotica.run", {
+            "t_start": json.dumps(now.t),
+            "bus_at_start": json.dumps(as_dict(now.bus)),
             "hexotica": hexotica.__version__,
             "started_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
             "robot": desc.source,
@@ -222,8 +230,9 @@ class Recorder:
             "description": json.dumps(as_dict(desc)),
             "robot_toml": json.dumps(_description_text(desc)),
         })
-        self._writer.add_attachment(0, 0, "robot.urdf", "application/xml", text.encode())
-        self._write("/robot_description", {"data": text}, 0, 0)
+        ns = codec.time_ns(now.t)
+        self._writer.add_attachment(0, ns, "robot.urdf", "application/xml", text.encode())
+        self._write("/robot_description", {"data": text}, ns, 0)
 
     def _finish(self) -> None:
         assert self._writer is not None
