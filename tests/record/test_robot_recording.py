@@ -1,0 +1,107 @@
+"""A short simulated walk of the real Robot, recorded and read back."""
+
+import asyncio
+from pathlib import Path
+from typing import Any
+
+import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+
+import hexotica
+from hexotica.node.telemetry import Snapshot, as_dict
+from hexotica.record import Recorder, read_recording
+from hexotica.record.schemas import TOPICS
+from hexotica.runtime import run_virtual
+from tests.record.test_recording import same
+
+SECONDS = 1.0
+
+
+def _walk(path: Path) -> dict[str, Any]:
+    async def main() -> dict[str, Any]:
+        produced: list[Snapshot] = []
+
+        async def collect(robot: hexotica.Robot) -> None:
+            async for s in robot.telemetry():
+                produced.append(s)
+
+        async with hexotica.simulated_robot(seed=1) as robot:
+            collector = asyncio.create_task(collect(robot))
+            async with Recorder(robot, path) as rec:
+                await robot.walk()
+                await robot.wait(seconds=SECONDS)
+                await robot.drive(0.02, 0.01, 0.2)
+                await robot.wait(seconds=SECONDS)
+                await robot.stop()  # standing: no transaction in flight as the recording ends
+            collector.cancel()
+            return {"odometry": robot.odometry, "requests": robot.master_stats.requests,
+                    "produced": produced, "rec": rec}
+
+    return run_virtual(main())
+
+
+@pytest.fixture(scope="module")
+def walked(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
+    path = tmp_path_factory.mktemp("rec") / "walk.mcap"
+    return path, _walk(path)
+
+
+def test_a_recorded_walk_matches_the_robots_own_figures(
+    walked: tuple[Path, dict[str, Any]],
+) -> None:
+    path, run = walked
+    counts: dict[str, int] = {}
+    last_odometry = None
+    with path.open("rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for _s, channel, _m, decoded in reader.iter_decoded_messages(log_time_order=True):
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            if channel.topic == "/hexotica/pose/odometry":
+                last_odometry = decoded.pose.position
+    assert set(counts) >= {t.name for t in TOPICS} - {"/hexotica/errors"}
+    rec = run["rec"]
+    assert counts == dict(rec.counts)
+    # one snapshot per gait tick (50 Hz), every per-snapshot topic once per snapshot
+    snapshots = counts["/hexotica/state"]
+    assert snapshots == rec.snapshots
+    back = read_recording(path)
+    span = back.snapshots[-1].t - back.snapshots[0].t
+    assert abs(snapshots - span * 50) <= 2
+    assert span > 2 * SECONDS
+    for topic in ("/tf", "/joint_states", "/joint_commands", "/hexotica/legs", "/hexotica/bus",
+                  "/hexotica/sim", "/hexotica/feet/true", "/cmd_vel"):
+        assert counts[topic] == snapshots, topic
+    # every transaction the master made, and the last pose is the robot's odometry
+    made = run["requests"] - back.run["bus_at_start"]["requests"]
+    assert counts["/hexotica/transactions"] == made > 100
+    assert last_odometry is not None
+    assert last_odometry.x == pytest.approx(run["odometry"].x, abs=1e-12)
+    assert last_odometry.y == pytest.approx(run["odometry"].y, abs=1e-12)
+    assert run["odometry"].x > 0.02
+
+
+def test_a_recorded_walk_reads_back_into_the_robots_snapshots(
+    walked: tuple[Path, dict[str, Any]],
+) -> None:
+    path, run = walked
+    back = read_recording(path)
+    assert len(back.snapshots) == run["rec"].snapshots
+    times = [s.t for s in back.snapshots]
+    assert times == sorted(times)
+    last = back.snapshots[-1]
+    same(as_dict(last.pose), as_dict(run["odometry"]))
+    # every snapshot recorded is, to float precision, the one the robot produced at that time
+    produced = {s.t: s for s in run["produced"]}
+    matched = [s for s in back.snapshots if s.t in produced]
+    assert len(matched) >= len(back.snapshots) - 1
+    for s in matched:
+        same(as_dict(s), as_dict(produced[s.t]), f"t={s.t}")
+    assert last.sim is not None
+    assert len(last.sim.joints) == 18
+    made = back.summary["bus"]["requests"] - back.run["bus_at_start"]["requests"]
+    assert back.summary["transactions"] == len(back.transactions) == made
+    same(back.summary["odometry"], as_dict(run["odometry"]))
+    assert back.desc is not None
+    # the command changed half-way: the recording shows it
+    assert {s.command.wz for s in back.snapshots} >= {0.0, 0.2}
