@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING
 
 from hexotica.cli import UsageError
 from hexotica.cli.options import add_loop_option, check_output, run_on_loop, write_output
+from hexotica.cli.recording import add_record_option, check_record, recording
 
 if TYPE_CHECKING:
     from hexotica.control.description import RobotDescription
@@ -79,6 +80,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rs485", action="store_true", help="kernel RS-485 mode if supported")
     parser.add_argument("--echo", action="store_true",
                         help="strip the local echo of a two-wire adapter")
+    add_record_option(parser)
 
 
 def default_speed(gait: str) -> int:
@@ -90,6 +92,7 @@ def default_speed(gait: str) -> int:
 
 def _check(args: argparse.Namespace) -> None:
     check_output(args.json, "--json")
+    check_record(args)
     if args.steps is not None and args.steps < 1:
         raise UsageError(f"--steps must be at least 1, got {args.steps}")
     # every float option must be finite: NaN fails every comparison and inf makes a deadline or
@@ -154,7 +157,7 @@ async def _main(args: argparse.Namespace, desc: RobotDescription) -> int:
     robot = Robot(master, desc, rate=args.rate, quit_on_close=not args.keep_slaves)
     with_signal = _add_signal(loop, on_sigterm)
     try:
-        async with robot:
+        async with robot, recording(robot, args.record):
             print(f"hexotica master: {len(robot.remote.slaves)} slaves answer for "
                   f"{len(robot.remote)} legs; walking", file=sys.stderr, flush=True)
             await _walk(robot, args, steps)

@@ -48,7 +48,7 @@ import hexotica
 from hexotica.control import description
 from hexotica.control.description import RobotDescription
 from hexotica.errors import HexoticaError
-from hexotica.node.telemetry import Snapshot, Transaction, as_dict
+from hexotica.node.telemetry import BusFigures, Snapshot, Transaction, as_dict
 from hexotica.record import codec
 from hexotica.record.cdr import Encoder, encoder
 from hexotica.record.schemas import TOPIC, definition
@@ -58,6 +58,8 @@ from hexotica.record.urdf import urdf
 CHUNK_SIZE = 256 * 1024
 #: how many loop passes to give the feeds' queues to drain on exit
 _DRAIN_PASSES = 20
+#: how long (loop time, s) exit waits for the transaction in flight to be reported
+SETTLE = 0.5
 
 
 class RecordingError(HexoticaError):
@@ -75,6 +77,9 @@ class Recordable(Protocol):
     def transactions(self) -> AsyncIterator[Transaction]: ...
 
     def snapshot(self) -> Snapshot: ...
+
+    @property
+    def stats(self) -> BusFigures: ...
 
 
 def _description_text(desc: RobotDescription) -> str | None:
@@ -105,6 +110,7 @@ class Recorder:
         self._channels: dict[str, tuple[int, Encoder]] = {}
         self._tasks: list[asyncio.Task[None]] = []
         self._last: Snapshot | None = None
+        self._requests_at_start = 0
         self._failure: BaseException | None = None
         self._notes: dict[str, Any] = {}
         #: messages written, by topic
@@ -169,12 +175,22 @@ class Recorder:
 
     async def _drain(self) -> None:
         # A feed with queued values hands them over without suspending, so a pump that did
-        # not advance during one pass of the loop has caught up.
-        for _ in range(_DRAIN_PASSES):
-            before = (self.snapshots, self.transactions)
-            await asyncio.sleep(0)
-            if (self.snapshots, self.transactions) == before:
-                break
+        # not advance during one pass of the loop has caught up. A transaction is reported
+        # when it ends, so one may be in flight: wait (briefly) until every request the
+        # master counted since the start has been recorded, so the summary's figures and the
+        # file agree.
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + SETTLE
+        while True:
+            for _ in range(_DRAIN_PASSES):
+                before = (self.snapshots, self.transactions)
+                await asyncio.sleep(0)
+                if (self.snapshots, self.transactions) == before:
+                    break
+            made = self._robot.stats.requests - self._requests_at_start
+            if self._failure is not None or made <= self.transactions or loop.time() >= deadline:
+                return
+            await asyncio.sleep(0.001)
 
     async def _pump_snapshots(self) -> None:
         try:
@@ -217,6 +233,7 @@ class Recorder:
 
     def _start(self, now: Snapshot) -> None:
         assert self._writer is not None
+        self._requests_at_start = now.bus.requests
         desc = self._robot.desc
         text = urdf(desc)
         hips = [list(h) for h in now.hips]

@@ -266,8 +266,10 @@ def test_master_walks_two_slave_processes_over_the_hub_then_quits_them(tmp_path:
         assert all(s.poll() is None for s in slaves)
         # then a bounded run of the default gait to its end: QUIT, and both slaves exit 0
         json_path = tmp_path / "run.json"
+        record = tmp_path / "run.mcap"
         second = hexotica(*common, "--steps", "3", "--alpha", "0.5", "--json", str(json_path),
-                          stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                          "--record", str(record), stdout=subprocess.PIPE,
+                          stderr=subprocess.PIPE)
         procs.append(second)
         out, err = second.communicate(timeout=TIMEOUT)
         assert second.returncode == 0, err
@@ -277,6 +279,15 @@ def test_master_walks_two_slave_processes_over_the_hub_then_quits_them(tmp_path:
         stats = json.loads(json_path.read_text())
         assert stats["summary"]["replies"] == stats["summary"]["requests"] > 6
         assert stats["summary"]["unreachable"] == 0
+        # --record: the run's transactions and snapshots, real slaves (no simulation topics)
+        from hexotica.record import read_recording
+
+        rec = read_recording(record)
+        made = rec.summary["bus"]["requests"] - rec.run["bus_at_start"]["requests"]
+        assert len(rec.transactions) == made > 6
+        assert rec.snapshots
+        assert all(s.sim is None for s in rec.snapshots)
+        assert rec.summary["steps"] >= 3
         for s in slaves:
             assert s.stderr is not None
             assert "legs stopped" in s.stderr.read()

@@ -147,6 +147,10 @@ class FakeRobot:
     def transactions(self) -> AsyncIterator[Transaction]:
         return self._tx.subscribe(1024)
 
+    @property
+    def stats(self) -> BusFigures:
+        return BusFigures(requests=len(self.transactions_made))
+
     def snapshot(self) -> Snapshot:
         self.asked = make_snapshot(self.rng, self.now, self.desc, sim=self.sim)
         return self.asked

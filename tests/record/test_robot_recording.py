@@ -105,3 +105,21 @@ def test_a_recorded_walk_reads_back_into_the_robots_snapshots(
     assert back.desc is not None
     # the command changed half-way: the recording shows it
     assert {s.command.wz for s in back.snapshots} >= {0.0, 0.2}
+
+
+def test_hexotica_walk_record_writes_the_walk(tmp_path: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    from hexotica.cli import main
+
+    path = tmp_path / "walk.mcap"
+    argv = ["walk", "--seconds", "2", "--plot", str(tmp_path / "w.png"), "--record", str(path)]
+    assert main(argv) == 0
+    back = read_recording(path)
+    assert back.summary["snapshots"] == len(back.snapshots) >= 95
+    assert back.summary["transactions"] == len(back.transactions) > 50
+    assert back.snapshots[-1].sim is not None
+    assert back.snapshots[-1].pose.x > 0.0
+    with pytest.raises(SystemExit) as exc:
+        main(["walk", "--seconds", "1", "--record", str(tmp_path)])
+    assert exc.value.code == 2
+    assert "--record" in capsys.readouterr().err
