@@ -38,6 +38,7 @@ from collections import Counter
 from collections.abc import AsyncIterator
 from importlib import resources
 from pathlib import Path
+from time import perf_counter
 from types import TracebackType
 from typing import IO, Any, Protocol
 
@@ -118,6 +119,8 @@ class Recorder:
         #: snapshots and transactions written
         self.snapshots = 0
         self.transactions = 0
+        #: wall seconds the loop spent turning values into messages and writing them
+        self.busy = 0.0
 
     # -- lifecycle ---------------------------------------------------------------------
 
@@ -195,16 +198,20 @@ class Recorder:
     async def _pump_snapshots(self) -> None:
         try:
             async for s in self._robot.telemetry():
+                t0 = perf_counter()
                 self._write_snapshot(s)
+                self.busy += perf_counter() - t0
         except (OSError, ValueError) as exc:  # ValueError: the file closed under us
             self._failure = exc
 
     async def _pump_transactions(self) -> None:
         try:
             async for tx in self._robot.transactions():
+                t0 = perf_counter()
                 self._write("/hexotica/transactions", codec.transaction_message(tx),
                             codec.time_ns(tx.t), self.transactions + 1)
                 self.transactions += 1
+                self.busy += perf_counter() - t0
         except (OSError, ValueError) as exc:
             self._failure = exc
 
@@ -259,6 +266,7 @@ class Recorder:
             "transactions": self.transactions,
             "messages": dict(sorted(self.counts.items())),
             "simulated": last is not None and last.sim is not None,
+            "writing_s": round(self.busy, 6),
         }
         if last is not None:
             summary |= {"t_end": last.t, "gait": last.gait, "steps": last.steps,
