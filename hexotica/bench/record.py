@@ -116,7 +116,7 @@ def measure(seconds: float, rounds: int, gait: str, seed: int) -> dict[str, Any]
         # CPU ms per simulated second that each part adds
         "cpu_ms_per_sim_s_feeds": 1e3 * (1 / cpu["feeds"] - 1 / cpu["plain"]),
         "cpu_ms_per_sim_s_writing": 1e3 * (1 / cpu["record"] - 1 / cpu["feeds"]),
-        # measured inside the recorder: the loop's time spent writing, per simulated second
+        # measured inside the recorder: its CPU time writing, per simulated second
         "writing_ms_per_sim_s": statistics.median(r["writing_ms_per_sim_s"]
                                                   for r in runs["record"]),
         "plain_ms_per_sim_s": 1e3 / speed["plain"],
@@ -151,7 +151,7 @@ def run(args: argparse.Namespace) -> int:
     console.print(f"per simulated second: the plain walk {res['plain_ms_per_sim_s']:.0f} ms wall; "
                   f"CPU added by the robot's feeds (a snapshot per tick, every transaction) "
                   f"{res['cpu_ms_per_sim_s_feeds']:.1f} ms, by the recorder "
-                  f"{res['cpu_ms_per_sim_s_writing']:.1f} ms; the recorder's writing timed "
+                  f"{res['cpu_ms_per_sim_s_writing']:.1f} ms; the recorder's writing timed (CPU) "
                   f"inside it {res['writing_ms_per_sim_s']:.1f} ms")
     topics = Table(title=f"the recording: {res['file_bytes'] / 1e6:.2f} MB "
                    f"({res['bytes_per_sim_s'] / 1e3:.0f} kB per simulated second)")

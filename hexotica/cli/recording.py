@@ -6,13 +6,16 @@
         ...
 
 Without ``--record`` the context does nothing. The recording itself is
-:class:`hexotica.record.Recorder` (docs/recording.md); a failure to write it is one line, exit 1.
+:class:`hexotica.record.Recorder` (docs/recording.md); a failure to write it is one line, exit
+1. :func:`stacked` enters several such contexts as one (``RobotSim.run(around=...)`` takes
+one: a recording and a live view together).
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+from collections.abc import AsyncIterator
 from contextlib import AbstractAsyncContextManager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -40,3 +43,12 @@ def recording(robot: Recordable, path: Path | None) -> AbstractAsyncContextManag
     from hexotica.record import Recorder
 
     return Recorder(robot, path)
+
+
+@contextlib.asynccontextmanager
+async def stacked(*managers: AbstractAsyncContextManager[Any]) -> AsyncIterator[None]:
+    """Enter ``managers`` in order as one context; leave them in reverse."""
+    async with contextlib.AsyncExitStack() as stack:
+        for manager in managers:
+            await stack.enter_async_context(manager)
+        yield

@@ -38,7 +38,7 @@ from collections import Counter
 from collections.abc import AsyncIterator
 from importlib import resources
 from pathlib import Path
-from time import perf_counter
+from time import process_time
 from types import TracebackType
 from typing import IO, Any, Protocol
 
@@ -119,7 +119,7 @@ class Recorder:
         #: snapshots and transactions written
         self.snapshots = 0
         self.transactions = 0
-        #: wall seconds the loop spent turning values into messages and writing them
+        #: CPU seconds spent turning values into messages and writing them
         self.busy = 0.0
 
     # -- lifecycle ---------------------------------------------------------------------
@@ -198,20 +198,20 @@ class Recorder:
     async def _pump_snapshots(self) -> None:
         try:
             async for s in self._robot.telemetry():
-                t0 = perf_counter()
+                t0 = process_time()
                 self._write_snapshot(s)
-                self.busy += perf_counter() - t0
+                self.busy += process_time() - t0
         except (OSError, ValueError) as exc:  # ValueError: the file closed under us
             self._failure = exc
 
     async def _pump_transactions(self) -> None:
         try:
             async for tx in self._robot.transactions():
-                t0 = perf_counter()
+                t0 = process_time()
                 self._write("/hexotica/transactions", codec.transaction_message(tx),
                             codec.time_ns(tx.t), self.transactions + 1)
                 self.transactions += 1
-                self.busy += perf_counter() - t0
+                self.busy += process_time() - t0
         except (OSError, ValueError) as exc:
             self._failure = exc
 

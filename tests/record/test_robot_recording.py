@@ -123,3 +123,25 @@ def test_hexotica_walk_record_writes_the_walk(tmp_path: Path,
         main(["walk", "--seconds", "1", "--record", str(tmp_path)])
     assert exc.value.code == 2
     assert "--record" in capsys.readouterr().err
+
+
+def test_stacked_enters_in_order_and_leaves_in_reverse() -> None:
+    import contextlib
+    from collections.abc import AsyncIterator
+
+    from hexotica.cli.recording import stacked
+
+    seen: list[str] = []
+
+    @contextlib.asynccontextmanager
+    async def one(name: str) -> AsyncIterator[None]:
+        seen.append(f"in {name}")
+        yield
+        seen.append(f"out {name}")
+
+    async def main() -> None:
+        async with stacked(one("record"), contextlib.nullcontext(), one("view")):
+            seen.append("run")
+
+    run_virtual(main())
+    assert seen == ["in record", "in view", "run", "out view", "out record"]
