@@ -50,6 +50,7 @@ from hexotica.proto import (
     encode,
 )
 from hexotica.record.names import BASE_FRAME, ODOM_FRAME, ros_joint_name, sample_name
+from hexotica.record.urdf import Joint
 
 Msg = dict[str, Any]
 _NAN = math.nan
@@ -97,19 +98,40 @@ def _leg(leg: LegSnapshot) -> Msg:
             "error": _error(leg.error), "enabled": leg.enabled}
 
 
-def snapshot_messages(s: Snapshot, previous: Snapshot | None = None) -> list[tuple[str, Msg]]:
+def _transform(header: Msg, joint: Joint, q: float = 0.0) -> Msg:
+    (x, y, z), (qx, qy, qz, qw) = joint.transform(q)
+    return {"header": header, "child_frame_id": joint.child,
+            "transform": {"translation": {"x": x, "y": y, "z": z},
+                          "rotation": {"x": qx, "y": qy, "z": qz, "w": qw}}}
+
+
+def static_transforms(chain: Sequence[Joint], t: float) -> Msg:
+    """The ``/tf_static`` message: the URDF's fixed joints (the feet)."""
+    return {"transforms": [_transform(_header(t, j.parent), j) for j in chain if j.axis is None]}
+
+
+def snapshot_messages(s: Snapshot, previous: Snapshot | None = None,
+                      joints: Mapping[str, Joint] | None = None) -> list[tuple[str, Msg]]:
     """The (topic, message) pairs of snapshot ``s``; ``previous`` (the last snapshot
-    recorded) decides which legs' errors changed (``/hexotica/errors``)."""
+    recorded) decides which legs' errors changed (``/hexotica/errors``). With ``joints`` (the
+    URDF's, by name) and a simulation, ``/tf`` also places every leg link at the measured
+    joint angles, so a viewer draws the legs without a ``robot_state_publisher``."""
     t = s.t
     body = _header(t, BASE_FRAME)
     odom = _header(t, ODOM_FRAME)
     half = 0.5 * s.pose.heading
+    transforms = [{
+        "header": odom, "child_frame_id": BASE_FRAME,
+        "transform": {"translation": {"x": s.pose.x, "y": s.pose.y, "z": 0.0},
+                      "rotation": {"x": 0.0, "y": 0.0, "z": math.sin(half),
+                                   "w": math.cos(half)}}}]
+    if joints is not None and s.sim is not None:
+        for j in s.sim.joints:
+            joint = joints.get(ros_joint_name(j.name))
+            if joint is not None:
+                transforms.append(_transform(_header(t, joint.parent), joint, j.measured))
     out: list[tuple[str, Msg]] = [
-        ("/tf", {"transforms": [{
-            "header": odom, "child_frame_id": BASE_FRAME,
-            "transform": {"translation": {"x": s.pose.x, "y": s.pose.y, "z": 0.0},
-                          "rotation": {"x": 0.0, "y": 0.0, "z": math.sin(half),
-                                       "w": math.cos(half)}}}]}),
+        ("/tf", {"transforms": transforms}),
         ("/hexotica/pose/odometry", {"header": odom, "pose": _pose(s.pose)}),
         ("/hexotica/feet/commanded", {"header": body, "poses": _points(s.feet_commanded)}),
         ("/cmd_vel", {"header": body, "twist": {

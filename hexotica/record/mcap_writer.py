@@ -53,7 +53,7 @@ from hexotica.node.telemetry import BusFigures, Snapshot, Transaction, as_dict
 from hexotica.record import codec
 from hexotica.record.cdr import Encoder, encoder
 from hexotica.record.schemas import TOPIC, definition
-from hexotica.record.urdf import urdf
+from hexotica.record.urdf import chain, urdf
 
 #: MCAP chunk size: small enough that compressing one (zstd) is a short stall on the loop
 CHUNK_SIZE = 256 * 1024
@@ -109,6 +109,8 @@ class Recorder:
         self._file: IO[bytes] | None = None
         self._writer: Writer | None = None
         self._channels: dict[str, tuple[int, Encoder]] = {}
+        self._chain = chain(robot.desc)
+        self._joints = {j.name: j for j in self._chain}
         self._tasks: list[asyncio.Task[None]] = []
         self._last: Snapshot | None = None
         self._requests_at_start = 0
@@ -233,7 +235,7 @@ class Recorder:
     def _write_snapshot(self, s: Snapshot) -> None:
         ns = codec.time_ns(s.t)
         sequence = self.snapshots + 1
-        for topic, message in codec.snapshot_messages(s, self._last):
+        for topic, message in codec.snapshot_messages(s, self._last, self._joints):
             self._write(topic, message, ns, sequence)
         self._last = s
         self.snapshots += 1
@@ -257,6 +259,7 @@ class Recorder:
         ns = codec.time_ns(now.t)
         self._writer.add_attachment(0, ns, "robot.urdf", "application/xml", text.encode())
         self._write("/robot_description", {"data": text}, ns, 0)
+        self._write("/tf_static", codec.static_transforms(self._chain, now.t), ns, 0)
 
     def _finish(self) -> None:
         assert self._writer is not None

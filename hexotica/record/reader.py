@@ -42,8 +42,8 @@ from hexotica.node.telemetry import Snapshot, Transaction, Vec3
 from hexotica.proto import ProtocolError
 from hexotica.record import codec
 
-_NOT_PER_SNAPSHOT = frozenset({"/robot_description", "/hexotica/transactions",
-                               "/hexotica/errors"})
+_NOT_PER_SNAPSHOT = frozenset({"/robot_description", "/tf_static",
+                               "/hexotica/transactions", "/hexotica/errors"})
 _REQUIRED = frozenset({"/hexotica/state", "/hexotica/bus", "/hexotica/legs", "/cmd_vel",
                        "/hexotica/pose/odometry", "/hexotica/feet/commanded"})
 

@@ -115,7 +115,10 @@ class Topic:
 #: every topic a recording may hold (docs/recording.md is this table)
 TOPICS = (
     Topic("/robot_description", "std_msgs/msg/String", "the URDF (hexotica urdf), once at start"),
-    Topic("/tf", "tf2_msgs/msg/TFMessage", "odom -> base_link from the odometry, per snapshot"),
+    Topic("/tf", "tf2_msgs/msg/TFMessage",
+          "odom -> base_link from the odometry; in simulation every leg link at the measured"
+          " joint angles"),
+    Topic("/tf_static", "tf2_msgs/msg/TFMessage", "the feet's fixed joints, once at start"),
     Topic("/joint_states", "sensor_msgs/msg/JointState",
           "18 joints: measured angle (rad) and velocity (rad/s)", sim_only=True),
     Topic("/joint_commands", "sensor_msgs/msg/JointState",

@@ -32,9 +32,11 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
+from dataclasses import dataclass
 
 from hexotica.control.body import hip
 from hexotica.control.description import LegId, Module, RobotDescription, Side
+from hexotica.control.kinematics import Vec3
 from hexotica.record.names import BASE_FRAME, JOINTS, joint_name, leg_prefix
 
 #: thickness of the body box and of the leg members in the drawing (m); the URDF's only
@@ -86,6 +88,55 @@ def _joint(robot: ET.Element, name: str, kind: str, parent: str, child: str,
                       velocity=_num(velocity))
 
 
+@dataclass(frozen=True, slots=True)
+class Joint:
+    """One joint of the URDF: its child link sits at ``xyz`` in its parent's frame, turned by
+    ``yaw`` about z, then by the joint angle about ``axis`` (None: a fixed joint)."""
+
+    name: str
+    parent: str
+    child: str
+    xyz: Vec3
+    yaw: float = 0.0
+    axis: Vec3 | None = None
+    limit: tuple[float, float, float] | None = None  # lower, upper (rad), velocity (rad/s)
+
+    def transform(self, q: float = 0.0) -> tuple[Vec3, tuple[float, float, float, float]]:
+        """The child's frame in the parent's at joint angle ``q``: translation and rotation
+        (quaternion x, y, z, w)."""
+        sy, cy = math.sin(0.5 * self.yaw), math.cos(0.5 * self.yaw)
+        if self.axis is None:
+            return self.xyz, (0.0, 0.0, sy, cy)
+        ax, ay, az = self.axis
+        s, c = math.sin(0.5 * q), math.cos(0.5 * q)
+        # (0, 0, sy, cy) * (ax s, ay s, az s, c)
+        return self.xyz, (cy * ax * s - sy * ay * s, cy * ay * s + sy * ax * s,
+                          cy * az * s + sy * c, cy * c - sy * az * s)
+
+
+def chain(desc: RobotDescription) -> tuple[Joint, ...]:
+    """Every joint of the URDF of ``desc``, four per leg (coxa, femur, tibia, the fixed foot),
+    legs in (module, side) order; see the module docstring."""
+    g = desc.leg.geometry
+    lo, hi, speed = desc.leg.joint_min, desc.leg.joint_max, desc.leg.max_joint_speed
+    out: list[Joint] = []
+    for ident in _LEG_ORDER:
+        p = leg_prefix(ident)
+        left = ident.side is Side.LEFT
+        links = [f"{p}_{j}_link" for j in JOINTS]
+        out += [
+            Joint(joint_name(ident, 0), BASE_FRAME, links[0], hip(desc, ident),
+                  0.5 * math.pi if left else -0.5 * math.pi, (0.0, 0.0, -1.0 if left else 1.0),
+                  (lo[0], hi[0], speed)),
+            Joint(joint_name(ident, 1), links[0], links[1], (g.coxa, 0.0, 0.0),
+                  axis=(0.0, -1.0, 0.0), limit=(lo[1], hi[1], speed)),
+            Joint(joint_name(ident, 2), links[1], links[2], (g.length_1, 0.0, 0.0),
+                  axis=(0.0, -1.0, 0.0), limit=(lo[2], hi[2], speed)),
+            Joint(f"{p}_foot_joint", links[2], f"{p}_foot", (g.length_2, 0.0, 0.0)),
+        ]
+    return tuple(out)
+
+
 def urdf(desc: RobotDescription, name: str = "hexotica") -> str:
     """The URDF (XML text) of robot description ``desc``; see the module docstring."""
     robot = ET.Element("robot", name=name)
@@ -97,10 +148,8 @@ def urdf(desc: RobotDescription, name: str = "hexotica") -> str:
           ("box", {"size": _vec(desc.body_length, desc.body_width, BODY_HEIGHT)}),
           (0.0, 0.0, 0.0), "body")
     g = desc.leg.geometry
-    lo, hi, speed = desc.leg.joint_min, desc.leg.joint_max, desc.leg.max_joint_speed
     for ident in _LEG_ORDER:
         p = leg_prefix(ident)
-        left = ident.side is Side.LEFT
         links = [f"{p}_{j}_link" for j in JOINTS]
         # the coxa link: the horizontal offset to the femur axis (a stub on the hip if none)
         coxa_len = max(g.coxa, MEMBER)
@@ -111,14 +160,8 @@ def urdf(desc: RobotDescription, name: str = "hexotica") -> str:
                   (0.5 * length, 0.0, 0.0), "leg")
         _link(robot, f"{p}_foot", ("sphere", {"radius": _num(FOOT_RADIUS)}),
               (0.0, 0.0, 0.0), "foot")
-        yaw = 0.5 * math.pi if left else -0.5 * math.pi
-        _joint(robot, joint_name(ident, 0), "revolute", BASE_FRAME, links[0], hip(desc, ident),
-               (0.0, 0.0, yaw), (0.0, 0.0, -1.0 if left else 1.0), (lo[0], hi[0], speed))
-        _joint(robot, joint_name(ident, 1), "revolute", links[0], links[1], (g.coxa, 0.0, 0.0),
-               axis=(0.0, -1.0, 0.0), limit=(lo[1], hi[1], speed))
-        _joint(robot, joint_name(ident, 2), "revolute", links[1], links[2],
-               (g.length_1, 0.0, 0.0), axis=(0.0, -1.0, 0.0), limit=(lo[2], hi[2], speed))
-        _joint(robot, f"{p}_foot_joint", "fixed", links[2], f"{p}_foot",
-               (g.length_2, 0.0, 0.0))
+    for j in chain(desc):
+        _joint(robot, j.name, "fixed" if j.axis is None else "revolute", j.parent, j.child,
+               j.xyz, (0.0, 0.0, j.yaw), j.axis, j.limit)
     ET.indent(robot)
     return '<?xml version="1.0"?>\n' + ET.tostring(robot, encoding="unicode") + "\n"

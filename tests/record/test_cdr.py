@@ -7,6 +7,7 @@ from hexotica.control import description
 from hexotica.record import codec
 from hexotica.record.cdr import encoder
 from hexotica.record.schemas import TOPIC, TOPICS, definition
+from hexotica.record.urdf import chain
 from tests.record.fakes import make_snapshot, make_transaction
 
 
@@ -16,9 +17,11 @@ def _messages() -> dict[str, list[dict[str, object]]]:
     out: dict[str, list[dict[str, object]]] = {t.name: [] for t in TOPICS}
     out["/robot_description"] = [{"data": "<robot name=\"é\"/>"}, {"data": ""}]
     prev = None
+    joints = {j.name: j for j in chain(desc)}
+    out["/tf_static"] = [codec.static_transforms(chain(desc), 0.5)]
     for i in range(40):
         s = make_snapshot(rng, i * 0.02 + rng.random(), desc, error_leg=i % 7 or None)
-        for topic, m in codec.snapshot_messages(s, prev):
+        for topic, m in codec.snapshot_messages(s, prev, joints if i % 2 else None):
             out[topic].append(m)
         prev = s
         out["/hexotica/transactions"].append(codec.transaction_message(

@@ -1,7 +1,9 @@
+import dataclasses
 import io
 import math
 import random
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -11,8 +13,10 @@ from hexotica.control import description
 from hexotica.control.body import to_body
 from hexotica.control.description import LegId, Module, Side
 from hexotica.control.kinematics import forward
-from hexotica.record.names import joint_name, leg_prefix
-from hexotica.record.urdf import urdf
+from hexotica.record import codec
+from hexotica.record.names import joint_name, leg_prefix, ros_joint_name
+from hexotica.record.urdf import chain, urdf
+from tests.record.fakes import make_snapshot
 
 yourdfpy = pytest.importorskip("yourdfpy")
 
@@ -100,3 +104,44 @@ def test_hexotica_urdf_refuses_a_directory_and_a_bad_description(
     bad.write_text("[body]\nlength = -1\n")
     assert main(["urdf", "--robot", str(bad)]) == 1
     assert "bad.toml" in capsys.readouterr().err
+
+
+def _matrix(t: dict[str, Any]) -> np.ndarray[Any, Any]:
+    tr, r = t["translation"], t["rotation"]
+    x, y, z, w = r["x"], r["y"], r["z"], r["w"]
+    m = np.eye(4)
+    m[:3, :3] = [[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                 [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                 [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]]
+    m[:3, 3] = [tr["x"], tr["y"], tr["z"]]
+    return m
+
+
+def test_the_recordings_tf_places_every_link_where_the_urdf_does() -> None:
+    desc = description.load()
+    robot = _load(urdf(desc))
+    joints = {j.name: j for j in chain(desc)}
+    rng = random.Random(3)
+    snap = make_snapshot(rng, 1.0, desc)
+    assert snap.sim is not None
+    # joint angles inside the limits, as the URDF loader clips to them
+    lo, hi = desc.leg.joint_min, desc.leg.joint_max
+    samples = tuple(dataclasses.replace(j, measured=rng.uniform(lo[i % 3], hi[i % 3]))
+                    for i, j in enumerate(snap.sim.joints))
+    snap = dataclasses.replace(snap, sim=dataclasses.replace(snap.sim, joints=samples))
+    tf = dict(codec.snapshot_messages(snap, None, joints))["/tf"]["transforms"]
+    static = codec.static_transforms(chain(desc), 1.0)["transforms"]
+    frames = {t["child_frame_id"]: (t["header"]["frame_id"], _matrix(t["transform"]))
+              for t in [*tf, *static]}
+    assert frames["base_link"][0] == "odom"
+    assert len(frames) == 1 + 18 + 6
+    robot.update_cfg({ros_joint_name(j.name): j.measured for j in samples})
+    for child in frames:
+        if child == "base_link":
+            continue
+        pose, link = np.eye(4), child
+        while link != "base_link":
+            parent, m = frames[link]
+            pose, link = m @ pose, parent
+        np.testing.assert_allclose(pose, robot.get_transform(child, "base_link"), atol=1e-12,
+                                   err_msg=child)
