@@ -77,9 +77,10 @@ def make_snapshot(rng: random.Random, t: float, desc: RobotDescription, *, sim: 
         pose=Pose(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-math.pi, math.pi)),
         legs=legs, hips=tuple(hip(desc, leg_id(n)) for n in LEG_NAMES),
         feet_commanded=tuple(_vec(rng) for _ in LEG_NAMES),
-        bus=BusFigures(*(rng.randint(0, 10**6) for _ in range(7)),
-                       rtt_p50_ms=rng.choice([None, rng.uniform(0, 5)]),
-                       rtt_p99_ms=rng.choice([None, rng.uniform(0, 5)])),
+        bus=BusFigures(rng.randint(0, 10**6), rng.randint(0, 10**6), rng.randint(0, 10**6),
+                       rng.randint(0, 10**6), rng.randint(0, 10**6), rng.randint(0, 10**6),
+                       rng.randint(0, 10**6), rng.choice([None, rng.uniform(0, 5)]),
+                       rng.choice([None, rng.uniform(0, 5)])),
         lateness_p99_ms=rng.choice([None, rng.uniform(0, 2)]), sim=truth)
 
 

@@ -61,11 +61,11 @@ def test_snapshots_and_transactions_read_back_as_the_robot_made_them(tmp_path: P
         same(as_dict(got), as_dict(want), f"snapshot {i}")
     assert back.snapshots[-1].t == pytest.approx(robot.produced[-1].t + 0.01)
     assert len(back.transactions) == len(robot.transactions_made) == rec.transactions
-    for i, (got, made) in enumerate(zip(back.transactions, robot.transactions_made,
-                                        strict=True)):
-        assert type(got.request) is type(made.request)
-        assert type(got.reply) is type(made.reply)
-        same(as_dict(got), as_dict(made), f"transaction {i}")
+    for i, (tx, tx_made) in enumerate(zip(back.transactions, robot.transactions_made,
+                                          strict=True)):
+        assert type(tx.request) is type(tx_made.request)
+        assert type(tx.reply) is type(tx_made.reply)
+        same(as_dict(tx), as_dict(tx_made), f"transaction {i}")
     assert back.at(back.snapshots[5].t + 0.001) == back.snapshots[5]
     assert back.at(-1.0) == back.snapshots[0]
 

@@ -23,7 +23,7 @@ yourdfpy = pytest.importorskip("yourdfpy")
 LEGS = [LegId(m, s) for m in Module for s in Side]
 
 
-def _load(text: str) -> "yourdfpy.URDF":
+def _load(text: str) -> Any:
     return yourdfpy.URDF.load(io.StringIO(text), build_scene_graph=True, load_meshes=False)
 
 
@@ -49,7 +49,7 @@ def test_urdf_foot_matches_the_kinematics_and_body_frame_for_every_leg(
         qs = {ident: _random_q(desc, rng) for ident in LEGS}
         robot.update_cfg({joint_name(i, j): q[j] for i, q in qs.items() for j in range(3)})
         for ident, q in qs.items():
-            expected = to_body(desc, ident, forward(desc.leg.geometry, q))
+            expected = to_body(desc, ident, forward(desc.leg.geometry, q).tolist())
             got = robot.get_transform(f"{leg_prefix(ident)}_foot", "base_link")[:3, 3]
             np.testing.assert_allclose(got, expected, atol=1e-12, err_msg=str(ident))
 
