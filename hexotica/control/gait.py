@@ -62,6 +62,9 @@ from hexotica.proto import ErrorRecord, Severity, SndStatus
 TOUCH_DOWN, LIFT_OFF, RAISED_BEHIND, RAISED_AHEAD = 0, 1, 2, 3
 #: the highest foot speed on the wire (PROTOCOL.md: one byte, mm/s)
 MAX_SPEED = 255
+#: the least speed (mm/s) of a foot in the air while a new gait walks the legs to its start-up
+#: positions (an unloaded leg; faster than a slow gait's own swing, so a change does not drag)
+REPOSITION_SPEED = 120
 
 
 Vec3 = tuple[float, float, float]
@@ -352,6 +355,14 @@ class GaitBase:
     #: the stance speed (mm/s) the gait walks at, its swing speed for a whole swing
     stance_speed = 0
     air_speed = 0
+    #: how much faster than the stance its fastest foot in the air moves
+    speed_ratio = 1.0
+
+    @property
+    def max_speed(self) -> float:
+        """The fastest stance (mm/s) at which the gait's swing stays within the wire's
+        255 mm/s: a faster command walks at this speed."""
+        return MAX_SPEED / self.speed_ratio
 
     # -- the handler call ------------------------------------------------------------------------
 
@@ -406,8 +417,9 @@ class GaitBase:
 
     async def poll(self, track: LegTrack) -> bool:
         """Ask a travelling leg whether it is in position (``leg_info_chk_pos``: the proxy
-        re-sends the move if the slave forgot it); log the arrival. True if it has arrived."""
-        if track.reached:
+        re-sends the move if the slave forgot it); log the arrival. True if it has arrived (a
+        leg out of service is never asked)."""
+        if track.reached or not track.enabled:
             return True
         try:
             arrived = await track.leg.in_position()
@@ -442,7 +454,9 @@ class GaitBase:
         leg still awaited is asked once more first, so only legs really not there are named."""
         if self._phase_started is None:
             return
-        if self.now() - self._phase_started <= self.step_timeout:
+        # a leg told to push slower than the gait's speed (a turn) takes that much longer
+        slowest = min((t.scale for t in self.tracks if t.enabled), default=1.0)
+        if self.now() - self._phase_started <= self.step_timeout / min(1.0, slowest):
             return
         late = []
         for t in waiting:
@@ -454,6 +468,8 @@ class GaitBase:
     async def stop(self) -> None:
         """Stop every leg (``leg_info_stop``)."""
         for t in self.tracks:
+            if not t.enabled:
+                continue
             await t.leg.stop()
             t.reached = True
 
@@ -517,7 +533,8 @@ class GaitBase:
                 continue  # one leg in the air at a time
             path.pop(0)
             ground = via == LIFT_OFF and t.reported == TOUCH_DOWN
-            await self.send(t, via, self.stance_speed if ground else self.air_speed)
+            await self.send(t, via, self.stance_speed if ground
+                            else max(self.air_speed, REPOSITION_SPEED))
             if air:
                 flying = t
         return all(not plan[t.index] and t.reached for t in legs)

@@ -1,3 +1,4 @@
+import asyncio
 import math
 
 import pytest
@@ -6,7 +7,7 @@ from hexotica.control.description import Side
 from hexotica.devices import JointFault
 from hexotica.proto import ErrorCode, Severity
 from hexotica.runtime import run_virtual
-from tests.control.rig import make_rig
+from tests.rigs import make_legs
 
 
 def dist(a: tuple[float, float, float], b: tuple[float, float, float]) -> float:
@@ -15,7 +16,7 @@ def dist(a: tuple[float, float, float], b: tuple[float, float, float]) -> float:
 
 def test_each_via_point_is_reached_in_the_plant_within_its_time_bound() -> None:
     async def main() -> None:
-        rig = make_rig(1)
+        rig = make_legs(1)
         rig.handlers.start()
         leg = rig.legs[0]
         speed = 100.0  # mm/s
@@ -37,7 +38,7 @@ def test_each_via_point_is_reached_in_the_plant_within_its_time_bound() -> None:
 
 def test_a_leg_that_cannot_get_there_is_never_in_position() -> None:
     async def main() -> None:
-        rig = make_rig(1)
+        rig = make_legs(1)
         rig.handlers.start()
         leg = rig.legs[0]
         # The femur's motor is dead: the reference arrives, the pots do not follow.
@@ -52,23 +53,23 @@ def test_a_leg_that_cannot_get_there_is_never_in_position() -> None:
 
 def test_stepping_visits_the_via_points_in_order_at_the_commanded_speed() -> None:
     async def main() -> None:
-        rig = make_rig(1)
+        rig = make_legs(1)
         rig.handlers.start()
         leg = rig.legs[0]
         leg.start_stepping(100)
         visits: list[tuple[int, float]] = []
         for _ in range(9):
-            before = leg.via_ndx
-            took = await rig.until(lambda b=before: leg.via_ndx != b, 2.0)  # type: ignore[misc]
-            visits.append((leg.via_ndx, took))
+            before = leg.target_ndx
+            took = await rig.until(lambda b=before: leg.target_ndx != b, 2.0)  # type: ignore[misc]
+            visits.append((leg.target_ndx, took))
         order = [v for v, _ in visits]
         assert order == [(order[0] + k) % 4 for k in range(9)]
         # After the first step, each leg of the path takes its length / speed, give or take
         # the PD's lag: 60 mm strokes 0.6 s, 30 mm lifts 0.3 s.
         for via, took in visits[1:]:
             prev = leg.adj_via_pts[(via - 1) % 4]
-            before = leg.adj_via_pts[(via - 2) % 4]
-            expected = dist(before, prev) / 0.1
+            start = leg.adj_via_pts[(via - 2) % 4]
+            expected = dist(start, prev) / 0.1
             assert took == pytest.approx(expected, abs=0.08)
         assert leg.errors.record.severity == Severity.NONE
         await rig.handlers.stop()
@@ -76,9 +77,54 @@ def test_stepping_visits_the_via_points_in_order_at_the_commanded_speed() -> Non
     run_virtual(main())
 
 
+def test_a_stepping_leg_reports_each_via_point_it_reaches_in_position() -> None:
+    async def main() -> None:
+        rig = make_legs(1)
+        rig.handlers.start()
+        leg = rig.legs[0]
+        leg.start_stepping(100)
+        first = leg.via_ndx
+        assert (leg.in_pos, leg.moving) == (False, True)
+        reports: list[tuple[int, float]] = []  # (via reported in position, foot's distance)
+        for _ in range(5):
+            before = (leg.via_ndx, leg.in_pos)
+            took = await rig.until(lambda b=before: (leg.via_ndx, leg.in_pos) != b, 2.0)  # type: ignore[misc]
+            assert took < 2.0
+            assert (leg.in_pos, leg.moving) == (True, True)  # there, and carrying on
+            reports.append((leg.via_ndx, dist(rig.true_foot(0), leg.adj_via_pts[leg.via_ndx])))
+            # it stays observable while the foot travels on: a master polling at 10 Hz sees it
+            await asyncio.sleep(0.1)
+            assert (leg.via_ndx, leg.in_pos) == (reports[-1][0], True)
+            assert leg.target_ndx == (leg.via_ndx + 1) % 4
+        assert [v for v, _ in reports] == [(first + k) % 4 for k in range(5)]
+        assert all(d < leg.tolerance + 0.002 for _, d in reports)
+        await rig.handlers.stop()
+
+    run_virtual(main())
+
+
+def test_a_refused_move_clears_in_position() -> None:
+    async def main() -> None:
+        rig = make_legs(1)
+        rig.handlers.start()
+        leg = rig.legs[0]
+        assert leg.start_move(0, 100)
+        assert await rig.until(lambda: leg.in_pos, 2.0) < 2.0
+        leg.adj_via_pts[2] = (0.30, 0.0, -0.05)  # beyond the leg's reach
+        assert not leg.start_move(2, 100)
+        # the leg was told 2, is not there and not moving: never "at via 2, in position"
+        assert (leg.via_ndx, leg.in_pos, leg.moving) == (2, False, False)
+        assert leg.errors.record.num == ErrorCode.POS_OUT_OF_RNG
+        await asyncio.sleep(0.2)
+        assert not leg.in_pos
+        await rig.handlers.stop()
+
+    run_virtual(main())
+
+
 def test_direction_of_travel_turns_the_via_points_mirrored_per_side() -> None:
     async def main() -> None:
-        rig = make_rig(2)
+        rig = make_legs(2)
         right, left = rig.legs
         assert (right.side, left.side) == (Side.RIGHT, Side.LEFT)
         for leg in rig.legs:
@@ -98,7 +144,7 @@ def test_direction_of_travel_turns_the_via_points_mirrored_per_side() -> None:
 
 def test_direction_change_while_moving_retargets_and_is_reached() -> None:
     async def main() -> None:
-        rig = make_rig(1)
+        rig = make_legs(1)
         rig.handlers.start()
         leg = rig.legs[0]
         leg.start_move(0, 80)
@@ -114,7 +160,7 @@ def test_direction_change_while_moving_retargets_and_is_reached() -> None:
 
 def test_desired_velocity_heads_to_the_target_and_back_onto_the_course() -> None:
     async def main() -> None:
-        rig = make_rig(1)
+        rig = make_legs(1)
         leg = rig.legs[0]
         leg.speed = 0.1
         leg.start_pos = (0.10, 0.03, -0.08)
@@ -135,7 +181,7 @@ def test_desired_velocity_heads_to_the_target_and_back_onto_the_course() -> None
 
 def test_joint_speed_check_scales_down_and_latches_a_warning() -> None:
     async def main() -> None:
-        rig = make_rig(1)
+        rig = make_legs(1)
         leg = rig.legs[0]
         leg.des_jvel = [4.0, -1.0, 0.5]
         assert leg.command_joint_velocities()  # a WARNING does not stop the leg
@@ -148,7 +194,7 @@ def test_joint_speed_check_scales_down_and_latches_a_warning() -> None:
 
 def test_unreachable_target_latches_position_out_of_range_and_does_not_move() -> None:
     async def main() -> None:
-        rig = make_rig(1)
+        rig = make_legs(1)
         leg = rig.legs[0]
         leg.adj_via_pts[2] = (0.30, 0.0, -0.05)  # beyond the leg's reach
         assert not leg.start_move(2, 100)
@@ -160,7 +206,7 @@ def test_unreachable_target_latches_position_out_of_range_and_does_not_move() ->
 
 def test_stop_brakes_every_motor_and_clears_the_flags() -> None:
     async def main() -> None:
-        rig = make_rig(1)
+        rig = make_legs(1)
         rig.handlers.start()
         leg = rig.legs[0]
         leg.start_stepping(100)
@@ -177,7 +223,7 @@ def test_stop_brakes_every_motor_and_clears_the_flags() -> None:
 
 def test_adjusting_the_desired_position_shifts_the_target() -> None:
     async def main() -> None:
-        leg = make_rig(1).legs[0]
+        leg = make_legs(1).legs[0]
         leg.set_desired_position((0.1, 0.0, -0.07))
         leg.adjust_desired_position((0.01, -0.02, 0.005))
         assert leg.des_pos == pytest.approx((0.11, -0.02, -0.065))
