@@ -88,7 +88,7 @@ def _none(v: float | None) -> float:
 
 def _error(e: ErrorRecord) -> Msg:
     return {"severity": e.severity.name, "code": _CODES.get(e.num, ""), "num": e.num,
-            "leg": e.leg, "angle": e.angle, "new": e.new}
+            "leg": e.leg, "angle": e.angle, "is_new": e.new}
 
 
 def _leg(leg: LegSnapshot) -> Msg:
@@ -230,7 +230,7 @@ def _vecs(poses: Any) -> tuple[Vec3, ...]:
 
 
 def _error_of(e: Any) -> ErrorRecord:
-    return ErrorRecord(e.num, e.leg, e.angle, Severity[e.severity], e.new)
+    return ErrorRecord(e.num, e.leg, e.angle, Severity[e.severity], e.is_new)
 
 
 def _leg_of(m: Any) -> LegSnapshot:

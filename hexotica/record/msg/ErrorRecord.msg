@@ -4,4 +4,4 @@ string code       # the ErrorCode name, e.g. "POS_OUT_OF_RNG" ("" if the number 
 uint8 num         # the ErrorCode number
 uint8 leg
 uint8 angle       # joint index: 0 coxa, 1 femur, 2 tibia
-bool new
+bool is_new     # not yet reported over the bus (ErrorRecord.new; "new" is a C++ keyword)
