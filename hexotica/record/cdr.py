@@ -4,9 +4,10 @@ Theory of operation
 -------------------
 ``mcap-ros2-support``'s encoder interprets a definition field by field for every message;
 at 16 messages per gait tick that was most of what recording cost. Here each definition is
-compiled once, with ``exec``, into one plain function per type that appends the CDR bytes of
-a message (a dict, as :mod:`hexotica.record.codec` builds them) to a ``bytearray``: aligned
-``struct`` packs, whole numeric sequences in one pack. The layout is XCDR1 little-endian
+compiled once, with ``exec``, into one plain function per type that builds the CDR bytes of
+a message (a dict, as :mod:`hexotica.record.codec` builds them) in a ``bytearray``: nested
+types inlined, a run of primitives of one size in one aligned ``struct`` pack, whole numeric
+sequences in one pack. The layout is XCDR1 little-endian
 (encapsulation ``00 01 00 00``), what ROS 2's Fast CDR writes: a primitive is aligned to its
 size counted from the end of the 4-byte header; a string is a uint32 length (NUL included),
 the bytes and a NUL; a sequence is a uint32 count then its elements (no padding when empty).
@@ -57,60 +58,74 @@ def _fields(short: str) -> list[tuple[str, bool, str]]:
     return out
 
 
-def _fn(short: str) -> str:
-    return "_enc_" + short.replace("/", "_")
+# An op is ("p", struct code, size, expression) for a primitive, or ("c", lines) for code
+# that must run in place (strings and sequences, whose length moves the alignment).
+_Op = tuple[Any, ...]
 
 
-def _body(short: str, lines: list[str]) -> None:
-    """Append to ``lines`` the source of the function encoding ``short``."""
-    lines.append(f"def {_fn(short)}(m, b):")
+def _ops(short: str, var: str, depth: int) -> list[_Op]:
+    """The ops that encode the message of type ``short`` held in ``var``, nested types
+    inlined (no call per nested message)."""
+    out: list[_Op] = []
     for kind, seq, name in _fields(short):
-        v = f"m[{name!r}]"
-        if kind in _PRIMITIVE:
+        v = f"{var}[{name!r}]"
+        a, x = f"a{depth}", f"x{depth}"
+        count = [f"{a} = {v}", "b += _Z[(4 - len(b)) % 4]", f"b += _pack('<I', len({a}))"]
+        if kind in _PRIMITIVE and not seq:
+            out.append(("p", *_PRIMITIVE[kind], v))
+        elif kind in _PRIMITIVE:
             code, size = _PRIMITIVE[kind]
-            if not seq:
-                if size > 1:
-                    lines.append(f"    b += _Z[(4 - len(b)) % {size}]")
-                lines.append(f"    b += _pack('<{code}', {v})")
-            elif code == "B":
-                lines += ["    a = bytes(" + v + ")", "    b += _Z[(4 - len(b)) % 4]",
-                          "    b += _pack('<I', len(a))", "    b += a"]
+            if code == "B":
+                out.append(("c", [f"{a} = bytes({v})", "b += _Z[(4 - len(b)) % 4]",
+                                  f"b += _pack('<I', len({a}))", f"b += {a}"]))
             else:
-                lines += [f"    a = {v}", "    b += _Z[(4 - len(b)) % 4]",
-                          "    b += _pack('<I', len(a))", "    if a:"]
-                if size > 1:
-                    lines.append(f"        b += _Z[(4 - len(b)) % {size}]")
-                lines.append(f"        b += _pack('<%d{code}' % len(a), *a)")
+                pad = [f"    b += _Z[(4 - len(b)) % {size}]"] if size > 1 else []
+                out.append(("c", [*count, f"if {a}:", *pad,
+                                  f"    b += _pack('<%d{code}' % len({a}), *{a})"]))
         elif kind == "string":
-            one = ["b += _Z[(4 - len(b)) % 4]", "s = x.encode()",
-                   "b += _pack('<I', len(s) + 1)", "b += s", "b += b'\\0'"]
+            one = ["b += _Z[(4 - len(b)) % 4]", f"s{depth} = {{x}}.encode()",
+                   f"b += _pack('<I', len(s{depth}) + 1)", f"b += s{depth}", "b += b'\\0'"]
             if seq:
-                lines += [f"    a = {v}", "    b += _Z[(4 - len(b)) % 4]",
-                          "    b += _pack('<I', len(a))", "    for x in a:"]
-                lines += ["        " + s for s in one]
+                out.append(("c", [*count, f"for {x} in {a}:",
+                                  *("    " + line.format(x=x) for line in one)]))
             else:
-                lines.append(f"    x = {v}")
-                lines += ["    " + s for s in one]
+                out.append(("c", [line.format(x=v) for line in one]))
         elif seq:
-            lines += [f"    a = {v}", "    b += _Z[(4 - len(b)) % 4]",
-                      "    b += _pack('<I', len(a))", "    for x in a:",
-                      f"        {_fn(kind)}(x, b)"]
+            body = _render(_ops(kind, x, depth + 1))
+            out.append(("c", [*count, f"for {x} in {a}:", *("    " + line for line in body)]))
         else:
-            lines.append(f"    {_fn(kind)}({v}, b)")
-    lines.append("")
+            out += _ops(kind, v, depth)
+    return out
+
+
+def _render(ops: list[_Op]) -> list[str]:
+    """Source lines for ``ops``: a run of primitives of one size is one pad and one pack."""
+    lines: list[str] = []
+    i = 0
+    while i < len(ops):
+        if ops[i][0] == "c":
+            lines += ops[i][1]
+            i += 1
+            continue
+        j = i
+        while j < len(ops) and ops[j][0] == "p" and ops[j][2] == ops[i][2]:
+            j += 1
+        run = ops[i:j]
+        if run[0][2] > 1:
+            lines.append(f"b += _Z[(4 - len(b)) % {run[0][2]}]")
+        codes = "".join(op[1] for op in run)
+        lines.append(f"b += _pack('<{codes}', {', '.join(op[3] for op in run)})")
+        i = j
+    return lines or ["pass"]
 
 
 @cache
 def encoder(name: str) -> Encoder:
     """The CDR encoder of type ``name`` (``pkg/msg/Type``): message dict -> bytes."""
     package, _, kind = name.split("/")
-    order = [f"{package}/{kind}", *schemas.dependencies(f"{package}/{kind}")]
-    lines: list[str] = []
-    for short in order:
-        _body(short, lines)
-    top = _fn(order[0])
-    lines += ["def encode(m):", "    b = bytearray(_HEADER)", f"    {top}(m, b)",
-              "    return bytes(b)"]
+    lines = ["def encode(m):", "    b = bytearray(_HEADER)",
+             *("    " + line for line in _render(_ops(f"{package}/{kind}", "m", 0))),
+             "    return bytes(b)"]
     namespace: dict[str, Any] = {"_pack": struct.pack, "_HEADER": _HEADER,
                                  "_Z": tuple(bytes(n) for n in range(8))}
     exec(compile("\n".join(lines), f"<cdr {name}>", "exec"), namespace)

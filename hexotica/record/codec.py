@@ -126,10 +126,15 @@ def snapshot_messages(s: Snapshot, previous: Snapshot | None = None,
                       "rotation": {"x": 0.0, "y": 0.0, "z": math.sin(half),
                                    "w": math.cos(half)}}}]
     if joints is not None and s.sim is not None:
+        headers = {BASE_FRAME: body}
         for j in s.sim.joints:
             joint = joints.get(ros_joint_name(j.name))
             if joint is not None:
-                transforms.append(_transform(_header(t, joint.parent), joint, j.measured))
+                header = headers.get(joint.parent)
+                if header is None:
+                    header = headers[joint.parent] = {"stamp": body["stamp"],
+                                                      "frame_id": joint.parent}
+                transforms.append(_transform(header, joint, j.measured))
     out: list[tuple[str, Msg]] = [
         ("/tf", {"transforms": transforms}),
         ("/hexotica/pose/odometry", {"header": odom, "pose": _pose(s.pose)}),

@@ -8,6 +8,8 @@ viewer given both moves the right joint.
 
 from __future__ import annotations
 
+from functools import cache
+
 from hexotica.control.description import LegId, Module, Side
 
 #: the three joints of a leg, from the body out
@@ -32,6 +34,7 @@ def joint_name(ident: LegId, joint: int) -> str:
     return f"{leg_prefix(ident)}_{JOINTS[joint]}"
 
 
+@cache
 def ros_joint_name(sample_name: str) -> str:
     """The URDF joint name for a :class:`JointSample` name (``"FRONT RIGHT coxa"``)."""
     return sample_name.lower().replace(" ", "_")
