@@ -18,7 +18,9 @@ loop and on a virtual-time loop, where its timing is exact to the byte.
 Faults (:class:`BusFaults`) draw from the bus's own seeded ``random.Random``, so a run replays
 exactly: line noise (bit error rate, dropped bytes) is applied to each burst as it is delivered
 and is heard the same by every drop; garbage bursts arrive as a Poisson process and occupy the
-line like any sender (so they collide too); latency is added to deliveries, never reordering
+line like any sender (so they collide too; a burst that finds :data:`GARBAGE_BACKLOG` byte
+times of garbage already queued is absorbed, so noise beyond the line's capacity saturates it
+rather than queueing for ever); latency is added to deliveries, never reordering
 them; a drop can go silent (it neither drives nor hears the line) at random, as a Poisson
 process with exponential episodes, or by :meth:`SimBus.silence`.
 """
@@ -32,6 +34,11 @@ from collections import deque
 
 from hexotica.devices.bus_faults import BusFaults, BusStats, geometric_skip
 from hexotica.devices.streams import Inbox, LinkClosed
+
+#: byte times of garbage the line may have queued ahead of now; a burst beyond that is absorbed
+#: (the line is all noise already). Without the bound, garbage faster than the line carries
+#: queued without end, and every new burst scanned the queue: quadratic, a walk that never ended.
+GARBAGE_BACKLOG = 64
 
 #: stands in for the delivery timer while a spin is in progress
 _SPINNING = object()
@@ -160,6 +167,38 @@ class SimBus:
     def _detach(self, drop: Drop) -> None:
         if self._drops.get(drop.name) is drop:
             del self._drops[drop.name]
+        self._unplug(drop)
+
+    def _unplug(self, drop: Drop) -> None:
+        """A drop that leaves stops driving the line after the byte it is sending.
+
+        Its bursts not yet begun are withdrawn and the one on the line ends with the current
+        byte (its delivery keeps its time). Otherwise what a departed drop had queued on its
+        UART would still occupy the line, and collide with the others, for as long as it lasted.
+        """
+        if self._loop is None or drop.tx_end <= (now := self._loop.time()):
+            return
+        drop.tx_end = now
+        bt = self.byte_time
+        for burst in self._active:
+            if burst.source is drop and burst.start < now < burst.end:
+                sent = math.ceil((now - burst.start) / bt - 1e-6)
+                del burst.data[sent:]
+                burst.end = burst.start + sent * bt
+
+        def withdrawn(burst: _Burst) -> bool:
+            return burst.source is drop and burst.start >= now
+
+        kept = deque(item for item in self._pending if not withdrawn(item[1]))
+        if len(kept) == len(self._pending):
+            return
+        self._pending = kept
+        self._active = [b for b in self._active if not withdrawn(b)]
+        if isinstance(self._timer, asyncio.TimerHandle):  # the head may have gone: re-arm
+            self._timer.cancel()
+            self._timer = None
+            if kept:
+                self._arm()
 
     def _update_silence(self, drop: Drop, now: float) -> None:
         f = self.faults
@@ -233,9 +272,9 @@ class SimBus:
 
     def _flush(self) -> None:
         self._timer = None
-        if self.closed:
-            return
         pending = self._pending
+        if self.closed or not pending:  # empty: a departed drop's bursts were withdrawn
+            return
         due = pending[0][0]
         assert self._loop is not None
         if self.spin > 0 and self._loop.time() < due and \
@@ -311,15 +350,22 @@ class SimBus:
 
     # -- noise ---------------------------------------------------------------------------
 
-    def _schedule_noise(self) -> None:
+    def _schedule_noise(self, after: float = -math.inf) -> None:
         assert self._loop is not None
-        at = self._loop.time() + self.rng.expovariate(self.faults.garbage)
+        at = max(self._loop.time(), after) + self.rng.expovariate(self.faults.garbage)
         self._noise = self._loop.call_at(at, self._garbage_burst)
 
     def _garbage_burst(self) -> None:
         if self.closed:
             return
         now = self.time()
+        backlog = GARBAGE_BACKLOG * self.byte_time
+        if self._garbage_end > now + backlog:
+            # Every arrival until the backlog falls below the bound would be absorbed too; the
+            # process is memoryless, so it restarts then, without a timer per lost burst.
+            self._stats.garbage_absorbed += 1
+            self._schedule_noise(after=self._garbage_end - backlog)
+            return
         n = self.rng.randint(1, self.faults.garbage_len)
         data = bytes(self.rng.randrange(256) for _ in range(n))
         start = max(now, self._garbage_end)

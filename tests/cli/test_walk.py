@@ -156,6 +156,7 @@ def test_without_matplotlib_the_walk_still_runs_and_says_why_there_is_no_picture
         (["--alpha", "4"], "--alpha"),
         (["--faults", "bogus=1"], "--faults"),
         (["--faults", "garbage=inf"], "--faults: fault garbage must be finite"),
+        (["--faults", "garbage=1e6"], "--faults: fault garbage must be finite and at most 100000"),
         (["--faults", "latency=nan"], "--faults: fault latency must be finite"),
         (["--gait", "crawl"], "--gait"),
         (["--seed", "x"], "--seed"),
@@ -209,6 +210,46 @@ def test_a_bad_robot_file_is_one_line_and_exit_1(tmp_path: Path,
     err = capsys.readouterr().err
     assert err.startswith("hexotica: ")
     assert err.count("\n") == 1
+
+
+def test_a_walk_that_ends_with_a_stop_error_latched_is_not_walked_but_exit_1(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import dataclasses
+
+    from hexotica.cli import walk as walk_cli
+    from hexotica.proto import ErrorCode, ErrorRecord, Severity
+
+    real_walk = walk_cli._walk
+    stop = ErrorRecord(ErrorCode.POS_OUT_OF_RNG, 1, 2, Severity.STOP, True)
+    warning = ErrorRecord(ErrorCode.MTR_SPD_LTD, 0, 1, Severity.WARNING, True)
+
+    results: list[WalkResult] = []
+
+    def ends_stopped(*args: object, **kw: object) -> WalkResult:
+        result = real_walk(*args, **kw)  # type: ignore[arg-type]
+        assert result.failure is None
+        # as the slaves' status reported it after the walk: one leg still stopped
+        results.append(dataclasses.replace(
+            result, latched_at_end=[("MID LEFT", stop), ("FRONT RIGHT", warning)]
+        ))
+        return results[-1]
+
+    monkeypatch.setattr(walk_cli, "_walk", ends_stopped)
+    js = tmp_path / "w.json"
+    assert main(["walk", "--seconds", "3", "--plot", str(tmp_path / "w.png"),
+                 "--json", str(js)]) == 1
+    out, err = capsys.readouterr()
+    assert "FAILED: ended with a STOP error latched on MID LEFT" in out
+    assert "walked" not in out.split("result")[-1]
+    said = err.strip().splitlines()[-1]
+    assert said.startswith("hexotica: walk failed: ended with a STOP error latched on MID LEFT: ")
+    assert "ERR_POS_OUT_OF_RNG" in said
+    assert "FRONT RIGHT" not in said  # a warning is no failure
+    assert json.loads(js.read_text())["failure"] == said.removeprefix("hexotica: walk failed: ")
+    # a leg the robot took out of service and walked on without is the leg-loss logic's
+    lost = dataclasses.replace(results[0], legs_lost=[(1.0, "MID LEFT", "dead motor")])
+    assert walk_cli.verdict(lost) is None
 
 
 def test_walk_joint_fault_walks_on_five_legs_and_lists_the_leg_lost(tmp_path: Path) -> None:

@@ -297,3 +297,74 @@ def test_bursts_that_touch_within_float_rounding_share_no_byte_and_do_not_collid
         assert bus.stats.collided_bytes == 0
 
     run_virtual(main())
+
+
+def test_echo_suppression_on_a_line_that_does_not_echo_hears_the_whole_reply() -> None:
+    from hexotica.devices import EchoSuppressed
+
+    async def main() -> None:
+        bus = SimBus(BAUD, echo=False)  # docs/devices.md: --echo works without echo too
+        master = EchoSuppressed(bus.attach("m"))
+        slave = bus.attach("s")
+        for _ in range(3):
+            await master.write(b"\x00request\x00")
+            assert await slave.read() == b"\x00request\x00"
+            await slave.write(b"\x00reply\x00")  # shares "\x00re" with the request
+            assert await master.read() == b"\x00reply\x00"
+        assert master.echo.stripped == 0
+
+    run_virtual(main())
+
+
+def test_garbage_beyond_the_line_capacity_saturates_it_instead_of_queueing() -> None:
+    from hexotica.devices.simbus import GARBAGE_BACKLOG
+
+    async def main() -> None:
+        bus = SimBus(BAUD, faults=BusFaults(garbage=1e5))  # about 40x what 115200 baud carries
+        listener = bus.attach("listener")
+        bus.time()  # the noise starts when the bus first sees its loop
+        await asyncio.sleep(0.2)
+        now = bus.time()
+        st = bus.stats
+        assert st.garbage_absorbed > 0.5 * st.garbage_bursts  # most of it found the line full
+        assert bus._garbage_end <= now + (GARBAGE_BACKLOG + 8) * bus.byte_time
+        assert len(bus._pending) <= GARBAGE_BACKLOG
+        assert st.busy_time <= st.elapsed + (GARBAGE_BACKLOG + 8) * bus.byte_time
+        assert listener.bytes_received > 0.9 * 0.2 / bus.byte_time - GARBAGE_BACKLOG
+        bus.close()
+
+    run_virtual(main())
+
+
+def test_garbage_the_line_can_carry_is_never_absorbed() -> None:
+    async def main() -> None:
+        bus = SimBus(BAUD, faults=BusFaults(garbage=500.0), rng=random.Random(1))
+        bus.attach("listener")
+        bus.time()
+        await asyncio.sleep(20.0)
+        assert bus.stats.garbage_bursts > 9000
+        assert bus.stats.garbage_absorbed == 0
+        bus.close()
+
+    run_virtual(main())
+
+
+def test_a_drop_that_leaves_stops_driving_the_line_after_its_current_byte() -> None:
+    async def main() -> None:
+        bus = SimBus(BAUD)
+        talker, other, listener = bus.attach("talker"), bus.attach("other"), bus.attach("l")
+        await talker.write(b"\x55" * 100)
+        await talker.write(b"\x55" * 1000)  # queued behind the first on its UART
+        await asyncio.sleep(10.5 * bus.byte_time)  # in the middle of the 11th byte
+        await talker.close()
+        await asyncio.sleep(bus.byte_time)  # the 11th byte ends; then the line is free
+        await other.write(b"\x00QUIT\x00")
+        await asyncio.sleep(20 * bus.byte_time)
+        heard = b""
+        while len(heard) < 11 + 6:
+            heard += await listener.read()
+        assert heard == b"\x55" * 11 + b"\x00QUIT\x00"
+        assert bus.stats.collisions == 0
+        bus.close()
+
+    run_virtual(main())
