@@ -32,10 +32,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from hexotica.cli import UsageError
-<<<<<<< HEAD
-from hexotica.cli.options import add_loop_option, check_output, run_on_loop, write_output
-from hexotica.cli.recording import add_record_option, check_record, recording
-=======
 from hexotica.cli.options import (
     BAUD,
     MARGIN_S,
@@ -46,7 +42,7 @@ from hexotica.cli.options import (
     run_on_loop,
     write_output,
 )
->>>>>>> main
+from hexotica.cli.recording import add_record_option, check_record, recording
 
 if TYPE_CHECKING:
     from hexotica.control.description import RobotDescription
