@@ -148,7 +148,9 @@ class Recorder:
 
     async def __aexit__(self, kind: type[BaseException] | None, exc: BaseException | None,
                         tb: TracebackType | None) -> None:
-        await self._drain()
+        # The robot as the recording ends, taken with the pumps caught up and stopped at once
+        # after (no await between): what the file holds is what this snapshot counts.
+        now = await self._drain()
         for task in self._tasks:
             task.cancel()
         if self._tasks:
@@ -159,10 +161,9 @@ class Recorder:
                 raise bug
         try:
             if self._failure is None:
-                now = self._robot.snapshot()
                 if self._last is None or now.t > self._last.t:
                     self._write_snapshot(now)
-                self._finish()
+                self._finish(now)
         except OSError as failure:
             self._failure = failure
         finally:
@@ -178,7 +179,7 @@ class Recorder:
 
     # -- the feeds ---------------------------------------------------------------------
 
-    async def _drain(self) -> None:
+    async def _drain(self) -> Snapshot:
         # A feed with queued values hands them over without suspending, so a pump that did
         # not advance during one pass of the loop has caught up. A transaction is reported
         # when it ends, so one may be in flight: wait (briefly) until every request the
@@ -194,7 +195,7 @@ class Recorder:
                     break
             made = self._robot.stats.requests - self._requests_at_start
             if self._failure is not None or made <= self.transactions or loop.time() >= deadline:
-                return
+                return self._robot.snapshot()
             await asyncio.sleep(0.001)
 
     async def _pump_snapshots(self) -> None:
@@ -261,7 +262,7 @@ class Recorder:
         self._write("/robot_description", {"data": text}, ns, 0)
         self._write("/tf_static", codec.static_transforms(self._chain, now.t), ns, 0)
 
-    def _finish(self) -> None:
+    def _finish(self, now: Snapshot) -> None:
         assert self._writer is not None
         last = self._last
         summary: dict[str, Any] = {
@@ -273,10 +274,10 @@ class Recorder:
         }
         if last is not None:
             summary |= {"t_end": last.t, "gait": last.gait, "steps": last.steps,
-                        "cycles": last.cycles, "odometry": as_dict(last.pose),
-                        "bus": as_dict(last.bus)}
+                        "cycles": last.cycles, "odometry": as_dict(last.pose)}
             if last.sim is not None:
                 summary["truth"] = as_dict(last.sim.pose)
+        summary["bus"] = as_dict(now.bus)  # the figures the transactions recorded add up to
         summary |= self._notes
         self._writer.add_metadata("hexotica.summary",
                                   {k: json.dumps(v) for k, v in summary.items()})
