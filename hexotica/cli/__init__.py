@@ -30,6 +30,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "slave": ("hexotica.cli.slave", "run one leg slave on simulated joints until QUIT"),
     "master": ("hexotica.cli.master", "walk the robot: drive slaves in other processes"),
     "walk": ("hexotica.cli.walk", "walk the simulated robot: bus, slaves, master and gait"),
+    "urdf": ("hexotica.cli.urdf", "write the URDF of the robot description (for RViz, Foxglove)"),
 }
 
 #: ``hexotica bench NAME`` -> (module, one-line help).
@@ -38,6 +39,7 @@ BENCHES: dict[str, tuple[str, str]] = {
     "bus": ("hexotica.bench.bus", "transactions over SimBus vs the wire-time limit; hub latency"),
     "kinematics": ("hexotica.bench.kinematics", "per-tick cost of leg kinematics, 1 and 6 legs"),
     "master": ("hexotica.bench.master", "BusMaster transactions vs the wire-time limit, 3 slaves"),
+    "record": ("hexotica.bench.record", "cost of --record on a simulated walk; file size, topics"),
     "jitter": ("hexotica.bench.jitter", "fixed-rate timer lateness vs asyncio, uvloop, cyclictest"),
     "walk": ("hexotica.bench.walk", "whole-robot walk speed, pure and compiled, bit-identical"),
 }

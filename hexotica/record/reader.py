@@ -1,0 +1,170 @@
+"""Read a recording back: :func:`read_recording` -> :class:`Recording` (for ``hexotica replay``).
+
+Theory of operation
+-------------------
+The reader goes through the file once, record by record (so a file cut short is read up to
+the damage), decodes every message with the ROS 2 decoder of ``mcap-ros2-support`` (the
+file's own schemas, nothing of ours), gathers the
+per-snapshot messages by their MCAP ``sequence`` and rebuilds the
+:class:`~hexotica.node.telemetry.Snapshot` values (:func:`hexotica.record.codec.snapshot`),
+in time order; ``/hexotica/transactions`` become
+:class:`~hexotica.node.telemetry.Transaction` values. The metadata the recorder wrote comes
+back as plain data: ``run`` (``hexotica.run``: version, start, the robot description; ``desc``
+is that description loaded again) and
+``summary`` (``hexotica.summary``: what was written, the last pose, the command's own notes).
+
+A recording whose writer was killed has no summary: its ``summary`` is empty, and what the
+file holds up to its last complete chunk is read.
+"""
+
+from __future__ import annotations
+
+import bisect
+import json
+import struct
+import tomllib
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from mcap.exceptions import EndOfFile, McapError
+from mcap.records import Attachment, Channel, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+from mcap_ros2.decoder import DecoderFactory
+from zstandard import ZstdError
+
+from hexotica.control import description
+from hexotica.control.description import RobotDescription
+from hexotica.errors import HexoticaError
+from hexotica.node.telemetry import Snapshot, Transaction, Vec3
+from hexotica.proto import ProtocolError
+from hexotica.record import codec
+
+_NOT_PER_SNAPSHOT = frozenset({"/robot_description", "/tf_static",
+                               "/hexotica/transactions", "/hexotica/errors"})
+_REQUIRED = frozenset({"/hexotica/state", "/hexotica/bus", "/hexotica/legs", "/cmd_vel",
+                       "/hexotica/pose/odometry", "/hexotica/feet/commanded"})
+
+
+class RecordingReadError(HexoticaError):
+    """A file is not a recording this package can read."""
+
+
+@dataclass(frozen=True)
+class Recording:
+    """A recording read back. ``snapshots`` and ``transactions`` are in time order."""
+
+    path: Path
+    snapshots: list[Snapshot]
+    transactions: list[Transaction]
+    #: ``hexotica.summary`` (empty if the file has no summary section)
+    summary: dict[str, Any]
+    #: ``hexotica.run``: hexotica version, started_utc, robot (its source), hips, description
+    run: dict[str, Any]
+    #: the URDF recorded with the run ("" if none)
+    urdf: str
+    #: messages in the file, by topic
+    messages: dict[str, int] = field(default_factory=dict)
+    #: the robot description recorded with the run (None if the recording has none)
+    desc: RobotDescription | None = None
+    _times: list[float] = field(default_factory=list, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        self._times.extend(s.t for s in self.snapshots)
+
+    @property
+    def start(self) -> float:
+        """The first snapshot's time (s), 0 if none."""
+        return self._times[0] if self._times else 0.0
+
+    @property
+    def end(self) -> float:
+        """The last snapshot's time (s), 0 if none."""
+        return self._times[-1] if self._times else 0.0
+
+    def at(self, t: float) -> Snapshot:
+        """The last snapshot at or before ``t`` (the first one before the start); raises
+        LookupError if the recording has none."""
+        if not self.snapshots:
+            raise LookupError(f"{self.path} holds no snapshot")
+        return self.snapshots[max(0, bisect.bisect_right(self._times, t) - 1)]
+
+
+_PLAIN_TEXT = frozenset({"hexotica", "started_utc", "robot"})
+
+
+def _values(metadata: dict[str, str]) -> dict[str, Any]:
+    return {k: v if k in _PLAIN_TEXT else json.loads(v) for k, v in metadata.items()}
+
+
+def read_recording(path: str | Path) -> Recording:
+    """Read the recording at ``path``; raises :class:`RecordingReadError` with one line if
+    it cannot be read as one."""
+    path = Path(path)
+    run: dict[str, Any] = {}
+    summary: dict[str, Any] = {}
+    urdf = ""
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, tuple[str, Callable[[bytes], Any]]] = {}
+    groups: dict[int, dict[str, Any]] = {}
+    transactions: list[Transaction] = []
+    counts: Counter[str] = Counter()
+    factory = DecoderFactory()
+    try:
+        with path.open("rb") as f:
+            records = StreamReader(f).records
+            while True:
+                try:
+                    record = next(records)
+                except StopIteration:
+                    break
+                except (EndOfFile, struct.error, ZstdError, RuntimeError) as exc:
+                    if not run:  # nothing of ours before the damage
+                        raise McapError(str(exc) or type(exc).__name__) from None
+                    break  # cut short: keep what came before
+                if isinstance(record, Message):
+                    topic, decode = channels[record.channel_id]
+                    counts[topic] += 1
+                    if topic == "/hexotica/transactions":
+                        transactions.append(codec.transaction(decode(record.data)))
+                    elif topic not in _NOT_PER_SNAPSHOT:
+                        groups.setdefault(record.sequence, {})[topic] = decode(record.data)
+                elif isinstance(record, Schema):
+                    schemas[record.id] = record
+                elif isinstance(record, Channel) and record.id not in channels:
+                    decoder = factory.decoder_for(record.message_encoding,
+                                                  schemas.get(record.schema_id))
+                    if decoder is None:
+                        raise McapError(f"{record.topic} is not ROS 2 (CDR with a ros2msg schema)")
+                    channels[record.id] = (record.topic, decoder)
+                elif isinstance(record, Metadata) and record.name == "hexotica.run":
+                    run = _values(record.metadata)
+                elif isinstance(record, Metadata) and record.name == "hexotica.summary":
+                    summary = _values(record.metadata)
+                elif isinstance(record, Attachment) and record.name == "robot.urdf":
+                    urdf = record.data.decode()
+    except OSError as exc:
+        raise RecordingReadError(f"cannot read {path}: {exc.strerror or exc}") from None
+    except (McapError, ProtocolError, ValueError, KeyError, AttributeError) as exc:
+        raise RecordingReadError(f"{path}: not a hexotica recording ({exc})") from None
+    hips: tuple[Vec3, ...] = tuple(tuple(h) for h in run.get("hips", ()))
+    # a snapshot cut in two by the end of a truncated file is left out
+    snapshots = [codec.snapshot(g, hips) for _, g in sorted(groups.items())
+                 if g.keys() >= _REQUIRED]
+    snapshots.sort(key=lambda s: s.t)
+    transactions.sort(key=lambda tx: tx.t)
+    return Recording(path=path, snapshots=snapshots, transactions=transactions,
+                     summary=summary, run=run, urdf=urdf, messages=dict(counts),
+                     desc=_description(run, path))
+
+
+def _description(run: dict[str, Any], path: Path) -> RobotDescription | None:
+    text = run.get("robot_toml")
+    if not isinstance(text, str):
+        return None
+    try:
+        return description.parse(tomllib.loads(text), str(run.get("robot", path)))
+    except (tomllib.TOMLDecodeError, HexoticaError):
+        return None
