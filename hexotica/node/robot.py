@@ -89,6 +89,8 @@ FEED_DEPTH = 256
 MIN_SCALE = 0.2
 #: the fastest foot on the wire (PROTOCOL.md: MOVE_LEG's speed is one byte of mm/s)
 MAX_FOOT_SPEED = 0.255  # m/s
+#: new replies between two computations of the round-trip percentiles in a snapshot
+RTT_EVERY = 50
 #: copies of the braking broadcast (it has no acknowledgement)
 STOP_COPIES = 2
 #: how long closing waits for the gait step under way before cancelling it (s)
@@ -168,7 +170,11 @@ class _ObservedBus:
                 t0 - self.robot.t0, addr, message, reply, 1 + per.retries - tries, rtt))
 
     async def broadcast(self, message: Message) -> None:
+        t0 = asyncio.get_running_loop().time()
         await self.master.broadcast(message)
+        if self.robot._transactions:  # a broadcast has no reply: attempts 1, no round trip
+            self.robot._transactions.put(
+                Transaction(t0 - self.robot.t0, 0, message, None, 1, math.nan))
 
 
 class Robot:
@@ -219,6 +225,7 @@ class Robot:
         self._ticking: asyncio.Task[None] | None = None
         self._tick_event = asyncio.Event()
         self._telemetry: _Feed[Snapshot] = _Feed()
+        self._rtt_cache: tuple[int, float | None, float | None] | None = None
         self._transactions: _Feed[Transaction] = _Feed()
         self.t0 = 0.0
         self._open = False
@@ -316,7 +323,7 @@ class Robot:
     async def _brake(self, *, quit: bool) -> None:
         with contextlib.suppress(HexoticaError, OSError):
             for _ in range(STOP_COPIES):
-                await self.master.broadcast(StopLeg(0xFF))
+                await self.remote.bus.broadcast(StopLeg(0xFF))
             if quit:
                 await self.remote.quit_all()
 
@@ -513,10 +520,15 @@ class Robot:
 
     @property
     def stats(self) -> BusFigures:
-        """The bus master's counters."""
+        """The bus master's counters (the round-trip percentiles are recomputed every
+        ``RTT_EVERY`` new replies: a percentile over thousands of samples is the dearest part
+        of a snapshot)."""
         st = self.master.stats
+        if self._rtt_cache is None or st.replies - self._rtt_cache[0] >= RTT_EVERY:
+            self._rtt_cache = (st.replies, _ms(st.rtt(50)), _ms(st.rtt(99)))
+        _, p50, p99 = self._rtt_cache
         return BusFigures(st.requests, st.replies, st.retries, st.timeouts, st.naks,
-                          st.unreachable, st.broadcasts, _ms(st.rtt(50)), _ms(st.rtt(99)))
+                          st.unreachable, st.broadcasts, p50, p99)
 
     @property
     def master_stats(self) -> MasterStats:

@@ -36,6 +36,7 @@ def _walk(path: Path) -> dict[str, Any]:
                 await robot.stop()  # standing: no transaction in flight as the recording ends
             collector.cancel()
             return {"odometry": robot.odometry, "requests": robot.master_stats.requests,
+                    "broadcasts": robot.master_stats.broadcasts,
                     "produced": produced, "rec": rec}
 
     return run_virtual(main())
@@ -72,8 +73,11 @@ def test_a_recorded_walk_matches_the_robots_own_figures(
     for topic in ("/tf", "/joint_states", "/joint_commands", "/hexotica/legs", "/hexotica/bus",
                   "/hexotica/sim", "/hexotica/feet/true", "/cmd_vel"):
         assert counts[topic] == snapshots, topic
-    # every transaction the master made, and the last pose is the robot's odometry
-    made = run["requests"] - back.run["bus_at_start"]["requests"]
+    # every transaction the master made (the stop's STOP_LEG broadcast among them), and the last
+    # pose is the robot's odometry
+    start = back.run["bus_at_start"]
+    made = (run["requests"] - start["requests"]) + (run["broadcasts"] - start["broadcasts"])
+    assert run["broadcasts"] > start["broadcasts"]
     assert counts["/hexotica/transactions"] == made > 100
     assert last_odometry is not None
     assert last_odometry.x == pytest.approx(run["odometry"].x, abs=1e-12)
@@ -99,7 +103,8 @@ def test_a_recorded_walk_reads_back_into_the_robots_snapshots(
         same(as_dict(s), as_dict(produced[s.t]), f"t={s.t}")
     assert last.sim is not None
     assert len(last.sim.joints) == 18
-    made = back.summary["bus"]["requests"] - back.run["bus_at_start"]["requests"]
+    bus, start = back.summary["bus"], back.run["bus_at_start"]
+    made = (bus["requests"] - start["requests"]) + (bus["broadcasts"] - start["broadcasts"])
     assert back.summary["transactions"] == len(back.transactions) == made
     same(back.summary["odometry"], as_dict(run["odometry"]))
     assert back.desc is not None
