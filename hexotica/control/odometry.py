@@ -40,7 +40,32 @@ PoseSample = tuple[float, float, float, float]
 def fit_twist(points: Sequence[Vec2], velocities: Sequence[Vec2]) -> tuple[float, float, float]:
     """The body twist ``(vx, vy, wz)`` that best explains feet at ``points`` moving relative to
     the body with ``velocities`` (least squares; see the module docstring). No feet: zero; one
-    foot: its push, no turn."""
+    foot: its push, no turn.
+
+    Closed form about the feet's centroid ``c``: the body point there moves with the mean of
+    ``a_i = -u_i``; the turn rate is ``sum((r_i - c) x (a_i - mean a)) / sum(|r_i - c|^2)``;
+    then ``v = v_c - wz x c``. (:func:`fit_twist_lstsq` is the same solved by numpy, for the
+    tests.)
+    """
+    n = len(points)
+    if n == 0:
+        return (0.0, 0.0, 0.0)
+    cx = sum(p[0] for p in points) / n
+    cy = sum(p[1] for p in points) / n
+    ax = -sum(u[0] for u in velocities) / n
+    ay = -sum(u[1] for u in velocities) / n
+    num = den = 0.0
+    for (rx, ry), (ux, uy) in zip(points, velocities, strict=True):
+        dx, dy = rx - cx, ry - cy
+        num += dx * (-uy - ay) - dy * (-ux - ax)
+        den += dx * dx + dy * dy
+    wz = num / den if den > 1e-18 else 0.0
+    return (ax + wz * cy, ay - wz * cx, wz)
+
+
+def fit_twist_lstsq(points: Sequence[Vec2],
+                    velocities: Sequence[Vec2]) -> tuple[float, float, float]:
+    """:func:`fit_twist` by ``numpy.linalg.lstsq`` on the stacked equations (the reference)."""
     n = len(points)
     if n == 0:
         return (0.0, 0.0, 0.0)
