@@ -25,30 +25,45 @@ Rules kept:
   busy-wait can be tested too.
 - Real I/O is data the kernel already holds (a socketpair's peer wrote it): it is seen by the
   zero-timeout poll before any jump, so it arrives at the same virtual instant on every run.
+
+Periodic ticks (the fast path)
+------------------------------
+A periodic job (a :class:`~hexotica.runtime.FixedRateTask` with a plain callable step) asks
+:meth:`VirtualEventLoop.tick_timer` for a :class:`TickTimer`: one re-armable timer on the
+loop's own *tick heap*, beside asyncio's. No ``TimerHandle`` per tick, no trip through the
+ready queue: when the loop would wait (nothing ready), the selector first runs, back to back,
+every tick due no later than asyncio's earliest timer, setting the clock to each tick's time;
+it hands control back to the loop as soon as a tick queued a callback (``call_soon``, a future
+resolved) or made an earlier timer, so everything else runs at the same virtual instant as it
+would have. The order at one instant is explicit and the same on every run:
+
+1. callbacks already ready (what the loop's ready queue holds) run first;
+2. then the ticks due at that instant, **faster rates first** (a 1 kHz PD step before a
+   100 Hz trajectory step before a 50 Hz gait handler), equal rates in the order their timers
+   were made (the order the tasks started);
+3. then asyncio timers due at that instant (``call_at``, ``sleep``, timeouts), in asyncio's
+   own order.
+
+A tick runs in the :mod:`contextvars` context its timer was made in; an exception from it goes
+to the loop's exception handler, as a callback's would. The fast path is off (tick_timer
+returns None and tasks use plain ``call_at``) in debug mode and with ``wake_latency`` or
+``poll_cost``, which model a loop that wakes per timer.
 """
 
 from __future__ import annotations
 
 import asyncio
+import math
 import selectors
 from collections.abc import Callable, Coroutine, Mapping
 from typing import TYPE_CHECKING, Any, TypeVar
+
+from hexotica.runtime.ticks import TickHeap, TickTimer, VirtualClock
 
 if TYPE_CHECKING:
     from _typeshed import FileDescriptorLike as _FileObj
 
 T = TypeVar("T")
-
-
-class _Clock:
-    """The virtual clock shared by a loop and its selector."""
-
-    __slots__ = ("jumps", "now")
-
-    def __init__(self, start: float) -> None:
-        self.now = start
-        #: how many times the clock advanced (one per timer-wait that found nothing ready)
-        self.jumps = 0
 
 
 class VirtualSelector(selectors.BaseSelector):
@@ -62,7 +77,7 @@ class VirtualSelector(selectors.BaseSelector):
 
     def __init__(
         self,
-        clock: _Clock,
+        clock: VirtualClock,
         wake_latency: Callable[[], float] | None = None,
         poll_cost: float = 0.0,
     ) -> None:
@@ -72,6 +87,8 @@ class VirtualSelector(selectors.BaseSelector):
         self._poll_cost = poll_cost
         self._loop: Any = None
         self._baseline = 0
+        #: the periodic ticks (see the module docstring)
+        self.ticks = TickHeap()
 
     def attach(self, loop: asyncio.AbstractEventLoop) -> None:
         """Bind to the loop whose timer heap the clock jumps to; the current fds are its own."""
@@ -102,10 +119,17 @@ class VirtualSelector(selectors.BaseSelector):
             ready = self._real.select(0)
             if ready:
                 return ready
+        if self.ticks.entries and self._run_ticks(timeout):
+            return []
         if timeout is None:
             return self._real.select(None)
         self._advance(timeout)
         return []
+
+    def _run_ticks(self, timeout: float | None) -> bool:
+        """Run the ticks due before anything else can happen; whether any ran."""
+        limit = math.inf if timeout is None else self._clock.now + timeout
+        return self.ticks.run(self._loop, self._clock, limit)
 
     def _advance(self, timeout: float) -> None:
         clock = self._clock
@@ -142,18 +166,37 @@ class VirtualEventLoop(asyncio.SelectorEventLoop):
         wake_latency: Callable[[], float] | None = None,
         poll_cost: float = 0.0,
     ) -> None:
-        self._clock = _Clock(start)
+        self._clock = VirtualClock(start)
+        # The clock's own reader is the loop's time(): one call less for every reader of it
+        # (asyncio itself, and the simulated joints and legs, thousands of times a second).
+        self.time = self._clock.read  # type: ignore[method-assign]
         selector = VirtualSelector(self._clock, wake_latency, poll_cost)
         super().__init__(selector)
         selector.attach(self)
+        self._ticks = selector.ticks
+        #: whether :meth:`tick_timer` offers the periodic fast path (see the module docstring)
+        self.fast_ticks = wake_latency is None and not poll_cost
 
-    def time(self) -> float:
+    def time(self) -> float:  # replaced per instance by the clock's reader (see __init__)
         return self._clock.now
 
     @property
     def jumps(self) -> int:
         """How many times the clock advanced so far."""
         return self._clock.jumps
+
+    @property
+    def ticks_run(self) -> int:
+        """How many periodic ticks ran from the tick heap so far."""
+        return self._ticks.ticks_run
+
+    def tick_timer(self, callback: Callable[[], object], rate_hz: float) -> TickTimer | None:
+        """A :class:`TickTimer` for a periodic ``callback`` at ``rate_hz`` (which orders ties),
+        or None when the fast path is off (debug mode, ``wake_latency``, ``poll_cost``, or
+        :attr:`fast_ticks` set False): then schedule with ``call_at``."""
+        if not self.fast_ticks or self.get_debug():
+            return None
+        return self._ticks.timer(callback, rate_hz)
 
 
 def virtual_loop_factory(

@@ -19,7 +19,7 @@ from hexotica.node.soak import (
     run_jobs,
     summarise,
 )
-from hexotica.proto import Frame, MoveLeg, ReqStatus
+from hexotica.proto import Frame, Message, MoveLeg, ReqStatus
 
 MOVE, STATUS = MoveLeg(0, 1, 100), ReqStatus(0)
 
@@ -68,13 +68,13 @@ def test_a_real_walk_under_noise_keeps_exactly_once() -> None:
 def test_the_check_finds_the_double_executions_of_a_slave_without_its_seq_cache(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    handle = SlaveNode._handle
+    reply_to = SlaveNode._reply_to  # both reading paths (stream and callbacks) go through it
 
-    async def forgetful(self: SlaveNode, frame: Frame, arrived: float) -> None:
+    def forgetful(self: SlaveNode, frame: Frame) -> Message | None:
         self._cache = None  # every retry is executed again
-        await handle(self, frame, arrived)
+        return reply_to(self, frame)
 
-    monkeypatch.setattr(SlaveNode, "_handle", forgetful)
+    monkeypatch.setattr(SlaveNode, "_reply_to", forgetful)
     o = run_job(Job(faults="drop=3e-2", seed=1, seconds=2.0))
     assert o.check.double > 0
     assert o.check.defects == o.check.double
