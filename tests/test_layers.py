@@ -19,8 +19,9 @@ ALLOWED = {
     "devices": {"errors", "runtime"},
     "control": {"errors", "proto", "runtime", "devices"},
     "node": {"errors", "proto", "runtime", "devices", "control"},
-    "cli": {"errors", "proto", "runtime", "devices", "control", "node"},
-    "bench": {"errors", "proto", "runtime", "devices", "control", "node", "cli"},
+    "view": {"errors", "proto", "runtime", "devices", "control", "node"},
+    "cli": {"errors", "proto", "runtime", "devices", "control", "node", "view"},
+    "bench": {"errors", "proto", "runtime", "devices", "control", "node", "cli", "view"},
 }
 
 

@@ -1,0 +1,200 @@
+"""What the page is sent: the robot's geometry once, then one frame per snapshot shown.
+
+Theory of operation
+-------------------
+The page does no robotics: every number it draws is computed here, in the frames of
+:mod:`hexotica.control.body` (REP 103: x forward, y left, z up, metres, radians), so the
+kinematics has one home and the script only scales and strokes. Three kinds of message go to
+the page, all JSON objects with a ``type``:
+
+- ``hello`` (:meth:`Framer.hello`), once per connection: the legs' names, the hips and body
+  outline, each leg's member lengths and via points in its side-view plane, the key table.
+- ``frame`` (:meth:`Framer.frame`): :func:`~hexotica.node.telemetry.as_dict` of one
+  :class:`~hexotica.node.telemetry.Snapshot`, plus what the page draws from it: ``feet`` (true
+  feet in a simulation, else the via points commanded; body frame), ``ground`` (which of them
+  stand), ``support`` (indices of the standing feet around their convex hull: the support
+  polygon), ``side`` (per leg, the knee and foot in the leg's vertical plane: ``r`` outward
+  from the hip axis, ``z`` up; from the measured joints in a simulation, else inverse
+  kinematics of the commanded foot) and ``errors`` (the latched error's name per leg).
+- ``history`` (:class:`History`): the body's track so far and the last ``window`` seconds of
+  leg phases, so a page that connects late still draws the track and the gait diagram.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Sequence
+from typing import Any
+
+from hexotica.control import kinematics
+from hexotica.control.body import hip, to_leg
+from hexotica.control.description import LegId, Module, RobotDescription, Side
+from hexotica.node.telemetry import LegPhase, Snapshot, as_dict
+from hexotica.node.teleop import BROWSER_KEYS, KEYS
+from hexotica.proto import ErrorCode
+
+#: seconds of leg phases the gait diagram keeps
+PHASE_WINDOW = 12.0
+#: the track keeps a point each time the body moved this far (m) ...
+TRACK_STEP = 0.003
+#: ... and at most this many points (oldest dropped)
+TRACK_POINTS = 20_000
+
+Point = tuple[float, float]
+
+
+def leg_id(name: str) -> LegId:
+    """``"FRONT RIGHT"`` -> the :class:`LegId`; ValueError for another name."""
+    module, _, side = name.partition(" ")
+    try:
+        return LegId(Module[module], Side[side])
+    except KeyError:
+        raise ValueError(f"not a leg name: {name!r}") from None
+
+
+def convex_hull(points: Sequence[Point]) -> list[int]:
+    """Indices of ``points`` on their convex hull, counter-clockwise (Andrew's monotone chain);
+    all of them when there are fewer than three."""
+    order = sorted(range(len(points)), key=lambda i: points[i])
+    if len(order) < 3:
+        return order
+
+    def cross(o: int, a: int, b: int) -> float:
+        (ox, oy), (ax, ay), (bx, by) = points[o], points[a], points[b]
+        return (ax - ox) * (by - oy) - (ay - oy) * (bx - ox)
+
+    lower: list[int] = []
+    for i in order:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], i) <= 0:
+            lower.pop()
+        lower.append(i)
+    upper: list[int] = []
+    for i in reversed(order):
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], i) <= 0:
+            upper.pop()
+        upper.append(i)
+    return lower[:-1] + upper[:-1]
+
+
+def _plane(p: Sequence[float]) -> Point:
+    """A leg-frame point in the leg's vertical plane: (outward distance from the hip axis, z)."""
+    return (math.hypot(p[0], p[1]), p[2])
+
+
+def _error_name(num: int) -> str:
+    try:
+        return ErrorCode(num).name
+    except ValueError:
+        return f"error {num}"
+
+
+class Framer:
+    """Turns snapshots of the robot ``desc`` describes into the page's messages."""
+
+    def __init__(self, desc: RobotDescription) -> None:
+        self.desc = desc
+        self._ids: dict[str, LegId] = {}
+        self._limits = [(desc.leg.joint_min[j], desc.leg.joint_max[j]) for j in range(3)]
+
+    def _id(self, name: str) -> LegId:
+        ident = self._ids.get(name)
+        if ident is None:
+            ident = self._ids[name] = leg_id(name)
+        return ident
+
+    def hello(self, mode: str, **extra: Any) -> dict[str, Any]:
+        """The first message of a connection (``mode`` "live" or "replay")."""
+        desc = self.desc
+        g = desc.leg.geometry
+        legs = [ident for spec in desc.slaves for ident in spec.legs]
+        keys = {browser: KEYS[name].value for browser, name in BROWSER_KEYS.items()}
+        keys.update({k: a.value for k, a in KEYS.items() if len(k) == 1})
+        return {
+            "type": "hello",
+            "mode": mode,
+            "legs": [f"{i.module.value} {i.side.value}" for i in legs],
+            "hips": [hip(desc, i)[:2] for i in legs],
+            "body": {"length": desc.body_length, "width": desc.body_width},
+            "geometry": {"coxa": g.coxa, "length_1": g.length_1, "length_2": g.length_2},
+            "via_points": [_plane(p) for p in desc.leg.via_points],
+            "keys": keys,
+            **extra,
+        }
+
+    def frame(self, snap: Snapshot, **extra: Any) -> dict[str, Any]:
+        """The page's frame for ``snap``."""
+        sim = snap.sim
+        if sim is not None:
+            feet = list(sim.feet)
+            ground = list(sim.on_ground)
+        else:
+            feet = list(snap.feet_commanded)
+            ground = [leg.phase is LegPhase.STANCE for leg in snap.legs]
+        standing = [i for i, on in enumerate(ground) if on and i < len(feet)]
+        hull = convex_hull([(feet[i][0], feet[i][1]) for i in standing])
+        side = []
+        for i, leg in enumerate(snap.legs):
+            ident = self._id(leg.name)
+            target = to_leg(self.desc, ident, snap.feet_commanded[i])
+            if sim is not None:
+                q = [j.measured for j in sim.joints[3 * i:3 * i + 3]]
+            else:
+                q = [float(v) for v in kinematics.inverse(self.desc.leg.geometry, target).q]
+            side.append(self._side(q, target))
+        return {
+            "type": "frame",
+            **as_dict(snap),
+            "feet": feet,
+            "ground": ground,
+            "support": [standing[k] for k in hull],
+            "side": side,
+            "errors": [None if leg.error.num == 0 else _error_name(leg.error.num)
+                       for leg in snap.legs],
+            **extra,
+        }
+
+    def _side(self, q: Sequence[float], target: Sequence[float]) -> dict[str, Point]:
+        g = self.desc.leg.geometry
+        _, q1, q2 = q
+        knee = (g.coxa + g.length_1 * math.cos(q1), g.length_1 * math.sin(q1))
+        foot = (knee[0] + g.length_2 * math.cos(q1 + q2), knee[1] + g.length_2 * math.sin(q1 + q2))
+        return {"femur": (g.coxa, 0.0), "knee": knee, "foot": foot, "target": _plane(target)}
+
+
+class History:
+    """The body's track (odometry and, in a simulation, ground truth) and the recent phases."""
+
+    def __init__(self, window: float = PHASE_WINDOW) -> None:
+        self.window = window
+        self.track: deque[tuple[float, float, float]] = deque(maxlen=TRACK_POINTS)
+        self.truth: deque[tuple[float, float, float]] = deque(maxlen=TRACK_POINTS)
+        self.phases: deque[tuple[float, list[str]]] = deque()
+
+    def clear(self) -> None:
+        self.track.clear()
+        self.truth.clear()
+        self.phases.clear()
+
+    def add(self, snap: Snapshot) -> None:
+        _extend(self.track, snap.t, snap.pose.x, snap.pose.y)
+        if snap.sim is not None:
+            _extend(self.truth, snap.t, snap.sim.pose.x, snap.sim.pose.y)
+        phases = [leg.phase.value for leg in snap.legs]
+        if not self.phases or self.phases[-1][1] != phases:
+            self.phases.append((snap.t, phases))
+        # keep the entry that was in force when the window starts
+        while len(self.phases) > 1 and self.phases[1][0] < snap.t - self.window:
+            self.phases.popleft()
+
+    def message(self) -> dict[str, Any]:
+        return {"type": "history", "track": list(self.track), "truth": list(self.truth),
+                "phases": [[t, p] for t, p in self.phases], "window": self.window}
+
+
+def _extend(track: deque[tuple[float, float, float]], t: float, x: float, y: float) -> None:
+    if track:
+        _, lx, ly = track[-1]
+        if math.hypot(x - lx, y - ly) < TRACK_STEP:
+            return
+    track.append((t, x, y))
