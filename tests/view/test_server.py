@@ -35,7 +35,8 @@ async def test_page_and_its_own_script_are_served_with_a_strict_policy(view: Any
         async with http.get(server.url) as r:
             assert r.status == 200
             html = await r.text()
-            assert 'id="sim-time"' in html and "/static/view.js" in html
+            assert 'id="sim-time"' in html
+            assert "/static/view.js" in html
             assert "script-src 'self'" in r.headers["Content-Security-Policy"]
         for name in ("view.js", "view.css"):
             async with http.get(f"{_origin(server)}/static/{name}") as r:
@@ -52,17 +53,21 @@ async def test_a_page_gets_hello_history_then_frames_of_the_robot(view: Any) -> 
         seen = await _messages(ws, "frame")
         assert [m["type"] for m in seen[:2]] == ["hello", "history"]
         hello = seen[0]
-        assert hello["mode"] == "live" and len(hello["legs"]) == 6
-        assert hello["keys"]["ArrowUp"] == "forward" and hello["keys"]["a"] == "turn_left"
+        assert hello["mode"] == "live"
+        assert len(hello["legs"]) == 6
+        assert hello["keys"]["ArrowUp"] == "forward"
+        assert hello["keys"]["a"] == "turn_left"
         first = seen[-1]
         later = (await _messages(ws, "frame"))[-1]
         assert later["t"] > first["t"]
-        assert len(first["side"]) == 6 and len(first["feet"]) == 6
+        assert len(first["side"]) == 6
+        assert len(first["feet"]) == 6
         # standing: every foot on the ground; the middle feet stand in line with the corner
         # ones, so the support polygon is the rectangle of the front and rear feet
         assert first["ground"] == [True] * 6
         on_hull = {hello["legs"][i].split()[0] for i in first["support"]}
-        assert on_hull == {"FRONT", "REAR"} and len(first["support"]) == 4
+        assert on_hull == {"FRONT", "REAR"}
+        assert len(first["support"]) == 4
 
 
 async def test_keys_from_the_page_drive_the_robot_as_hexotica_drive_does(view: Any) -> None:
@@ -104,7 +109,7 @@ async def test_what_the_robot_refuses_is_told_to_the_page(view: Any, msg: object
 
 @pytest.mark.parametrize("origin", ["http://evil.example", "http://127.0.0.1:1", None])
 async def test_a_websocket_from_another_origin_is_refused(view: Any, origin: str | None) -> None:
-    robot, server = view
+    _robot, server = view
     headers = {} if origin is None else {"Origin": origin}
     async with aiohttp.ClientSession() as http:
         with pytest.raises(aiohttp.WSServerHandshakeError) as err:
@@ -127,7 +132,8 @@ async def test_a_foreign_host_name_is_refused_against_dns_rebinding(view: Any) -
 
 async def test_a_non_loopback_address_needs_the_printed_token() -> None:
     async with FakeRobot() as robot, ViewServer(robot, "0.0.0.0", 0) as server:
-        assert server.token and f"?token={server.token}" in server.url
+        assert server.token
+        assert f"?token={server.token}" in server.url
         base = _origin(server)
         async with aiohttp.ClientSession() as http:
             async with http.get(f"{base}/") as r:
@@ -162,5 +168,5 @@ def test_addresses_parse(text: str, expected: tuple[str, int]) -> None:
 
 @pytest.mark.parametrize("text", ["", "host:", ":80", "70000", "::1:80", "a:b"])
 def test_bad_addresses_say_what_is_wrong(text: str) -> None:
-    with pytest.raises(ValueError, match="port|host|IPv6"):
+    with pytest.raises(ValueError, match=r"port|host|IPv6"):
         parse_address(text)
