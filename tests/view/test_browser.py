@@ -1,0 +1,99 @@
+"""The live page in a real browser (headless Chromium): drawn, ticking, driving, and refusing
+a page of another origin. Skipped when no chromium is installed (CI installs it)."""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import AsyncIterator
+from typing import Any
+
+import pytest
+from aiohttp import web
+
+from hexotica.bench.chromium import Chromium, Tab, find_chromium
+from hexotica.view import ViewServer
+from tests.view.fake_robot import FakeRobot
+
+pytestmark = pytest.mark.skipif(find_chromium() is None, reason="no chromium installed")
+
+#: pixels of the body's fill and of a standing foot, counted on the top-view canvas
+COUNT_PIXELS = """(() => {
+  const c = document.getElementById("top");
+  const d = c.getContext("2d").getImageData(0, 0, c.width, c.height).data;
+  let body = 0, feet = 0;
+  for (let i = 0; i < d.length; i += 4) {
+    if (d[i] === 0x3d && d[i + 1] === 0x4f && d[i + 2] === 0x66) body++;
+    if (d[i] === 0x1d && d[i + 1] === 0x7a && d[i + 2] === 0x3a) feet++;
+  }
+  return [body, feet];
+})()"""
+SIM_TIME = "Number(document.getElementById('sim-time').textContent)"
+
+
+@pytest.fixture
+async def browser() -> AsyncIterator[Chromium]:
+    async with Chromium() as chromium:
+        yield chromium
+
+
+async def _sim_time_advances(tab: Tab) -> float:
+    await tab.wait_for(f"{SIM_TIME} > 0")
+    t0 = await tab.evaluate(SIM_TIME)
+    await tab.wait_for(f"{SIM_TIME} > {t0} + 0.2")
+    return float(await tab.evaluate(SIM_TIME))
+
+
+async def _heading(robot: Any, sign: int) -> float:
+    """The robot's heading once its sign is ``sign`` (by more than 0.02 rad)."""
+    async with asyncio.timeout(20):
+        while True:
+            if robot.odometry.heading * sign > 0.02:
+                return float(robot.odometry.heading)
+            await asyncio.sleep(0.05)
+
+
+async def test_the_page_draws_the_robot_and_its_keys_turn_it(browser: Chromium) -> None:
+    async with FakeRobot() as robot, ViewServer(robot, "127.0.0.1", 0) as view:
+        tab = await browser.tab(view.url)
+        await _sim_time_advances(tab)
+        body, feet = await tab.wait_for(f"(({COUNT_PIXELS})[0] > 0) && {COUNT_PIXELS}")
+        assert body > 1000  # the body's rectangle, filled
+        assert feet > 50  # standing feet
+        assert await tab.evaluate("document.querySelectorAll('#legs tr').length") == 6
+        for _ in range(3):
+            await tab.press("a")  # turn counter-clockwise
+        assert await _heading(robot, +1) > 0
+        assert robot.command.wz == pytest.approx(0.3)
+        for _ in range(6):
+            await tab.press("d")  # clockwise, until the heading crosses zero
+        assert await _heading(robot, -1) < 0
+        await tab.evaluate("document.getElementById('btn-stop').click()")
+        await tab.wait_for("document.getElementById('cmd-wz').textContent === '0.000'")
+        assert robot.calls[-1] == ("stop", ())
+
+
+async def test_a_page_of_another_origin_cannot_open_the_websocket(browser: Chromium) -> None:
+    async with FakeRobot() as robot, ViewServer(robot, "127.0.0.1", 0) as view:
+        evil = web.Application()
+        script = (f"<script>const ws = new WebSocket('ws://127.0.0.1:{view.port}/ws');"
+                  "ws.onopen = () => { document.title = 'opened';"
+                  " ws.send(JSON.stringify({type: 'key', key: 'a'})); };"
+                  "ws.onclose = (e) => { document.title = 'refused ' + e.code; };</script>")
+
+        async def page(_: web.Request) -> web.Response:
+            return web.Response(text=script, content_type="text/html")
+
+        evil.router.add_get("/", page)
+        runner = web.AppRunner(evil)
+        await runner.setup()
+        site = web.TCPSite(runner, "127.0.0.1", 0)
+        await site.start()
+        try:
+            port = runner.addresses[0][1]
+            tab = await browser.tab(f"http://127.0.0.1:{port}/")
+            title = await tab.wait_for("document.title.startsWith('refused') && document.title")
+            assert title == "refused 1006"  # the handshake failed (403)
+        finally:
+            await runner.cleanup()
+        assert view.pages == set()
+        assert robot.calls == []
