@@ -150,6 +150,8 @@ class Replay:
                 # only the newest due snapshot is shown; the ones in between still feed the
                 # track and the gait diagram, so each is yielded
                 self.index = nxt
+                if nxt == len(self.times) - 1:
+                    self.playing = False  # the end: the last frame says so
                 yield self.snapshots[nxt]
                 continue
             if nxt >= len(self.times):
