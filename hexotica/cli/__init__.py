@@ -30,6 +30,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "slave": ("hexotica.cli.slave", "run one leg slave on simulated joints until QUIT"),
     "master": ("hexotica.cli.master", "walk the robot: drive slaves in other processes"),
     "walk": ("hexotica.cli.walk", "walk the simulated robot: bus, slaves, master and gait"),
+    "replay": ("hexotica.cli.replay", "replay a recording in the live view: play, pause, seek"),
 }
 
 #: ``hexotica bench NAME`` -> (module, one-line help).

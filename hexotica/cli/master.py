@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING
 
 from hexotica.cli import UsageError
 from hexotica.cli.options import add_loop_option, check_output, run_on_loop, write_output
+from hexotica.cli.viewing import add_view_option, check_view, viewing
 
 if TYPE_CHECKING:
     from hexotica.control.description import RobotDescription
@@ -79,6 +80,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rs485", action="store_true", help="kernel RS-485 mode if supported")
     parser.add_argument("--echo", action="store_true",
                         help="strip the local echo of a two-wire adapter")
+    add_view_option(parser)
 
 
 def default_speed(gait: str) -> int:
@@ -115,6 +117,7 @@ def _check(args: argparse.Namespace) -> None:
         raise UsageError(f"--margin must be a finite number >= 0, got {args.margin}")
     if args.retries < 0:
         raise UsageError(f"--retries must not be negative, got {args.retries}")
+    check_view(args)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -154,7 +157,7 @@ async def _main(args: argparse.Namespace, desc: RobotDescription) -> int:
     robot = Robot(master, desc, rate=args.rate, quit_on_close=not args.keep_slaves)
     with_signal = _add_signal(loop, on_sigterm)
     try:
-        async with robot:
+        async with robot, viewing(robot, args.view):
             print(f"hexotica master: {len(robot.remote.slaves)} slaves answer for "
                   f"{len(robot.remote)} legs; walking", file=sys.stderr, flush=True)
             await _walk(robot, args, steps)

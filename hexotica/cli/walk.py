@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING
 
 from hexotica.cli import UsageError
 from hexotica.cli.options import check_output, write_output
+from hexotica.cli.viewing import add_view_option, check_view, viewing
 
 if TYPE_CHECKING:
     from rich.progress import Progress, TaskID
@@ -67,6 +68,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--plot", type=Path, default=Path("walk.png"), metavar="FILE",
                         help="the picture to write (default: walk.png)")
     parser.add_argument("--json", type=Path, metavar="FILE", help="write the summary as JSON")
+    add_view_option(parser)
 
 
 def _config(args: argparse.Namespace) -> WalkConfig:
@@ -90,6 +92,10 @@ def _config(args: argparse.Namespace) -> WalkConfig:
         raise UsageError(f"--faults: {exc}") from None
     check_output(args.plot, "--plot")
     check_output(args.json, "--json")
+    check_view(args)
+    if args.view is not None and not args.realtime:
+        raise UsageError("--view needs --realtime (on virtual time the walk is over before a "
+                         "page has loaded)")
     return WalkConfig(gait=args.gait, seconds=args.seconds, alpha=args.alpha, speed=args.speed,
                       seed=args.seed, faults=faults, turn=args.turn)
 
@@ -99,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
     from hexotica.control import description
 
     desc = description.load(args.robot)
-    result = _walk(desc, cfg, realtime=args.realtime)
+    result = _walk(desc, cfg, realtime=args.realtime, view=args.view)
     from rich.console import Console
 
     console = Console()
@@ -121,7 +127,8 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _walk(desc: RobotDescription, cfg: WalkConfig, *, realtime: bool) -> WalkResult:
+def _walk(desc: RobotDescription, cfg: WalkConfig, *, realtime: bool,
+          view: tuple[str, int] | None = None) -> WalkResult:
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -142,7 +149,8 @@ def _walk(desc: RobotDescription, cfg: WalkConfig, *, realtime: bool) -> WalkRes
     sim = RobotSim(desc, cfg)
     with progress:
         task = progress.add_task(f"walk {cfg.gait}", total=cfg.seconds, info="starting")
-        main = sim.run(lambda s: _tick(s, progress, task))
+        main = sim.run(lambda s: _tick(s, progress, task),
+                       around=lambda robot: viewing(robot, view))
         return run_precise(main) if realtime else run_virtual(main)
 
 

@@ -408,8 +408,14 @@ class RobotSim:
         """Loop seconds since the walk began (every time in the result counts from there)."""
         return self.now - self._t0
 
-    async def run(self, progress: Callable[[RobotSim], None] | None = None) -> WalkResult:
-        """Walk for ``config.seconds`` of loop time; ``progress(self)`` is called at 10 Hz."""
+    async def run(
+        self,
+        progress: Callable[[RobotSim], None] | None = None,
+        around: Callable[[Robot], contextlib.AbstractAsyncContextManager[object]] | None = None,
+    ) -> WalkResult:
+        """Walk for ``config.seconds`` of loop time; ``progress(self)`` is called at 10 Hz;
+        ``around(robot)`` (e.g. a recording) is entered once the robot is up and left before
+        it closes."""
         from hexotica.errors import HexoticaError
         from hexotica.node.robot import RobotFailed, build_simulated_robot, run_simulated
 
@@ -429,7 +435,8 @@ class RobotSim:
                                name="progress")
         ticking = ticker.start()
         try:
-            async with run_simulated(robot):
+            wrap = around or (lambda _robot: contextlib.nullcontext())
+            async with run_simulated(robot), wrap(robot):
                 t0 = robot.t0
                 try:
                     if cfg.turn:

@@ -10,24 +10,28 @@ from typing import Any
 import pytest
 from aiohttp import web
 
+import hexotica
 from hexotica.bench.chromium import Chromium, Tab, find_chromium
 from hexotica.view import ViewServer
 from tests.view.fake_robot import FakeRobot
 
 pytestmark = pytest.mark.skipif(find_chromium() is None, reason="no chromium installed")
 
-#: pixels of the body's fill and of a standing foot, counted on the top-view canvas
+#: pixels of the body's fill and of the legs' strokes (hip to foot), on the top-view canvas
 COUNT_PIXELS = """(() => {
   const c = document.getElementById("top");
   const d = c.getContext("2d").getImageData(0, 0, c.width, c.height).data;
-  let body = 0, feet = 0;
+  let body = 0, legs = 0;
   for (let i = 0; i < d.length; i += 4) {
     if (d[i] === 0x3d && d[i + 1] === 0x4f && d[i + 2] === 0x66) body++;
-    if (d[i] === 0x1d && d[i + 1] === 0x7a && d[i + 2] === 0x3a) feet++;
+    if (d[i] === 0x59 && d[i + 1] === 0x60 && d[i + 2] === 0x6b) legs++;
   }
-  return [body, feet];
+  return [body, legs];
 })()"""
 SIM_TIME = "Number(document.getElementById('sim-time').textContent)"
+#: reply allowance of the simulated master: the simulation runs in real time on a machine that
+#: may be busy with other work, and a late reply must not fail the walk under the test
+MARGIN = 0.5
 
 
 @pytest.fixture
@@ -53,23 +57,28 @@ async def _heading(robot: Any, sign: int) -> float:
 
 
 async def test_the_page_draws_the_robot_and_its_keys_turn_it(browser: Chromium) -> None:
-    async with FakeRobot() as robot, ViewServer(robot, "127.0.0.1", 0) as view:
+    async with hexotica.simulated_robot(seed=0, margin=MARGIN) as robot, \
+            ViewServer(robot, "127.0.0.1", 0) as view:
         tab = await browser.tab(view.url)
-        await _sim_time_advances(tab)
-        body, feet = await tab.wait_for(f"(({COUNT_PIXELS})[0] > 0) && {COUNT_PIXELS}")
+        t = await _sim_time_advances(tab)
+        assert t <= robot.now
+        body, legs = await tab.wait_for(f"(({COUNT_PIXELS})[0] > 0) && {COUNT_PIXELS}")
         assert body > 1000  # the body's rectangle, filled
-        assert feet > 50  # standing feet
+        assert legs > 300  # five legs, 4 px wide (the chosen one is drawn in another colour)
         assert await tab.evaluate("document.querySelectorAll('#legs tr').length") == 6
+        assert not robot.walking
         for _ in range(3):
-            await tab.press("a")  # turn counter-clockwise
+            await tab.press("a")  # turn counter-clockwise: starts walking
         assert await _heading(robot, +1) > 0
         assert robot.command.wz == pytest.approx(0.3)
         for _ in range(6):
             await tab.press("d")  # clockwise, until the heading crosses zero
         assert await _heading(robot, -1) < 0
+        assert robot.command.wz == pytest.approx(-0.3)
         await tab.evaluate("document.getElementById('btn-stop').click()")
         await tab.wait_for("document.getElementById('cmd-wz').textContent === '0.000'")
-        assert robot.calls[-1] == ("stop", ())
+        assert robot.command.is_zero
+        assert robot.failure is None
 
 
 async def test_a_page_of_another_origin_cannot_open_the_websocket(browser: Chromium) -> None:

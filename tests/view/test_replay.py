@@ -37,7 +37,7 @@ def test_snapshots_come_at_the_pace_they_were_recorded_scaled_by_speed() -> None
         return seen
 
     seen = run_virtual(main())
-    first_t, first = seen[0]
+    _, first = seen[0]
     assert isinstance(first, Rewind)
     assert list(first.snapshots) == snaps[:1]
     shown = [(w, s) for w, s in seen[1:] if isinstance(s, Snapshot)]
