@@ -31,9 +31,10 @@ DEFAULT_VIEW = "127.0.0.1:8765"
 
 
 def add_view_option(parser: argparse.ArgumentParser, *, required: bool = False) -> None:
+    """``--view [HOST:]PORT``; ``required``: the command always serves (default address)."""
     parser.add_argument(
-        "--view", nargs=None if required else "?", const=DEFAULT_VIEW,
-        default=DEFAULT_VIEW if required else None, metavar="[HOST:]PORT",
+        "--view", nargs="?", const=DEFAULT_VIEW, default=DEFAULT_VIEW if required else None,
+        metavar="[HOST:]PORT",
         help=f"serve the live view in a browser at HOST:PORT (alone: {DEFAULT_VIEW}; loopback "
         "unless HOST says otherwise, which needs the token printed in the URL)")
 

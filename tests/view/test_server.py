@@ -5,8 +5,9 @@ from typing import Any
 import aiohttp
 import pytest
 
-from hexotica.view import ViewError, ViewServer, parse_address
+from hexotica.view import Replay, ViewError, ViewServer, parse_address
 from tests.view.fake_robot import FakeRobot
+from tests.view.test_replay import _snapshots
 
 
 async def _messages(ws: aiohttp.ClientWebSocketResponse, until: str) -> list[dict[str, Any]]:
@@ -170,3 +171,26 @@ def test_addresses_parse(text: str, expected: tuple[str, int]) -> None:
 def test_bad_addresses_say_what_is_wrong(text: str) -> None:
     with pytest.raises(ValueError, match=r"port|host|IPv6"):
         parse_address(text)
+
+
+async def test_a_replay_is_served_with_play_pause_and_seek_instead_of_keys() -> None:
+    replay = Replay(_snapshots(500), playing=False)  # 1 .. 10.98 s
+    async with ViewServer(replay, "127.0.0.1", 0) as server, aiohttp.ClientSession() as http, \
+            http.ws_connect(f"{_origin(server)}/ws", origin=_origin(server)) as ws:
+        hello = (await _messages(ws, "hello"))[-1]
+        assert hello["mode"] == "replay"
+        assert hello["end"] == pytest.approx(1.0 + 499 * 0.02)
+        frame = (await _messages(ws, "frame"))[-1]
+        assert frame["t"] == pytest.approx(1.0)
+        assert frame["replay"]["playing"] is False
+        await ws.send_json({"type": "seek", "t": 7.0})
+        history = (await _messages(ws, "history"))[-1]
+        assert history["track"][-1][0] <= 7.0
+        frame = (await _messages(ws, "frame"))[-1]
+        assert frame["t"] == pytest.approx(7.0)
+        await ws.send_json({"type": "play"})
+        assert (await _messages(ws, "status"))[-1]["playing"] is True
+        later = (await _messages(ws, "frame"))[-1]
+        assert later["t"] > 7.0
+        await ws.send_json({"type": "key", "key": "a"})  # no driving a recording
+        assert "replay takes" in (await _messages(ws, "error"))[-1]["message"]
