@@ -84,8 +84,10 @@ class Tab:
 
     async def goto(self, url: str) -> None:
         """Load ``url``; returns when the page has loaded."""
+        # the old document carries a mark; the new one, once loaded, does not
+        await self.evaluate("window.__hexoticaOld = true")
         await self.call("Page.navigate", url=url)
-        await self.wait_for("location.href !== 'about:blank' && document.readyState === 'complete'")
+        await self.wait_for("!window.__hexoticaOld && document.readyState === 'complete'")
 
     async def evaluate(self, expression: str) -> Any:
         """The value of JavaScript ``expression`` in the page (promises awaited)."""

@@ -40,6 +40,7 @@ BENCHES: dict[str, tuple[str, str]] = {
     "kinematics": ("hexotica.bench.kinematics", "per-tick cost of leg kinematics, 1 and 6 legs"),
     "master": ("hexotica.bench.master", "BusMaster transactions vs the wire-time limit, 3 slaves"),
     "jitter": ("hexotica.bench.jitter", "fixed-rate timer lateness vs asyncio, uvloop, cyclictest"),
+    "view": ("hexotica.bench.view", "live view: CPU per simulated second with and without a page"),
 }
 
 

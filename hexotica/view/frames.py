@@ -9,13 +9,16 @@ the page, all JSON objects with a ``type``:
 
 - ``hello`` (:meth:`Framer.hello`), once per connection: the legs' names, the hips and body
   outline, each leg's member lengths and via points in its side-view plane, the key table.
-- ``frame`` (:meth:`Framer.frame`): :func:`~hexotica.node.telemetry.as_dict` of one
-  :class:`~hexotica.node.telemetry.Snapshot`, plus what the page draws from it: ``feet`` (true
-  feet in a simulation, else the via points commanded; body frame), ``ground`` (which of them
-  stand), ``support`` (indices of the standing feet around their convex hull: the support
-  polygon), ``side`` (per leg, the knee and foot in the leg's vertical plane: ``r`` outward
-  from the hip axis, ``z`` up; from the measured joints in a simulation, else inverse
-  kinematics of the commanded foot) and ``errors`` (the latched error's name per leg).
+- ``frame`` (:meth:`Framer.frame`): the fields of one :class:`~hexotica.node.telemetry.
+  Snapshot` that the page shows (as :func:`~hexotica.node.telemetry.as_dict` names them, numbers
+  rounded to 5 decimals; of ``sim`` only the true pose and the stability margin), plus what
+  the page draws from it: ``feet`` (true feet in a simulation, else the via points commanded;
+  body frame), ``ground`` (which of them stand), ``support`` (indices of the standing feet
+  around their convex hull: the support polygon), ``side`` (per leg, the knee and foot in the
+  leg's vertical plane: ``r`` outward from the hip axis, ``z`` up; from the measured joints in
+  a simulation, else inverse kinematics of the commanded foot) and ``errors`` (the latched
+  error's name per leg). Built by hand, not by ``as_dict``: a third of the time, half the
+  bytes (``hexotica bench view`` measures it).
 - ``history`` (:class:`History`): the body's track so far and the last ``window`` seconds of
   leg phases, so a page that connects late still draws the track and the gait diagram.
 """
@@ -30,7 +33,7 @@ from typing import Any
 from hexotica.control import kinematics
 from hexotica.control.body import hip, to_leg
 from hexotica.control.description import LegId, Module, RobotDescription, Side
-from hexotica.node.telemetry import LegPhase, Snapshot, as_dict
+from hexotica.node.telemetry import LegPhase, LegSnapshot, Pose, Snapshot, as_dict
 from hexotica.node.teleop import BROWSER_KEYS, KEYS
 from hexotica.proto import ErrorCode
 
@@ -123,7 +126,7 @@ class Framer:
         }
 
     def frame(self, snap: Snapshot, **extra: Any) -> dict[str, Any]:
-        """The page's frame for ``snap``."""
+        """The page's frame for ``snap`` (lengths rounded to 10 um, angles to 10 urad)."""
         sim = snap.sim
         if sim is not None:
             feet = list(sim.feet)
@@ -142,24 +145,60 @@ class Framer:
             else:
                 q = [float(v) for v in kinematics.inverse(self.desc.leg.geometry, target).q]
             side.append(self._side(q, target))
+        c = snap.command
         return {
             "type": "frame",
-            **as_dict(snap),
-            "feet": feet,
+            "t": _r(snap.t),
+            "gait": snap.gait,
+            "walking": snap.walking,
+            "command": {"vx": _r(c.vx), "vy": _r(c.vy), "wz": _r(c.wz)},
+            "speed": _r(snap.speed),
+            "steps": snap.steps,
+            "cycles": snap.cycles,
+            "pose": _pose(snap.pose),
+            "legs": [_leg(leg) for leg in snap.legs],
+            "feet_commanded": [_vec(p) for p in snap.feet_commanded],
+            "bus": as_dict(snap.bus),
+            "lateness_p99_ms": _r(snap.lateness_p99_ms),
+            "sim": None if sim is None else {"pose": _pose(sim.pose),
+                                             "stability_margin": _r(sim.stability_margin)},
+            "feet": [_vec(p) for p in feet],
             "ground": ground,
             "support": [standing[k] for k in hull],
             "side": side,
             "errors": [None if leg.error.num == 0 else _error_name(leg.error.num)
                        for leg in snap.legs],
-            **extra,
+            **as_dict(extra),
         }
 
-    def _side(self, q: Sequence[float], target: Sequence[float]) -> dict[str, Point]:
+    def _side(self, q: Sequence[float], target: Sequence[float]) -> dict[str, list[float | None]]:
         g = self.desc.leg.geometry
         _, q1, q2 = q
         knee = (g.coxa + g.length_1 * math.cos(q1), g.length_1 * math.sin(q1))
         foot = (knee[0] + g.length_2 * math.cos(q1 + q2), knee[1] + g.length_2 * math.sin(q1 + q2))
-        return {"femur": (g.coxa, 0.0), "knee": knee, "foot": foot, "target": _plane(target)}
+        return {"femur": [_r(g.coxa), 0.0], "knee": _vec(knee), "foot": _vec(foot),
+                "target": _vec(_plane(target))}
+
+
+def _r(v: float | None) -> float | None:
+    """A number for JSON: rounded to 5 decimals; None for None and non-finite values."""
+    return round(v, 5) if v is not None and math.isfinite(v) else None
+
+
+def _vec(p: Sequence[float]) -> list[float | None]:
+    return [_r(v) for v in p]
+
+
+def _pose(p: Pose) -> dict[str, float | None]:
+    return {"x": _r(p.x), "y": _r(p.y), "heading": _r(p.heading)}
+
+
+def _leg(leg: LegSnapshot) -> dict[str, Any]:
+    e = leg.error
+    return {"name": leg.name, "slave": leg.slave, "leg": leg.leg, "via": leg.via,
+            "phase": leg.phase.value, "in_position": leg.in_position, "alpha": _r(leg.alpha),
+            "speed": leg.speed, "enabled": leg.enabled,
+            "error": {"severity": e.severity.name, "num": int(e.num), "angle": int(e.angle)}}
 
 
 class History:

@@ -35,9 +35,10 @@ def test_the_side_view_reaches_the_commanded_foot_by_inverse_kinematics() -> Non
     g = DESC.leg.geometry
     for side in frame["side"]:
         (fx, fz), (kx, kz), (tx, tz) = side["femur"], side["knee"], side["foot"]
-        assert math.hypot(kx - fx, kz - fz) == pytest.approx(g.length_1)
-        assert math.hypot(tx - kx, tz - kz) == pytest.approx(g.length_2)
-        assert side["foot"] == pytest.approx(side["target"], abs=1e-9)
+        # rounded to 10 um
+        assert math.hypot(kx - fx, kz - fz) == pytest.approx(g.length_1, abs=2e-5)
+        assert math.hypot(tx - kx, tz - kz) == pytest.approx(g.length_2, abs=2e-5)
+        assert side["foot"] == pytest.approx(side["target"], abs=2e-5)
 
 
 def test_a_simulation_draws_the_true_feet_and_measured_joints() -> None:
@@ -53,11 +54,12 @@ def test_a_simulation_draws_the_true_feet_and_measured_joints() -> None:
                      stability_margin=-0.01)
     frame = Framer(DESC).frame(type(snap)(**{**{f: getattr(snap, f) for f in snap.__slots__},
                                              "sim": truth}))
-    assert frame["feet"] == [list(f) for f in feet] or frame["feet"] == list(feet)
+    for got, want in zip(frame["feet"], feet, strict=True):
+        assert got == pytest.approx(want, abs=1e-5)
     assert frame["ground"] == [True, False, False, True, False, False]
     assert sorted(frame["support"]) == [0, 3]
     knee = frame["side"][0]["knee"]
-    assert knee[1] == pytest.approx(DESC.leg.geometry.length_1 * math.sin(0.3))
+    assert knee[1] == pytest.approx(DESC.leg.geometry.length_1 * math.sin(0.3), abs=1e-5)
     assert frame["sim"]["stability_margin"] == -0.01
     assert stance_centre(DESC, ids[0]) != feet[0]
 

@@ -239,7 +239,7 @@
     g.lineWidth = 3;
     g.beginPath(); g.moveTo(mx, my); g.lineTo(nx, ny); g.stroke();
     // legs: hip to foot, the foot filled when on the ground
-    f.hips.forEach((h, i) => {
+    state.hello.hips.forEach((h, i) => {
       const foot = f.feet[i];
       if (!foot) return;
       const [hx, hy] = screen(h);

@@ -1,0 +1,184 @@
+"""``hexotica bench view``: what the live view costs the walking robot, with a real browser.
+
+Theory of operation
+-------------------
+One simulated robot walks (driving 5 cm/s forward while turning 0.1 rad/s) in real time on
+the precise loop, in this process. The run is cut into slices, alternately *without* the view
+(no server at all) and *with* it (a :class:`~hexotica.view.ViewServer` on loopback and a
+headless Chromium tab showing the page, connected and drawing). The slices interleave, so
+both kinds share the machine's stalls. For each slice it measures this process's CPU time
+(every thread) per simulated second; the headline is the ratio with / without. The browser's
+own CPU (its processes, from /proc) is reported beside it: it is not the robot's process but
+it is the same machine's. Each "with" slice starts timing once the page has drawn a frame.
+
+Also, for scale: the cost of encoding one frame (the server does it once per frame for every
+page), measured on the robot's own snapshots, and the frame's size.
+
+``--screenshot FILE`` saves the page at the end of the last "with" slice (docs/view.png).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import time
+from pathlib import Path
+from typing import Any
+
+from hexotica.cli.options import check_output, write_output
+
+HELP = "view: CPU per simulated second with and without the live view and a browser"
+
+#: the walk the view watches
+DRIVE = (0.05, 0.0, 0.1)
+#: reply allowance: real time on a busy machine must not fail the walk being measured
+MARGIN = 0.5
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--slices", type=int, default=6,
+                        help="slices, alternately without and with the view (default 6)")
+    parser.add_argument("--slice-seconds", type=float, default=4.0, metavar="S",
+                        help="simulated seconds per slice (default 4)")
+    parser.add_argument("--json", type=Path, default=Path("bench-view.json"), metavar="FILE",
+                        help="where to write the results (default ./bench-view.json)")
+    parser.add_argument("--screenshot", type=Path, metavar="FILE",
+                        help="save the page as PNG at the end of the last slice with the view")
+
+
+def _tree_cpu(root: int) -> float:
+    """CPU seconds (user + system) of process ``root`` and its descendants, from /proc."""
+    tick = os.sysconf("SC_CLK_TCK")
+    parents: dict[int, int] = {}
+    cpu: dict[int, float] = {}
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        pid = int(entry)
+        parents[pid] = int(fields[1])
+        cpu[pid] = (int(fields[11]) + int(fields[12])) / tick
+    total = 0.0
+    for pid in cpu:
+        p = pid
+        while p > 1 and p != root:
+            p = parents.get(p, 0)
+        if p == root:
+            total += cpu[pid]
+    return total
+
+
+async def _measure(slices: int, seconds: float, screenshot: Path | None) -> dict[str, Any]:
+    import hexotica
+    from hexotica.bench.chromium import Chromium
+    from hexotica.view import ViewServer
+    from hexotica.view.frames import Framer
+
+    rows: list[dict[str, Any]] = []
+    async with hexotica.simulated_robot(seed=0, margin=MARGIN) as robot, Chromium() as browser:
+        await robot.drive(*DRIVE)
+        await robot.wait(seconds=1.0)  # walking before the first slice
+        tab = await browser.tab("about:blank")
+        assert browser.pid is not None
+        for k in range(slices):
+            with_view = k % 2 == 1
+            frames = 0
+            if with_view:
+                async with ViewServer(robot, "127.0.0.1", 0) as view:
+                    await tab.goto(view.url)
+                    await tab.wait_for("window.hexoticaView && window.hexoticaView.frames > 0")
+                    row = await _slice(robot, seconds, browser.pid)
+                    frames = view.frames
+                    if screenshot is not None and k >= slices - 2:
+                        await tab.screenshot(screenshot)
+                await tab.goto("about:blank")
+            else:
+                row = await _slice(robot, seconds, browser.pid)
+            rows.append({"slice": k, "view": with_view, "frames": frames, **row})
+        # one frame's encoding, on the robot's own snapshots
+        framer = Framer(robot.desc)
+        snaps = [robot.snapshot() for _ in range(50)]
+        t0 = time.perf_counter()
+        sizes = [len(json.dumps(framer.frame(s), separators=(",", ":"))) for s in snaps]
+        encode_s = (time.perf_counter() - t0) / len(snaps)
+        failure = None if robot.failure is None else str(robot.failure)
+
+    def per_sim(view: bool, key: str) -> float:
+        return float(statistics.median(r[key] / r["sim_s"] for r in rows if r["view"] is view))
+
+    without, with_ = per_sim(False, "cpu_s"), per_sim(True, "cpu_s")
+    return {
+        "python": platform.python_version(),
+        "cpus": os.cpu_count(),
+        "load_avg_1min": os.getloadavg()[0],
+        "drive": DRIVE,
+        "slices": rows,
+        "cpu_per_sim_s_without": without,
+        "cpu_per_sim_s_with": with_,
+        "ratio_with_over_without": with_ / without,
+        "browser_cpu_per_sim_s": per_sim(True, "browser_cpu_s"),
+        "sim_per_wall_without": statistics.median(
+            r["sim_s"] / r["wall_s"] for r in rows if not r["view"]),
+        "sim_per_wall_with": statistics.median(
+            r["sim_s"] / r["wall_s"] for r in rows if r["view"]),
+        "frame_encode_us": encode_s * 1e6,
+        "frame_bytes": statistics.median(sizes),
+        "robot_failure": failure,
+    }
+
+
+async def _slice(robot: Any, seconds: float, browser_pid: int) -> dict[str, float]:
+    sim0, wall0, cpu0 = robot.now, time.perf_counter(), time.process_time()
+    b0 = _tree_cpu(browser_pid)
+    await robot.wait(seconds=seconds)
+    return {"sim_s": robot.now - sim0, "wall_s": time.perf_counter() - wall0,
+            "cpu_s": time.process_time() - cpu0, "browser_cpu_s": _tree_cpu(browser_pid) - b0}
+
+
+def run(args: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.table import Table
+
+    from hexotica.bench.chromium import find_chromium
+    from hexotica.cli import UsageError
+    from hexotica.errors import HexoticaError
+    from hexotica.runtime import run_precise
+
+    check_output(args.json, "--json")
+    check_output(args.screenshot, "--screenshot")
+    if args.slices < 2:
+        raise UsageError(f"--slices must be at least 2, got {args.slices}")
+    if not 0.5 <= args.slice_seconds <= 600:
+        raise UsageError(f"--slice-seconds must be 0.5..600, got {args.slice_seconds}")
+    if find_chromium() is None:
+        raise HexoticaError("bench view needs chromium (apt-get install chromium)")
+    res = run_precise(_measure(args.slices, args.slice_seconds, args.screenshot))
+    table = Table(title="live view: this process's CPU per simulated second (real time)")
+    for col in ("slice", "view", "sim s", "wall s", "CPU s", "CPU / sim s", "frames",
+                "browser CPU s"):
+        table.add_column(col, justify="right")
+    for r in res["slices"]:
+        table.add_row(str(r["slice"]), "with" if r["view"] else "without", f"{r['sim_s']:.2f}",
+                      f"{r['wall_s']:.2f}", f"{r['cpu_s']:.3f}", f"{r['cpu_s'] / r['sim_s']:.3f}",
+                      str(r["frames"]), f"{r['browser_cpu_s']:.2f}")
+    console = Console()
+    console.print(table)
+    console.print(
+        f"CPU per simulated second: {res['cpu_per_sim_s_without']:.3f} s without the view, "
+        f"{res['cpu_per_sim_s_with']:.3f} s with it and a page drawing: "
+        f"[bold]{res['ratio_with_over_without']:.2f}x[/bold] (medians); the browser used "
+        f"{res['browser_cpu_per_sim_s']:.3f} s more per simulated second; one frame encodes in "
+        f"{res['frame_encode_us']:.0f} us, {res['frame_bytes']:.0f} bytes; "
+        f"load average {res['load_avg_1min']:.1f} on {res['cpus']} CPUs")
+    if res["robot_failure"]:
+        console.print(f"[red]the robot failed during the run: {res['robot_failure']}")
+    write_output(args.json, json.dumps(res, indent=2) + "\n")
+    console.print(f"wrote {args.json}")
+    return 0 if res["robot_failure"] is None else 1
