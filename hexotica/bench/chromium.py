@@ -52,8 +52,10 @@ def find_chromium() -> str | None:
 class Tab:
     """One page target over its DevTools websocket."""
 
-    def __init__(self, ws: aiohttp.ClientWebSocketResponse) -> None:
+    def __init__(self, ws: aiohttp.ClientWebSocketResponse, *, timeout: float = 30.0) -> None:
         self.ws = ws
+        #: seconds (of the loop's clock) a DevTools call may take
+        self.timeout = timeout
         self._ids = itertools.count(1)
         self._waiting: dict[int, asyncio.Future[dict[str, Any]]] = {}
         self._reader = asyncio.create_task(self._read())
@@ -75,19 +77,21 @@ class Tab:
         fut: asyncio.Future[dict[str, Any]] = asyncio.get_running_loop().create_future()
         self._waiting[ident] = fut
         await self.ws.send_str(json.dumps({"id": ident, "method": method, "params": params}))
-        async with asyncio.timeout(30):
+        async with asyncio.timeout(self.timeout):
             reply = await fut
         if "error" in reply:
             raise BrowserError(f"{method}: {reply['error']}")
         result: dict[str, Any] = reply.get("result", {})
         return result
 
-    async def goto(self, url: str) -> None:
-        """Load ``url``; returns when the page has loaded."""
+    async def goto(self, url: str, *, seconds: float = 20.0) -> None:
+        """Load ``url``; returns when the page has loaded (TimeoutError after ``seconds`` of
+        the loop's clock)."""
         # the old document carries a mark; the new one, once loaded, does not
         await self.evaluate("window.__hexoticaOld = true")
         await self.call("Page.navigate", url=url)
-        await self.wait_for("!window.__hexoticaOld && document.readyState === 'complete'")
+        await self.wait_for("!window.__hexoticaOld && document.readyState === 'complete'",
+                            seconds=seconds)
 
     async def evaluate(self, expression: str) -> Any:
         """The value of JavaScript ``expression`` in the page (promises awaited)."""
@@ -128,8 +132,12 @@ class Chromium:
     """``async with Chromium() as browser: tab = await browser.tab(url)``."""
 
     def __init__(self, executable: str | None = None, *, width: int = 1120,
-                 height: int = 1000) -> None:
+                 height: int = 1000, timeout: float = 30.0) -> None:
         self.executable = executable or find_chromium()
+        #: seconds of the loop's clock the browser may take to start or answer (on virtual
+        #: time, where a wait for the browser alone would jump straight to its deadline, run
+        #: it beside something that keeps the clock honest, and give it plenty)
+        self.timeout = timeout
         self.size = (width, height)
         self.pid: int | None = None
         self._proc: asyncio.subprocess.Process | None = None
@@ -151,7 +159,7 @@ class Chromium:
         self.pid = self._proc.pid
         assert self._proc.stderr is not None
         try:
-            async with asyncio.timeout(30):
+            async with asyncio.timeout(self.timeout):
                 while True:
                     line = await self._proc.stderr.readline()
                     if not line:
@@ -180,9 +188,9 @@ class Chromium:
             targets = await r.json()
         page = next(t for t in targets if t.get("type") == "page")
         ws = await self._http.ws_connect(page["webSocketDebuggerUrl"], max_msg_size=0)
-        tab = Tab(ws)
+        tab = Tab(ws, timeout=self.timeout)
         self._tabs.append(tab)
-        await tab.goto(url)
+        await tab.goto(url, seconds=self.timeout)
         return tab
 
     async def __aexit__(self, *exc: object) -> None:

@@ -2,19 +2,26 @@
 
 Theory of operation
 -------------------
-One simulated robot walks (driving 5 cm/s forward while turning 0.1 rad/s) in real time on
-the precise loop, in this process. The run is cut into slices, alternately *without* the view
-(no server at all) and *with* it (a :class:`~hexotica.view.ViewServer` on loopback and a
-headless Chromium tab showing the page, connected and drawing). The slices interleave, so
-both kinds share the machine's stalls. For each slice it measures this process's CPU time
-(every thread) per simulated second; the headline is the ratio with / without. The browser's
-own CPU (its processes, from /proc) is reported beside it: it is not the robot's process but
-it is the same machine's. Each "with" slice starts timing once the page has drawn a frame.
+One simulated robot walks (driving 5 cm/s forward while turning 0.1 rad/s) on virtual time
+(hexotica.runtime.run_virtual), in this process, with a headless Chromium beside it. The run is
+cut into slices of simulated time, alternately *without* the view (no server at all) and *with*
+it (a :class:`~hexotica.view.ViewServer` on loopback and the browser's tab showing the page,
+connected and drawing). The slices interleave, so both kinds share the machine's stalls. For
+each slice it measures this process's CPU time (every thread) per simulated second, and
+simulated seconds per wall second; the headline is the ratio with / without of each. Virtual
+time, because there the robot does the same work per simulated second whatever else wants the
+CPU: in real time a starved robot skips ticks (and so spends less CPU), and the precise loop's
+wait spins for as long as the OS lets it, which is what a competing browser changes. The view's
+work per simulated second is the same on both clocks: it sends at most 25 frames a second of
+the loop's time. The browser's own CPU (its processes, from /proc) is reported beside it: not
+the robot's process, but the same machine. Each "with" slice starts timing once the page has
+drawn a frame.
 
 Also, for scale: the cost of encoding one frame (the server does it once per frame for every
 page), measured on the robot's own snapshots, and the frame's size.
 
-``--screenshot FILE`` saves the page at the end of the last "with" slice (docs/view.png).
+``--screenshot FILE`` then opens the page for a last, unmeasured stretch of the walk and saves
+it as PNG (docs/view.png).
 """
 
 from __future__ import annotations
@@ -34,8 +41,12 @@ HELP = "view: CPU per simulated second with and without the live view and a brow
 
 #: the walk the view watches
 DRIVE = (0.05, 0.0, 0.1)
-#: reply allowance: real time on a busy machine must not fail the walk being measured
+#: seconds of walk shown before the screenshot is taken
+SHOWCASE = 14.0
+#: the master's reply allowance (s)
 MARGIN = 0.5
+#: simulated seconds the browser may take to start, load a page, answer a call
+BROWSER_TIMEOUT = 600.0
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -46,7 +57,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", type=Path, default=Path("bench-view.json"), metavar="FILE",
                         help="where to write the results (default ./bench-view.json)")
     parser.add_argument("--screenshot", type=Path, metavar="FILE",
-                        help="save the page as PNG at the end of the last slice with the view")
+                        help="then show the page for a while and save it as PNG")
 
 
 def _tree_cpu(root: int) -> float:
@@ -82,7 +93,10 @@ async def _measure(slices: int, seconds: float, screenshot: Path | None) -> dict
     from hexotica.view.frames import Framer
 
     rows: list[dict[str, Any]] = []
-    async with hexotica.simulated_robot(seed=0, margin=MARGIN) as robot, Chromium() as browser:
+    # on virtual time the browser is started, and waited for, while the robot runs: a wait
+    # for it alone would jump the clock to its deadline (timeouts are of simulated time)
+    async with hexotica.simulated_robot(seed=0, margin=MARGIN) as robot, \
+            Chromium(timeout=BROWSER_TIMEOUT) as browser:
         await robot.drive(*DRIVE)
         await robot.wait(seconds=1.0)  # walking before the first slice
         tab = await browser.tab("about:blank")
@@ -92,16 +106,21 @@ async def _measure(slices: int, seconds: float, screenshot: Path | None) -> dict
             frames = 0
             if with_view:
                 async with ViewServer(robot, "127.0.0.1", 0) as view:
-                    await tab.goto(view.url)
-                    await tab.wait_for("window.hexoticaView && window.hexoticaView.frames > 0")
+                    await tab.goto(view.url, seconds=BROWSER_TIMEOUT)
+                    await tab.wait_for("window.hexoticaView && window.hexoticaView.frames > 0",
+                                       seconds=BROWSER_TIMEOUT)
+                    before = view.frames
                     row = await _slice(robot, seconds, browser.pid)
-                    frames = view.frames
-                    if screenshot is not None and k >= slices - 2:
-                        await tab.screenshot(screenshot)
-                await tab.goto("about:blank")
+                    frames = view.frames - before
+                await tab.goto("about:blank", seconds=BROWSER_TIMEOUT)
             else:
                 row = await _slice(robot, seconds, browser.pid)
             rows.append({"slice": k, "view": with_view, "frames": frames, **row})
+        if screenshot is not None:  # not measured: a page open long enough to show a track
+            async with ViewServer(robot, "127.0.0.1", 0) as view:
+                await tab.goto(view.url, seconds=BROWSER_TIMEOUT)
+                await robot.wait(seconds=SHOWCASE)
+                await tab.screenshot(screenshot)
         # one frame's encoding, on the robot's own snapshots
         framer = Framer(robot.desc)
         snaps = [robot.snapshot() for _ in range(50)]
@@ -128,6 +147,9 @@ async def _measure(slices: int, seconds: float, screenshot: Path | None) -> dict
             r["sim_s"] / r["wall_s"] for r in rows if not r["view"]),
         "sim_per_wall_with": statistics.median(
             r["sim_s"] / r["wall_s"] for r in rows if r["view"]),
+        "speed_ratio_with_over_without": statistics.median(
+            r["sim_s"] / r["wall_s"] for r in rows if r["view"]) / statistics.median(
+            r["sim_s"] / r["wall_s"] for r in rows if not r["view"]),
         "frame_encode_us": encode_s * 1e6,
         "frame_bytes": statistics.median(sizes),
         "robot_failure": failure,
@@ -149,7 +171,7 @@ def run(args: argparse.Namespace) -> int:
     from hexotica.bench.chromium import find_chromium
     from hexotica.cli import UsageError
     from hexotica.errors import HexoticaError
-    from hexotica.runtime import run_precise
+    from hexotica.runtime import run_virtual
 
     check_output(args.json, "--json")
     check_output(args.screenshot, "--screenshot")
@@ -159,8 +181,8 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--slice-seconds must be 0.5..600, got {args.slice_seconds}")
     if find_chromium() is None:
         raise HexoticaError("bench view needs chromium (apt-get install chromium)")
-    res = run_precise(_measure(args.slices, args.slice_seconds, args.screenshot))
-    table = Table(title="live view: this process's CPU per simulated second (real time)")
+    res = run_virtual(_measure(args.slices, args.slice_seconds, args.screenshot))
+    table = Table(title="live view: this process's CPU per simulated second (virtual time)")
     for col in ("slice", "view", "sim s", "wall s", "CPU s", "CPU / sim s", "frames",
                 "browser CPU s"):
         table.add_column(col, justify="right")
@@ -173,7 +195,9 @@ def run(args: argparse.Namespace) -> int:
     console.print(
         f"CPU per simulated second: {res['cpu_per_sim_s_without']:.3f} s without the view, "
         f"{res['cpu_per_sim_s_with']:.3f} s with it and a page drawing: "
-        f"[bold]{res['ratio_with_over_without']:.2f}x[/bold] (medians); the browser used "
+        f"[bold]{res['ratio_with_over_without']:.2f}x[/bold] (medians); simulated seconds per "
+        f"wall second {res['sim_per_wall_without']:.2f} without, {res['sim_per_wall_with']:.2f} "
+        f"with ({res['speed_ratio_with_over_without']:.2f}x); the browser used "
         f"{res['browser_cpu_per_sim_s']:.3f} s more per simulated second; one frame encodes in "
         f"{res['frame_encode_us']:.0f} us, {res['frame_bytes']:.0f} bytes; "
         f"load average {res['load_avg_1min']:.1f} on {res['cpus']} CPUs")

@@ -284,7 +284,8 @@ class ViewServer:
             self.history.add(item)
             self.latest = item
             loop = asyncio.get_running_loop()
-            if loop.time() - self._last_sent >= 1.0 / self.rate:
+            # (a tenth of slack: snapshots come on the robot's ticks, which jitter)
+            if loop.time() - self._last_sent >= 0.9 / self.rate:
                 self._send_latest()
             elif self._flush is None:
                 # the newest snapshot goes out even if no other follows it
@@ -299,7 +300,9 @@ class ViewServer:
         return json.dumps(self.framer.frame(self.latest, **extra), separators=(",", ":"))
 
     def _send_latest(self) -> None:
-        self._flush = None
+        if self._flush is not None:  # sent now: the pending flush would send it twice
+            self._flush.cancel()
+            self._flush = None
         self._last_sent = asyncio.get_running_loop().time()
         if not self.pages:
             self._latest_text = None

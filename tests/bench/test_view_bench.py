@@ -1,0 +1,32 @@
+import json
+from pathlib import Path
+
+import pytest
+
+from hexotica import cli
+from hexotica.bench.chromium import find_chromium
+
+
+@pytest.mark.skipif(find_chromium() is None, reason="no chromium installed")
+def test_bench_view_measures_slices_without_and_with_a_page_drawing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "view.json"
+    assert cli.main(["bench", "view", "--slices", "2", "--slice-seconds", "0.5",
+                     "--json", str(out)]) == 0
+    assert "CPU per simulated second" in capsys.readouterr().out
+    res = json.loads(out.read_text())
+    without, with_ = res["slices"]
+    assert (without["view"], with_["view"]) == (False, True)
+    assert without["frames"] == 0
+    assert with_["frames"] > 0  # the page was sent frames while the slice was timed
+    assert all(r["cpu_s"] > 0 and r["sim_s"] >= 0.5 for r in res["slices"])
+    assert res["ratio_with_over_without"] > 0
+    assert res["frame_bytes"] > 500
+
+
+def test_bench_view_needs_two_slices(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exit_:
+        cli.main(["bench", "view", "--slices", "1"])
+    assert exit_.value.code == 2
+    assert "--slices" in capsys.readouterr().err
