@@ -123,7 +123,9 @@ async def _measure(slices: int, seconds: float, screenshot: Path | None) -> dict
                 await tab.screenshot(screenshot)
         # one frame's encoding, on the robot's own snapshots
         framer = Framer(robot.desc)
+        t0 = time.perf_counter()
         snaps = [robot.snapshot() for _ in range(50)]
+        snapshot_s = (time.perf_counter() - t0) / len(snaps)
         t0 = time.perf_counter()
         sizes = [len(json.dumps(framer.frame(s), separators=(",", ":"))) for s in snaps]
         encode_s = (time.perf_counter() - t0) / len(snaps)
@@ -150,6 +152,9 @@ async def _measure(slices: int, seconds: float, screenshot: Path | None) -> dict
         "speed_ratio_with_over_without": statistics.median(
             r["sim_s"] / r["wall_s"] for r in rows if r["view"]) / statistics.median(
             r["sim_s"] / r["wall_s"] for r in rows if not r["view"]),
+        # what a telemetry feed costs the robot: one snapshot per gait tick (50 Hz), made
+        # only while someone listens
+        "snapshot_us": snapshot_s * 1e6,
         "frame_encode_us": encode_s * 1e6,
         "frame_bytes": statistics.median(sizes),
         "robot_failure": failure,
@@ -198,8 +203,9 @@ def run(args: argparse.Namespace) -> int:
         f"[bold]{res['ratio_with_over_without']:.2f}x[/bold] (medians); simulated seconds per "
         f"wall second {res['sim_per_wall_without']:.2f} without, {res['sim_per_wall_with']:.2f} "
         f"with ({res['speed_ratio_with_over_without']:.2f}x); the browser used "
-        f"{res['browser_cpu_per_sim_s']:.3f} s more per simulated second; one frame encodes in "
-        f"{res['frame_encode_us']:.0f} us, {res['frame_bytes']:.0f} bytes; "
+        f"{res['browser_cpu_per_sim_s']:.3f} s more per simulated second; the robot makes a "
+        f"snapshot (50 a second while a feed listens) in {res['snapshot_us']:.0f} us; one "
+        f"frame encodes in {res['frame_encode_us']:.0f} us, {res['frame_bytes']:.0f} bytes; "
         f"load average {res['load_avg_1min']:.1f} on {res['cpus']} CPUs")
     if res["robot_failure"]:
         console.print(f"[red]the robot failed during the run: {res['robot_failure']}")
