@@ -11,6 +11,7 @@ import signal
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -20,17 +21,17 @@ from hexotica.control.leg_info import LegErrorLatched, LegUnreachable
 from hexotica.node.robot import Robot, RobotFailed
 from hexotica.proto import ErrorCode, Quit, Severity, StopLeg
 from tests.cli.procs import end, readline
-from tests.node.master_rig import Rig, on_bus
+from tests.rigs import BusRig, on_bus
 
 TIMEOUT = 60.0
 
 
-def _robot(rig: Rig, **kw: object) -> Robot:
+def _robot(rig: BusRig, **kw: object) -> Robot:
     return Robot(rig.master, rig.desc, **kw)  # type: ignore[arg-type]
 
 
 def test_the_exercise_takes_every_leg_through_its_via_points_then_quits() -> None:
-    async def t(rig: Rig) -> None:
+    async def t(rig: BusRig) -> None:
         async with _robot(rig, quit_on_close=True) as robot:
             await robot.walk("exercise", speed=50, alpha=0.3)
             await robot.wait(steps=5)
@@ -51,7 +52,7 @@ def test_the_exercise_takes_every_leg_through_its_via_points_then_quits() -> Non
 
 
 def test_a_slave_restarted_during_the_exercise_is_recovered_and_the_run_completes() -> None:
-    async def t(rig: Rig) -> None:
+    async def t(rig: BusRig) -> None:
         async def crash() -> None:
             await asyncio.sleep(0.5)
             await rig.restart(2)
@@ -74,9 +75,9 @@ def test_cancelling_the_run_brakes_every_leg_with_a_broadcast_and_leaves_the_sla
             await robot.walk("exercise")
             await robot.wait(seconds=60.0)
 
-    rig_box: list[Rig] = []
+    rig_box: list[BusRig] = []
 
-    async def t(rig: Rig) -> None:
+    async def t(rig: BusRig) -> None:
         rig_box.append(rig)
         task = asyncio.create_task(run())
         await asyncio.sleep(0.3)
@@ -94,7 +95,7 @@ def test_cancelling_the_run_brakes_every_leg_with_a_broadcast_and_leaves_the_sla
 
 
 def test_a_fatal_error_ends_the_run_with_the_leg_fault_and_the_legs_braked() -> None:
-    async def t(rig: Rig) -> None:
+    async def t(rig: BusRig) -> None:
         async def fatal() -> None:
             await asyncio.sleep(0.3)
             rig.nodes[3].legs[1].errors.notify(ErrorCode.ANG_NO_CHG, 1, 0, Severity.FATAL)
@@ -115,7 +116,7 @@ def test_a_fatal_error_ends_the_run_with_the_leg_fault_and_the_legs_braked() -> 
 
 
 def test_a_missing_slave_is_found_by_the_survey_before_anything_moves() -> None:
-    async def t(rig: Rig) -> None:
+    async def t(rig: BusRig) -> None:
         with pytest.raises(LegUnreachable, match="slave 3 leg 0"):
             async with _robot(rig):
                 raise AssertionError("the robot must not start")
@@ -126,7 +127,7 @@ def test_a_missing_slave_is_found_by_the_survey_before_anything_moves() -> None:
 
 @pytest.mark.parametrize("gait", ["tripod", "ripple", "wave"])
 def test_the_walk_gaits_drive_the_slaves(gait: str) -> None:
-    async def t(rig: Rig) -> None:
+    async def t(rig: BusRig) -> None:
         async with _robot(rig, quit_on_close=True) as robot:
             await robot.walk(gait, speed=80 if gait == "tripod" else 20)
             await robot.wait(steps=4)
@@ -225,10 +226,8 @@ def two_slave_robot(tmp_path: Path) -> Path:
     return path
 
 
-def hexotica(*args: str, **kw: object) -> subprocess.Popen[str]:
-    return subprocess.Popen(
-        [sys.executable, "-m", "hexotica", *args], text=True, **kw  # type: ignore[call-overload]
-    )
+def hexotica(*args: str, **kw: Any) -> subprocess.Popen[str]:
+    return subprocess.Popen([sys.executable, "-m", "hexotica", *args], text=True, **kw)
 
 
 def test_master_walks_two_slave_processes_over_the_hub_then_quits_them(tmp_path: Path) -> None:
