@@ -7,6 +7,7 @@ import json
 import re
 import sys
 from pathlib import Path
+from typing import Any
 
 import aiohttp
 import pytest
@@ -39,12 +40,12 @@ def test_replay_of_a_file_that_is_not_there_fails_in_one_line(
     assert "none.mcap" in err
 
 
-async def _next(ws: aiohttp.ClientWebSocketResponse, kind: str) -> dict[str, object]:
+async def _next(ws: aiohttp.ClientWebSocketResponse, kind: str) -> dict[str, Any]:
     async with asyncio.timeout(10):
         while True:
-            msg = json.loads((await ws.receive()).data)
+            msg: dict[str, Any] = json.loads((await ws.receive()).data)
             if msg["type"] == kind:
-                return msg  # type: ignore[no-any-return]
+                return msg
 
 
 async def test_walk_realtime_serves_the_walk_to_a_page(tmp_path: Path) -> None:
@@ -59,7 +60,7 @@ async def test_walk_realtime_serves_the_walk_to_a_page(tmp_path: Path) -> None:
                 pass
         url = m.group(1).decode()
         origin = url.rstrip("/")
-        times = []
+        times: list[float] = []
         async with aiohttp.ClientSession() as http, \
                 http.ws_connect(f"{origin}/ws", origin=origin) as ws:
             assert (await _next(ws, "hello"))["mode"] == "live"
