@@ -21,6 +21,7 @@ from hexotica.control.description import RobotDescription
 from hexotica.node.telemetry import Snapshot
 from hexotica.view.frames import PHASE_WINDOW
 
+_DUE = 1e-6
 #: the playback speeds the page may ask for
 SPEEDS = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
 
@@ -133,6 +134,8 @@ class Replay:
 
     async def items(self) -> AsyncIterator[Snapshot | Rewind]:
         """Snapshots as they come due, and a :class:`Rewind` after every jump; never ends."""
+        # the clock starts now: played from here, not from when the replay was made
+        self._anchor = (self.times[self.index], asyncio.get_running_loop().time())
         while True:
             self._changed.clear()
             if self._rewind:
@@ -146,7 +149,9 @@ class Replay:
                 continue
             now = self.position()
             nxt = self.index + 1
-            if nxt < len(self.times) and self.times[nxt] <= now:
+            # due within a microsecond: the clock's rounding (loop.time() of a long-running
+            # process has ulps of 1e-13 s) must not leave a wait too short to move the clock
+            if nxt < len(self.times) and self.times[nxt] <= now + _DUE:
                 # only the newest due snapshot is shown; the ones in between still feed the
                 # track and the gait diagram, so each is yielded
                 self.index = nxt

@@ -76,3 +76,38 @@ async def test_walk_realtime_serves_the_walk_to_a_page(tmp_path: Path) -> None:
         if proc.returncode is None:
             proc.kill()
             await proc.wait()
+
+
+async def test_replay_serves_a_recorded_walk_with_play_and_seek(tmp_path: Path) -> None:
+    pytest.importorskip("hexotica.record")
+    run = tmp_path / "run.mcap"
+    walk = await asyncio.create_subprocess_exec(
+        sys.executable, "-m", "hexotica", "walk", "--seconds", "4", "--record", str(run),
+        "--plot", str(tmp_path / "walk.png"), stdout=asyncio.subprocess.DEVNULL)
+    async with asyncio.timeout(120):
+        assert await walk.wait() == 0
+    proc = await asyncio.create_subprocess_exec(
+        sys.executable, "-m", "hexotica", "replay", str(run), "--view", "127.0.0.1:0",
+        "--seconds", "30", stderr=asyncio.subprocess.PIPE)
+    assert proc.stderr is not None
+    try:
+        async with asyncio.timeout(60):
+            while not (m := re.search(rb"live view at (http://\S+)", await proc.stderr.readline())):
+                pass
+        origin = m.group(1).decode().rstrip("/")
+        async with aiohttp.ClientSession() as http, \
+                http.ws_connect(f"{origin}/ws", origin=origin) as ws:
+            hello = await _next(ws, "hello")
+            assert hello["mode"] == "replay"
+            assert hello["end"] - hello["start"] == pytest.approx(4.0, abs=0.1)
+            first = (await _next(ws, "frame"))["t"]
+            assert first == pytest.approx(hello["start"], abs=1e-4)
+            later = (await _next(ws, "frame"))["t"]
+            assert later > first  # playing, at the recorded pace
+            await ws.send_json({"type": "seek", "t": 3.0})
+            await _next(ws, "history")
+            assert (await _next(ws, "frame"))["t"] == pytest.approx(3.0, abs=0.03)
+    finally:
+        proc.terminate()
+        async with asyncio.timeout(30):
+            await proc.wait()

@@ -36,7 +36,7 @@ def test_snapshots_come_at_the_pace_they_were_recorded_scaled_by_speed() -> None
                 break
         return seen
 
-    seen = run_virtual(main())
+    seen = run_virtual(main(), start=1000.0)  # the loop's clock does not start at 0
     _, first = seen[0]
     assert isinstance(first, Rewind)
     assert list(first.snapshots) == snaps[:1]
