@@ -25,7 +25,8 @@ Security (a web page on another site must not be able to drive the robot):
 - ``/ws`` refuses (403) a handshake whose ``Origin`` is not the page's own
   (``http://`` + the ``Host`` it was asked for), and one without an ``Origin``.
 - On a loopback address every request must name a loopback ``Host`` (127.0.0.1, localhost,
-  [::1], with the port): a foreign name that resolves to 127.0.0.1 (DNS rebinding) gets 403.
+  [::1]; any port, for a tunnel): a foreign name that resolves to 127.0.0.1 (DNS rebinding)
+  gets 403.
 - On any other address a token is required (one is made unless given): ``/`` and ``/ws`` refuse
   a request without ``?token=...``; :attr:`ViewServer.url` carries it, for the command to print.
 """
@@ -326,8 +327,11 @@ class ViewServer:
                           handler: Callable[[web.Request], Awaitable[web.StreamResponse]]
                           ) -> web.StreamResponse:
         if self.loopback:
-            name, _, port = request.host.rpartition(":")
-            if name not in _LOOPBACK_NAMES or port != str(self.port):
+            # the name only: a tunnel (ssh -L 9000:127.0.0.1:8765) may change the port
+            name, sep, port = request.host.rpartition(":")
+            if not sep or not port.isdigit():
+                name = request.host
+            if name not in _LOOPBACK_NAMES:
                 return web.Response(status=403, text="the view answers only to a loopback Host\n")
         return await handler(request)
 

@@ -122,6 +122,13 @@ async def test_a_websocket_from_another_origin_is_refused(view: Any, origin: str
 async def test_a_foreign_host_name_is_refused_against_dns_rebinding(view: Any) -> None:
     _, server = view
     async with aiohttp.ClientSession() as http:
+        # a tunnel's port is fine, and the page's websocket from there too
+        tunnel = {"Host": "localhost:9000"}
+        async with http.get(f"{_origin(server)}/", headers=tunnel) as r:
+            assert r.status == 200
+        async with http.ws_connect(f"{_origin(server)}/ws", headers={
+                **tunnel, "Origin": "http://localhost:9000"}) as ws:
+            assert (await _messages(ws, "hello"))[-1]["mode"] == "live"
         headers = {"Host": f"evil.example:{server.port}"}
         async with http.get(f"{_origin(server)}/", headers=headers) as r:
             assert r.status == 403
