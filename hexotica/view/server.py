@@ -177,7 +177,6 @@ class _Page:
         self.frame: str | None = None
         self.out: deque[str] = deque(maxlen=64)
         self.wake = asyncio.Event()
-        self.sent = 0
 
     def send(self, text: str) -> None:
         self.out.append(text)
@@ -192,7 +191,6 @@ class _Page:
             if self.frame is not None:
                 text, self.frame = self.frame, None
                 await self.ws.send_str(text)
-                self.sent += 1
 
 
 class ViewServer:
@@ -259,16 +257,18 @@ class ViewServer:
 
     async def __aexit__(self, *exc_info: object) -> None:
         pump, self._pump = self._pump, None
-        if pump is not None and not pump.done():
+        if pump is not None:
             pump.cancel()
+            await asyncio.wait([pump])
         if self._flush is not None:
             self._flush.cancel()
         for page in list(self.pages):
             await page.ws.close()
         if self._runner is not None:
             await self._runner.cleanup()
-        if pump is not None and not pump.cancelled() and pump.exception() is not None:
-            raise pump.exception()  # type: ignore[misc]
+        failed = None if pump is None or pump.cancelled() else pump.exception()
+        if failed is not None:
+            raise failed
 
     # -- the feed -----------------------------------------------------------------------------
 

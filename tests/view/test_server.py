@@ -1,10 +1,12 @@
 import asyncio
 import json
+from collections.abc import AsyncIterator
 from typing import Any
 
 import aiohttp
 import pytest
 
+from hexotica.node.telemetry import Snapshot
 from hexotica.view import Replay, ViewError, ViewServer, parse_address
 from tests.view.fake_robot import FakeRobot
 from tests.view.test_replay import _snapshots
@@ -201,3 +203,23 @@ async def test_a_replay_is_served_with_play_pause_and_seek_instead_of_keys() -> 
         assert later["t"] > 7.0
         await ws.send_json({"type": "key", "key": "a"})  # no driving a recording
         assert "replay takes" in (await _messages(ws, "error"))[-1]["message"]
+
+
+class _Broken(FakeRobot):
+    async def telemetry(self) -> AsyncIterator[Snapshot]:
+        yield self.snapshot()
+        raise RuntimeError("the feed broke")
+
+
+async def _until_pump_ends(server: ViewServer) -> None:
+    async with server:
+        assert server._pump is not None
+        await asyncio.wait([server._pump], timeout=10)
+
+
+async def test_a_failure_of_the_feed_is_raised_when_the_view_closes() -> None:
+    async with _Broken() as robot:
+        server = ViewServer(robot, "127.0.0.1", 0)
+        with pytest.raises(RuntimeError, match="the feed broke"):
+            await _until_pump_ends(server)
+        assert server.latest is not None
