@@ -12,6 +12,11 @@ Bad command-line use exits 2 with a message that says what is allowed, before an
   minutes must not end in a traceback because ``--json`` named a directory. The path must not
   be a directory, and its parent directory must exist (missing parents are created now, as
   the write would) and be writable; otherwise :class:`~hexotica.cli.UsageError` (exit 2).
+- :class:`Bound` and the bounds below are the ranges shared by the commands that drive a line
+  (``--rate``, ``--margin``, ``--retries``, ``--baud``): one home for each, so that the master,
+  the slave and the hub refuse the same values in the same words.
+- :func:`check_plot` is :func:`check_output` for a picture: the file name's suffix must also be
+  a format matplotlib writes (``--plot x.txt`` used to fail in ``savefig`` after the whole run).
 - :func:`add_loop_option` / :func:`run_on_loop`: the ``--loop precise|default`` choice of the
   commands that talk to a real line (precise by default: the stock epoll loop rounds timers up
   to whole milliseconds, which makes a 1 kHz task skip about one tick in eight).
@@ -26,6 +31,7 @@ import asyncio
 import math
 import os
 from collections.abc import Callable, Coroutine
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -68,6 +74,41 @@ def _range_text(lo: float | None, hi: float | None, lo_open: bool) -> str:
     if hi is not None:
         parts.append(f"<= {_num(hi)}")
     return " and ".join(parts)
+
+
+@dataclass(frozen=True)
+class Bound:
+    """A closed range (``lo`` excluded with ``lo_open``) for an option's value.
+
+    :meth:`holds` is false for NaN and the infinities; ``str()`` is the allowed range in the
+    words :func:`real` and :func:`integer` use ("a finite number > 0 and <= 1000").
+    """
+
+    lo: float
+    hi: float
+    lo_open: bool = False
+    whole: bool = False
+
+    def holds(self, value: float) -> bool:
+        if not math.isfinite(value) or (self.whole and not float(value).is_integer()):
+            return False
+        above = value > self.lo if self.lo_open else value >= self.lo
+        return above and value <= self.hi
+
+    def __str__(self) -> str:
+        kind = "an integer" if self.whole else "a finite number"
+        return f"{kind} {_range_text(self.lo, self.hi, self.lo_open)}"
+
+
+#: Hz, gait handler calls: a period of 100 s at most; above 1 kHz a call cannot even wait for
+#: one bus transaction (a period under one tick of the line does not advance the schedule)
+RATE_HZ = Bound(0.01, 1000.0)
+#: s, the reply deadline allowance for USB/TCP latency (20 ms by default)
+MARGIN_S = Bound(0.0, 1.0)
+#: retries of one request before its slave counts as unreachable
+RETRIES = Bound(0, 100, whole=True)
+#: bits per second of a serial line: the range of the robot description's ``bus.baud``
+BAUD = Bound(300, 4_000_000, whole=True)
 
 
 def real(
@@ -128,6 +169,41 @@ def check_output(path: Path | None, option: str) -> None:
             ) from None
     if not os.access(parent, os.W_OK | os.X_OK):
         raise UsageError(f"{option} {path}: cannot write in {parent}")
+
+
+#: formats matplotlib lists but cannot write on its own (pgf needs a LaTeX installation)
+_NEEDS_MORE = frozenset({"pgf"})
+
+
+def plot_formats() -> list[str] | None:
+    """File suffixes (no dot) matplotlib can write here; ``None`` when it is not installed."""
+    import importlib.util
+
+    if importlib.util.find_spec("matplotlib") is None:
+        return None
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    return sorted(set(FigureCanvasBase.get_supported_filetypes()) - _NEEDS_MORE)
+
+
+def check_plot(path: Path | None, option: str = "--plot") -> None:
+    """:func:`check_output`, and the suffix must name a picture format matplotlib writes.
+
+    Without matplotlib only :func:`check_output` applies (the command says it draws nothing,
+    or refuses ``option`` itself).
+    """
+    from hexotica.cli import UsageError
+
+    check_output(path, option)
+    if path is None or (formats := plot_formats()) is None:
+        return
+    suffix = path.suffix.lower().removeprefix(".")
+    if suffix not in formats:
+        what = f".{suffix} files" if suffix else "a file name without a suffix"
+        raise UsageError(
+            f"{option} {path}: cannot draw {what}; expected a name ending in "
+            + ", ".join(f".{f}" for f in formats)
+        )
 
 
 def write_output(path: Path, write: str | Callable[[Path], object]) -> None:
