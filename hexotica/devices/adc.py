@@ -7,8 +7,12 @@ seed's; the reset pulse that ``adc_init`` gives belongs to the :class:`Backend`.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 from hexotica.devices.backend import Backend
+
+if TYPE_CHECKING:
+    from hexotica.devices.sim_joint import SimJoint
 
 #: the largest count an 8-bit converter returns
 ADC_MAX = 255
@@ -32,14 +36,23 @@ class Adc:
         self.k = k
         self.offset = offset
         backend.adc_reset(cs)
+        # a simulated backend's joint at this address, called directly (see backend.py)
+        offer = getattr(backend, "adc_joint", None)
+        self._joint: SimJoint | None = None if offer is None else offer(cs, device)
 
     def read_count(self) -> int:
         """The raw conversion, 0..255."""
+        joint = self._joint
+        if joint is not None:
+            return joint.pot_count()
         return self.backend.adc_read(self.cs, self.device)
 
     def read_value(self) -> float:
         """One conversion in the caller's units (seed ``adc_read_value``)."""
-        return self.read_count() * self.k + self.offset
+        joint = self._joint
+        if joint is not None:
+            return joint.pot_count() * self.k + self.offset
+        return self.backend.adc_read(self.cs, self.device) * self.k + self.offset
 
     def read_smooth(self, n: int) -> float:
         """The mean of ``n`` conversions (seed ``adc_read_smooth``: a box-car low-pass filter)."""

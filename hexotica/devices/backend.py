@@ -8,7 +8,12 @@ real board driver (an SPI/I2C bridge, a GPIO expander, a microcontroller over US
 implementing four methods, and :class:`~hexotica.devices.adc.Adc` and
 :class:`~hexotica.devices.motor.Motor` never change.
 
-:class:`~hexotica.devices.sim_backend.SimBackend` is the simulated board behind it.
+:class:`~hexotica.devices.sim_backend.SimBackend` is the simulated board behind it. It also
+offers a shortcut that the protocol does not require: ``adc_joint(cs, device)`` and
+``motor_joint(cs, device)`` hand an :class:`~hexotica.devices.Adc` or
+:class:`~hexotica.devices.Motor` the simulated joint at that address, which it then calls
+directly (no address lookup, no dispatch, a native call in the compiled build). A backend
+without them is used through the four methods below, as before.
 """
 
 from __future__ import annotations

@@ -13,6 +13,11 @@ Two engines, picked from the step:
   virtual time, and the one meant for control steps);
 - a coroutine function runs inside :meth:`FixedRateTask.run`'s own task, awaited once per tick.
 
+On a :class:`~hexotica.runtime.VirtualEventLoop` the callable engine re-arms one
+:class:`~hexotica.runtime.virtual.TickTimer` on the loop's tick heap instead of calling
+``call_at`` (no Handle per tick); ticks due at the same instant then run faster rates first
+(docs/runtime.md, "Ties"). Everything else, the API and the statistics included, is the same.
+
 Waiting for a deadline is a plain timer, or a :class:`~hexotica.runtime.HybridWait` (sleep to a
 margin before it, then yield until due). The default, ``wait="auto"``, is hybrid on a
 :class:`~hexotica.runtime.PreciseEventLoop` and a plain timer elsewhere: on a host's ordinary
@@ -44,6 +49,7 @@ from typing import Literal, cast, final
 
 from hexotica.runtime.precise import HybridWait
 from hexotica.runtime.stats import DEFAULT_WINDOW, TaskStats
+from hexotica.runtime.ticks import TickTimer, VirtualClock, virtual_clock_of
 
 
 class Overrun(enum.Enum):
@@ -106,7 +112,9 @@ class FixedRateTask:
         self._start = 0.0
         self._k = 0
         self._stop_requested = False
-        self._handle: asyncio.Handle | None = None
+        self._handle: asyncio.Handle | TickTimer | None = None
+        self._tick: TickTimer | None = None
+        self._vclock: VirtualClock | None = None
         self._done: asyncio.Future[None] | None = None
         # The callable engine's step error, kept apart from _done: a step that calls stop()
         # and then raises has already resolved _done, and the error must not be lost.
@@ -179,18 +187,28 @@ class FixedRateTask:
                 await self._run_coroutine(loop)
             else:
                 self._done = loop.create_future()
+                if self._wait is None:
+                    make = getattr(loop, "tick_timer", None)
+                    self._tick = None if make is None else make(self._fire, self.rate_hz)
+                    self._vclock = virtual_clock_of(loop.time)
                 self._arm(self._start)
                 await self._done
-                if self._error is not None:
-                    raise self._error
+                error = self._step_error()  # read afresh: the step set it while we waited
+                if error is not None:
+                    raise error
         finally:
             self._error = None
             if self._handle is not None:
                 self._handle.cancel()
                 self._handle = None
+            self._tick = None
+            self._vclock = None
             self._done = None
             self._stop_requested = False
             self.state = TaskState.STOPPED
+
+    def _step_error(self) -> BaseException | None:
+        return self._error
 
     def __repr__(self) -> str:
         state = self.state.value
@@ -228,6 +246,11 @@ class FixedRateTask:
     # -- callback engine (plain callables) -----------------------------------------------------
 
     def _arm(self, deadline: float) -> None:
+        tick = self._tick
+        if tick is not None:
+            tick.arm(deadline)
+            self._handle = tick
+            return
         wait = self._wait
         if wait is None:
             self._handle = self._loop.call_at(deadline, self._fire)
@@ -264,8 +287,8 @@ class FixedRateTask:
     def _fire(self) -> None:
         # The hot path of the whole runtime: keep it to plain arithmetic and attribute access.
         self._handle = None
-        time = self._loop.time
-        now = time()
+        vclock = self._vclock
+        now = vclock.now if vclock is not None else self._loop.time()
         start, rate = self._start, self.rate_hz
         k = self._k
         if now >= start + (k + 1) / rate:
@@ -291,7 +314,7 @@ class FixedRateTask:
         self.stats.record(now - deadline, perf_counter() - t0)
         if self._stop_requested:
             return
-        end = time()
+        end = vclock.now if vclock is not None else self._loop.time()
         k += 1
         if end > start + k / rate:
             self.stats.overruns += 1
