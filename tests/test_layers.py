@@ -19,9 +19,10 @@ ALLOWED = {
     "devices": {"errors", "runtime"},
     "control": {"errors", "proto", "runtime", "devices"},
     "node": {"errors", "proto", "runtime", "devices", "control"},
+    "record": {"errors", "proto", "runtime", "devices", "control", "node"},
     "view": {"errors", "proto", "runtime", "devices", "control", "node"},
-    "cli": {"errors", "proto", "runtime", "devices", "control", "node", "view"},
-    "bench": {"errors", "proto", "runtime", "devices", "control", "node", "cli", "view"},
+    "cli": {"errors", "proto", "runtime", "devices", "control", "node", "record", "view"},
+    "bench": {"errors", "proto", "runtime", "devices", "control", "node", "record", "cli", "view"},
 }
 
 

@@ -53,11 +53,9 @@ def _check(args: argparse.Namespace) -> None:
 
 def read(path: Path) -> tuple[list[Snapshot], RobotDescription | None]:
     """The snapshots of the recording at ``path`` and the description recorded with it."""
-    import importlib
+    from hexotica.record import read_recording
 
-    # hexotica.record is the recorder's package (another branch until it lands on main)
-    record = importlib.import_module("hexotica.record")
-    rec = record.read_recording(path)
+    rec = read_recording(path)
     return list(rec.snapshots), rec.desc
 
 

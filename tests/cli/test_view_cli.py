@@ -33,7 +33,6 @@ def test_bad_view_options_exit_2_naming_the_option(
 
 def test_replay_of_a_file_that_is_not_there_fails_in_one_line(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    pytest.importorskip("hexotica.record")
     assert main(["replay", str(tmp_path / "none.mcap"), "--seconds", "1"]) == 1
     err = capsys.readouterr().err
     assert err.count("\n") == 1
@@ -79,7 +78,6 @@ async def test_walk_realtime_serves_the_walk_to_a_page(tmp_path: Path) -> None:
 
 
 async def test_replay_serves_a_recorded_walk_with_play_and_seek(tmp_path: Path) -> None:
-    pytest.importorskip("hexotica.record")
     run = tmp_path / "run.mcap"
     walk = await asyncio.create_subprocess_exec(
         sys.executable, "-m", "hexotica", "walk", "--seconds", "4", "--record", str(run),
