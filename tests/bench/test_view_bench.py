@@ -20,7 +20,8 @@ def test_bench_view_measures_slices_without_and_with_a_page_drawing(
     assert (without["view"], with_["view"]) == (False, True)
     assert without["frames"] == 0
     assert with_["frames"] > 0  # the page was sent frames while the slice was timed
-    assert all(r["cpu_s"] > 0 and r["sim_s"] >= 0.5 for r in res["slices"])
+    assert all(r["cpu_s"] > 0 for r in res["slices"])
+    assert all(r["sim_s"] == pytest.approx(0.5, abs=0.05) for r in res["slices"])
     assert res["ratio_with_over_without"] > 0
     assert res["frame_bytes"] > 500
 
