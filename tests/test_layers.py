@@ -20,8 +20,9 @@ ALLOWED = {
     "control": {"errors", "proto", "runtime", "devices"},
     "node": {"errors", "proto", "runtime", "devices", "control"},
     "record": {"errors", "proto", "runtime", "devices", "control", "node"},
-    "cli": {"errors", "proto", "runtime", "devices", "control", "node", "record"},
-    "bench": {"errors", "proto", "runtime", "devices", "control", "node", "record", "cli"},
+    "view": {"errors", "proto", "runtime", "devices", "control", "node"},
+    "cli": {"errors", "proto", "runtime", "devices", "control", "node", "record", "view"},
+    "bench": {"errors", "proto", "runtime", "devices", "control", "node", "record", "cli", "view"},
 }
 
 
