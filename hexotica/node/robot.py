@@ -755,7 +755,7 @@ def build_simulated_robot(
 ) -> Robot:
     """The parts of :func:`simulated_robot`, not yet running (call in the running loop; then
     ``async with run_simulated(robot)``)."""
-    from hexotica.node.simulation import SIM_MARGIN, Simulation
+    from hexotica.node.simulation import Simulation, sim_margin
     from hexotica.node.slave import simulated_slave
 
     desc = _description(robot)
@@ -768,7 +768,7 @@ def build_simulated_robot(
         sim.add(node, joints)
     master = BusMaster(bus.attach("master"), baud=desc.baud, seq_start=seed % 256,
                        turnaround=desc.turnaround_s(desc.baud),
-                       margin=SIM_MARGIN if margin is None else margin)
+                       margin=sim_margin() if margin is None else margin)
     return Robot(master, desc, rate=rate, quit_on_close=True, sim=sim, gait=gait)
 
 

@@ -60,6 +60,18 @@ DEFAULT_SPEED = {name: GAITS[name].default_speed for name in WALKING_GAITS}
 #: the master's reply margin on the simulated line: the wire formula is exact there, and what
 #: is left is the loop's own scheduling (the 20 ms default is for USB adapters' latency)
 SIM_MARGIN = 0.002
+#: ... and on the real clock, where the slaves' and the master's own scheduling on a busy machine
+#: is what the margin covers (the same allowance as a USB adapter's)
+SIM_MARGIN_REALTIME = 0.020
+
+
+def sim_margin() -> float:
+    """The reply margin a simulated robot uses on the running loop: :data:`SIM_MARGIN` on
+    virtual time, :data:`SIM_MARGIN_REALTIME` on a real clock."""
+    from hexotica.runtime import VirtualEventLoop
+
+    loop = asyncio.get_running_loop()
+    return SIM_MARGIN if isinstance(loop, VirtualEventLoop) else SIM_MARGIN_REALTIME
 JOINTS = ("coxa", "femur", "tibia")
 #: odometry and the simulated feet disagree grossly when their end points are further apart than
 #: this (m) and than this share of the distance moved: the walk then fails
