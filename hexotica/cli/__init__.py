@@ -32,6 +32,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "walk": ("hexotica.cli.walk", "walk the simulated robot: bus, slaves, master and gait"),
     "soak": ("hexotica.cli.soak", "fault campaigns: N simulated walks per fault setting"),
     "urdf": ("hexotica.cli.urdf", "write the URDF of the robot description (for RViz, Foxglove)"),
+    "replay": ("hexotica.cli.replay", "replay a recording in the live view: play, pause, seek"),
 }
 
 #: ``hexotica bench NAME`` -> (module, one-line help).
@@ -44,6 +45,7 @@ BENCHES: dict[str, tuple[str, str]] = {
     "jitter": ("hexotica.bench.jitter", "fixed-rate timer lateness vs asyncio, uvloop, cyclictest"),
     "faults": ("hexotica.bench.faults", "walk distance vs bus fault rate, before and after"),
     "walk": ("hexotica.bench.walk", "whole-robot walk speed, pure and compiled, bit-identical"),
+    "view": ("hexotica.bench.view", "live view: CPU per simulated second with and without a page"),
 }
 
 

@@ -44,6 +44,7 @@ from hexotica.cli.options import (
     write_output,
 )
 from hexotica.cli.recording import add_record_option, check_record, recording
+from hexotica.cli.viewing import add_view_option, check_view, viewing
 from hexotica.proto import ALPHA_MAX
 
 if TYPE_CHECKING:
@@ -101,6 +102,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--echo", action="store_true",
                         help="strip the local echo of a two-wire adapter")
     add_record_option(parser)
+    add_view_option(parser)
 
 
 def default_speed(gait: str) -> int:
@@ -138,6 +140,7 @@ def _check(args: argparse.Namespace) -> None:
         raise UsageError(f"--margin must be {MARGIN_S}, got {args.margin}")
     if not RETRIES.holds(args.retries):
         raise UsageError(f"--retries must be {RETRIES}, got {args.retries}")
+    check_view(args)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -185,7 +188,7 @@ async def _main(args: argparse.Namespace, desc: RobotDescription) -> int:
     robot = Robot(master, desc, rate=args.rate, quit_on_close=not args.keep_slaves)
     with_signal = _add_signal(loop, on_sigterm)
     try:
-        async with robot, recording(robot, args.record):
+        async with robot, recording(robot, args.record), viewing(robot, args.view):
             print(f"hexotica master: {len(robot.remote.slaves)} slaves answer for "
                   f"{len(robot.remote)} legs; walking", file=sys.stderr, flush=True)
             await _walk(robot, args, steps)
