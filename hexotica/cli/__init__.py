@@ -30,6 +30,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "slave": ("hexotica.cli.slave", "run one leg slave on simulated joints until QUIT"),
     "master": ("hexotica.cli.master", "walk the robot: drive slaves in other processes"),
     "walk": ("hexotica.cli.walk", "walk the simulated robot: bus, slaves, master and gait"),
+    "soak": ("hexotica.cli.soak", "fault campaigns: N simulated walks per fault setting"),
     "urdf": ("hexotica.cli.urdf", "write the URDF of the robot description (for RViz, Foxglove)"),
     "replay": ("hexotica.cli.replay", "replay a recording in the live view: play, pause, seek"),
 }
@@ -42,6 +43,7 @@ BENCHES: dict[str, tuple[str, str]] = {
     "master": ("hexotica.bench.master", "BusMaster transactions vs the wire-time limit, 3 slaves"),
     "record": ("hexotica.bench.record", "cost of --record on a simulated walk; file size, topics"),
     "jitter": ("hexotica.bench.jitter", "fixed-rate timer lateness vs asyncio, uvloop, cyclictest"),
+    "faults": ("hexotica.bench.faults", "walk distance vs bus fault rate, before and after"),
     "walk": ("hexotica.bench.walk", "whole-robot walk speed, pure and compiled, bit-identical"),
     "view": ("hexotica.bench.view", "live view: CPU per simulated second with and without a page"),
 }

@@ -39,11 +39,13 @@ from hexotica.cli.options import (
     RETRIES,
     add_loop_option,
     check_output,
+    real,
     run_on_loop,
     write_output,
 )
 from hexotica.cli.recording import add_record_option, check_record, recording
 from hexotica.cli.viewing import add_view_option, check_view, viewing
+from hexotica.proto import ALPHA_MAX
 
 if TYPE_CHECKING:
     from hexotica.control.description import RobotDescription
@@ -86,7 +88,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--margin", type=float, metavar="S",
                         help="reply deadline allowance for USB/TCP latency (default 0.020)")
     parser.add_argument("--retries", type=int, default=3, metavar="N",
-                        help="retries before a slave is unreachable (default 3)")
+                        help="retries at least before a slave is unreachable (default 3)")
+    parser.add_argument("--give-up", type=real(0.0, 60.0), metavar="S",
+                        help="seconds a slave may stay silent before it is given up (default: "
+                        "the robot description's bus.give_up, 0.5; 0: after one request's "
+                        "1 + retries attempts)")
     parser.add_argument("--keep-slaves", action="store_true",
                         help="do not broadcast QUIT at the end")
     parser.add_argument("--json", type=Path, metavar="FILE",
@@ -124,8 +130,8 @@ def _check(args: argparse.Namespace) -> None:
                          f"got {args.turn}")
     if args.turn and args.gait == "exercise":
         raise UsageError("--turn needs a walking gait; the exercise does not walk")
-    if not abs(args.alpha) <= 3.1416:
-        raise UsageError(f"--alpha must be within -3.1416..3.1416 rad, got {args.alpha}")
+    if not abs(args.alpha) <= ALPHA_MAX:
+        raise UsageError(f"--alpha must be within -{ALPHA_MAX}..{ALPHA_MAX} rad, got {args.alpha}")
     if not RATE_HZ.holds(args.rate):
         raise UsageError(f"--rate must be {RATE_HZ}, got {args.rate}")
     if args.baud is not None and not BAUD.holds(args.baud):
@@ -177,7 +183,8 @@ async def _main(args: argparse.Namespace, desc: RobotDescription) -> int:
     watch = DuplicateWatch(stream, on_duplicate=twice)
     master = BusMaster(watch, baud=baud, retries=args.retries,
                        margin=DEFAULT_MARGIN if args.margin is None else args.margin,
-                       turnaround=desc.turnaround_s(baud))
+                       turnaround=desc.turnaround_s(baud),
+                       give_up=desc.give_up if args.give_up is None else args.give_up)
     robot = Robot(master, desc, rate=args.rate, quit_on_close=not args.keep_slaves)
     with_signal = _add_signal(loop, on_sigterm)
     try:

@@ -26,9 +26,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from hexotica.cli import UsageError
-from hexotica.cli.options import check_output, check_plot, write_output
+from hexotica.cli.options import check_output, check_plot, real, write_output
 from hexotica.cli.recording import add_record_option, check_record, recording
 from hexotica.cli.viewing import add_view_option, check_view, viewing
+from hexotica.proto import ALPHA_MAX
 
 if TYPE_CHECKING:
     from rich.progress import Progress, TaskID
@@ -70,6 +71,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="run in real time on the precise loop instead of virtual time")
     parser.add_argument("--faults", metavar="SPEC", default="",
                         help="bus faults, e.g. ber=1e-5,drop=1e-4,garbage=2 (see hexotica bus)")
+    parser.add_argument("--give-up", type=real(0.0, 60.0), metavar="S",
+                        help="seconds a slave may stay silent before the master gives it up "
+                        "(default: the robot description's bus.give_up, 0.5; 0: after one "
+                        "request's 4 attempts)")
     parser.add_argument("--joint-fault", action="append", default=[], metavar="LEG:JOINT:FAULT@S",
                         help="break a simulated joint during the walk, e.g. "
                         "'MID LEFT:tibia:dead_motor@5' (faults: blocked, pot_disconnected, "
@@ -87,8 +92,8 @@ def _config(args: argparse.Namespace) -> WalkConfig:
 
     if not (math.isfinite(args.seconds) and 0 < args.seconds <= MAX_SECONDS):
         raise UsageError(f"--seconds must be in (0, {MAX_SECONDS:g}], got {args.seconds}")
-    if not (math.isfinite(args.alpha) and abs(args.alpha) <= 3.1416):
-        raise UsageError(f"--alpha must be within -3.1416..3.1416 rad, got {args.alpha}")
+    if not (math.isfinite(args.alpha) and abs(args.alpha) <= ALPHA_MAX):
+        raise UsageError(f"--alpha must be within -{ALPHA_MAX}..{ALPHA_MAX} rad, got {args.alpha}")
     turning = math.isfinite(args.turn) and args.turn != 0
     if args.speed is not None and not (math.isfinite(args.speed) and (
             1 <= args.speed <= 255 or (turning and args.speed == 0))):
@@ -125,7 +130,7 @@ def _config(args: argparse.Namespace) -> WalkConfig:
                          "page has loaded)")
     return WalkConfig(gait=args.gait, seconds=args.seconds, alpha=args.alpha, speed=args.speed,
                       seed=args.seed, faults=faults, turn=args.turn,
-                      joint_faults=tuple(joint_faults))
+                      joint_faults=tuple(joint_faults), give_up=args.give_up)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -242,6 +242,7 @@ class Robot:
         baud: int | None = None,
         margin: float | None = None,
         retries: int | None = None,
+        give_up: float | None = None,
         echo: bool = False,
         rs485: bool = False,
         quit_on_close: bool = True,
@@ -261,7 +262,8 @@ class Robot:
             master = BusMaster(stream, baud=rate_baud,
                                margin=DEFAULT_MARGIN if margin is None else margin,
                                retries=DEFAULT_RETRIES if retries is None else retries,
-                               turnaround=desc.turnaround_s(rate_baud))
+                               turnaround=desc.turnaround_s(rate_baud),
+                               give_up=desc.give_up if give_up is None else give_up)
             async with cls(master, desc, rate=rate, quit_on_close=quit_on_close) as bot:
                 yield bot
         finally:
@@ -729,6 +731,7 @@ async def simulated_robot(
     rate: float = DEFAULT_RATE,
     observe_hz: float = 50.0,
     margin: float | None = None,
+    give_up: float | None = None,
 ) -> AsyncIterator[Robot]:
     """A :class:`Robot` whose slaves are simulated on the running loop: a
     :class:`~hexotica.devices.SimBus` at the description's baud (with ``faults``, a
@@ -738,7 +741,7 @@ async def simulated_robot(
     :func:`hexotica.runtime.run_precise`. ``robot.sim`` is the simulation (ground truth).
     On exit the robot brakes, QUITs the slaves and the bus closes."""
     bot = build_simulated_robot(seed=seed, robot=robot, faults=faults, rate=rate,
-                                observe_hz=observe_hz, margin=margin)
+                                observe_hz=observe_hz, margin=margin, give_up=give_up)
     async with run_simulated(bot):
         yield bot
 
@@ -752,6 +755,7 @@ def build_simulated_robot(
     observe_hz: float = 50.0,
     margin: float | None = None,
     gait: str = "tripod",
+    give_up: float | None = None,
 ) -> Robot:
     """The parts of :func:`simulated_robot`, not yet running (call in the running loop; then
     ``async with run_simulated(robot)``)."""
@@ -768,7 +772,8 @@ def build_simulated_robot(
         sim.add(node, joints)
     master = BusMaster(bus.attach("master"), baud=desc.baud, seq_start=seed % 256,
                        turnaround=desc.turnaround_s(desc.baud),
-                       margin=sim_margin() if margin is None else margin)
+                       margin=sim_margin() if margin is None else margin,
+                       give_up=desc.give_up if give_up is None else give_up)
     return Robot(master, desc, rate=rate, quit_on_close=True, sim=sim, gait=gait)
 
 

@@ -31,6 +31,7 @@ import asyncio
 import contextlib
 import math
 import time
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
@@ -49,7 +50,8 @@ from hexotica.devices import BusFaults, BusStats, JointFault, SimBus, SimJoint
 from hexotica.node.bus_master import MasterStats
 from hexotica.node.slave import SlaveNode
 from hexotica.node.telemetry import JointSample, Pose, SimTruth
-from hexotica.proto import ErrorRecord, Severity
+from hexotica.proto import ErrorRecord, Message, Severity
+from hexotica.proto.wire import DEFAULT_GIVE_UP
 from hexotica.runtime import FixedRateTask
 
 if TYPE_CHECKING:
@@ -134,6 +136,10 @@ class WalkConfig:
     turn: float = 0.0
     #: joint faults to inject: (leg name, joint 0..2, fault, at seconds)
     joint_faults: tuple[JointFaultAt, ...] = ()
+    #: the master's reply margin (s; None: sim_margin()) and its give-up silence (s; None: the
+    #: description's ``bus.give_up``; 0: give up after one request's attempts)
+    margin: float | None = None
+    give_up: float | None = None
 
     @property
     def stance_speed(self) -> float:
@@ -313,6 +319,10 @@ class WalkResult:
     reply_margin: float = SIM_MARGIN
     #: legs taken out of service: (time, leg name, why)
     legs_lost: list[tuple[float, str, str]] = field(default_factory=list)
+    #: the master's give-up silence (s)
+    give_up: float = DEFAULT_GIVE_UP
+    #: each slave's executions by (seq, request), by address: for the exactly-once check
+    executions: dict[int, Counter[tuple[int, Message]]] = field(default_factory=dict)
 
     def __repr__(self) -> str:  # short: a long walk's fields are megabytes of samples
         return (f"WalkResult({self.config.gait}, {self.sim_seconds:.2f} s, "
@@ -390,6 +400,7 @@ class WalkResult:
                           for t, name, why in self.legs_lost],
             "joint_faults": [str(f) for f in self.config.joint_faults],
             "reply_margin_ms": round(self.reply_margin * 1000.0, 4),
+            "give_up_s": self.give_up,
             "bus_utilisation": round(bus.utilisation, 6),
             "bus_bytes": bus.bytes_sent,
             "bus_frames": bus.frames,
@@ -489,7 +500,7 @@ class RobotSim:
         latched: list[tuple[str, ErrorRecord]] = []
         robot = self.robot = build_simulated_robot(
             seed=cfg.seed, robot=desc, faults=cfg.faults, rate=cfg.handler_hz,
-            observe_hz=cfg.observe_hz, gait=cfg.gait)
+            observe_hz=cfg.observe_hz, gait=cfg.gait, margin=cfg.margin, give_up=cfg.give_up)
         sim = robot.sim
         assert sim is not None
         sim_end = t0
@@ -580,4 +591,6 @@ class RobotSim:
             poses=[(t - t0, x, y, h) for t, x, y, h in poses],
             reply_margin=robot.master.margin,
             legs_lost=list(robot.legs_lost),
+            give_up=robot.master.give_up,
+            executions={n.address: n.stats.executions for n in sim.nodes},
         )
