@@ -281,7 +281,9 @@ def parse(doc: Mapping[str, Any], source: str = "<memory>") -> RobotDescription:
                 "pots": lambda v, p: table(v, p, _POTS),
                 "motors": lambda v, p: table(v, p, _MOTORS),
                 "plant": lambda v, p: table(v, p, _PLANT),
-                "bus": lambda v, p: table(v, p, _BUS),
+                # give_up came later: a file written before it walks with the default
+                "bus": lambda v, p: table(
+                    {"give_up": DEFAULT_GIVE_UP, **v} if isinstance(v, dict) else v, p, _BUS),
                 "slaves": _slaves,
             },
         )

@@ -270,3 +270,11 @@ def test_a_byte_order_mark_is_accepted(tmp_path: Path) -> None:
     bom = tmp_path / "bom.toml"
     bom.write_bytes(b"\xef\xbb\xbf" + packaged_text().encode())
     assert description.load(bom).leg == description.load().leg
+
+
+def test_a_robot_file_without_bus_give_up_gets_the_default() -> None:
+    from hexotica.proto.wire import DEFAULT_GIVE_UP
+
+    doc = packaged()
+    del doc["bus"]["give_up"]
+    assert description.parse(doc).give_up == DEFAULT_GIVE_UP
