@@ -30,6 +30,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "slave": ("hexotica.cli.slave", "run one leg slave on simulated joints until QUIT"),
     "master": ("hexotica.cli.master", "walk the robot: drive slaves in other processes"),
     "walk": ("hexotica.cli.walk", "walk the simulated robot: bus, slaves, master and gait"),
+    "drive": ("hexotica.cli.drive", "drive the robot from the keyboard, a status panel in place"),
 }
 
 #: ``hexotica bench NAME`` -> (module, one-line help).

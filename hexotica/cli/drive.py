@@ -1,0 +1,345 @@
+"""``hexotica drive``: steer the robot from the keyboard, with a status panel redrawn in place.
+
+Theory of operation
+-------------------
+One asyncio loop, the precise loop in real time, runs the robot and this command together:
+
+- the robot: :func:`hexotica.simulated_robot` (SimBus, three simulated slaves and the master on
+  this loop; ``--seed``, ``--robot``, ``--faults``), or :meth:`hexotica.Robot.connect` with
+  ``--port`` (slaves on a line, a pty or ``hexotica bus``);
+- the keys: prompt_toolkit's terminal input attached to the loop (``add_reader`` on stdin, no
+  thread), the terminal in raw mode while the command runs, so each key arrives as it is pressed
+  and Ctrl-C arrives as a key, not a signal. A key goes through the table shared with the web
+  view (:data:`hexotica.node.teleop.KEYS`, :class:`~hexotica.node.teleop.Teleop`) and the
+  command it gives goes to the robot at once. ``--script`` plays a list of keys and waits
+  instead of reading the keyboard (tests, demos, no terminal needed);
+- the panel (:mod:`hexotica.cli.drive_panel`): ``robot.snapshot()`` rendered by rich ten times a
+  second, redrawn in place.
+
+Why these two libraries: prompt_toolkit decodes keys (arrows' escape sequences, a lone Esc,
+Windows consoles) on the asyncio loop without blocking it, and puts the terminal back as it was
+on every exit; rich, already a dependency, renders the tables and redraws them in place, and the
+last panel stays in the scrollback after the command ends (prompt_toolkit's own renderer would
+take the whole screen and repaints only the cells that changed; curses does not run on asyncio).
+
+Endings: ``q`` (exit 0), Ctrl-C (the key, or SIGINT; exit 130), ``--seconds`` passed or the
+script played out (exit 0), a robot failure (one line, exit 1). Every one leaves the robot's
+context, which brakes every leg (a broadcast STOP) and QUITs the slaves it started. A standard
+input that is not a terminal is refused (exit 2) unless ``--script`` drives.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import enum
+import sys
+from collections.abc import Iterator
+from contextlib import AbstractAsyncContextManager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Protocol
+
+from hexotica.cli import UsageError
+from hexotica.cli.options import integer, real
+from hexotica.node.teleop import KEYS, Command, Teleop
+
+if TYPE_CHECKING:
+    from hexotica.cli.drive_panel import Screen
+    from hexotica.node.telemetry import Snapshot
+
+HELP = "drive the robot from the keyboard: arrows, a/d turn, 1/2/3 gait, space stops, q quits"
+
+#: panel redraws per second
+REDRAW_HZ = 10.0
+#: longest single wait of a --script (s)
+MAX_WAIT = 3600.0
+#: what Ctrl-C is called as a key (prompt_toolkit's name); stops like q, exits 130
+CTRL_C = "c-c"
+#: script words for keys whose name is awkward between commas
+SCRIPT_ALIASES = {"space": " ", "ctrl-c": CTRL_C}
+
+
+class Drivable(Protocol):
+    """What the command uses of a :class:`hexotica.Robot`."""
+
+    @property
+    def now(self) -> float: ...
+    @property
+    def gait(self) -> str: ...
+    async def drive(self, vx: float, vy: float, wz: float) -> None: ...
+    async def change_gait(self, name: str) -> None: ...
+    async def stop(self) -> None: ...
+    def snapshot(self) -> Snapshot: ...
+
+
+class Outcome(enum.Enum):
+    """Why a drive ended."""
+
+    QUIT = "quit"  # q, or the keyboard went away
+    INTERRUPTED = "interrupted"  # Ctrl-C
+    TIME = "time"  # --seconds passed
+    SCRIPT_DONE = "script done"
+
+
+@dataclass(frozen=True, slots=True)
+class Wait:
+    seconds: float
+
+
+Step = str | Wait
+
+
+def parse_script(text: str) -> list[Step]:
+    """``"up,up,wait 2,a,space,q"`` -> key names and waits; ValueError naming a bad item."""
+    steps: list[Step] = []
+    for raw in text.split(","):
+        item = raw.strip()
+        word, _, rest = item.partition(" ")
+        if word == "wait":
+            try:
+                steps.append(Wait(real(0, MAX_WAIT)(rest.strip())))
+            except argparse.ArgumentTypeError as exc:
+                raise ValueError(f"{item!r}: wait takes seconds: {exc}") from None
+            continue
+        key = SCRIPT_ALIASES.get(item, item)
+        if key not in KEYS and key != CTRL_C:
+            names = ", ".join(sorted(k for k in KEYS if k != " "))
+            raise ValueError(f"{item!r} is not a key: expected 'wait S', space, ctrl-c, {names}")
+        steps.append(key)
+    return steps
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--port", metavar="URL",
+                        help="slaves on a line: a serial port (/dev/ttyUSB0, /dev/pts/5) or "
+                        "socket://HOST:PORT (hexotica bus); default: the simulated robot")
+    parser.add_argument("--robot", type=Path, metavar="FILE",
+                        help="robot description (default: the packaged one)")
+    parser.add_argument("--seed", type=integer(), metavar="N",
+                        help="simulation: seed of the pots' noise and the bus faults (default 0)")
+    parser.add_argument("--faults", metavar="SPEC",
+                        help="simulation: bus faults, e.g. ber=1e-5,drop=1e-4 (see hexotica bus)")
+    parser.add_argument("--seconds", type=real(0, None, lo_open=True), metavar="S",
+                        help="end after S seconds (default: when q is pressed)")
+    parser.add_argument("--script", metavar="KEYS",
+                        help="play keys instead of reading the keyboard, e.g. "
+                        "'up,up,wait 2,a,wait 1,space,q' (key names as in the panel, space, "
+                        "'wait S'); the drive ends when it has played")
+    line = parser.add_argument_group("with --port")
+    line.add_argument("--baud", type=integer(1), metavar="B", help="default: the description's")
+    line.add_argument("--margin", type=real(0), metavar="S",
+                      help="reply deadline allowance for USB/TCP latency (default 0.020)")
+    line.add_argument("--retries", type=integer(0), metavar="N",
+                      help="retries before a slave is unreachable (default 3)")
+    line.add_argument("--rs485", action="store_true", help="kernel RS-485 mode if supported")
+    line.add_argument("--echo", action="store_true",
+                      help="strip the local echo of a two-wire adapter")
+
+
+def _check(args: argparse.Namespace) -> list[Step] | None:
+    if args.port is None:
+        for name in ("baud", "margin", "retries"):
+            if getattr(args, name) is not None:
+                raise UsageError(f"--{name} is for a line: give --port too")
+        for name in ("rs485", "echo"):
+            if getattr(args, name):
+                raise UsageError(f"--{name} is for a line: give --port too")
+    else:
+        for name in ("seed", "faults"):
+            if getattr(args, name) is not None:
+                raise UsageError(f"--{name} is for the simulation, not with --port")
+    script = None
+    if args.script is not None:
+        try:
+            script = parse_script(args.script)
+        except ValueError as exc:
+            raise UsageError(f"--script: {exc}") from None
+    elif not sys.stdin.isatty():
+        raise UsageError("standard input is not a terminal: hexotica drive reads keys from "
+                         "it; give --script KEYS to drive without one")
+    return script
+
+
+def open_robot(args: argparse.Namespace) -> AbstractAsyncContextManager[Drivable]:
+    """The robot the options name: simulated (default) or on ``--port``."""
+    import hexotica
+    from hexotica.control import description
+
+    desc = description.load(args.robot)
+    if args.port is not None:
+        return hexotica.Robot.connect(  # type: ignore[attr-defined,no-any-return]
+            args.port, desc, baud=args.baud, margin=args.margin, retries=args.retries,
+            echo=args.echo, rs485=args.rs485)
+    from hexotica.devices import BusFaults
+
+    try:
+        faults = BusFaults.parse(args.faults or "")
+    except ValueError as exc:
+        raise UsageError(f"--faults: {exc}") from None
+    return hexotica.simulated_robot(  # type: ignore[attr-defined,no-any-return]
+        seed=args.seed or 0, robot=desc, faults=faults)
+
+
+def run(args: argparse.Namespace) -> int:
+    script = _check(args)
+    from hexotica.runtime import run_precise
+
+    outcome = run_precise(_main(args, script))
+    if outcome is Outcome.INTERRUPTED:
+        print("hexotica: interrupted", file=sys.stderr)
+        return 130
+    return 0
+
+
+def _title(args: argparse.Namespace) -> str:
+    where = f"on {args.port}" if args.port else f"simulated, seed {args.seed or 0}"
+    return f"hexotica drive ({where})"
+
+
+async def _main(args: argparse.Namespace, script: list[Step] | None) -> Outcome:
+    from rich.console import Console
+
+    from hexotica.cli.drive_panel import Screen, pose_text
+
+    console = Console()
+    robot_cm = open_robot(args)
+    with Screen(console, _title(args)) as screen:
+        async with robot_cm as robot:
+            outcome = await drive(robot, screen, script=script, seconds=args.seconds)
+    last = screen.last
+    assert last is not None  # drive() shows the robot as it ended
+    ended = {Outcome.QUIT: "q", Outcome.INTERRUPTED: "Ctrl-C", Outcome.TIME: "--seconds",
+             Outcome.SCRIPT_DONE: "end of --script"}[outcome]
+    console.print(f"stopped ({ended}) after {last.t:.2f} s, every leg braked; odometry "
+                  f"{pose_text(last.pose)}", markup=False, highlight=False)
+    if last.sim is not None:
+        console.print(f"simulated feet {pose_text(last.sim.pose)}", markup=False,
+                      highlight=False)
+    return outcome
+
+
+async def drive(
+    robot: Drivable, screen: Screen, *, script: list[Step] | None, seconds: float | None
+) -> Outcome:
+    """Steer ``robot`` from the keyboard (or ``script``) until q, Ctrl-C, ``seconds`` or the
+    script's end; the panel on ``screen``. A robot failure propagates (not wrapped)."""
+    keys: asyncio.Queue[str | None] = asyncio.Queue()  # None: no more keys
+    try:
+        async with asyncio.TaskGroup() as tg:
+            helpers = [tg.create_task(_redraw(robot, screen), name="drive panel")]
+            with contextlib.ExitStack() as stack:
+                if script is None:
+                    stack.enter_context(_terminal_keys(keys))
+                else:
+                    helpers.append(tg.create_task(_play(script, keys), name="drive script"))
+                outcome = await _steer(robot, screen, keys, seconds)
+            for task in helpers:  # they end with the drive
+                task.cancel()
+            screen.show(robot.snapshot())
+    except BaseExceptionGroup as group:  # one failure, as itself: the CLI prints one line
+        raise group.exceptions[0] from None
+    return outcome
+
+
+async def _steer(
+    robot: Drivable, screen: Screen, keys: asyncio.Queue[str | None], seconds: float | None
+) -> Outcome:
+    teleop = Teleop(gait=robot.gait)
+    with contextlib.suppress(TimeoutError):
+        async with asyncio.timeout(seconds):
+            while True:
+                name = await keys.get()
+                if name is None:
+                    return Outcome.SCRIPT_DONE
+                if name == CTRL_C:
+                    return Outcome.INTERRUPTED
+                command = teleop.key(name)
+                if command is None:
+                    continue
+                if command.kind == "quit":
+                    return Outcome.QUIT
+                await _send(robot, command)
+                screen.note(f"{robot.now:7.2f} s  {_label(name)}: {_describe(command)}")
+    return Outcome.TIME
+
+
+async def _send(robot: Drivable, command: Command) -> None:
+    if command.kind == "drive":
+        t = command.twist
+        await robot.drive(t.vx, t.vy, t.wz)
+    elif command.kind == "gait":
+        await robot.change_gait(command.gait)
+    elif command.kind == "stop":
+        await robot.stop()
+
+
+def _label(name: str) -> str:
+    return "space" if name == " " else name
+
+
+def _describe(command: Command) -> str:
+    from hexotica.cli.drive_panel import twist_text
+
+    if command.kind == "drive":
+        return "drive " + twist_text(command.twist)
+    if command.kind == "gait":
+        return f"gait {command.gait}"
+    return command.kind
+
+
+async def _redraw(robot: Drivable, screen: Screen) -> None:
+    loop = asyncio.get_running_loop()
+    period = 1.0 / REDRAW_HZ
+    start = loop.time()
+    tick = 0
+    while True:
+        screen.show(robot.snapshot())
+        tick += 1
+        await asyncio.sleep(max(0.0, start + tick * period - loop.time()))
+
+
+async def _play(script: list[Step], keys: asyncio.Queue[str | None]) -> None:
+    for step in script:
+        if isinstance(step, Wait):
+            await asyncio.sleep(step.seconds)
+        else:
+            keys.put_nowait(step)
+    keys.put_nowait(None)
+
+
+@contextlib.contextmanager
+def _terminal_keys(keys: asyncio.Queue[str | None]) -> Iterator[None]:
+    """Key names from the terminal on stdin into ``keys`` while inside (raw mode)."""
+    from prompt_toolkit.input import create_input
+    from prompt_toolkit.keys import Keys
+
+    loop = asyncio.get_running_loop()
+    term = create_input()
+    flush: asyncio.TimerHandle | None = None
+
+    def put(presses: list[object]) -> None:
+        for press in presses:
+            key = getattr(press, "key", None)
+            keys.put_nowait(key.value if isinstance(key, Keys) else str(key))
+
+    def flush_pending() -> None:  # a lone Esc, or half an escape sequence, after a pause
+        put(list(term.flush_keys()))
+
+    def readable() -> None:
+        nonlocal flush
+        put(list(term.read_keys()))
+        if flush is not None:
+            flush.cancel()
+        flush = loop.call_later(0.05, flush_pending)
+        if term.closed:
+            keys.put_nowait("q")
+
+    with term.raw_mode(), term.attach(readable):
+        try:
+            yield
+        finally:
+            if flush is not None:
+                flush.cancel()
+

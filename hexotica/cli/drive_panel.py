@@ -1,0 +1,145 @@
+"""The status panel of ``hexotica drive``: one :class:`~hexotica.node.telemetry.Snapshot` as rich
+renderables, and the screen that shows it.
+
+:func:`render` is pure (a snapshot and a few lines of text in, a rich ``Group`` out), so a test
+can render a made-up snapshot. :class:`Screen` puts it on a terminal, redrawn in place by rich's
+``Live`` refreshed from the caller's loop (``auto_refresh=False``: no refresh thread, no redraw
+racing the loop); on anything else (a pipe, a file) it prints each note as a line and the panel
+once, at the end, so a ``--script`` run's output reads as a log.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Sequence
+
+from rich.console import Console, Group, RenderableType
+from rich.live import Live
+from rich.table import Table
+from rich.text import Text
+
+from hexotica.node.telemetry import LegPhase, LegSnapshot, Pose, Snapshot, Twist
+from hexotica.node.teleop import KEYS, Action
+from hexotica.proto import ErrorCode, Severity
+
+#: how many of the latest notes (keys and what they did) the panel shows
+NOTES = 4
+
+_PHASE_STYLE = {LegPhase.STANCE: "green", LegPhase.SWING: "cyan", LegPhase.LIFTED: "yellow",
+                LegPhase.IDLE: "dim"}
+_SEVERITY_STYLE = {Severity.WARNING: "yellow", Severity.STOP: "red", Severity.FATAL: "bold red"}
+_KEY_LABEL = {" ": "space"}
+_ACTION_LABEL = {Action.LEFT: "sideways left", Action.RIGHT: "sideways right"}
+
+
+def pose_text(pose: Pose) -> str:
+    return (f"x {pose.x:+.3f} m  y {pose.y:+.3f} m  "
+            f"heading {math.degrees(pose.heading):+6.1f} deg")
+
+
+def twist_text(twist: Twist) -> str:
+    return f"vx {twist.vx:+.3f} m/s  vy {twist.vy:+.3f} m/s  wz {twist.wz:+.2f} rad/s"
+
+
+def keys_help() -> str:
+    """One line naming every key of :data:`~hexotica.node.teleop.KEYS` and what it does."""
+    return "  ".join(f"{_KEY_LABEL.get(k, k)} {_ACTION_LABEL.get(a, a.value.replace('_', ' '))}"
+                     for k, a in KEYS.items())
+
+
+def _error_text(leg: LegSnapshot) -> Text:
+    err = leg.error
+    if err.severity is Severity.NONE:
+        return Text("-", style="dim")
+    try:
+        num = ErrorCode(err.num).name
+    except ValueError:
+        num = str(err.num)
+    return Text(f"{err.severity.name} {num} j{err.angle}", style=_SEVERITY_STYLE[err.severity])
+
+
+def legs_table(legs: Sequence[LegSnapshot]) -> Table:
+    table = Table(box=None, pad_edge=False, header_style="bold")
+    for name in ("leg", "phase", "via", "in pos", "alpha", "speed", "error"):
+        table.add_column(name, justify="right" if name in {"via", "alpha", "speed"} else "left")
+    for leg in legs:
+        phase = leg.phase if leg.enabled else LegPhase.LIFTED
+        table.add_row(
+            leg.name,
+            Text(phase.value, style=_PHASE_STYLE[phase]),
+            "-" if leg.via is None else str(leg.via),
+            "yes" if leg.in_position else "no",
+            f"{math.degrees(leg.alpha):+.0f} deg",
+            f"{leg.speed} mm/s",
+            _error_text(leg),
+        )
+    return table
+
+
+def render(snap: Snapshot, *, title: str, notes: Sequence[str] = ()) -> Group:
+    """The panel for ``snap``: a header, the body's state, the legs, the bus, the keys."""
+    state = Table.grid(padding=(0, 2))
+    state.add_column(style="bold")
+    state.add_column()
+    walking = Text("walking", style="green") if snap.walking else Text("standing", style="dim")
+    state.add_row("pose", pose_text(snap.pose) + "  (odometry)")
+    if snap.sim is not None:
+        state.add_row("sim", pose_text(snap.sim.pose) + "  (simulated feet)")
+    state.add_row("command", Text.assemble(twist_text(snap.command), "  ", walking))
+    state.add_row("gait", f"{snap.gait}  stance speed {snap.speed:.0f} mm/s  "
+                          f"steps {snap.steps}  cycles {snap.cycles}")
+    bus = snap.bus
+    rtt = ("-" if bus.rtt_p50_ms is None or bus.rtt_p99_ms is None
+           else f"{bus.rtt_p50_ms:.2f}/{bus.rtt_p99_ms:.2f} ms")
+    state.add_row("bus", f"{bus.requests} requests  {bus.replies} replies  "
+                         f"{bus.broadcasts} broadcasts  round trip p50/p99 {rtt}")
+    state.add_row("faults", f"{bus.retries} retries  {bus.timeouts} timeouts  {bus.naks} NAKs  "
+                            f"{bus.unreachable} unreachable")
+    header = Text.assemble((title, "bold"), f"   run time {snap.t:7.2f} s")
+    parts: list[RenderableType] = [header, state, legs_table(snap.legs)]
+    parts.append(Text("keys: " + keys_help(), style="dim"))
+    parts.extend(Text(n) for n in notes)
+    return Group(*parts)
+
+
+class Screen:
+    """Where the panel goes: redrawn in place on a terminal, a log of notes elsewhere."""
+
+    def __init__(self, console: Console, title: str) -> None:
+        self.console = console
+        self.title = title
+        self.notes: deque[str] = deque(maxlen=NOTES)
+        self.last: Snapshot | None = None
+        self._live: Live | None = None
+        if console.is_terminal:
+            self._live = Live(console=console, auto_refresh=False, transient=False,
+                              redirect_stdout=False, redirect_stderr=False)
+
+    def __enter__(self) -> Screen:
+        if self._live is not None:
+            self._live.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._live is not None:
+            if self.last is not None:
+                self._live.update(self._panel(self.last), refresh=True)
+            self._live.stop()
+        elif self.last is not None:  # the notes are printed already
+            self.console.print(render(self.last, title=self.title))
+
+    def _panel(self, snap: Snapshot) -> Group:
+        return render(snap, title=self.title, notes=self.notes)
+
+    def show(self, snap: Snapshot) -> None:
+        """Redraw the panel for ``snap`` (on a terminal; elsewhere it is kept for the end)."""
+        self.last = snap
+        if self._live is not None:
+            self._live.update(self._panel(snap), refresh=True)
+
+    def note(self, text: str) -> None:
+        """Add a line under the panel (printed at once when not on a terminal)."""
+        self.notes.append(text)
+        if self._live is None:
+            self.console.print(text, markup=False, highlight=False)

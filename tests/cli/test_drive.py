@@ -1,0 +1,184 @@
+"""hexotica drive: the script parser, the steering loop on virtual time, the panel, the options."""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import Callable
+from typing import Any
+
+import pytest
+from rich.console import Console
+
+from hexotica.cli import drive as drive_cli
+from hexotica.cli import main
+from hexotica.cli.drive import Outcome, Wait, parse_script
+from hexotica.cli.drive_panel import Screen, keys_help, render
+from hexotica.errors import HexoticaError
+from hexotica.node.teleop import KEYS, STEP_V, STEP_W
+from hexotica.runtime import run_virtual
+from tests.cli.fake_robot import LEGS, FakeRobot, fake_robot
+
+
+def test_script_parses_keys_aliases_and_waits() -> None:
+    assert parse_script("up, up,wait 2,a,space,wait 0.5,3,q") == [
+        "up", "up", Wait(2.0), "a", " ", Wait(0.5), "3", "q"]
+
+
+@pytest.mark.parametrize(("text", "says"), [
+    ("up,jump", "'jump' is not a key"),
+    ("wait", "wait takes seconds"),
+    ("wait soon", "wait takes seconds"),
+    ("wait -1", "wait takes seconds"),
+    ("wait nan", "wait takes seconds"),
+    ("up,,q", "'' is not a key"),
+])
+def test_script_refuses_what_is_not_a_key_or_a_wait(text: str, says: str) -> None:
+    with pytest.raises(ValueError, match=says):
+        parse_script(text)
+
+
+def _drive(script: str, *, seconds: float | None = None,
+           setup: Callable[[FakeRobot], None] | None = None,
+           console: Console | None = None) -> tuple[Outcome, FakeRobot, Screen]:
+    console = console or Console(file=open("/dev/null", "w"), force_terminal=False)  # noqa: SIM115
+
+    async def go() -> tuple[Outcome, FakeRobot, Screen]:
+        async with fake_robot() as robot:
+            if setup is not None:
+                setup(robot)
+            with Screen(console, "test") as screen:
+                outcome = await drive_cli.drive(robot, screen, script=parse_script(script),
+                                                seconds=seconds)
+        return outcome, robot, screen
+
+    try:
+        return run_virtual(go())
+    finally:
+        console.file.close()
+
+
+def test_keys_become_robot_calls_in_order() -> None:
+    outcome, robot, _ = _drive("up,up,wait 1,a,wait 1,2,space,d,q,up")
+    assert outcome is Outcome.QUIT
+    assert robot.calls == [
+        ("drive", STEP_V, 0.0, 0.0),
+        ("drive", 2 * STEP_V, 0.0, 0.0),
+        ("drive", 2 * STEP_V, 0.0, STEP_W),
+        ("gait", "ripple"),
+        ("stop",),
+        ("drive", 0.0, 0.0, -STEP_W),  # after a stop the command starts from zero
+        ("closed",),
+    ]
+
+
+def test_the_pose_moves_while_driven() -> None:
+    _, robot, screen = _drive("up,wait 2,a,wait 1,q")
+    assert robot.pose.x > 0.015
+    assert robot.pose.heading > 0.05
+    assert screen.last is not None
+    assert screen.last.pose.x > 0.0
+
+
+def test_a_played_out_script_ends_the_drive() -> None:
+    outcome, robot, _ = _drive("up,wait 0.5")
+    assert outcome is Outcome.SCRIPT_DONE
+    assert robot.calls[-1] == ("closed",)
+
+
+def test_seconds_end_the_drive_before_the_script() -> None:
+    outcome, robot, _ = _drive("up,wait 100,down", seconds=2.0)
+    assert outcome is Outcome.TIME
+    assert robot.calls == [("drive", STEP_V, 0.0, 0.0), ("closed",)]
+
+
+def test_ctrl_c_as_a_key_interrupts() -> None:
+    outcome, robot, _ = _drive("up,ctrl-c,down")
+    assert outcome is Outcome.INTERRUPTED
+    assert robot.calls == [("drive", STEP_V, 0.0, 0.0), ("closed",)]
+
+
+def test_a_robot_failure_propagates_as_itself_and_the_robot_closes() -> None:
+    def failing(robot: FakeRobot) -> None:
+        robot.fail_on = "drive"
+
+    with pytest.raises(HexoticaError, match="FATAL"):
+        _drive("wait 0.2,up,wait 1,q", setup=failing)
+
+
+def test_off_a_terminal_each_key_is_a_line_and_the_panel_comes_at_the_end(tmp_path: Any) -> None:
+    out = tmp_path / "out.txt"
+    console = Console(file=out.open("w"), force_terminal=False, width=100)
+    _drive("up,wait 1,3,q", console=console)
+    text = out.read_text()
+    lines = text.splitlines()
+    assert "up: drive vx +0.010 m/s" in lines[0]
+    assert "3: gait wave" in lines[1]
+    assert "pose     x +0.0" in text
+    assert "gait     wave" in text
+    assert text.count("FRONT RIGHT") == 1  # the panel once, not once per redraw
+
+
+def test_panel_shows_pose_command_gait_legs_bus_and_every_key() -> None:
+    async def snap() -> Any:
+        robot = FakeRobot()
+        await robot.drive(0.02, -0.01, 0.3)
+        await asyncio.sleep(1.0)
+        return robot.snapshot()
+
+    console = Console(width=100, record=True, file=open("/dev/null", "w"))  # noqa: SIM115
+    console.print(render(run_virtual(snap()), title="hexotica drive (x)", notes=["a note"]))
+    console.file.close()
+    text = console.export_text()
+    assert "run time    1.00 s" in text
+    assert "x +0.0" in text
+    assert "heading  +17.2 deg" in text
+    assert "vx +0.020 m/s  vy -0.010 m/s  wz +0.30 rad/s  walking" in text
+    assert "gait     tripod  stance speed 60 mm/s" in text
+    legs = [line.split() for line in text.splitlines() if line.rstrip().endswith("mm/s  -")]
+    assert [leg[:3] for leg in legs] == [[*name.split(), "stance"] for name in LEGS]
+    assert "10 requests  10 replies" in text
+    assert "a note" in text
+    for part in keys_help().split("  "):
+        assert part in " ".join(text.split())
+    assert len(keys_help().split("  ")) == len(KEYS)
+
+
+def _usage(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
+    with pytest.raises(SystemExit) as exited:
+        main(argv)
+    assert exited.value.code == 2
+    return capsys.readouterr().err
+
+
+def test_stdin_not_a_terminal_is_a_usage_error(capsys: pytest.CaptureFixture[str]) -> None:
+    err = _usage(["drive"], capsys)
+    assert "standard input is not a terminal" in err
+    assert "--script" in err
+
+
+@pytest.mark.parametrize(("argv", "says"), [
+    (["--script", "up,fly"], "--script: 'fly' is not a key"),
+    (["--script", "q", "--faults", "ber=1e-5", "--port", "socket://x:1"], "--faults is for"),
+    (["--script", "q", "--seed", "3", "--port", "socket://x:1"], "--seed is for"),
+    (["--script", "q", "--baud", "9600"], "--baud is for a line"),
+    (["--script", "q", "--echo"], "--echo is for a line"),
+    (["--script", "q", "--seconds", "0"], "--seconds"),
+    (["--script", "q", "--seconds", "nan"], "--seconds"),
+    (["--script", "q", "--faults", "nonsense=1"], "--faults"),
+])
+def test_bad_options_are_usage_errors(argv: list[str], says: str,
+                                      capsys: pytest.CaptureFixture[str]) -> None:
+    assert says in _usage(["drive", *argv], capsys)
+
+
+def test_the_command_runs_a_script_in_real_time_and_exits_0(
+        monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    robots: list[FakeRobot] = []
+    monkeypatch.setattr(drive_cli, "open_robot", lambda args: fake_robot(robots))
+    assert main(["drive", "--script", "up,wait 0.2,a,wait 0.2,q"]) == 0
+    out = capsys.readouterr().out
+    assert "up: drive vx +0.010" in out
+    assert "a: drive vx +0.010 m/s  vy +0.000 m/s  wz +0.10" in out
+    assert "stopped (q) after" in out
+    assert "every leg braked" in out
+    assert robots[0].calls[-1] == ("closed",)
