@@ -1,7 +1,7 @@
 """The status panel of ``hexotica drive``: one :class:`~hexotica.node.telemetry.Snapshot` as rich
-renderables, and the screen that shows it.
+text, and the screen that shows it.
 
-:func:`render` is pure (a snapshot and a few lines of text in, a rich ``Group`` out), so a test
+:func:`render` is pure (a snapshot and a few lines of notes in, a rich ``Text`` out), so a test
 can render a made-up snapshot. :class:`Screen` puts it on a terminal, redrawn in place by rich's
 ``Live`` refreshed from the caller's loop (``auto_refresh=False``: no refresh thread, no redraw
 racing the loop); on anything else (a pipe, a file) it prints each note as a line and the panel
@@ -14,9 +14,8 @@ import math
 from collections import deque
 from collections.abc import Sequence
 
-from rich.console import Console, Group, RenderableType
+from rich.console import Console
 from rich.live import Live
-from rich.table import Table
 from rich.text import Text
 
 from hexotica.node.telemetry import LegPhase, LegSnapshot, Pose, Snapshot, Twist
@@ -42,65 +41,76 @@ def twist_text(twist: Twist) -> str:
     return f"vx {twist.vx:+.3f} m/s  vy {twist.vy:+.3f} m/s  wz {twist.wz:+.2f} rad/s"
 
 
-def keys_help() -> str:
-    """One line naming every key of :data:`~hexotica.node.teleop.KEYS` and what it does."""
-    return "  ".join(f"{_KEY_LABEL.get(k, k)} {_ACTION_LABEL.get(a, a.value.replace('_', ' '))}"
-                     for k, a in KEYS.items())
+def keys_help(width: int = 78) -> list[str]:
+    """Every key of :data:`~hexotica.node.teleop.KEYS` and what it does, in lines of at most
+    ``width`` characters (one entry longer than that is a line of its own)."""
+    lines = ["keys:"]
+    for k, a in KEYS.items():
+        entry = f"{_KEY_LABEL.get(k, k)} {_ACTION_LABEL.get(a, a.value.replace('_', ' '))}"
+        if len(lines[-1]) + 2 + len(entry) > width:
+            lines.append("     ")
+        lines[-1] += "  " + entry
+    return lines
 
 
-def _error_text(leg: LegSnapshot) -> Text:
+def _error(leg: LegSnapshot) -> tuple[str, str]:
     err = leg.error
     if err.severity is Severity.NONE:
-        return Text("-", style="dim")
+        return "-", "dim"
     try:
         num = ErrorCode(err.num).name
     except ValueError:
         num = str(err.num)
-    return Text(f"{err.severity.name} {num} j{err.angle}", style=_SEVERITY_STYLE[err.severity])
+    return f"{err.severity.name} {num} j{err.angle}", _SEVERITY_STYLE[err.severity]
 
 
-def legs_table(legs: Sequence[LegSnapshot]) -> Table:
-    table = Table(box=None, pad_edge=False, header_style="bold")
-    for name in ("leg", "phase", "via", "in pos", "alpha", "speed", "error"):
-        table.add_column(name, justify="right" if name in {"via", "alpha", "speed"} else "left")
+def _row(text: Text, label: str, value: str | Text) -> None:
+    text.append(f"{label:<9}", "bold")
+    text.append(value)
+    text.append("\n")
+
+
+def _legs(text: Text, legs: Sequence[LegSnapshot]) -> None:
+    text.append(f"{'leg':<13}{'phase':<8}{'via':>3}  {'in pos':<7}{'alpha':>8}  "
+                f"{'speed':>8}  error\n", "bold")
     for leg in legs:
         phase = leg.phase if leg.enabled else LegPhase.LIFTED
-        table.add_row(
-            leg.name,
-            Text(phase.value, style=_PHASE_STYLE[phase]),
-            "-" if leg.via is None else str(leg.via),
-            "yes" if leg.in_position else "no",
-            f"{math.degrees(leg.alpha):+.0f} deg",
-            f"{leg.speed} mm/s",
-            _error_text(leg),
-        )
-    return table
+        via = "-" if leg.via is None else str(leg.via)
+        text.append(f"{leg.name:<13}")
+        text.append(f"{phase.value:<8}", _PHASE_STYLE[phase])
+        text.append(f"{via:>3}  {'yes' if leg.in_position else 'no':<7}"
+                    f"{math.degrees(leg.alpha):>+4.0f} deg  {leg.speed:>3} mm/s  ")
+        text.append(*_error(leg))
+        text.append("\n")
 
 
-def render(snap: Snapshot, *, title: str, notes: Sequence[str] = ()) -> Group:
-    """The panel for ``snap``: a header, the body's state, the legs, the bus, the keys."""
-    state = Table.grid(padding=(0, 2))
-    state.add_column(style="bold")
-    state.add_column()
-    walking = Text("walking", style="green") if snap.walking else Text("standing", style="dim")
-    state.add_row("pose", pose_text(snap.pose) + "  (odometry)")
+def render(snap: Snapshot, *, title: str, notes: Sequence[str] = ()) -> Text:
+    """The panel for ``snap``: a header, the body's state, the legs, the bus, the keys.
+
+    Plain lines of fixed columns in one :class:`~rich.text.Text`, not rich tables: a table's
+    layout costs milliseconds per redraw on the robot's own loop, a Text a fraction of one."""
+    text = Text(no_wrap=True, overflow="ellipsis")
+    text.append(title, "bold")
+    text.append(f"   run time {snap.t:7.2f} s\n")
+    _row(text, "pose", pose_text(snap.pose) + "  (odometry)")
     if snap.sim is not None:
-        state.add_row("sim", pose_text(snap.sim.pose) + "  (simulated feet)")
-    state.add_row("command", Text.assemble(twist_text(snap.command), "  ", walking))
-    state.add_row("gait", f"{snap.gait}  stance speed {snap.speed:.0f} mm/s  "
-                          f"steps {snap.steps}  cycles {snap.cycles}")
+        _row(text, "sim", pose_text(snap.sim.pose) + "  (simulated feet)")
+    walking = Text("walking", "green") if snap.walking else Text("standing", "dim")
+    _row(text, "command", Text.assemble(twist_text(snap.command), "  ", walking))
+    _row(text, "gait", f"{snap.gait}  stance speed {snap.speed:.0f} mm/s  "
+                       f"steps {snap.steps}  cycles {snap.cycles}")
     bus = snap.bus
     rtt = ("-" if bus.rtt_p50_ms is None or bus.rtt_p99_ms is None
            else f"{bus.rtt_p50_ms:.2f}/{bus.rtt_p99_ms:.2f} ms")
-    state.add_row("bus", f"{bus.requests} requests  {bus.replies} replies  "
-                         f"{bus.broadcasts} broadcasts  round trip p50/p99 {rtt}")
-    state.add_row("faults", f"{bus.retries} retries  {bus.timeouts} timeouts  {bus.naks} NAKs  "
-                            f"{bus.unreachable} unreachable")
-    header = Text.assemble((title, "bold"), f"   run time {snap.t:7.2f} s")
-    parts: list[RenderableType] = [header, state, legs_table(snap.legs)]
-    parts.append(Text("keys: " + keys_help(), style="dim"))
-    parts.extend(Text(n) for n in notes)
-    return Group(*parts)
+    _row(text, "bus", f"{bus.requests} requests  {bus.replies} replies  "
+                      f"{bus.broadcasts} broadcasts  round trip p50/p99 {rtt}")
+    _row(text, "faults", f"{bus.retries} retries  {bus.timeouts} timeouts  {bus.naks} NAKs  "
+                         f"{bus.unreachable} unreachable")
+    _legs(text, snap.legs)
+    text.append("\n".join(keys_help()), "dim")
+    for note in notes:
+        text.append("\n" + note)
+    return text
 
 
 class Screen:
@@ -129,7 +139,7 @@ class Screen:
         elif self.last is not None:  # the notes are printed already
             self.console.print(render(self.last, title=self.title))
 
-    def _panel(self, snap: Snapshot) -> Group:
+    def _panel(self, snap: Snapshot) -> Text:
         return render(snap, title=self.title, notes=self.notes)
 
     def show(self, snap: Snapshot) -> None:

@@ -138,9 +138,11 @@ def test_panel_shows_pose_command_gait_legs_bus_and_every_key() -> None:
     assert [leg[:3] for leg in legs] == [[*name.split(), "stance"] for name in LEGS]
     assert "10 requests  10 replies" in text
     assert "a note" in text
-    for part in keys_help().split("  "):
-        assert part in " ".join(text.split())
-    assert len(keys_help().split("  ")) == len(KEYS)
+    entries = [e.strip() for line in keys_help() for e in line.split("  ")[1:] if e.strip()]
+    assert len(entries) == len(KEYS)
+    for entry in entries:
+        assert "  " + entry.strip() in text
+    assert max(map(len, keys_help())) <= 78
 
 
 def _usage(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
