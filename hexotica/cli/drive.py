@@ -47,7 +47,7 @@ from hexotica.node.teleop import KEYS, Command, Teleop
 
 if TYPE_CHECKING:
     from hexotica.cli.drive_panel import Screen
-    from hexotica.node.telemetry import Snapshot
+    from hexotica.node.telemetry import Snapshot, Twist
 
 HELP = "drive the robot from the keyboard: arrows, a/d turn, 1/2/3 gait, space stops, q quits"
 
@@ -68,6 +68,8 @@ class Drivable(Protocol):
     def now(self) -> float: ...
     @property
     def gait(self) -> str: ...
+    @property
+    def command(self) -> Twist: ...
     async def drive(self, vx: float, vy: float, wz: float) -> None: ...
     async def change_gait(self, name: str) -> None: ...
     async def stop(self) -> None: ...
@@ -246,7 +248,6 @@ async def drive(
 async def _steer(
     robot: Drivable, screen: Screen, keys: asyncio.Queue[str | None], seconds: float | None
 ) -> Outcome:
-    teleop = Teleop(gait=robot.gait)
     with contextlib.suppress(TimeoutError):
         async with asyncio.timeout(seconds):
             while True:
@@ -255,7 +256,9 @@ async def _steer(
                     return Outcome.SCRIPT_DONE
                 if name == CTRL_C:
                     return Outcome.INTERRUPTED
-                command = teleop.key(name)
+                # from the robot's own command and gait: another operator (the web view) may
+                # have steered it since the last key
+                command = Teleop(twist=robot.command, gait=robot.gait).key(name)
                 if command is None:
                     continue
                 if command.kind == "quit":
