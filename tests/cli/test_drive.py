@@ -77,7 +77,7 @@ def test_a_key_builds_on_the_robots_command_which_another_operator_may_have_chan
         loop.call_later(0.5, lambda: loop.create_task(robot.drive(0.05, 0.0, 0.2)))
 
     _, robot, _ = _drive("up,wait 1,up,q", setup=web_view)
-    assert robot.calls[-2] == ("drive", 0.05 + STEP_V, 0.0, 0.2)
+    assert robot.calls[-2] == ("drive", pytest.approx(0.05 + STEP_V), 0.0, 0.2)
 
 
 def test_the_pose_moves_while_driven() -> None:
