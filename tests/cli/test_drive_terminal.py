@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import os
 import re
+import signal
 import sys
 from collections.abc import Iterator
 from pathlib import Path
@@ -64,3 +66,14 @@ def test_ctrl_c_stops_and_exits_130(term: Terminal) -> None:
     assert term.wait_exit() == 130
     term.wait_text(r"stopped \(Ctrl-C\)")
     term.wait_text(r"hexotica: interrupted")
+
+
+def test_sigint_from_elsewhere_stops_and_exits_130() -> None:
+    term = Terminal([*DRIVE, "--script", "up,wait 600"], cwd=str(ROOT))
+    try:
+        term.wait_text(r"up: drive vx \+0\.010")
+        os.kill(term.proc.pid, signal.SIGINT)
+        assert term.wait_exit() == 130
+        term.wait_text(r"hexotica: interrupted")
+    finally:
+        term.close()
