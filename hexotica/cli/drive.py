@@ -47,6 +47,7 @@ from hexotica.node.teleop import KEYS, Command, Teleop
 
 if TYPE_CHECKING:
     from hexotica.cli.drive_panel import Screen
+    from hexotica.devices import BusFaults
     from hexotica.node.telemetry import Snapshot, Twist
 
 HELP = "drive the robot from the keyboard: arrows, a/d turn, 1/2/3 gait, space stops, q quits"
@@ -148,6 +149,7 @@ def _check(args: argparse.Namespace) -> list[Step] | None:
         for name in ("rs485", "echo"):
             if getattr(args, name):
                 raise UsageError(f"--{name} is for a line: give --port too")
+        _faults(args.faults)  # refused now, before anything starts
     else:
         for name in ("seed", "faults"):
             if getattr(args, name) is not None:
@@ -174,14 +176,17 @@ def open_robot(args: argparse.Namespace) -> AbstractAsyncContextManager[Drivable
         return hexotica.Robot.connect(  # type: ignore[attr-defined,no-any-return]
             args.port, desc, baud=args.baud, margin=args.margin, retries=args.retries,
             echo=args.echo, rs485=args.rs485)
+    return hexotica.simulated_robot(  # type: ignore[attr-defined,no-any-return]
+        seed=args.seed or 0, robot=desc, faults=_faults(args.faults))
+
+
+def _faults(spec: str | None) -> BusFaults:
     from hexotica.devices import BusFaults
 
     try:
-        faults = BusFaults.parse(args.faults or "")
+        return BusFaults.parse(spec or "")
     except ValueError as exc:
         raise UsageError(f"--faults: {exc}") from None
-    return hexotica.simulated_robot(  # type: ignore[attr-defined,no-any-return]
-        seed=args.seed or 0, robot=desc, faults=faults)
 
 
 def run(args: argparse.Namespace) -> int:
