@@ -43,7 +43,7 @@ from typing import TYPE_CHECKING, Protocol
 
 from hexotica.cli import UsageError
 from hexotica.cli.options import integer, real
-from hexotica.node.teleop import KEYS, Command, Teleop
+from hexotica.node.teleop import KEYS, Action, Command, Teleop
 
 if TYPE_CHECKING:
     from hexotica.cli.drive_panel import Screen
@@ -74,6 +74,7 @@ class Drivable(Protocol):
     async def drive(self, vx: float, vy: float, wz: float) -> None: ...
     async def change_gait(self, name: str) -> None: ...
     async def stop(self) -> None: ...
+    async def wait(self, *, seconds: float | None = None) -> None: ...
     def snapshot(self) -> Snapshot: ...
 
 
@@ -132,8 +133,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         "'wait S'); the drive ends when it has played")
     line = parser.add_argument_group("with --port")
     line.add_argument("--baud", type=integer(1), metavar="B", help="default: the description's")
-    line.add_argument("--margin", type=real(0), metavar="S",
-                      help="reply deadline allowance for USB/TCP latency (default 0.020)")
+    line.add_argument("--margin", type=real(0, 1), metavar="S",
+                      help="reply deadline allowance for USB/TCP latency, or for the loop's own "
+                      "lateness in the simulation (default 0.020 either way)")
     line.add_argument("--retries", type=integer(0), metavar="N",
                       help="retries before a slave is unreachable (default 3)")
     line.add_argument("--rs485", action="store_true", help="kernel RS-485 mode if supported")
@@ -143,7 +145,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def _check(args: argparse.Namespace) -> list[Step] | None:
     if args.port is None:
-        for name in ("baud", "margin", "retries"):
+        for name in ("baud", "retries"):
             if getattr(args, name) is not None:
                 raise UsageError(f"--{name} is for a line: give --port too")
         for name in ("rs485", "echo"):
@@ -168,16 +170,20 @@ def _check(args: argparse.Namespace) -> list[Step] | None:
 
 def open_robot(args: argparse.Namespace) -> AbstractAsyncContextManager[Drivable]:
     """The robot the options name: simulated (default) or on ``--port``."""
-    import hexotica
     from hexotica.control import description
+    from hexotica.node.bus_master import DEFAULT_MARGIN
+    from hexotica.node.robot import Robot, simulated_robot
 
     desc = description.load(args.robot)
     if args.port is not None:
-        return hexotica.Robot.connect(  # type: ignore[attr-defined,no-any-return]
+        return Robot.connect(
             args.port, desc, baud=args.baud, margin=args.margin, retries=args.retries,
             echo=args.echo, rs485=args.rs485)
-    return hexotica.simulated_robot(  # type: ignore[attr-defined,no-any-return]
-        seed=args.seed or 0, robot=desc, faults=_faults(args.faults))
+    # in real time the simulated replies are as late as the loop (a busy machine: several
+    # ms), not the 2 ms of a simulation on virtual time
+    margin = DEFAULT_MARGIN if args.margin is None else args.margin
+    return simulated_robot(seed=args.seed or 0, robot=desc, faults=_faults(args.faults),
+                           margin=margin)
 
 
 def _faults(spec: str | None) -> BusFaults:
@@ -231,17 +237,25 @@ async def drive(
     robot: Drivable, screen: Screen, *, script: list[Step] | None, seconds: float | None
 ) -> Outcome:
     """Steer ``robot`` from the keyboard (or ``script``) until q, Ctrl-C, ``seconds`` or the
-    script's end; the panel on ``screen``. A robot failure propagates (not wrapped)."""
-    keys: asyncio.Queue[str | None] = asyncio.Queue()  # None: no more keys
+    script's end; the panel on ``screen``. A robot failure propagates (as itself, not in an
+    exception group).
+
+    Keys are sent to the robot one at a time, in order (a stop returns when every foot is
+    down, the keys pressed meanwhile wait); q and the end of a script take their turn like any
+    key, Ctrl-C and ``seconds`` end the drive at once (leaving the robot's context brakes)."""
+    keys: asyncio.Queue[str | None] = asyncio.Queue()  # typed or played; None: no more keys
+    todo: asyncio.Queue[str] = asyncio.Queue()  # the keys for the robot, in order
     try:
         async with asyncio.TaskGroup() as tg:
-            helpers = [tg.create_task(_redraw(robot, screen), name="drive panel")]
+            helpers = [tg.create_task(_redraw(robot, screen), name="drive panel"),
+                       tg.create_task(_sender(robot, screen, todo), name="drive keys"),
+                       tg.create_task(_watch(robot), name="drive watch")]
             with contextlib.ExitStack() as stack:
                 if script is None:
                     stack.enter_context(_terminal_keys(keys))
                 else:
                     helpers.append(tg.create_task(_play(script, keys), name="drive script"))
-                outcome = await _steer(robot, screen, keys, seconds)
+                outcome = await _steer(keys, todo, seconds)
             for task in helpers:  # they end with the drive
                 task.cancel()
             screen.show(robot.snapshot())
@@ -251,26 +265,38 @@ async def drive(
 
 
 async def _steer(
-    robot: Drivable, screen: Screen, keys: asyncio.Queue[str | None], seconds: float | None
+    keys: asyncio.Queue[str | None], todo: asyncio.Queue[str], seconds: float | None
 ) -> Outcome:
     with contextlib.suppress(TimeoutError):
         async with asyncio.timeout(seconds):
             while True:
                 name = await keys.get()
-                if name is None:
-                    return Outcome.SCRIPT_DONE
                 if name == CTRL_C:
                     return Outcome.INTERRUPTED
-                # from the robot's own command and gait: another operator (the web view) may
-                # have steered it since the last key
-                command = Teleop(twist=robot.command, gait=robot.gait).key(name)
-                if command is None:
-                    continue
-                if command.kind == "quit":
-                    return Outcome.QUIT
-                await _send(robot, command)
-                screen.note(f"{robot.now:7.2f} s  {_label(name)}: {_describe(command)}")
+                if name is None or KEYS.get(name) is Action.QUIT:
+                    await todo.join()  # the keys before it first
+                    return Outcome.QUIT if name is not None else Outcome.SCRIPT_DONE
+                todo.put_nowait(name)
     return Outcome.TIME
+
+
+async def _sender(robot: Drivable, screen: Screen, todo: asyncio.Queue[str]) -> None:
+    while True:
+        name = await todo.get()
+        try:
+            # from the robot's own command and gait: another operator (the web view) may have
+            # steered it since the last key
+            command = Teleop(twist=robot.command, gait=robot.gait).key(name)
+            if command is None:
+                continue
+            # noted before it is sent: a stop takes until every foot is down
+            screen.note(f"{robot.now:7.2f} s  {_label(name)}: {_describe(command)}")
+            try:
+                await _send(robot, command)
+            except ValueError as exc:  # a command the robot cannot follow: say so, go on
+                screen.note(f"{robot.now:7.2f} s  {_label(name)}: refused: {exc}")
+        finally:
+            todo.task_done()
 
 
 async def _send(robot: Drivable, command: Command) -> None:
@@ -281,6 +307,12 @@ async def _send(robot: Drivable, command: Command) -> None:
         await robot.change_gait(command.gait)
     elif command.kind == "stop":
         await robot.stop()
+
+
+async def _watch(robot: Drivable) -> None:
+    """Raise the robot's failure when it fails (it stops itself; nobody else is waiting)."""
+    while True:
+        await robot.wait(seconds=3600.0)
 
 
 def _label(name: str) -> str:

@@ -2,20 +2,23 @@
 text, and the screen that shows it.
 
 :func:`render` is pure (a snapshot and a few lines of notes in, a rich ``Text`` out), so a test
-can render a made-up snapshot. :class:`Screen` puts it on a terminal, redrawn in place by rich's
-``Live`` refreshed from the caller's loop (``auto_refresh=False``: no refresh thread, no redraw
-racing the loop); on anything else (a pipe, a file) it prints each note as a line and the panel
-once, at the end, so a ``--script`` run's output reads as a log.
+can render a made-up snapshot. :class:`Screen` puts it on a terminal, redrawn in place: rich
+renders the lines on the caller's loop (about 2 ms), and a :class:`FrameWriter` thread writes
+them, so a terminal that stops reading costs frames, never the robot's loop (rich's own ``Live``
+writes from the caller and would block it). On anything else (a pipe, a file) it prints each
+note as a line and the panel once, at the end, so a ``--script`` run's output reads as a log.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
+import threading
 from collections import deque
 from collections.abc import Sequence
 
 from rich.console import Console
-from rich.live import Live
 from rich.text import Text
 
 from hexotica.node.telemetry import LegPhase, LegSnapshot, Pose, Snapshot, Twist
@@ -113,43 +116,121 @@ def render(snap: Snapshot, *, title: str, notes: Sequence[str] = ()) -> Text:
     return text
 
 
+class FrameWriter:
+    """Whole frames to a terminal's file descriptor, redrawn in place, from a thread of its own.
+
+    :meth:`submit` never blocks: it leaves the frame for the writer thread, replacing one not
+    yet started. A terminal that reads slowly (a slow link, a paused emulator) sees fewer
+    frames, each one whole; the caller (the robot's event loop) is never held up by a blocked
+    ``write``. Each frame goes back up over the previous one (as many lines as that frame had,
+    which the thread alone tracks), rewrites every line, clears what is left below, and leaves
+    the cursor at the end of its last line. The cursor is hidden while frames are written.
+    """
+
+    HIDE, SHOW = "\x1b[?25l", "\x1b[?25h"
+
+    def __init__(self, fd: int) -> None:
+        self.fd = fd
+        self.written = 0  # frames written whole
+        self._pending: list[str] | None = None
+        self._closed = False
+        self._height = 0  # lines of the last frame written
+        self._cond = threading.Condition()
+        self._thread = threading.Thread(target=self._run, name="drive screen", daemon=True)
+        self._thread.start()
+
+    def submit(self, lines: list[str]) -> None:
+        with self._cond:
+            self._pending = lines
+            self._cond.notify()
+
+    def close(self, last: list[str] | None, timeout: float = 5.0) -> None:
+        """Stop the thread (a frame under way is finished, one waiting is dropped), then write
+        ``last`` and a newline here, and show the cursor again."""
+        with self._cond:
+            self._closed = True
+            self._pending = None
+            self._cond.notify()
+        self._thread.join(timeout)
+        if last is not None:
+            self._write(self._compose(last))
+        self._write(("\r\n" if self._height else "") + self.SHOW)
+
+    def _run(self) -> None:
+        self._write(self.HIDE)
+        while True:
+            with self._cond:
+                while self._pending is None and not self._closed:
+                    self._cond.wait()
+                if self._closed:
+                    return
+                lines, self._pending = self._pending, None
+            assert lines is not None
+            if not self._write(self._compose(lines)):
+                return
+            self.written += 1
+
+    def _compose(self, lines: list[str]) -> str:
+        up = f"\r\x1b[{self._height - 1}A" if self._height > 1 else "\r"
+        self._height = len(lines)
+        return up + "\x1b[K\r\n".join(lines) + "\x1b[K\x1b[J"
+
+    def _write(self, text: str) -> bool:
+        data = text.encode("utf-8", "replace")
+        try:
+            while data:
+                data = data[os.write(self.fd, data):]
+        except OSError:  # the terminal went away: nothing more to show
+            return False
+        return True
+
+
 class Screen:
-    """Where the panel goes: redrawn in place on a terminal, a log of notes elsewhere."""
+    """Where the panel goes: redrawn in place on a terminal (:class:`FrameWriter`), a log of
+    notes elsewhere."""
 
     def __init__(self, console: Console, title: str) -> None:
         self.console = console
         self.title = title
         self.notes: deque[str] = deque(maxlen=NOTES)
         self.last: Snapshot | None = None
-        self._live: Live | None = None
+        self.frames: FrameWriter | None = None
+        self._fd: int | None = None
         if console.is_terminal:
-            self._live = Live(console=console, auto_refresh=False, transient=False,
-                              redirect_stdout=False, redirect_stderr=False)
+            with contextlib.suppress(AttributeError, OSError, ValueError):
+                self._fd = console.file.fileno()
 
     def __enter__(self) -> Screen:
-        if self._live is not None:
-            self._live.start()
+        if self._fd is not None:
+            self.console.file.flush()
+            self.frames = FrameWriter(self._fd)
         return self
 
     def __exit__(self, *exc: object) -> None:
-        if self._live is not None:
-            if self.last is not None:
-                self._live.update(self._panel(self.last), refresh=True)
-            self._live.stop()
+        if self.frames is not None:
+            self.frames.close(None if self.last is None else self.lines(self.last))
         elif self.last is not None:  # the notes are printed already
             self.console.print(render(self.last, title=self.title))
 
-    def _panel(self, snap: Snapshot) -> Text:
-        return render(snap, title=self.title, notes=self.notes)
+    def lines(self, snap: Snapshot) -> list[str]:
+        """The panel for ``snap`` as terminal lines (styles as escape sequences), cropped to
+        the terminal's width and to one line less than its height (a frame taller than the
+        screen could not go back up over itself)."""
+        text = render(snap, title=self.title, notes=self.notes)
+        width, height = self.console.size
+        with self.console.capture() as capture:
+            self.console.print(text, no_wrap=True, overflow="crop", crop=True, end="",
+                               width=width)
+        return capture.get().split("\n")[: max(1, height - 1)]
 
     def show(self, snap: Snapshot) -> None:
         """Redraw the panel for ``snap`` (on a terminal; elsewhere it is kept for the end)."""
         self.last = snap
-        if self._live is not None:
-            self._live.update(self._panel(snap), refresh=True)
+        if self.frames is not None:
+            self.frames.submit(self.lines(snap))
 
     def note(self, text: str) -> None:
         """Add a line under the panel (printed at once when not on a terminal)."""
         self.notes.append(text)
-        if self._live is None:
+        if self.frames is None:
             self.console.print(text, markup=False, highlight=False)

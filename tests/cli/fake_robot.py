@@ -61,6 +61,9 @@ class FakeRobot:
         self.command = Twist()
         self.walking = False
 
+    async def wait(self, *, seconds: float | None = None) -> None:
+        await asyncio.sleep(seconds or 0.0)
+
     def snapshot(self) -> Snapshot:
         self._advance()
         phase = LegPhase.STANCE if self.walking else LegPhase.IDLE

@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import fcntl
 import os
+import queue
 import re
-import select
 import struct
 import subprocess
 import termios
+import threading
 import time
 from collections.abc import Callable, Sequence
 from typing import TypeVar
@@ -45,18 +46,29 @@ class Terminal:
         self.stream = pyte.ByteStream(self.screen)
         self.eof = False
         self.output = b""
+        # read all the time, as a terminal does: a child whose writes block is not what we test
+        self._chunks: queue.Queue[bytes] = queue.Queue()
+        self._reader = threading.Thread(target=self._read, name="pty reader", daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        while True:
+            try:
+                data = os.read(self.fd, 65536)
+            except OSError:  # EIO: the child closed its side
+                data = b""
+            self._chunks.put(data)
+            if not data:
+                return
 
     def _pump(self, timeout: float) -> None:
         if self.eof:
             time.sleep(min(timeout, 0.05))
             return
-        ready, _, _ = select.select([self.fd], [], [], timeout)
-        if not ready:
-            return
         try:
-            data = os.read(self.fd, 65536)
-        except OSError:  # EIO: the child closed its side
-            data = b""
+            data = self._chunks.get(timeout=timeout)
+        except queue.Empty:
+            return
         if not data:
             self.eof = True
             return
@@ -100,4 +112,5 @@ class Terminal:
         if self.proc.poll() is None:
             self.proc.kill()
             self.proc.wait(30)
+        self._reader.join(30)  # it ends at EOF, once the child is gone
         os.close(self.fd)

@@ -101,7 +101,7 @@ def test_seconds_end_the_drive_before_the_script() -> None:
 
 
 def test_ctrl_c_as_a_key_interrupts() -> None:
-    outcome, robot, _ = _drive("up,ctrl-c,down")
+    outcome, robot, _ = _drive("up,wait 0.5,ctrl-c,down")
     assert outcome is Outcome.INTERRUPTED
     assert robot.calls == [("drive", STEP_V, 0.0, 0.0), ("closed",)]
 

@@ -17,7 +17,8 @@ ROOT = Path(__file__).resolve().parents[2]
 POSE = r"pose\s+x ([+-]\d+\.\d+) m\s+y ([+-]\d+\.\d+) m\s+heading\s+([+-]\d+\.\d+) deg"
 COMMAND = r"command\s+vx ([+-]\d+\.\d+) m/s\s+vy ([+-]\d+\.\d+) m/s\s+wz ([+-]\d+\.\d+) rad/s"
 
-DRIVE = [sys.executable, "-m", "tests.cli.drive_fake_main"]
+DRIVE = [sys.executable, "-c", "import sys; from hexotica.cli import main; sys.exit(main())",
+         "drive"]
 
 
 def _pose(text: str) -> tuple[float, float, float] | None:
@@ -42,12 +43,13 @@ def test_keys_change_the_command_and_move_the_robot_and_q_exits_0(term: Terminal
     start = term.wait_for("the pose", _pose)
     assert term.wait_for("the command", _command) == (0.0, 0.0, 0.0)
 
-    term.press("up")
-    term.wait_for("vx +0.010", lambda t: _command(t) if _command(t) == (0.01, 0.0, 0.0) else None)
+    for _ in range(3):  # 3 cm/s: a step in a few seconds
+        term.press("up")
+    term.wait_for("vx +0.030", lambda t: _command(t) if _command(t) == (0.03, 0.0, 0.0) else None)
     moved = term.wait_for("x growing", lambda t: p if (p := _pose(t)) and p[0] >= start[0] + 0.005
                           else None)
     term.press("a")
-    term.wait_for("wz +0.10", lambda t: _command(t) if _command(t) == (0.01, 0.0, 0.1) else None)
+    term.wait_for("wz +0.10", lambda t: _command(t) if _command(t) == (0.03, 0.0, 0.1) else None)
     term.wait_for("heading turning", lambda t: p if (p := _pose(t)) and p[2] >= moved[2] + 2.0
                   else None)
     term.press("space")
