@@ -2,8 +2,14 @@
 
 from __future__ import annotations
 
+import argparse
 import asyncio
-from collections.abc import Callable
+import contextlib
+import io
+import math
+import os
+import threading
+from collections.abc import AsyncIterator, Callable
 from typing import Any
 
 import pytest
@@ -12,8 +18,9 @@ from rich.console import Console
 from hexotica.cli import drive as drive_cli
 from hexotica.cli import main
 from hexotica.cli.drive import Outcome, Wait, parse_script
-from hexotica.cli.drive_panel import Screen, keys_help, render
+from hexotica.cli.drive_panel import FrameWriter, Screen, keys_help, render
 from hexotica.errors import HexoticaError
+from hexotica.node.robot import Robot, RobotFailed, simulated_robot
 from hexotica.node.teleop import KEYS, STEP_V, STEP_W
 from hexotica.runtime import run_virtual
 from tests.cli.fake_robot import LEGS, FakeRobot, fake_robot
@@ -193,3 +200,100 @@ def test_the_command_runs_a_script_in_real_time_and_exits_0(
     assert "stopped (q) after" in out
     assert "every leg braked" in out
     assert robots[0].calls[-1] == ("closed",)
+
+
+def _drive_real(script: str, *, seed: int = 0,
+                setup: Callable[[Robot], None] | None = None) -> tuple[Outcome, Screen]:
+    """The steering loop on the simulated robot, on virtual time."""
+    async def go() -> tuple[Outcome, Screen]:
+        async with simulated_robot(seed=seed) as robot:
+            if setup is not None:
+                setup(robot)
+            with Screen(Console(file=io.StringIO(), force_terminal=False), "test") as screen:
+                outcome = await drive_cli.drive(robot, screen, script=parse_script(script),
+                                                seconds=None)
+        return outcome, screen
+
+    return run_virtual(go())
+
+
+def test_keys_walk_the_simulated_robot_forward_then_turn_it_in_place() -> None:
+    _, screen = _drive_real("up,up,up,wait 4,space,a,a,wait 4,q")
+    end = screen.last
+    assert end is not None
+    assert end.sim is not None
+    assert end.steps >= 2
+    assert end.pose.x > 0.1  # forward, by odometry and by the simulated feet
+    assert end.sim.pose.x > 0.1
+    assert abs(end.pose.y) < 0.02
+    assert end.pose.heading > math.radians(8)  # then counter-clockwise, in place
+    assert end.sim.pose.heading > math.radians(8)
+    notes = list(screen.notes)
+    assert notes[-1].endswith("a: drive vx +0.000 m/s  vy +0.000 m/s  wz +0.20 rad/s")
+
+
+def test_a_command_the_robot_refuses_is_noted_and_the_drive_goes_on() -> None:
+    outcome, screen = _drive_real("up," + "-," * 11 + "wait 0.5,q")
+    assert outcome is Outcome.QUIT
+    assert "refused: " in screen.notes[-1]
+    assert "1 mm/s" in screen.notes[-1]
+
+
+def test_a_robot_failure_ends_the_drive_with_that_error() -> None:
+    def fail_soon(robot: Robot) -> None:
+        asyncio.get_running_loop().call_later(1.0, robot.fail, "a slave's node died")
+
+    with pytest.raises(RobotFailed, match="a slave's node died"):
+        _drive_real("up,wait 30,q", setup=fail_soon)
+
+
+def test_the_command_exits_1_with_one_line_when_the_robot_fails(
+        monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    real_open = drive_cli.open_robot
+
+    @contextlib.asynccontextmanager
+    async def failing(args: argparse.Namespace) -> AsyncIterator[Any]:
+        async with real_open(args) as robot:
+            asyncio.get_running_loop().call_later(0.5, robot.fail, "leg fault (test)")  # type: ignore[attr-defined]
+            yield robot
+
+    monkeypatch.setattr(drive_cli, "open_robot", failing)
+    assert main(["drive", "--script", "up,wait 60"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["hexotica: robot failed: leg fault (test)"]
+
+
+def test_a_terminal_that_stops_reading_costs_frames_never_the_caller() -> None:
+    r, w = os.pipe()
+    try:
+        frames = FrameWriter(w)
+        lines = ["x" * 1000] * 20  # 20 kB a frame: the pipe (64 kB) is full in a few
+        shown = threading.Thread(target=lambda: [frames.submit(lines) for _ in range(500)])
+        shown.start()
+        shown.join(30)
+        assert not shown.is_alive()  # 500 submissions returned though nothing reads
+        written_while_blocked = frames.written
+        assert written_while_blocked < 10
+        data = bytearray()
+
+        def drain() -> None:
+            while chunk := os.read(r, 1 << 16):
+                data.extend(chunk)
+
+        reader = threading.Thread(target=drain, daemon=True)
+        reader.start()
+        frames.close(["last"])
+        os.close(w)
+        w = -1
+        reader.join(30)
+        text = data.decode()
+        assert text.startswith(FrameWriter.HIDE)
+        assert text.endswith("last\x1b[K\x1b[J\r\n" + FrameWriter.SHOW)
+        # whole frames only: each one's 20 lines of 1000 x
+        body = text[len(FrameWriter.HIDE):-len("last\x1b[K\x1b[J\r\n" + FrameWriter.SHOW)]
+        assert body.count("x" * 1000) == 20 * frames.written
+        assert frames.written < 500
+    finally:
+        os.close(r)
+        if w >= 0:
+            os.close(w)
