@@ -131,16 +131,18 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="play keys instead of reading the keyboard, e.g. "
                         "'up,up,wait 2,a,wait 1,space,q' (key names as in the panel, space, "
                         "'wait S'); the drive ends when it has played")
+    parser.add_argument("--margin", type=real(0, 1), metavar="S",
+                        help="reply deadline allowance: USB/TCP latency on a line, the loop's "
+                        "own lateness in the simulation (default 0.020 either way)")
     line = parser.add_argument_group("with --port")
     line.add_argument("--baud", type=integer(1), metavar="B", help="default: the description's")
-    line.add_argument("--margin", type=real(0, 1), metavar="S",
-                      help="reply deadline allowance for USB/TCP latency, or for the loop's own "
-                      "lateness in the simulation (default 0.020 either way)")
     line.add_argument("--retries", type=integer(0), metavar="N",
                       help="retries before a slave is unreachable (default 3)")
     line.add_argument("--rs485", action="store_true", help="kernel RS-485 mode if supported")
     line.add_argument("--echo", action="store_true",
                       help="strip the local echo of a two-wire adapter")
+    line.add_argument("--keep-slaves", action="store_true",
+                      help="do not broadcast QUIT at the end (the legs are braked either way)")
 
 
 def _check(args: argparse.Namespace) -> list[Step] | None:
@@ -148,9 +150,9 @@ def _check(args: argparse.Namespace) -> list[Step] | None:
         for name in ("baud", "retries"):
             if getattr(args, name) is not None:
                 raise UsageError(f"--{name} is for a line: give --port too")
-        for name in ("rs485", "echo"):
+        for name in ("rs485", "echo", "keep_slaves"):
             if getattr(args, name):
-                raise UsageError(f"--{name} is for a line: give --port too")
+                raise UsageError(f"--{name.replace('_', '-')} is for a line: give --port too")
         _faults(args.faults)  # refused now, before anything starts
     else:
         for name in ("seed", "faults"):
@@ -178,7 +180,7 @@ def open_robot(args: argparse.Namespace) -> AbstractAsyncContextManager[Drivable
     if args.port is not None:
         return Robot.connect(
             args.port, desc, baud=args.baud, margin=args.margin, retries=args.retries,
-            echo=args.echo, rs485=args.rs485)
+            echo=args.echo, rs485=args.rs485, quit_on_close=not args.keep_slaves)
     # in real time the simulated replies are as late as the loop (a busy machine: several
     # ms), not the 2 ms of a simulation on virtual time
     margin = DEFAULT_MARGIN if args.margin is None else args.margin
@@ -226,10 +228,10 @@ async def _main(args: argparse.Namespace, script: list[Step] | None) -> Outcome:
     ended = {Outcome.QUIT: "q", Outcome.INTERRUPTED: "Ctrl-C", Outcome.TIME: "--seconds",
              Outcome.SCRIPT_DONE: "end of --script"}[outcome]
     console.print(f"stopped ({ended}) after {last.t:.2f} s, every leg braked; odometry "
-                  f"{pose_text(last.pose)}", markup=False, highlight=False)
+                  f"{pose_text(last.pose)}", markup=False, highlight=False, soft_wrap=True)
     if last.sim is not None:
         console.print(f"simulated feet {pose_text(last.sim.pose)}", markup=False,
-                      highlight=False)
+                      highlight=False, soft_wrap=True)
     return outcome
 
 

@@ -210,7 +210,7 @@ class Screen:
         if self.frames is not None:
             self.frames.close(None if self.last is None else self.lines(self.last))
         elif self.last is not None:  # the notes are printed already
-            self.console.print(render(self.last, title=self.title))
+            self.console.print(render(self.last, title=self.title), soft_wrap=True)
 
     def lines(self, snap: Snapshot) -> list[str]:
         """The panel for ``snap`` as terminal lines (styles as escape sequences), cropped to
@@ -233,4 +233,4 @@ class Screen:
         """Add a line under the panel (printed at once when not on a terminal)."""
         self.notes.append(text)
         if self.frames is None:
-            self.console.print(text, markup=False, highlight=False)
+            self.console.print(text, markup=False, highlight=False, soft_wrap=True)

@@ -180,6 +180,8 @@ def test_stdin_not_a_terminal_is_a_usage_error(capsys: pytest.CaptureFixture[str
     (["--script", "q", "--seed", "3", "--port", "socket://x:1"], "--seed is for"),
     (["--script", "q", "--baud", "9600"], "--baud is for a line"),
     (["--script", "q", "--echo"], "--echo is for a line"),
+    (["--script", "q", "--keep-slaves"], "--keep-slaves is for a line"),
+    (["--script", "q", "--margin", "-1"], "--margin"),
     (["--script", "q", "--seconds", "0"], "--seconds"),
     (["--script", "q", "--seconds", "nan"], "--seconds"),
     (["--script", "q", "--faults", "nonsense=1"], "--faults"),
@@ -297,3 +299,20 @@ def test_a_terminal_that_stops_reading_costs_frames_never_the_caller() -> None:
         os.close(r)
         if w >= 0:
             os.close(w)
+
+
+@pytest.mark.parametrize(("flag", "quits"), [([], True), (["--keep-slaves"], False)])
+def test_on_a_line_the_slaves_are_told_to_quit_unless_kept(
+        flag: list[str], quits: bool, monkeypatch: pytest.MonkeyPatch) -> None:
+    seen: dict[str, Any] = {}
+
+    def connect(port: str, robot: Any, **kw: Any) -> None:
+        seen.update(kw, port=port)
+
+    monkeypatch.setattr(Robot, "connect", connect)
+    parser = argparse.ArgumentParser()
+    drive_cli.configure(parser)
+    drive_cli.open_robot(parser.parse_args(["--port", "socket://h:1", "--retries", "5", *flag]))
+    assert seen["port"] == "socket://h:1"
+    assert seen["retries"] == 5
+    assert seen["quit_on_close"] is quits
