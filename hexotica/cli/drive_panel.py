@@ -3,18 +3,19 @@ text, and the screen that shows it.
 
 :func:`render` is pure (a snapshot and a few lines of notes in, a rich ``Text`` out), so a test
 can render a made-up snapshot. :class:`Screen` puts it on a terminal, redrawn in place: rich
-renders the lines on the caller's loop (about 2 ms), and a :class:`FrameWriter` thread writes
-them, so a terminal that stops reading costs frames, never the robot's loop (rich's own ``Live``
-writes from the caller and would block it). On anything else (a pipe, a file) it prints each
-note as a line and the panel once, at the end, so a ``--script`` run's output reads as a log.
+renders the lines, and a :class:`FrameWriter` writes them from the loop through a non-blocking
+descriptor of its own, so a terminal that stops reading costs frames, never the robot's loop
+(rich's own ``Live`` writes to stdout, blocking, and would stall every task on it). On anything
+else (a pipe, a file) it prints each note as a line and the panel once, at the end, so a
+``--script`` run's output reads as a log.
 """
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import math
 import os
-import threading
 from collections import deque
 from collections.abc import Sequence
 
@@ -100,8 +101,9 @@ def render(snap: Snapshot, *, title: str, notes: Sequence[str] = ()) -> Text:
         _row(text, "sim", pose_text(snap.sim.pose) + "  (simulated feet)")
     walking = Text("walking", "green") if snap.walking else Text("standing", "dim")
     _row(text, "command", Text.assemble(twist_text(snap.command), "  ", walking))
+    late = "" if snap.lateness_p99_ms is None else f"  late p99 {snap.lateness_p99_ms:.1f} ms"
     _row(text, "gait", f"{snap.gait}  stance speed {snap.speed:.0f} mm/s  "
-                       f"steps {snap.steps}  cycles {snap.cycles}")
+                       f"steps {snap.steps}  cycles {snap.cycles}{late}")
     bus = snap.bus
     rtt = ("-" if bus.rtt_p50_ms is None or bus.rtt_p99_ms is None
            else f"{bus.rtt_p50_ms:.2f}/{bus.rtt_p99_ms:.2f} ms")
@@ -117,14 +119,17 @@ def render(snap: Snapshot, *, title: str, notes: Sequence[str] = ()) -> Text:
 
 
 class FrameWriter:
-    """Whole frames to a terminal's file descriptor, redrawn in place, from a thread of its own.
+    """Whole frames to a terminal, redrawn in place, written from the event loop without ever
+    blocking it.
 
-    :meth:`submit` never blocks: it leaves the frame for the writer thread, replacing one not
-    yet started. A terminal that reads slowly (a slow link, a paused emulator) sees fewer
-    frames, each one whole; the caller (the robot's event loop) is never held up by a blocked
-    ``write``. Each frame goes back up over the previous one (as many lines as that frame had,
-    which the thread alone tracks), rewrites every line, clears what is left below, and leaves
-    the cursor at the end of its last line. The cursor is hidden while frames are written.
+    ``fd`` must be non-blocking (:func:`open_terminal` opens the terminal anew for that, so
+    stdin, stdout and stderr keep their own mode). :meth:`submit` writes what the terminal
+    takes now; the rest of the frame goes out when the fd is writable again (``add_writer``),
+    and a frame submitted meanwhile waits, replacing any that waited before it. A terminal that
+    reads slowly (a slow link, a paused emulator) sees fewer frames, each one whole; the loop
+    never waits for it. Each frame goes back up over the previous one (as many lines as that
+    one had), rewrites every line, clears what is left below, and leaves the cursor at the end
+    of its last line. The cursor is hidden from the first frame to :meth:`close`.
     """
 
     HIDE, SHOW = "\x1b[?25l", "\x1b[?25h"
@@ -132,57 +137,82 @@ class FrameWriter:
     def __init__(self, fd: int) -> None:
         self.fd = fd
         self.written = 0  # frames written whole
-        self._pending: list[str] | None = None
-        self._closed = False
-        self._height = 0  # lines of the last frame written
-        self._cond = threading.Condition()
-        self._thread = threading.Thread(target=self._run, name="drive screen", daemon=True)
-        self._thread.start()
+        self._loop = asyncio.get_running_loop()
+        self._out = b""  # the rest of the frame being written
+        self._pending: list[str] | None = None  # the newest frame not yet started
+        self._height = 0  # lines of the last frame started
+        self._watching = False
+        self._dead = False
+        self._hidden = False  # the cursor, by the first frame
 
     def submit(self, lines: list[str]) -> None:
-        with self._cond:
+        if self._out:
             self._pending = lines
-            self._cond.notify()
+        else:
+            self._queue(self._compose(lines))
 
-    def close(self, last: list[str] | None, timeout: float = 5.0) -> None:
-        """Stop the thread (a frame under way is finished, one waiting is dropped), then write
-        ``last`` and a newline here, and show the cursor again."""
-        with self._cond:
-            self._closed = True
-            self._pending = None
-            self._cond.notify()
-        self._thread.join(timeout)
-        if last is not None:
-            self._write(self._compose(last))
-        self._write(("\r\n" if self._height else "") + self.SHOW)
-
-    def _run(self) -> None:
-        self._write(self.HIDE)
-        while True:
-            with self._cond:
-                while self._pending is None and not self._closed:
-                    self._cond.wait()
-                if self._closed:
-                    return
-                lines, self._pending = self._pending, None
-            assert lines is not None
-            if not self._write(self._compose(lines)):
-                return
-            self.written += 1
+    def close(self, last: list[str] | None) -> None:
+        """Finish the frame under way, drop one waiting, write ``last`` and a newline, show
+        the cursor again: in blocking mode, this once."""
+        self._unwatch()
+        if self._dead:
+            return
+        tail = self._out + (b"" if last is None else self._compose(last).encode())
+        tail += (("\r\n" + self.SHOW) if self._hidden else "").encode()
+        os.set_blocking(self.fd, True)
+        with contextlib.suppress(OSError):
+            while tail:
+                tail = tail[os.write(self.fd, tail):]
+        self._out, self._pending = b"", None
 
     def _compose(self, lines: list[str]) -> str:
         up = f"\r\x1b[{self._height - 1}A" if self._height > 1 else "\r"
+        if not self._hidden:
+            up, self._hidden = self.HIDE + up, True
         self._height = len(lines)
         return up + "\x1b[K\r\n".join(lines) + "\x1b[K\x1b[J"
 
-    def _write(self, text: str) -> bool:
-        data = text.encode("utf-8", "replace")
-        try:
-            while data:
-                data = data[os.write(self.fd, data):]
-        except OSError:  # the terminal went away: nothing more to show
-            return False
-        return True
+    def _queue(self, text: str) -> None:
+        self._out = text.encode("utf-8", "replace")
+        self._flush()
+
+    def _flush(self) -> None:
+        while self._out and not self._dead:
+            try:
+                n = os.write(self.fd, self._out)
+            except BlockingIOError:
+                self._watch()
+                return
+            except OSError:  # the terminal went away: nothing more to show
+                self._dead = True
+                self._out, self._pending = b"", None
+                break
+            self._out = self._out[n:]
+            if not self._out:
+                self.written += 1
+                if self._pending is not None:
+                    lines, self._pending = self._pending, None
+                    self._out = self._compose(lines).encode("utf-8", "replace")
+        self._unwatch()
+
+    def _watch(self) -> None:
+        if not self._watching:
+            self._loop.add_writer(self.fd, self._flush)
+            self._watching = True
+
+    def _unwatch(self) -> None:
+        if self._watching:
+            self._loop.remove_writer(self.fd)
+            self._watching = False
+
+
+def open_terminal(fd: int) -> int | None:
+    """A new, non-blocking write descriptor on the terminal that ``fd`` is (its own open file,
+    so ``fd``'s blocking mode is left alone), or None where that cannot be done."""
+    try:
+        return os.open(os.ttyname(fd), os.O_WRONLY | os.O_NOCTTY | os.O_NONBLOCK)
+    except (OSError, AttributeError):  # not a terminal, or no ttyname (Windows)
+        return None
 
 
 class Screen:
@@ -198,9 +228,10 @@ class Screen:
         self._fd: int | None = None
         if console.is_terminal:
             with contextlib.suppress(AttributeError, OSError, ValueError):
-                self._fd = console.file.fileno()
+                self._fd = open_terminal(console.file.fileno())
 
     def __enter__(self) -> Screen:
+        """Start redrawing (on a terminal: call in the running loop)."""
         if self._fd is not None:
             self.console.file.flush()
             self.frames = FrameWriter(self._fd)
@@ -208,7 +239,11 @@ class Screen:
 
     def __exit__(self, *exc: object) -> None:
         if self.frames is not None:
-            self.frames.close(None if self.last is None else self.lines(self.last))
+            try:
+                self.frames.close(None if self.last is None else self.lines(self.last))
+            finally:
+                os.close(self.frames.fd)
+                self.frames = None
         elif self.last is not None:  # the notes are printed already
             self.console.print(render(self.last, title=self.title), soft_wrap=True)
 

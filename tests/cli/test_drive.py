@@ -8,7 +8,6 @@ import contextlib
 import io
 import math
 import os
-import threading
 from collections.abc import AsyncIterator, Callable
 from typing import Any
 
@@ -265,40 +264,50 @@ def test_the_command_exits_1_with_one_line_when_the_robot_fails(
     assert err == ["hexotica: robot failed: leg fault (test)"]
 
 
-def test_a_terminal_that_stops_reading_costs_frames_never_the_caller() -> None:
+def test_a_terminal_that_stops_reading_costs_frames_never_the_loop() -> None:
     r, w = os.pipe()
-    try:
+    os.set_blocking(w, False)
+    lines = ["x" * 1000] * 20  # 20 kB a frame: the pipe (64 kB) is full after a few
+    tail = "last\x1b[K\x1b[J\r\n" + FrameWriter.SHOW
+    data = bytearray()
+
+    async def go() -> FrameWriter:
         frames = FrameWriter(w)
-        lines = ["x" * 1000] * 20  # 20 kB a frame: the pipe (64 kB) is full in a few
-        shown = threading.Thread(target=lambda: [frames.submit(lines) for _ in range(500)])
-        shown.start()
-        shown.join(30)
-        assert not shown.is_alive()  # 500 submissions returned though nothing reads
-        written_while_blocked = frames.written
-        assert written_while_blocked < 10
-        data = bytearray()
+        for _ in range(500):  # returns at once though nothing reads
+            frames.submit(lines)
+        assert 1 <= frames.written < 10
+        loop = asyncio.get_running_loop()
+        drained = asyncio.Event()
 
-        def drain() -> None:
-            while chunk := os.read(r, 1 << 16):
-                data.extend(chunk)
+        def readable() -> None:  # now the terminal reads again
+            data.extend(os.read(r, 1 << 16))
+            if data.endswith(tail.encode()):
+                drained.set()
 
-        reader = threading.Thread(target=drain, daemon=True)
-        reader.start()
+        loop.add_reader(r, readable)
+        await asyncio.sleep(0.2)
+        frames.submit(lines[:5])  # the newest frame, after a backlog
+        await asyncio.sleep(0.2)
         frames.close(["last"])
-        os.close(w)
-        w = -1
-        reader.join(30)
-        text = data.decode()
-        assert text.startswith(FrameWriter.HIDE)
-        assert text.endswith("last\x1b[K\x1b[J\r\n" + FrameWriter.SHOW)
-        # whole frames only: each one's 20 lines of 1000 x
-        body = text[len(FrameWriter.HIDE):-len("last\x1b[K\x1b[J\r\n" + FrameWriter.SHOW)]
-        assert body.count("x" * 1000) == 20 * frames.written
-        assert frames.written < 500
+        await asyncio.wait_for(drained.wait(), 30)
+        loop.remove_reader(r)
+        return frames
+
+    try:
+        frames = asyncio.run(go())
     finally:
         os.close(r)
-        if w >= 0:
-            os.close(w)
+        os.close(w)
+    text = data.decode()
+    assert text.startswith(FrameWriter.HIDE)
+    assert text.endswith(tail)
+    assert text.count(FrameWriter.HIDE) == 1
+    # whole frames only: 20 lines of 1000 x each, then the short one, then "last"
+    body = text[:-len(tail)]
+    assert body.count("x" * 1000) == 20 * (frames.written - 1) + 5
+    assert body.endswith(("x" * 1000 + "\x1b[K\r\n") * 4 + "x" * 1000 + "\x1b[K\x1b[J"
+                         "\r\x1b[4A")
+    assert frames.written < 500
 
 
 @pytest.mark.parametrize(("flag", "quits"), [([], True), (["--keep-slaves"], False)])
