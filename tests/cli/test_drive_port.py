@@ -7,15 +7,15 @@ from __future__ import annotations
 import re
 import subprocess
 import sys
+from typing import Any
 
 from tests.cli.procs import end, readline
 
 TIMEOUT = 60.0
 
 
-def hexotica(*args: str, **kw: object) -> subprocess.Popen[str]:
-    return subprocess.Popen([sys.executable, "-m", "hexotica", *args], text=True,
-                            **kw)  # type: ignore[call-overload]
+def hexotica(*args: str, **kw: Any) -> subprocess.Popen[str]:
+    return subprocess.Popen([sys.executable, "-m", "hexotica", *args], text=True, **kw)
 
 
 def test_drive_steers_slave_processes_then_quits_them() -> None:
