@@ -88,14 +88,18 @@ def _legs(text: Text, legs: Sequence[LegSnapshot]) -> None:
         text.append("\n")
 
 
-def render(snap: Snapshot, *, title: str, notes: Sequence[str] = ()) -> Text:
-    """The panel for ``snap``: a header, the body's state, the legs, the bus, the keys.
+def render(snap: Snapshot, *, title: str, notes: Sequence[str] = (),
+           info: Sequence[str] = ()) -> Text:
+    """The panel for ``snap``: a header (and the ``info`` lines: where the live view is, what
+    is recorded), the body's state, the legs, the bus, the keys, then the ``notes``.
 
     Plain lines of fixed columns in one :class:`~rich.text.Text`, not rich tables: a table's
     layout costs milliseconds per redraw on the robot's own loop, a Text a fraction of one."""
     text = Text(no_wrap=True, overflow="ellipsis")
     text.append(title, "bold")
     text.append(f"   run time {snap.t:7.2f} s\n")
+    for line in info:
+        text.append(line + "\n", "dim")
     _row(text, "pose", pose_text(snap.pose) + "  (odometry)")
     if snap.sim is not None:
         _row(text, "sim", pose_text(snap.sim.pose) + "  (simulated feet)")
@@ -223,6 +227,8 @@ class Screen:
         self.console = console
         self.title = title
         self.notes: deque[str] = deque(maxlen=NOTES)
+        #: lines kept under the title (the live view's address, the recording's file)
+        self.info: list[str] = []
         self.last: Snapshot | None = None
         self.frames: FrameWriter | None = None
         self._fd: int | None = None
@@ -245,13 +251,14 @@ class Screen:
                 os.close(self.frames.fd)
                 self.frames = None
         elif self.last is not None:  # the notes are printed already
-            self.console.print(render(self.last, title=self.title), soft_wrap=True)
+            self.console.print(render(self.last, title=self.title, info=self.info),
+                               soft_wrap=True)
 
     def lines(self, snap: Snapshot) -> list[str]:
         """The panel for ``snap`` as terminal lines (styles as escape sequences), cropped to
         the terminal's width and to one line less than its height (a frame taller than the
         screen could not go back up over itself)."""
-        text = render(snap, title=self.title, notes=self.notes)
+        text = render(snap, title=self.title, notes=self.notes, info=self.info)
         width, height = self.console.size
         with self.console.capture() as capture:
             self.console.print(text, no_wrap=True, overflow="crop", crop=True, end="",

@@ -141,10 +141,12 @@ def test_panel_shows_pose_command_gait_legs_bus_and_every_key() -> None:
         return robot.snapshot()
 
     console = Console(width=100, record=True, file=open("/dev/null", "w"))  # noqa: SIM115
-    console.print(render(run_virtual(snap()), title="hexotica drive (x)", notes=["a note"]))
+    console.print(render(run_virtual(snap()), title="hexotica drive (x)", notes=["a note"],
+                         info=["recording run.mcap"]))
     console.file.close()
     text = console.export_text()
     assert "run time    1.00 s" in text
+    assert text.splitlines()[1] == "recording run.mcap"
     assert "x +0.0" in text
     assert "heading  +17.2 deg" in text
     assert "vx +0.020 m/s  vy -0.010 m/s  wz +0.30 rad/s  walking" in text
