@@ -60,3 +60,12 @@ class SimBackend:
 
     def motor_brake(self, cs: int, device: int, on: bool) -> None:
         self.joint_at_motor(cs, device).set_brake(on)
+
+    def adc_joint(self, cs: int, device: int) -> SimJoint | None:
+        """The joint whose pot ADC (cs, device) reads, or None if none is wired there."""
+        return self._adcs.get((cs, device))
+
+    def motor_joint(self, cs: int, device: int) -> SimJoint | None:
+        """The joint motor (cs, device) drives, or None if none is wired there. The caller
+        guarantees words 0..255 (:class:`~hexotica.devices.Motor` clamps them)."""
+        return self._motors.get((cs, device))
