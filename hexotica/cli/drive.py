@@ -43,11 +43,13 @@ from typing import TYPE_CHECKING, Protocol
 
 from hexotica.cli import UsageError
 from hexotica.cli.options import integer, real
+from hexotica.cli.recording import add_record_option, check_record, recording
 from hexotica.node.teleop import KEYS, Action, Command, Teleop
 
 if TYPE_CHECKING:
     from hexotica.cli.drive_panel import Screen
     from hexotica.devices import BusFaults
+    from hexotica.node.robot import Robot
     from hexotica.node.telemetry import Snapshot, Twist
 
 HELP = "drive the robot from the keyboard: arrows, a/d turn, 1/2/3 gait, space stops, q quits"
@@ -134,6 +136,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--margin", type=real(0, 1), metavar="S",
                         help="reply deadline allowance: USB/TCP latency on a line, the loop's "
                         "own lateness in the simulation (default 0.020 either way)")
+    add_record_option(parser)
     line = parser.add_argument_group("with --port")
     line.add_argument("--baud", type=integer(1), metavar="B", help="default: the description's")
     line.add_argument("--retries", type=integer(0), metavar="N",
@@ -158,6 +161,7 @@ def _check(args: argparse.Namespace) -> list[Step] | None:
         for name in ("seed", "faults"):
             if getattr(args, name) is not None:
                 raise UsageError(f"--{name} is for the simulation, not with --port")
+    check_record(args)
     script = None
     if args.script is not None:
         try:
@@ -170,7 +174,7 @@ def _check(args: argparse.Namespace) -> list[Step] | None:
     return script
 
 
-def open_robot(args: argparse.Namespace) -> AbstractAsyncContextManager[Drivable]:
+def open_robot(args: argparse.Namespace) -> AbstractAsyncContextManager[Robot]:
     """The robot the options name: simulated (default) or on ``--port``."""
     from hexotica.control import description
     from hexotica.node.bus_master import DEFAULT_MARGIN
@@ -221,7 +225,9 @@ async def _main(args: argparse.Namespace, script: list[Step] | None) -> Outcome:
     console = Console()
     robot_cm = open_robot(args)
     with Screen(console, _title(args)) as screen:
-        async with robot_cm as robot:
+        async with robot_cm as robot, recording(robot, args.record):
+            if args.record is not None:
+                screen.info.append(f"recording {args.record}")
             outcome = await drive(robot, screen, script=script, seconds=args.seconds)
     last = screen.last
     assert last is not None  # drive() shows the robot as it ended

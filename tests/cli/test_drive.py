@@ -9,6 +9,7 @@ import io
 import math
 import os
 from collections.abc import AsyncIterator, Callable
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -257,7 +258,7 @@ def test_the_command_exits_1_with_one_line_when_the_robot_fails(
     @contextlib.asynccontextmanager
     async def failing(args: argparse.Namespace) -> AsyncIterator[Any]:
         async with real_open(args) as robot:
-            asyncio.get_running_loop().call_later(0.5, robot.fail, "leg fault (test)")  # type: ignore[attr-defined]
+            asyncio.get_running_loop().call_later(0.5, robot.fail, "leg fault (test)")
             yield robot
 
     monkeypatch.setattr(drive_cli, "open_robot", failing)
@@ -327,3 +328,24 @@ def test_on_a_line_the_slaves_are_told_to_quit_unless_kept(
     assert seen["port"] == "socket://h:1"
     assert seen["retries"] == 5
     assert seen["quit_on_close"] is quits
+
+
+def test_record_writes_the_drive_as_mcap(tmp_path: Path,
+                                         capsys: pytest.CaptureFixture[str]) -> None:
+    from hexotica.record import read_recording
+
+    path = tmp_path / "drive.mcap"
+    assert main(["drive", "--script", "up,up,up,wait 1.5,a,wait 0.5,q", "--record",
+                 str(path)]) == 0
+    out = capsys.readouterr().out
+    assert f"recording {path}" in out
+    rec = read_recording(path)
+    assert len(rec.snapshots) > 20  # 50 a second
+    commands = {(s.command.vx, s.command.wz) for s in rec.snapshots}
+    assert {(0.03, 0.0), (0.03, 0.1)} <= commands  # the keys, as the robot took them
+    assert len(rec.transactions) > 10
+
+
+def test_record_to_a_directory_is_a_usage_error(tmp_path: Path,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    assert "--record" in _usage(["drive", "--script", "q", "--record", str(tmp_path)], capsys)
