@@ -32,6 +32,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "walk": ("hexotica.cli.walk", "walk the simulated robot: bus, slaves, master and gait"),
     "drive": ("hexotica.cli.drive", "drive the robot from the keyboard, a status panel in place"),
     "urdf": ("hexotica.cli.urdf", "write the URDF of the robot description (for RViz, Foxglove)"),
+    "replay": ("hexotica.cli.replay", "replay a recording in the live view: play, pause, seek"),
 }
 
 #: ``hexotica bench NAME`` -> (module, one-line help).
@@ -43,6 +44,7 @@ BENCHES: dict[str, tuple[str, str]] = {
     "record": ("hexotica.bench.record", "cost of --record on a simulated walk; file size, topics"),
     "jitter": ("hexotica.bench.jitter", "fixed-rate timer lateness vs asyncio, uvloop, cyclictest"),
     "walk": ("hexotica.bench.walk", "whole-robot walk speed, pure and compiled, bit-identical"),
+    "view": ("hexotica.bench.view", "live view: CPU per simulated second with and without a page"),
 }
 
 

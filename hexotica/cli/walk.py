@@ -20,17 +20,21 @@ import importlib.util
 import json
 import math
 import sys
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from hexotica.cli import UsageError
 from hexotica.cli.options import check_output, check_plot, write_output
 from hexotica.cli.recording import add_record_option, check_record, recording
+from hexotica.cli.viewing import add_view_option, check_view, viewing
 
 if TYPE_CHECKING:
     from rich.progress import Progress, TaskID
 
     from hexotica.control.description import RobotDescription
+    from hexotica.node.robot import Robot
     from hexotica.node.simulation import RobotSim, WalkConfig, WalkResult
 
 HELP = "walk the simulated robot: bus, slaves, master and a gait in one process"
@@ -74,6 +78,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="the picture to write (default: walk.png)")
     parser.add_argument("--json", type=Path, metavar="FILE", help="write the summary as JSON")
     add_record_option(parser)
+    add_view_option(parser)
 
 
 def _config(args: argparse.Namespace) -> WalkConfig:
@@ -114,6 +119,10 @@ def _config(args: argparse.Namespace) -> WalkConfig:
     check_plot(args.plot, "--plot")
     check_output(args.json, "--json")
     check_record(args)
+    check_view(args)
+    if args.view is not None and not args.realtime:
+        raise UsageError("--view needs --realtime (on virtual time the walk is over before a "
+                         "page has loaded)")
     return WalkConfig(gait=args.gait, seconds=args.seconds, alpha=args.alpha, speed=args.speed,
                       seed=args.seed, faults=faults, turn=args.turn,
                       joint_faults=tuple(joint_faults))
@@ -124,7 +133,7 @@ def run(args: argparse.Namespace) -> int:
     from hexotica.control import description
 
     desc = description.load(args.robot)
-    result = _walk(desc, cfg, realtime=args.realtime, record=args.record)
+    result = _walk(desc, cfg, realtime=args.realtime, record=args.record, view=args.view)
     from rich.console import Console
 
     console = Console()
@@ -169,8 +178,16 @@ def verdict(result: WalkResult) -> str | None:
     return None
 
 
+@asynccontextmanager
+async def _around(robot: Robot, record: Path | None,
+                  view: tuple[str, int] | None) -> AsyncIterator[None]:
+    """What runs beside the walk: the recording and the live view (each only if asked for)."""
+    async with recording(robot, record), viewing(robot, view):
+        yield
+
+
 def _walk(desc: RobotDescription, cfg: WalkConfig, *, realtime: bool,
-          record: Path | None = None) -> WalkResult:
+          record: Path | None = None, view: tuple[str, int] | None = None) -> WalkResult:
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -192,7 +209,7 @@ def _walk(desc: RobotDescription, cfg: WalkConfig, *, realtime: bool,
     with progress:
         task = progress.add_task(f"walk {cfg.gait}", total=cfg.seconds, info="starting")
         main = sim.run(lambda s: _tick(s, progress, task),
-                       around=lambda robot: recording(robot, record))
+                       around=lambda robot: _around(robot, record, view))
         return run_precise(main) if realtime else run_virtual(main)
 
 
