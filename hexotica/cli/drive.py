@@ -44,6 +44,7 @@ from typing import TYPE_CHECKING, Protocol
 from hexotica.cli import UsageError
 from hexotica.cli.options import integer, real
 from hexotica.cli.recording import add_record_option, check_record, recording
+from hexotica.cli.viewing import add_view_option, check_view, viewing
 from hexotica.node.teleop import KEYS, Action, Command, Teleop
 
 if TYPE_CHECKING:
@@ -137,6 +138,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="reply deadline allowance: USB/TCP latency on a line, the loop's "
                         "own lateness in the simulation (default 0.020 either way)")
     add_record_option(parser)
+    add_view_option(parser)
     line = parser.add_argument_group("with --port")
     line.add_argument("--baud", type=integer(1), metavar="B", help="default: the description's")
     line.add_argument("--retries", type=integer(0), metavar="N",
@@ -162,6 +164,7 @@ def _check(args: argparse.Namespace) -> list[Step] | None:
             if getattr(args, name) is not None:
                 raise UsageError(f"--{name} is for the simulation, not with --port")
     check_record(args)
+    check_view(args)
     script = None
     if args.script is not None:
         try:
@@ -177,7 +180,6 @@ def _check(args: argparse.Namespace) -> list[Step] | None:
 def open_robot(args: argparse.Namespace) -> AbstractAsyncContextManager[Robot]:
     """The robot the options name: simulated (default) or on ``--port``."""
     from hexotica.control import description
-    from hexotica.node.bus_master import DEFAULT_MARGIN
     from hexotica.node.robot import Robot, simulated_robot
 
     desc = description.load(args.robot)
@@ -185,11 +187,10 @@ def open_robot(args: argparse.Namespace) -> AbstractAsyncContextManager[Robot]:
         return Robot.connect(
             args.port, desc, baud=args.baud, margin=args.margin, retries=args.retries,
             echo=args.echo, rs485=args.rs485, quit_on_close=not args.keep_slaves)
-    # in real time the simulated replies are as late as the loop (a busy machine: several
-    # ms), not the 2 ms of a simulation on virtual time
-    margin = DEFAULT_MARGIN if args.margin is None else args.margin
+    # margin None: the simulated robot's own for the real clock (20 ms, not the 2 ms of
+    # virtual time: the replies are as late as the loop, several ms on a busy machine)
     return simulated_robot(seed=args.seed or 0, robot=desc, faults=_faults(args.faults),
-                           margin=margin)
+                           margin=args.margin)
 
 
 def _faults(spec: str | None) -> BusFaults:
@@ -225,9 +226,12 @@ async def _main(args: argparse.Namespace, script: list[Step] | None) -> Outcome:
     console = Console()
     robot_cm = open_robot(args)
     with Screen(console, _title(args)) as screen:
-        async with robot_cm as robot, recording(robot, args.record):
+        async with (robot_cm as robot, recording(robot, args.record),
+                    viewing(robot, args.view) as view):
             if args.record is not None:
                 screen.info.append(f"recording {args.record}")
+            if view is not None:  # its keys steer the same robot (from its own command)
+                screen.info.append(f"live view at {view.url}")
             outcome = await drive(robot, screen, script=script, seconds=args.seconds)
     last = screen.last
     assert last is not None  # drive() shows the robot as it ended
@@ -266,9 +270,11 @@ async def drive(
                 outcome = await _steer(keys, todo, seconds)
             for task in helpers:  # they end with the drive
                 task.cancel()
-            screen.show(robot.snapshot())
     except BaseExceptionGroup as group:  # one failure, as itself: the CLI prints one line
         raise group.exceptions[0] from None
+    finally:  # the panel shows the robot as the drive ended, however it ended
+        with contextlib.suppress(Exception):
+            screen.show(robot.snapshot())
     return outcome
 
 
