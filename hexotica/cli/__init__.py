@@ -31,6 +31,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "master": ("hexotica.cli.master", "walk the robot: drive slaves in other processes"),
     "walk": ("hexotica.cli.walk", "walk the simulated robot: bus, slaves, master and gait"),
     "soak": ("hexotica.cli.soak", "fault campaigns: N simulated walks per fault setting"),
+    "drive": ("hexotica.cli.drive", "drive the robot from the keyboard, a status panel in place"),
     "urdf": ("hexotica.cli.urdf", "write the URDF of the robot description (for RViz, Foxglove)"),
     "replay": ("hexotica.cli.replay", "replay a recording in the live view: play, pause, seek"),
 }
