@@ -368,7 +368,7 @@ class Leg:
         for j in range(3):
             u = jv[j] + kp * (ja[j] + jv[j] * since - act[j]) + kd * (jv[j] - vel[j])
             cmd[j] = u
-            if motors[j].set_speed(u).limited:
+            if motors[j].drive(u):
                 self.errors.notify(ErrorCode.MTR_SPD_LTD, self.number, j)
 
     def _monitor(self) -> None:

@@ -80,26 +80,33 @@ class Motor:
 
         The word goes out before the brake is released, so the driver never runs on a stale word.
         """
-        # word_for, inline (this runs at 1 kHz per joint)
+        self.drive(speed)
+        return self.last
+
+    def drive(self, speed: float) -> bool:
+        """:meth:`set_speed` for the PD tick (1 kHz per joint): the same write, the same
+        :attr:`last`; returns only whether the speed was clamped (``limited``)."""
+        # word_for, inline, the word kept as a plain int
         raw = self.k * speed + self.offset
         if raw > WORD_MAX:
-            cmd = self._high
+            cmd, word, limited = self._high, WORD_MAX, True
         elif raw < 0:
-            cmd = self._low
+            cmd, word, limited = self._low, 0, True
         elif raw != raw:  # NaN
-            cmd = self._nan
+            cmd, word, limited = self._nan, self.offset, True
         else:
-            cmd = self._commands[round(raw)]
+            word = round(raw)
+            cmd, limited = self._commands[word], False
         joint = self._joint
         if joint is not None:
-            joint.command(cmd.word)
+            joint.command(word)
         else:
-            self.backend.motor_write(self.cs, self.device, cmd.word)
+            self.backend.motor_write(self.cs, self.device, word)
         if self.braked:
             self.backend.motor_brake(self.cs, self.device, False)
             self.braked = False
         self.last = cmd
-        return cmd
+        return limited
 
     def stop(self) -> None:
         """Set the brake line and command zero speed (seed ``motor_stop``).

@@ -148,7 +148,10 @@ class SimJoint:
         self._pot_k = params.pot_k
         self._pot_offset = params.pot_offset
         self._sigma = params.pot_noise_counts
-        self._gauss_next: float | None = None
+        # the second Box-Muller value, kept for the next read while _has_next (a plain float
+        # and a flag, not an Optional: the compiled build keeps both unboxed)
+        self._gauss_next = 0.0
+        self._has_next = False
         self._decay_run = math.exp(-params.dt / params.time_constant)
         self._decay_brake = math.exp(-params.dt / params.brake_time_constant)
         #: the steady speed each word 0..255 asks for (no fault, no brake)
@@ -193,14 +196,16 @@ class SimJoint:
         sigma = self._sigma
         if sigma > 0:
             # random.Random.gauss(0.0, sigma), inline: the same two draws, the same arithmetic
-            z = self._gauss_next
-            self._gauss_next = None
-            if z is None:
+            if self._has_next:
+                z = self._gauss_next
+                self._has_next = False
+            else:
                 draw = self._random
                 x2pi = draw() * math.tau
                 g2rad = math.sqrt(-2.0 * math.log(1.0 - draw()))
                 z = math.cos(x2pi) * g2rad
                 self._gauss_next = math.sin(x2pi) * g2rad
+                self._has_next = True
             angle += (0.0 + z * sigma) * self._pot_k
         # adc.count_for, inline
         raw = (angle - self._pot_offset) / self._pot_k
