@@ -36,6 +36,8 @@ COMPILED = [
     "hexotica/runtime/ticks.py",
     "hexotica/devices/simbus.py",
     "hexotica/devices/bus_faults.py",
+    "hexotica/control/body.py",
+    "hexotica/control/stability.py",
 ]
 
 

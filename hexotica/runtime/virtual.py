@@ -65,6 +65,9 @@ if TYPE_CHECKING:
 
 T = TypeVar("T")
 
+#: with only the loop's wake-up pipe registered, one timeout-0 poll in this many is made
+IDLE_POLL_EVERY = 16
+
 
 class VirtualSelector(selectors.BaseSelector):
     """A selector that advances a virtual clock instead of sleeping (wraps a real selector).
@@ -72,7 +75,10 @@ class VirtualSelector(selectors.BaseSelector):
     The loop's own wake-up pipe is registered at construction; while it is the only file
     descriptor, the real poll is skipped on timer waits (a callback queued from another thread
     is still seen: ``call_soon_threadsafe`` appends to the ready queue, which the next loop
-    iteration drains with a real poll of timeout 0).
+    iteration drains with a real poll of timeout 0). A poll of timeout 0 (callbacks are ready)
+    is made every time while other descriptors are registered; with the wake-up pipe alone, one
+    in :data:`IDLE_POLL_EVERY` (the pipe only carries wake-ups and signals, which can wait a few
+    iterations; a busy simulation makes a thousand such polls a simulated second).
     """
 
     def __init__(
@@ -87,6 +93,7 @@ class VirtualSelector(selectors.BaseSelector):
         self._poll_cost = poll_cost
         self._loop: Any = None
         self._baseline = 0
+        self._polls = 0
         #: the periodic ticks (see the module docstring)
         self.ticks = TickHeap()
 
@@ -114,6 +121,10 @@ class VirtualSelector(selectors.BaseSelector):
         if timeout is not None and timeout <= 0:
             if self._poll_cost:
                 self._clock.now += self._poll_cost
+            if len(self._real.get_map()) <= self._baseline:
+                self._polls += 1
+                if self._polls % IDLE_POLL_EVERY:
+                    return []
             return self._real.select(0)
         if len(self._real.get_map()) > self._baseline:
             ready = self._real.select(0)
