@@ -265,7 +265,8 @@ class Simulation:
         now = loop.time()
         obs = self.observation
         t = now - self.t0
-        leg_feet = [self._kin.forward(*(j.angle for j in leg)) for leg in self.joints]
+        forward = self._kin.forward  # the three angles read in order, as before (no generator)
+        leg_feet = [forward(a.angle, b.angle, c.angle) for a, b, c in self.joints]
         obs.t.append(t)
         obs.feet.append(leg_feet)
         feet = [body.to_body(self.desc, ident, p)
