@@ -117,6 +117,23 @@ def test_motor_word_is_monotone_in_speed(k: int, offset: int, a: float, b: float
     assert motor.word_for(lo).word <= motor.word_for(hi).word
 
 
+@given(k=motor_ks, offset=st.integers(0, 255),
+       speed=st.floats(-1e4, 1e4) | st.just(math.nan))
+def test_motor_drive_writes_what_set_speed_writes_and_returns_its_limited_flag(
+    k: int, offset: int, speed: float
+) -> None:
+    a_backend, b_backend = RecordingBackend(), RecordingBackend()
+    a, b = Motor(a_backend, 0, 0, k, offset), Motor(b_backend, 0, 0, k, offset)
+    a.stop()
+    b.stop()
+    cmd = a.set_speed(speed)
+    assert b.drive(speed) is cmd.limited
+    assert b.last == cmd == a.last
+    assert b_backend.words == a_backend.words
+    assert b_backend.brakes == a_backend.brakes == [True, False]
+    assert not b.braked
+
+
 def test_motor_offset_binary_with_the_default_scale() -> None:
     backend = RecordingBackend()
     motor = Motor(backend, 0, 0, 21, 128)

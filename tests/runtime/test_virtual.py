@@ -215,3 +215,64 @@ def test_callbacks_from_other_threads_are_delivered() -> None:
         return await asyncio.to_thread(lambda: 42)
 
     assert run_virtual(main()) == 42
+
+
+def test_a_busy_loop_polls_the_wake_up_pipe_alone_once_in_idle_poll_every() -> None:
+    from hexotica.runtime.virtual import IDLE_POLL_EVERY
+
+    iterations = IDLE_POLL_EVERY * 8
+
+    async def scenario() -> tuple[int, int, bool]:
+        loop = asyncio.get_running_loop()
+        real: Any = getattr(loop, "_selector")._real  # noqa: B009 (the real selector inside)
+        polls: list[float | None] = []
+        select = real.select
+
+        def counting(timeout: float | None = None) -> Any:
+            polls.append(timeout)
+            return select(timeout)
+
+        real.select = counting
+        for _ in range(iterations):
+            await asyncio.sleep(0)  # one loop iteration with a callback ready
+        alone = polls.count(0)
+        polls.clear()
+        a, b = socket.socketpair()
+        try:
+            seen = asyncio.Event()
+            loop.add_reader(a.fileno(), seen.set)
+            for _ in range(iterations):
+                await asyncio.sleep(0)
+            with_fd = polls.count(0)
+            b.send(b"x")  # a real descriptor is still seen on a busy loop
+            for _ in range(3):
+                await asyncio.sleep(0)
+            loop.remove_reader(a.fileno())
+        finally:
+            a.close()
+            b.close()
+        return alone, with_fd, seen.is_set()
+
+    alone, with_fd, seen = run_virtual(scenario())
+    assert alone <= iterations // IDLE_POLL_EVERY + 1
+    assert alone * 2 < with_fd  # every iteration polled before
+    assert with_fd >= iterations
+    assert seen
+
+
+def test_a_callback_from_another_thread_runs_on_a_busy_loop() -> None:
+    import threading
+
+    async def scenario() -> bool:
+        loop = asyncio.get_running_loop()
+        done = asyncio.Event()
+        thread = threading.Thread(target=loop.call_soon_threadsafe, args=(done.set,))
+        thread.start()
+        thread.join()
+        for _ in range(1000):  # busy: a callback ready at every iteration, no wait
+            if done.is_set():
+                return True
+            await asyncio.sleep(0)
+        return False
+
+    assert run_virtual(scenario())
