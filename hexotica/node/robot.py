@@ -23,9 +23,10 @@ at once and takes effect at the next tick:
 
 A tick that raises (a phase that timed out, a leg fault, a slave given up) fails the robot:
 STOP_LEG is broadcast, :meth:`Robot.wait` raises that error, and :attr:`Robot.failure` keeps
-it. Leaving the ``async with`` block brakes every leg (broadcast STOP_LEG, twice: it is not
-acknowledged) on any exit, exception or cancellation included, then QUITs the slaves if the
-robot started them (:func:`simulated_robot`) or was told to.
+it. Leaving the ``async with`` block brakes every leg (the bus master's emergency stop: STOP_LEG
+broadcast five times, as nothing acknowledges it) on any exit, exception or cancellation
+included, then QUITs the slaves if the robot started them (:func:`simulated_robot`) or was told
+to.
 
 What the robot knows is in :meth:`Robot.snapshot` and its feeds: :meth:`Robot.telemetry` (a
 snapshot per tick), :meth:`Robot.transactions` (every bus transaction). Each feed is a bounded
@@ -91,8 +92,6 @@ MIN_SCALE = 0.2
 MAX_FOOT_SPEED = 0.255  # m/s
 #: new replies between two computations of the round-trip percentiles in a snapshot
 RTT_EVERY = 50
-#: copies of the braking broadcast (it has no acknowledgement)
-STOP_COPIES = 2
 #: how long closing waits for the gait step under way before cancelling it (s)
 STEP_GRACE = 2.0
 #: the least static stability margin (m, in the nominal model of
@@ -323,9 +322,15 @@ class Robot:
                 await ticking
 
     async def _brake(self, *, quit: bool) -> None:
+        """Brake every leg at once: the bus master's emergency stop (STOP_LEG broadcast
+        several times, as nothing acknowledges it, in a time bounded whatever the margin),
+        then QUIT if asked."""
         with contextlib.suppress(HexoticaError, OSError):
-            for _ in range(STOP_COPIES):
-                await self.remote.bus.broadcast(StopLeg(0xFF))
+            t0 = asyncio.get_running_loop().time() - self.t0
+            copies = await self.master.emergency_stop()
+            if self._transactions:
+                for _ in range(copies):
+                    self._transactions.put(Transaction(t0, 0, StopLeg(0xFF), None, 1, math.nan))
             if quit:
                 await self.remote.quit_all()
 

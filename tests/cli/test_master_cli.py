@@ -342,6 +342,20 @@ def test_master_walks_two_slave_processes_over_the_hub_then_quits_them(tmp_path:
         assert "Traceback" not in err
         assert "broadcasts" in out
         assert all(s.poll() is None for s in slaves)
+        # SIGTERM (a service manager's stop) brakes the same way, the STOP sent several times
+        term = hexotica(*common, "--gait", "exercise", "--seconds", "60", "--keep-slaves",
+                        stderr=subprocess.PIPE, stdout=subprocess.PIPE)
+        procs.append(term)
+        readline(term.stderr, "hexotica master's first line", TIMEOUT)
+        assert "walking" in readline(term.stderr, "hexotica master's survey line", TIMEOUT)
+        term.send_signal(signal.SIGTERM)
+        out, err = term.communicate(timeout=TIMEOUT)
+        assert term.returncode == 130, err
+        assert "Traceback" not in err
+        copies = re.search(r"(\d+) broadcasts", out)
+        assert copies is not None, out
+        assert int(copies.group(1)) >= 2
+        assert all(s.poll() is None for s in slaves)
         # then a bounded run of the default gait to its end: QUIT, and both slaves exit 0
         json_path = tmp_path / "run.json"
         record = tmp_path / "run.mcap"

@@ -335,3 +335,25 @@ def test_a_dead_motor_takes_its_leg_out_and_a_corner_leg_stops_the_robot_saying_
         assert not any(leg.moving for node in robot.sim.nodes for leg in node.legs)
 
     on_robot(body)
+
+
+def test_leaving_brakes_with_several_stops_in_bounded_time_whatever_the_margin() -> None:
+    seen: dict[str, float] = {}
+
+    async def main() -> None:
+        loop = asyncio.get_running_loop()
+        async with hexotica.simulated_robot(margin=60.0) as robot:  # a minute of "margin"
+            await robot.walk("tripod")
+            await robot.wait(seconds=1.0)
+            assert robot.sim is not None
+            await robot.sim.nodes[1].stream.close()  # slave 2 goes deaf mid-walk
+            await asyncio.sleep(0.3)
+            seen["left"] = loop.time()
+        seen["closed"] = loop.time()
+        seen["copies"] = robot.master_stats.emergency_copies
+        seen["moving"] = sum(leg.moving for node in robot.sim.nodes for leg in node.legs)
+
+    run_virtual(main())
+    assert seen["copies"] >= 2
+    assert seen["closed"] - seen["left"] < 5.0  # not the minute a reply could take
+    assert seen["moving"] == 0
