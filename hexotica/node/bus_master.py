@@ -73,6 +73,7 @@ import math
 import random
 from array import array
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from types import TracebackType
 
@@ -231,6 +232,10 @@ class BusMaster:
     :meth:`start` / :meth:`close`; :meth:`request` and :meth:`broadcast` start the reader on
     first use if needed. The stream is closed by its owner, not here."""
 
+    #: on a stream that offers ``set_receiver`` (a simulated bus drop), read by callbacks: each
+    #: delivery is dispatched as it arrives instead of waking the reader task
+    callback_reads = True
+
     def __init__(
         self,
         stream: ByteStream,
@@ -316,6 +321,9 @@ class BusMaster:
         one, then raise that error)."""
         loop = asyncio.get_running_loop()
         try:
+            set_receiver = getattr(self.stream, "set_receiver", None)
+            if self.callback_reads and set_receiver is not None:
+                await self._read_by_callbacks(loop, set_receiver)
             while True:
                 data = await self.stream.read()
                 self.last_rx = loop.time()
@@ -330,6 +338,35 @@ class BusMaster:
                     flight.future.cancel()  # nobody waits for it any more
                 else:
                     flight.future.set_exception(self._link_error or LinkClosed("reader stopped"))
+
+    async def _read_by_callbacks(
+        self, loop: asyncio.AbstractEventLoop,
+        set_receiver: Callable[[Callable[[bytes], None] | None, Callable[[], None] | None],
+                               None],
+    ) -> None:
+        """The reader on a simulated bus drop: each delivery decoded and dispatched as it
+        arrives (no task wake-up per delivery); raises as :meth:`run`'s loop would."""
+        served: asyncio.Future[None] = loop.create_future()
+
+        def on_data(data: bytes) -> None:
+            if served.done():
+                return
+            self.last_rx = loop.time()
+            try:
+                for frame in self.decoder.feed(data):
+                    self._dispatch(frame)
+            except Exception as exc:
+                served.set_exception(exc)
+
+        def on_close() -> None:
+            if not served.done():
+                served.set_exception(LinkClosed("link closed"))
+
+        set_receiver(on_data, on_close)
+        try:
+            await served
+        finally:
+            set_receiver(None, None)
 
     async def close(self) -> None:
         """Stop the reader task."""

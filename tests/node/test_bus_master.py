@@ -570,3 +570,46 @@ def test_any_pattern_of_losses_ends_in_one_execution_or_unreachable(script: list
             assert node.legs[0].moving is executed
 
     run_virtual(main())
+
+
+@pytest.mark.parametrize("callbacks", [True, False])
+def test_on_a_bus_drop_closing_the_drop_fails_the_request_in_flight(
+    callbacks: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(BusMaster, "callback_reads", callbacks)
+
+    async def t(rig: BusRig) -> None:
+        rig.silence(1)  # no answer: the request waits out its reply window
+        loop = asyncio.get_running_loop()
+        closing = loop.create_task(asyncio.sleep(0.002))
+        closing.add_done_callback(lambda _: loop.create_task(rig.drop.close()))
+        t0 = loop.time()
+        with pytest.raises(LinkClosed):
+            await rig.master.request(1, ReqStatus(0))
+        assert loop.time() - t0 == pytest.approx(0.002)  # at the close, not at a deadline
+        assert rig.master.stats.timeouts == 0
+
+    on_bus(t)
+
+
+@pytest.mark.parametrize("callbacks", [True, False])
+def test_on_a_bus_drop_the_master_reads_by_callbacks_not_by_a_reading_task(
+    callbacks: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(BusMaster, "callback_reads", callbacks)
+    reads: list[int] = []
+
+    async def t(rig: BusRig) -> None:
+        read = rig.drop.read
+
+        async def counted() -> bytes:
+            reads.append(1)
+            return await read()
+
+        monkeypatch.setattr(rig.drop, "read", counted)
+        for _ in range(3):
+            assert isinstance(await rig.master.request(1, ReqStatus(0)), SndStatus)
+        assert rig.master.last_rx > 0
+
+    on_bus(t)
+    assert (len(reads) == 0) if callbacks else (len(reads) >= 3)

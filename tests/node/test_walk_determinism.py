@@ -11,6 +11,7 @@ import pytest
 from hexotica.bench.walk import is_compiled, package_parent, walk_digest
 from hexotica.control import description, simulated
 from hexotica.devices import sim_joint_reference
+from hexotica.node.bus_master import BusMaster
 from hexotica.node.simulation import RobotSim, WalkConfig, WalkResult
 from hexotica.node.slave import SlaveNode
 from hexotica.runtime import run_virtual
@@ -47,6 +48,13 @@ def test_slaves_reading_in_a_coroutine_walk_the_same_walk(
     default_digest: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     monkeypatch.setattr(SlaveNode, "callback_reads", False)
+    assert walk_digest(walk()) == default_digest
+
+
+def test_a_master_reading_in_a_task_walks_the_same_walk(
+    default_digest: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(BusMaster, "callback_reads", False)
     assert walk_digest(walk()) == default_digest
 
 
