@@ -7,11 +7,12 @@ sees the same machine:
 - ``reference``: the unmodified path where one is kept: the old joint plant
   (:class:`~hexotica.devices.sim_joint_reference.ReferenceJoint` behind
   :class:`~hexotica.devices.sim_joint_reference.ReferenceBackend`), one asyncio ``TimerHandle``
-  per periodic tick (``VirtualEventLoop.fast_ticks`` off) and the slaves reading their drops
-  in a coroutine (``SlaveNode.callback_reads`` off);
+  per periodic tick (``VirtualEventLoop.fast_ticks`` off) and the slaves and the master
+  reading their drops in a task (``SlaveNode.callback_reads``, ``BusMaster.callback_reads``
+  off);
 - ``+plant``: the fast joint plant, the rest as in ``reference``;
 - ``+ticks``: and the periodic ticks from the virtual loop's own tick heap;
-- ``pure``: and callback-driven slaves: everything this build does, in pure Python;
+- ``pure``: and callback-driven slaves and master: everything this build does, in pure Python;
 - ``compiled``: ``pure`` with the hot leaf modules compiled by mypyc (setup.py's
   ``HEXOTICA_MYPYC``), from a build directory (``--compiled DIR``; ``--build`` makes it).
 
@@ -223,6 +224,7 @@ def walk_digest(result: Any) -> str:
 def child_main(cfg: dict[str, Any]) -> dict[str, Any]:
     """Walk once as ``cfg`` says; the figures as a JSON-ready dict."""
     from hexotica.control import description, simulated
+    from hexotica.node.bus_master import BusMaster
     from hexotica.node.simulation import RobotSim, WalkConfig
     from hexotica.node.slave import SlaveNode
     from hexotica.runtime import VirtualEventLoop
@@ -234,6 +236,7 @@ def child_main(cfg: dict[str, Any]) -> dict[str, Any]:
         vars(simulated).update(SimJoint=ref.ReferenceJoint, SimBackend=ref.ReferenceBackend)
     if not cfg["callbacks"]:
         SlaveNode.callback_reads = False
+        BusMaster.callback_reads = False
     desc = description.load(None)
     loop = VirtualEventLoop()
     loop.fast_ticks = bool(cfg["ticks"])
@@ -341,7 +344,7 @@ def _report(args: argparse.Namespace, variants: list[tuple[str, str, bool, bool]
          "ok": all(len(row["digests"]) == 1 for row in table)},
         {"check": "fast plant = reference plant, bit for bit (reference vs +plant)",
          "ok": same("reference", "+plant")},
-        {"check": "callback slaves = coroutine slaves, bit for bit (+ticks vs pure)",
+        {"check": "callback slaves and master = reading tasks, bit for bit (+ticks vs pure)",
          "ok": same("+ticks", "pure")},
         {"check": "compiled = pure, bit for bit",
          "ok": same("pure", "compiled")},
