@@ -31,20 +31,14 @@ class Exercise(GaitBase):
 
     def __init__(self, legs: Sequence[LegProxy], speed: float = DEFAULT_SPEED, *,
                  paths: Paths | None = None, step_timeout: float | None = None) -> None:
-        self.paths = paths or Paths()
-        self._fixed_timeout = step_timeout
-        self.set_speed(speed)
-        super().__init__(legs, step_timeout=self.step_timeout)
+        super().__init__(legs, speed, paths=paths, step_timeout=step_timeout)
         self._k = -1  # index into ORDER of the via point being moved to
         self._moving = False
 
-    def set_speed(self, speed: float) -> None:
-        if not speed > 0:
-            raise ValueError(f"speed must be positive, got {speed}")
+    def tune(self, speed: float) -> None:
         self.stance_speed = self.air_speed = foot_speed(speed)
         p = self.paths
         self.nominal_phase = max(p.stance, p.lift, p.forward, p.lower) / (speed / 1000.0)
-        self.step_timeout = self._fixed_timeout or max(2.0, 4.0 * self.nominal_phase)
 
     @property
     def via(self) -> int | None:

@@ -318,11 +318,15 @@ class GaitBase:
     #: how long one phase should take at the commanded speeds, seconds (the gaits set it)
     nominal_phase = 0.0
 
-    def __init__(self, legs: Sequence[LegProxy], *, step_timeout: float) -> None:
-        if not step_timeout > 0:
-            raise ValueError(f"step_timeout must be positive, got {step_timeout}")
+    #: the default ``step_timeout``: this many nominal phases (at least 2 s)
+    timeout_phases = 4.0
+
+    def __init__(self, legs: Sequence[LegProxy], speed: float, *, paths: Paths | None = None,
+                 step_timeout: float | None = None) -> None:
+        self.paths = paths or Paths()
+        self._fixed_timeout = step_timeout
+        self.set_speed(speed)
         self.tracks = [LegTrack(i, leg) for i, leg in enumerate(legs)]
-        self.step_timeout = step_timeout
         self.log = GaitLog([t.name for t in self.tracks])
         #: handler calls so far, phases completed (the start-up phase excluded)
         self.calls = 0
@@ -348,9 +352,21 @@ class GaitBase:
         :meth:`start_positions` (used after :meth:`adopt`)."""
         raise NotImplementedError
 
-    def set_speed(self, speed: float) -> None:
-        """Walk at stance speed ``speed`` (mm/s) from each leg's next move on."""
+    def tune(self, speed: float) -> None:
+        """Set the gait's speeds for stance speed ``speed`` (mm/s): ``stance_speed``,
+        ``air_speed``, ``speed_ratio``, ``nominal_phase`` and the gait's own."""
         raise NotImplementedError
+
+    def set_speed(self, speed: float) -> None:
+        """Walk at stance speed ``speed`` (mm/s) from each leg's next move on; the phase's
+        timeout follows (unless one was fixed)."""
+        if not speed > 0:
+            raise ValueError(f"speed must be positive, got {speed}")
+        self.tune(speed)
+        self.step_timeout = self._fixed_timeout or max(
+            2.0, self.timeout_phases * self.nominal_phase)
+        if not self.step_timeout > 0:
+            raise ValueError(f"step_timeout must be positive, got {self.step_timeout}")
 
     #: the stance speed (mm/s) the gait walks at, its swing speed for a whole swing
     stance_speed = 0

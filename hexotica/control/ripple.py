@@ -124,6 +124,7 @@ class Ripple(GaitBase):
 
     name = "ripple"
     phases_per_cycle = len(RIPPLE_TABLE)
+    timeout_phases = 8.0  # an up may have to wait for the end of a stance stroke
 
     def __init__(
         self,
@@ -133,19 +134,14 @@ class Ripple(GaitBase):
         paths: Paths | None = None,
         step_timeout: float | None = None,
     ) -> None:
-        self.paths = paths or Paths()
-        self._fixed_timeout = step_timeout
-        self.set_speed(speed)
-        super().__init__(legs, step_timeout=self.step_timeout)
+        super().__init__(legs, speed, paths=paths, step_timeout=step_timeout)
         self.sides = (self.ripple_init(Side.RIGHT), self.ripple_init(Side.LEFT))
         #: the phase in progress: -1 is the start-up, then indexes into RIPPLE_TABLE
         self.phase: int | None = None
 
-    def set_speed(self, speed: float) -> None:
+    def tune(self, speed: float) -> None:
         """Stance at ``speed`` mm/s and each half swing at the speed that covers its path in
-        one phase, from each leg's next move on."""
-        if not speed > 0:
-            raise ValueError(f"speed must be positive, got {speed}")
+        one phase."""
         p = self.paths
         self.stance_speed = foot_speed(speed)
         phase = p.stance / 4 / (self.stance_speed / 1000.0)  # nominal seconds per phase
@@ -153,7 +149,6 @@ class Ripple(GaitBase):
         self.up_speed = self.air_speed = foot_speed((p.lift + p.forward) / phase * 1000.0)
         self.speed_ratio = 4.0 * max(p.lift + p.forward, p.lower) / p.stance
         self.down_speed = foot_speed(p.lower / phase * 1000.0)
-        self.step_timeout = self._fixed_timeout or max(2.0, 8.0 * phase)
 
     def start_positions(self) -> dict[int, int]:
         return {t.index: RIPPLE_START[(t.leg.module, t.leg.side)] for t in self.tracks}

@@ -99,24 +99,17 @@ class Tripod(GaitBase):
         paths: Paths | None = None,
         step_timeout: float | None = None,
     ) -> None:
-        self.paths = paths or Paths()
-        self._fixed_timeout = step_timeout
-        self.set_speed(speed)
-        super().__init__(legs, step_timeout=self.step_timeout)
+        super().__init__(legs, speed, paths=paths, step_timeout=step_timeout)
         self.tripods = (self.tripod_init(Side.RIGHT), self.tripod_init(Side.LEFT))
         #: the phase in progress: -1 is the start-up, then indexes into TRIPOD_TABLE
         self.phase: int | None = None
 
-    def set_speed(self, speed: float) -> None:
-        """Stance at ``speed`` mm/s, swing at the path ratio times that, from each tripod's
-        next move on."""
-        if not speed > 0:
-            raise ValueError(f"speed must be positive, got {speed}")
+    def tune(self, speed: float) -> None:
+        """Stance at ``speed`` mm/s, swing at the path ratio times that."""
         self.stance_speed = foot_speed(speed)
         self.speed_ratio = self.paths.swing / self.paths.stance
         self.swing_speed = self.air_speed = foot_speed(speed * self.speed_ratio)
         self.nominal_phase = self.paths.stance / (self.stance_speed / 1000.0)
-        self.step_timeout = self._fixed_timeout or max(2.0, 4.0 * self.nominal_phase)
 
     def start_positions(self) -> dict[int, int]:
         return {t.index: via for tripod, via in zip(self.tripods, TRIPOD_START, strict=True)

@@ -73,6 +73,7 @@ class Wave(GaitBase):
 
     name = "wave"
     phases_per_cycle = len(WAVE_ORDER)
+    timeout_phases = 8.0  # a swing waits for its leg's stance stroke to end
 
     def __init__(
         self,
@@ -88,11 +89,8 @@ class Wave(GaitBase):
         five legs that keeps the body stable)."""
         if len(order) < 3 or len(set(order)) != len(order):
             raise ValueError(f"a wave needs at least three distinct legs, got {order}")
-        self.paths = paths or Paths()
-        self._fixed_timeout = step_timeout
         self._legs_walking = len(order)
-        self.set_speed(speed)
-        super().__init__(legs, step_timeout=self.step_timeout)
+        super().__init__(legs, speed, paths=paths, step_timeout=step_timeout)
         self.order = [self.track(m, s) for m, s in order]
         for t in self.tracks:
             t.enabled = t in self.order
@@ -104,17 +102,14 @@ class Wave(GaitBase):
         self._ndx = -1  # index into SWING of the swinging leg's move; -1: waiting to lift
         self._turn = 0
 
-    def set_speed(self, speed: float) -> None:
-        """Stance at ``speed`` mm/s, the swing in one phase, from each leg's next move on."""
-        if not speed > 0:
-            raise ValueError(f"speed must be positive, got {speed}")
+    def tune(self, speed: float) -> None:
+        """Stance at ``speed`` mm/s, the swing in a share of one phase."""
         p = self.paths
         self.stance_speed = foot_speed(speed)
         phase = p.stance / (self._legs_walking - 1) / (self.stance_speed / 1000.0)
         self.nominal_phase = phase
         self.swing_speed = self.air_speed = foot_speed(p.swing / (SWING_SHARE * phase) * 1000.0)
         self.speed_ratio = (self._legs_walking - 1) * p.swing / (SWING_SHARE * p.stance)
-        self.step_timeout = self._fixed_timeout or max(2.0, 8.0 * phase)
 
     def start_positions(self) -> dict[int, int]:
         return {t.index: LIFT_OFF for t in self.order}
