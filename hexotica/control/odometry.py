@@ -30,7 +30,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from hexotica.control.gait import LIFT_OFF, TOUCH_DOWN, GaitEvent, GaitLog
+from hexotica.control.gait import LIFT_OFF, TOUCH_DOWN, GaitEvent
 
 Vec2 = tuple[float, float]
 #: a pose (x, y, heading) at a time: (t, x, y, heading)
@@ -164,33 +164,34 @@ class Odometer:
                     self._push[i] = None
 
 
-def log_poses(log: GaitLog, stroke: float, centres: Sequence[Vec2],
-              end: float) -> list[PoseSample]:
-    """The :class:`Odometer`'s poses over a whole gait log, up to ``end``."""
-    odo = Odometer(stroke, centres)
-    for ev in log.events:
-        if ev.t <= end:
-            odo.feed(ev)
-    return [*odo.poses, odo.pose_at(end)]
+def feet_step(pose: PoseSample, before: Sequence[Sequence[float]],
+              after: Sequence[Sequence[float]], t: float, ground_z: float) -> PoseSample:
+    """``pose`` (taken when the feet stood at ``before``) advanced to time ``t``, when they stand
+    at ``after`` (body frame, in leg order), by the rigid motion of the feet lower than
+    ``ground_z`` in both; unchanged if ``t`` is not later."""
+    dt = t - pose[0]
+    if dt <= 0:
+        return pose
+    pts, vel = [], []
+    for a, b in zip(before, after, strict=True):
+        if a[2] < ground_z and b[2] < ground_z:
+            pts.append((0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1])))
+            vel.append(((b[0] - a[0]) / dt, (b[1] - a[1]) / dt))
+    return integrate(pose, fit_twist(pts, vel), t)
 
 
 def measured_poses(times: Sequence[float], feet: Sequence[Sequence[Sequence[float]]],
                    ground_z: float) -> list[PoseSample]:
     """Poses from sampled foot positions: ``feet[k][i]`` is foot ``i`` at ``times[k]`` in the
-    body frame; a foot lower than ``ground_z`` in two successive samples is on the ground."""
+    body frame; a foot lower than ``ground_z`` in two successive samples is on the ground
+    (:func:`feet_step` from one sample to the next)."""
     if not times:
         return []
     pose: PoseSample = (times[0], 0.0, 0.0, 0.0)
     out = [pose]
     for k in range(1, len(times)):
-        dt = times[k] - times[k - 1]
-        if dt <= 0:
+        if times[k] <= times[k - 1]:
             continue
-        pts, vel = [], []
-        for a, b in zip(feet[k - 1], feet[k], strict=True):
-            if a[2] < ground_z and b[2] < ground_z:
-                pts.append((0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1])))
-                vel.append(((b[0] - a[0]) / dt, (b[1] - a[1]) / dt))
-        pose = integrate(pose, fit_twist(pts, vel), times[k])
+        pose = feet_step(pose, feet[k - 1], feet[k], times[k], ground_z)
         out.append(pose)
     return out

@@ -12,7 +12,7 @@ description's baud rate (:func:`hexotica.node.robot.simulated_robot` builds it):
 - a :class:`Simulation` beside them: it serves the slaves, and its observer (50 Hz) records
   what no master could see: the feet's true positions (forward kinematics of the simulated
   joints' angles), the true pose of the body they carry (:func:`~hexotica.control.odometry.
-  measured_poses`'s method, incrementally), the static stability margin, and every error a
+  feet_step` from one sample to the next), the static stability margin, and every error a
   slave latches.
 
 Time is the loop's, so on a virtual loop (the default of ``hexotica walk``) the walk runs as fast
@@ -44,7 +44,7 @@ from hexotica.control.kinematics import LegKinematics
 from hexotica.control.latch import display
 from hexotica.control.leg import Leg
 from hexotica.control.leg_info import LegFault
-from hexotica.control.odometry import fit_twist, integrate, path_length
+from hexotica.control.odometry import feet_step, path_length
 from hexotica.control.stability import stability_margin
 from hexotica.devices import BusFaults, BusStats, JointFault, SimBus, SimJoint
 from hexotica.node.bus_master import MasterStats
@@ -271,15 +271,8 @@ class Simulation:
         obs.feet.append(leg_feet)
         feet = [body.to_body(self.desc, ident, p)
                 for ident, p in zip(self.ids, leg_feet, strict=True)]
-        prev = self._prev
-        if prev is not None and now > self._pose[0]:
-            dt = now - self._pose[0]
-            pts, vel = [], []
-            for a, b in zip(prev, feet, strict=True):
-                if a[2] < self.ground_z and b[2] < self.ground_z:
-                    pts.append((0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1])))
-                    vel.append(((b[0] - a[0]) / dt, (b[1] - a[1]) / dt))
-            self._pose = integrate(self._pose, fit_twist(pts, vel), now)
+        if self._prev is not None:
+            self._pose = feet_step(self._pose, self._prev, feet, now, self.ground_z)
         self._prev = feet
         obs.poses.append((t, self._pose[1], self._pose[2], self._pose[3]))
         margin = stability_margin([p[:2] for p in feet if p[2] < self.ground_z])
