@@ -249,10 +249,10 @@ async def _walk(robot: Robot, args: argparse.Namespace, steps: int | None) -> No
 def _report(robot: Robot, args: argparse.Namespace, watch: DuplicateWatch | None = None) -> None:
     st = robot.master_stats
     ms = [st.rtt(q) * 1e3 for q in (50, 99, 100)]
-    pose = robot.odometer.pose_at(asyncio.get_running_loop().time())
     from hexotica.control.odometry import path_length
 
-    distance = path_length([*robot.odometer.poses, pose])
+    track = robot.odometer.track(asyncio.get_running_loop().time())
+    pose, distance = track[-1], path_length(track)
     print(f"walk: {robot.steps} steps, {robot.cycles} cycles, {distance * 100:.1f} cm "
           f"odometry, displacement ({pose[1] * 100:+.1f}, {pose[2] * 100:+.1f}) cm, heading "
           f"{math.degrees(pose[3]):+.1f} deg")

@@ -146,6 +146,10 @@ class Odometer:
         del self.poses[n:]
         return out
 
+    def track(self, t: float) -> list[PoseSample]:
+        """Every pose so far, ending with the pose at ``t`` (see :meth:`pose_at`)."""
+        return [*self.poses, self.pose_at(t)]
+
     def _advance(self, t: float) -> None:
         if self.pose is None:
             self.pose = (t, 0.0, 0.0, 0.0)

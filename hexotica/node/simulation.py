@@ -547,7 +547,7 @@ class RobotSim:
             with contextlib.suppress(asyncio.CancelledError):
                 await ticking
         gait = robot.gait_object
-        poses = [*robot.odometer.poses, robot.odometer.pose_at(sim_end)]
+        poses = robot.odometer.track(sim_end)
         obs = sim.observation
         keep = sum(1 for t in obs.t if t <= sim_end - t0 + 1e-9)
         del obs.t[keep:], obs.feet[keep:], obs.poses[keep:], obs.margins[keep:]
