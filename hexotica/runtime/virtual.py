@@ -53,20 +53,19 @@ returns None and tasks use plain ``call_at``) in debug mode and with ``wake_late
 from __future__ import annotations
 
 import asyncio
-import math
 import selectors
 from collections.abc import Callable, Coroutine, Mapping
 from typing import TYPE_CHECKING, Any, TypeVar
 
-from hexotica.runtime.ticks import TickHeap, TickTimer, VirtualClock
+from hexotica.runtime.ticks import IDLE_POLL_EVERY, LoopCore, TickTimer, VirtualClock
 
 if TYPE_CHECKING:
     from _typeshed import FileDescriptorLike as _FileObj
 
 T = TypeVar("T")
 
-#: with only the loop's wake-up pipe registered, one timeout-0 poll in this many is made
-IDLE_POLL_EVERY = 16
+__all__ = ["IDLE_POLL_EVERY", "VirtualEventLoop", "VirtualSelector", "run_virtual",
+           "virtual_loop_factory"]
 
 
 class VirtualSelector(selectors.BaseSelector):
@@ -78,7 +77,8 @@ class VirtualSelector(selectors.BaseSelector):
     iteration drains with a real poll of timeout 0). A poll of timeout 0 (callbacks are ready)
     is made every time while other descriptors are registered; with the wake-up pipe alone, one
     in :data:`IDLE_POLL_EVERY` (the pipe only carries wake-ups and signals, which can wait a few
-    iterations; a busy simulation makes a thousand such polls a simulated second).
+    iterations; a busy simulation makes a thousand such polls a simulated second). The wait
+    itself is :meth:`LoopCore.select <hexotica.runtime.ticks.LoopCore.select>`.
     """
 
     def __init__(
@@ -88,25 +88,30 @@ class VirtualSelector(selectors.BaseSelector):
         poll_cost: float = 0.0,
     ) -> None:
         self._real = selectors.DefaultSelector()
-        self._clock = clock
-        self._wake_latency = wake_latency
-        self._poll_cost = poll_cost
-        self._loop: Any = None
         self._baseline = 0
-        self._polls = 0
+        #: the wait, the tick heap and the loop iteration (compiled in the compiled build)
+        self.core = LoopCore(clock, self._real, wake_latency, poll_cost)
         #: the periodic ticks (see the module docstring)
-        self.ticks = TickHeap()
+        self.ticks = self.core.ticks
 
     def attach(self, loop: asyncio.AbstractEventLoop) -> None:
         """Bind to the loop whose timer heap the clock jumps to; the current fds are its own."""
-        self._loop = loop
+        self.core.attach(loop)
         self._baseline = len(self._real.get_map())
+        self._count()
+
+    def _count(self) -> None:
+        self.core.extra = len(self._real.get_map()) - self._baseline
 
     def register(self, fileobj: _FileObj, events: int, data: Any = None) -> selectors.SelectorKey:
-        return self._real.register(fileobj, events, data)
+        key = self._real.register(fileobj, events, data)
+        self._count()
+        return key
 
     def unregister(self, fileobj: _FileObj) -> selectors.SelectorKey:
-        return self._real.unregister(fileobj)
+        key = self._real.unregister(fileobj)
+        self._count()
+        return key
 
     def modify(self, fileobj: _FileObj, events: int, data: Any = None) -> selectors.SelectorKey:
         return self._real.modify(fileobj, events, data)
@@ -118,44 +123,7 @@ class VirtualSelector(selectors.BaseSelector):
         self._real.close()
 
     def select(self, timeout: float | None = None) -> list[tuple[selectors.SelectorKey, int]]:
-        if timeout is not None and timeout <= 0:
-            if self._poll_cost:
-                self._clock.now += self._poll_cost
-            if len(self._real.get_map()) <= self._baseline:
-                self._polls += 1
-                if self._polls % IDLE_POLL_EVERY:
-                    return []
-            return self._real.select(0)
-        if len(self._real.get_map()) > self._baseline:
-            ready = self._real.select(0)
-            if ready:
-                return ready
-        if self.ticks.entries and self._run_ticks(timeout):
-            return []
-        if timeout is None:
-            return self._real.select(None)
-        self._advance(timeout)
-        return []
-
-    def _run_ticks(self, timeout: float | None) -> bool:
-        """Run the ticks due before anything else can happen; whether any ran."""
-        limit = math.inf if timeout is None else self._clock.now + timeout
-        return self.ticks.run(self._loop, self._clock, limit)
-
-    def _advance(self, timeout: float) -> None:
-        clock = self._clock
-        target = clock.now + timeout
-        heap = getattr(self._loop, "_scheduled", None)
-        if heap:
-            # The loop computed timeout = when - now; land on `when` itself, free of rounding.
-            when: float = heap[0].when()
-            if when - clock.now <= timeout:
-                target = when
-        if self._wake_latency is not None:
-            target += self._wake_latency()
-        if target > clock.now:
-            clock.now = target
-        clock.jumps += 1
+        return self.core.select(timeout)
 
 
 class VirtualEventLoop(asyncio.SelectorEventLoop):
@@ -169,6 +137,11 @@ class VirtualEventLoop(asyncio.SelectorEventLoop):
 
     #: FixedRateTask reads this: never busy-wait here, the clock would not move while spinning.
     is_virtual = True
+    #: whether an iteration outside debug mode is :meth:`LoopCore.run_once
+    #: <hexotica.runtime.ticks.LoopCore.run_once>` (asyncio's own, step for step, with the
+    #: virtual wait called directly) rather than asyncio's ``_run_once`` itself; the same
+    #: events in the same order either way
+    fast_iterations = True
 
     def __init__(
         self,
@@ -185,8 +158,15 @@ class VirtualEventLoop(asyncio.SelectorEventLoop):
         super().__init__(selector)
         selector.attach(self)
         self._ticks = selector.ticks
+        self._core = selector.core
         #: whether :meth:`tick_timer` offers the periodic fast path (see the module docstring)
         self.fast_ticks = wake_latency is None and not poll_cost
+
+    def _run_once(self) -> None:
+        if self.fast_iterations and not self.get_debug():
+            self._core.run_once()
+        else:
+            super()._run_once()  # type: ignore[misc]
 
     def time(self) -> float:  # replaced per instance by the clock's reader (see __init__)
         return self._clock.now

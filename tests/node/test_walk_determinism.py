@@ -1,4 +1,5 @@
-"""Same seed, same walk: twice, with the old plant, with coroutine slaves, and compiled."""
+"""Same seed, same walk: twice, with the old plant, with coroutine slaves, with asyncio's own
+loop iteration, and compiled."""
 
 import json
 import os
@@ -14,7 +15,7 @@ from hexotica.devices import sim_joint_reference
 from hexotica.node.bus_master import BusMaster
 from hexotica.node.simulation import RobotSim, WalkConfig, WalkResult
 from hexotica.node.slave import SlaveNode
-from hexotica.runtime import run_virtual
+from hexotica.runtime import VirtualEventLoop, run_virtual
 
 SECONDS = 2.0
 
@@ -55,6 +56,13 @@ def test_a_master_reading_in_a_task_walks_the_same_walk(
     default_digest: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     monkeypatch.setattr(BusMaster, "callback_reads", False)
+    assert walk_digest(walk()) == default_digest
+
+
+def test_asyncio_s_own_loop_iteration_walks_the_same_walk(
+    default_digest: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(VirtualEventLoop, "fast_iterations", False)
     assert walk_digest(walk()) == default_digest
 
 
