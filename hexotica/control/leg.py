@@ -116,6 +116,10 @@ class Leg:
         self._t_pd = now
         self._t_kin = now
         self._filter_gains: dict[float, tuple[float, float]] = {}
+        # the gains of the last step (dt, a, av): the PD tick's dt repeats, tick after tick
+        self._gains_dt = math.nan
+        self._gain = 1.0
+        self._gain_v = 1.0
         self.act_jt_angle = [p.read_smooth(IDLE_SAMPLES) for p in self.pots]
         self.prv_angle = list(self.act_jt_angle)
         self.cart_pos: Vec3 = self.kin.forward(*self.act_jt_angle)
@@ -212,16 +216,25 @@ class Leg:
         dt = now - self._t_pd
         if dt <= 0:
             return self.act_jt_angle
-        gains = self._filter_gains.get(dt)
-        if gains is None:
-            gains = self._filter_gains_for(dt)
-        a, av = gains
+        if dt == self._gains_dt:  # the PD tick's step, as a rule: no lookup
+            a, av = self._gain, self._gain_v
+        else:
+            gains = self._filter_gains.get(dt)
+            if gains is None:
+                gains = self._filter_gains_for(dt)
+            a, av = gains
+            self._gains_dt, self._gain, self._gain_v = dt, a, av
         act, prv, vel = self.act_jt_angle, self.prv_angle, self.act_jvel
         for j, pot in enumerate(self.pots):
             raw = pot.read_value() if samples == 1 else pot.read_smooth(samples)
-            act[j] += a * (raw - act[j])
-            vel[j] += av * ((act[j] - prv[j]) / dt - vel[j])
-            prv[j] = act[j]
+            # one read and one write of each list item (plain floats in the compiled build)
+            angle = act[j]
+            angle += a * (raw - angle)
+            act[j] = angle
+            v = vel[j]
+            v += av * ((angle - prv[j]) / dt - v)
+            vel[j] = v
+            prv[j] = angle
         self._t_pd = now
         return act
 

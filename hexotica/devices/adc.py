@@ -7,7 +7,7 @@ seed's; the reset pulse that ``adc_init`` gives belongs to the :class:`Backend`.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Final
 
 from hexotica.devices.backend import Backend
 
@@ -15,7 +15,7 @@ if TYPE_CHECKING:
     from hexotica.devices.sim_joint import SimJoint
 
 #: the largest count an 8-bit converter returns
-ADC_MAX = 255
+ADC_MAX: Final = 255
 
 
 class Adc:
@@ -77,4 +77,19 @@ def count_for(value: float, k: float, offset: float) -> int:
         return ADC_MAX
     if raw <= 0:
         return 0
-    return round(raw)
+    return round_half_even(raw)
+
+
+def round_half_even(x: float) -> int:
+    """``round(x)`` (ties to even) for a finite ``x`` from 0 to 2**52, to the bit.
+
+    The 1 kHz paths (a pot's count, a motor's word) round three times per leg and tick; in
+    the compiled build the builtin costs a method lookup and a call each time, this costs a
+    few instructions. Exact: ``int`` truncates, which is the floor for ``x >= 0``, and
+    ``x - n`` is then exact (Sterbenz), so the tie test sees the true fraction.
+    """
+    n = int(x)
+    frac = x - n
+    if frac > 0.5 or (frac == 0.5 and n & 1):
+        n += 1
+    return n

@@ -9,15 +9,16 @@ ERR_MTR_SPD_LTD.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING, Final, NamedTuple
 
+from hexotica.devices.adc import round_half_even
 from hexotica.devices.backend import Backend
 
 if TYPE_CHECKING:
     from hexotica.devices.sim_joint import SimJoint
 
 #: the largest motor command word
-WORD_MAX = 255
+WORD_MAX: Final = 255
 
 
 class MotorCommand(NamedTuple):
@@ -73,7 +74,7 @@ class Motor:
         if raw < 0:
             return self._low
         # round() can only carry raw up to the rails, never past them, so no clamp here.
-        return self._commands[round(raw)]
+        return self._commands[round_half_even(raw)]
 
     def set_speed(self, speed: float) -> MotorCommand:
         """Write the word for ``speed`` and release the brake (seed ``motor_set_speed``).
@@ -95,7 +96,7 @@ class Motor:
         elif raw != raw:  # NaN
             cmd, word, limited = self._nan, self.offset, True
         else:
-            word = round(raw)
+            word = round_half_even(raw)
             cmd, limited = self._commands[word], False
         joint = self._joint
         if joint is not None:

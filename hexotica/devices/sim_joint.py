@@ -36,7 +36,7 @@ import random
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from hexotica.devices.adc import ADC_MAX
+from hexotica.devices.adc import ADC_MAX, round_half_even
 from hexotica.runtime import virtual_clock_of
 
 
@@ -215,7 +215,7 @@ class SimJoint:
             return ADC_MAX
         if raw <= 0:
             return 0
-        return round(raw)
+        return round_half_even(raw)
 
     # -- inputs --------------------------------------------------------------------------
 

@@ -173,3 +173,18 @@ def test_sim_backend_rejects_unwired_addresses_and_bad_words() -> None:
         backend.add_joint(1, 0, 5, joint)
     backend.motor_write(1, 4, 200)
     assert joint.word == 200
+
+
+@given(st.floats(min_value=0.0, max_value=2.0**52, allow_nan=False))
+def test_round_half_even_is_round_to_the_bit(x: float) -> None:
+    from hexotica.devices.adc import round_half_even
+
+    assert round_half_even(x) == round(x)
+
+
+@pytest.mark.parametrize("n", [0, 1, 2, 127, 128, 254, 2**51, 2**52 - 1])
+def test_round_half_even_breaks_ties_to_even_like_round(n: int) -> None:
+    from hexotica.devices.adc import round_half_even
+
+    for x in (n + 0.5, math.nextafter(n + 0.5, 0.0), math.nextafter(n + 0.5, math.inf), float(n)):
+        assert round_half_even(x) == round(x), x
