@@ -210,6 +210,12 @@ class FixedRateTask:
     def _step_error(self) -> BaseException | None:
         return self._error
 
+    def _stop_asked(self) -> bool:
+        # A method, not the attribute: mypy keeps an attribute's narrowing across an await, so
+        # it took the check after the step for unreachable (the compiled build trusts mypy's
+        # types; what mypy proves away is not a safe thing to compile).
+        return self._stop_requested
+
     def __repr__(self) -> str:
         state = self.state.value
         return f"<FixedRateTask {self.name!r} {self.rate_hz:g} Hz {state} {self.stats!r}>"
@@ -338,7 +344,7 @@ class FixedRateTask:
             t0 = perf_counter()
             await step()
             self.stats.record(now - deadline, perf_counter() - t0)
-            if self._stop_requested:
+            if self._stop_asked():  # read afresh: the step may have called stop()
                 return
             end = loop.time()
             k += 1

@@ -5,6 +5,7 @@ import pytest
 
 from hexotica.control import description
 from hexotica.control.description import Module, Side
+from hexotica.control.leg import Leg
 from hexotica.control.leg_info import (
     LegErrorLatched,
     LegFault,
@@ -73,6 +74,10 @@ def test_a_move_reaches_its_via_point_and_chk_pos_says_so() -> None:
     on_bus(t)
 
 
+def is_moving(leg: Leg) -> bool:
+    return leg.moving
+
+
 def test_crash_recovery_a_restarted_slave_is_sent_the_move_again_and_the_leg_gets_there() -> None:
     async def t(rig: BusRig) -> None:
         legs = RemoteLegs(rig.master, rig.desc)
@@ -82,13 +87,13 @@ def test_crash_recovery_a_restarted_slave_is_sent_the_move_again_and_the_leg_get
         await asyncio.sleep(0.25)  # part of the way
         assert rig.nodes[3].legs[0].moving
         fresh = await rig.restart(3)  # a slave that has forgotten it was moving
-        assert not fresh.legs[0].moving
+        assert not is_moving(fresh.legs[0])  # a call: mypy would keep the narrowing past awaits
         assert fresh.legs[0].alpha == 0.0
         assert await leg.in_position() is False
         assert leg.recoveries == 1
         # the direction went first (a restarted slave has lost it too), then the move
         assert fresh.legs[0].alpha == pytest.approx(0.4, abs=1e-4)
-        assert fresh.legs[0].moving
+        assert is_moving(fresh.legs[0])
         assert fresh.legs[0].via_ndx == 3
         assert await wait_in_position(leg) < 3.0
         assert leg.recoveries == 1

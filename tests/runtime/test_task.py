@@ -167,6 +167,26 @@ def test_stop_from_inside_the_step_finishes_run() -> None:
     assert task.ticks == 5
 
 
+def test_stop_from_inside_a_coroutine_step_returns_at_once() -> None:
+    # not at the next deadline: the check after the step (which mypy, keeping the flag's
+    # narrowing from the check before the step, took for unreachable) is made
+    task: FixedRateTask
+
+    async def step() -> None:
+        await asyncio.sleep(0.002)
+        if task.ticks == 4:
+            task.stop()
+
+    task = FixedRateTask(step, 100.0)
+
+    async def main() -> float:
+        await task.run()
+        return asyncio.get_running_loop().time()
+
+    assert run_virtual(main()) == pytest.approx(0.042)
+    assert task.ticks == 5
+
+
 def test_stop_before_the_task_started_runs_nothing() -> None:
     calls: list[None] = []
     task = FixedRateTask(lambda: calls.append(None), 100.0)
