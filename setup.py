@@ -38,6 +38,11 @@ COMPILED = [
     "hexotica/devices/bus_faults.py",
     "hexotica/control/body.py",
     "hexotica/control/stability.py",
+    "hexotica/control/leg_info.py",
+    "hexotica/control/odometry.py",
+    "hexotica/node/slave.py",
+    "hexotica/node/bus_master.py",
+    "hexotica/node/simulation.py",
 ]
 
 

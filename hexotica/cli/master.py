@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import dataclasses
 import json
 import math
 import signal
@@ -274,6 +275,6 @@ def _report(robot: Robot, args: argparse.Namespace, watch: DuplicateWatch | None
             "failure": None if robot.failure is None else str(robot.failure),
             "summary": st.summary(),
             "duplicate_replies": {str(a): n for a, n in twice.items()},
-            "per_slave": {str(a): vars(c) for a, c in sorted(st.per_slave.items())},
+            "per_slave": {str(a): dataclasses.asdict(c) for a, c in sorted(st.per_slave.items())},
         }
         write_output(args.json, json.dumps(data, indent=2) + "\n")
