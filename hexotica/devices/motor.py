@@ -96,7 +96,11 @@ class Motor:
         elif raw != raw:  # NaN
             cmd, word, limited = self._nan, self.offset, True
         else:
-            word = round_half_even(raw)
+            # round_half_even(raw), inline (a call costs the pure PD tick more than the rounding)
+            word = int(raw)
+            frac = raw - word
+            if frac > 0.5 or (frac == 0.5 and word & 1):
+                word += 1
             cmd, limited = self._commands[word], False
         joint = self._joint
         if joint is not None:

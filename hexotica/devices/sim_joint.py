@@ -36,7 +36,7 @@ import random
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from hexotica.devices.adc import ADC_MAX, round_half_even
+from hexotica.devices.adc import ADC_MAX
 from hexotica.runtime import virtual_clock_of
 
 
@@ -215,7 +215,12 @@ class SimJoint:
             return ADC_MAX
         if raw <= 0:
             return 0
-        return round_half_even(raw)
+        # adc.round_half_even(raw), inline (a call costs the pure PD tick more than the rounding)
+        count = int(raw)
+        frac = raw - count
+        if frac > 0.5 or (frac == 0.5 and count & 1):
+            count += 1
+        return count
 
     # -- inputs --------------------------------------------------------------------------
 
