@@ -34,7 +34,8 @@ A longer run without 0x00 is counted once as OVERFLOW and discarded up to the ne
 per call is linear in the bytes given: one ``split``, and per piece a bounded amount of C work
 (COBS, CRC, ``struct``) plus a fixed number of Python steps. The same bytes yield the same
 frames and the same counters however they are cut into calls; a call that holds exactly one
-whole frame (the common read) skips the general loop, with the same result.
+whole frame (the common read) skips the general loop, with the same result, and the same bytes
+object fed to the next decoder (a bus's listeners all get the one delivery) is not decoded again.
 """
 
 from __future__ import annotations
@@ -43,6 +44,7 @@ import binascii
 import struct
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 from cobs import cobs
 
@@ -246,6 +248,11 @@ class DecoderStats:
 #: Decoder.feed splits at most this many bytes at once (a bound on its temporary memory)
 _FEED_CHUNK = 1 << 16
 
+#: the last chunk that held exactly one whole frame, and what it decoded to. A bus hands the
+#: same bytes object to every listener (the simulated bus does, to each drop), and what one
+#: whole frame decodes to depends on its bytes alone, so the second listener on reuses it.
+_LAST_WHOLE: list[Any] = [None, None]
+
 
 class Decoder:
     """Bytes in, frames out. Sans-IO: no clock, no I/O, no logging; :meth:`feed` never raises.
@@ -268,24 +275,34 @@ class Decoder:
 
     def feed(self, data: bytes | bytearray | memoryview) -> list[Frame]:
         """Decode ``data``, continuing the previous call's partial frame; return whole frames."""
-        if len(data) > _FEED_CHUNK:
-            return self._feed_chunked(data)
-        pieces = (data if type(data) is bytes else bytes(data)).split(b"\0")
-        if len(pieces) == 3 and not (pieces[0] or pieces[2] or self._partial or self._discarding):
+        last = _LAST_WHOLE
+        if data is last[0] and not (self._partial or self._discarding):
+            result = last[1]  # these very bytes, one whole frame, decoded for another listener
+        else:
+            if len(data) > _FEED_CHUNK:
+                return self._feed_chunked(data)
+            pieces = (data if type(data) is bytes else bytes(data)).split(b"\0")
+            if not (len(pieces) == 3
+                    and not (pieces[0] or pieces[2] or self._partial or self._discarding)):
+                return self._feed_pieces(pieces)
             # The common case, one whole frame per call (0x00 piece 0x00, nothing carried over
-            # or left): what the loop below does for it, without the loop.
+            # or left): what _feed_pieces does for it, without the loop.
             piece = pieces[1]
             if not piece:
                 return []
             result = decode_piece(piece)
-            if type(result) is Frame:
-                if type(result.message) is Invalid:
-                    self.stats.invalid += 1
-                else:
-                    self.stats.frames += 1
-                return [result]
-            self.stats.dropped[result] += 1  # type: ignore[index]
-            return []
+            if type(data) is bytes:
+                last[0], last[1] = data, result
+        if type(result) is Frame:
+            if type(result.message) is Invalid:
+                self.stats.invalid += 1
+            else:
+                self.stats.frames += 1
+            return [result]
+        self.stats.dropped[result] += 1
+        return []
+
+    def _feed_pieces(self, pieces: list[bytes]) -> list[Frame]:
         tail = pieces.pop()
         frames: list[Frame] = []
         if pieces:

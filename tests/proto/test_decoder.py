@@ -295,3 +295,34 @@ def test_a_huge_feed_gives_what_the_same_bytes_in_small_reads_give() -> None:
     assert got == expected
     assert whole.stats == cut.stats
     assert len(got) == 20_001
+
+
+def test_the_same_bytes_to_several_decoders_decode_alike_and_count_apart() -> None:
+    # a bus hands one bytes object to every listener: decoded once, counted by each
+    wire = encode(Frame(addr=3, seq=9, message=Quit()))
+    decoders = [Decoder() for _ in range(3)]
+    results = [d.feed(wire) for d in decoders]
+    fresh = Decoder().feed(bytes(bytearray(wire)))  # equal bytes, another object
+    assert results == [fresh] * 3
+    assert all(d.stats.frames == 1 and d.stats.total_dropped == 0 for d in decoders)
+    corrupt = bytearray(wire)
+    corrupt[3] ^= 0x40
+    bad = bytes(corrupt)
+    assert [d.feed(bad) for d in decoders] == [[], [], []]
+    assert all(d.stats.dropped[DropReason.CRC] == 1 for d in decoders)
+
+
+@given(st.integers(min_value=1, max_value=12))
+def test_a_decoder_holding_a_partial_frame_reads_the_last_whole_frame_as_its_continuation(
+    cut: int,
+) -> None:
+    wire = encode(Frame(addr=3, seq=9, message=Quit()))
+    cut = min(cut, len(wire) - 2)
+    Decoder().feed(wire)  # another listener decoded these very bytes as one whole frame
+    held, reference = Decoder(), Decoder()
+    held.feed(wire[:cut])
+    reference.feed(wire[:cut])
+    got, expected = held.feed(wire), reference.feed(bytes(bytearray(wire)))
+    assert got == expected
+    assert held.stats == reference.stats
+    assert held.buffered == reference.buffered
