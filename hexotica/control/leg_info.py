@@ -160,6 +160,9 @@ class LegInfo:
         #: times in_position() re-sent a move because the slave had lost it
         self.recoveries = 0
         self.warnings = 0
+        # the REQ_STATUS for this leg, made at the first poll (a message is immutable, and a
+        # gait polls each leg dozens of times a second)
+        self._req_status: ReqStatus | None = None
 
     @property
     def ident(self) -> LegId:
@@ -199,7 +202,10 @@ class LegInfo:
     async def status(self) -> SndStatus:
         """The leg's status (seed ``leg_info_rq_stat``): via index, in position, moving and the
         latched error, which this report clears the ``new`` flag of."""
-        reply = await _ask(self.bus, self.slave_num, self.leg_num, ReqStatus(self.leg_num))
+        request = self._req_status
+        if request is None or request.leg != self.leg_num:
+            request = self._req_status = ReqStatus(self.leg_num)
+        reply = await _ask(self.bus, self.slave_num, self.leg_num, request)
         if isinstance(reply, Nak):
             raise LegRefused(self.slave_num, self.leg_num, reply)
         if not isinstance(reply, SndStatus):

@@ -446,7 +446,9 @@ class BusMaster:
         if not 1 <= addr <= 255:
             raise ValueError(f"a slave address is 1..255, got {addr}")
         self.start()
-        lock = self._slave_locks.setdefault(addr, asyncio.Lock())
+        lock = self._slave_locks.get(addr)
+        if lock is None:  # (not setdefault: that would make a Lock per request)
+            lock = self._slave_locks[addr] = asyncio.Lock()
         async with lock:
             return await self._transact(addr, message)
 

@@ -92,6 +92,11 @@ from hexotica.proto import (
     encode,
 )
 
+#: at most this many distinct SND_STATUS messages are kept per node (then the cache starts over)
+STATUS_CACHE = 1024
+#: the ACK of each request that is acknowledged: a message is immutable, so one of each serves
+_ACKS = {cls.instruction: Ack(cls.instruction) for cls in (MoveLeg, StartLeg, StopLeg, Dirn, Quit)}
+
 
 class SlaveFailed(HexoticaError):
     """The slave's control loop died while it served; raised by :meth:`SlaveNode.serve` at
@@ -161,6 +166,8 @@ class SlaveNode:
         self._served: asyncio.Future[None] | None = None
         self._reply_timer: asyncio.TimerHandle | None = None
         self._send: Callable[[bytes], None] = self._not_serving
+        #: the SND_STATUS messages made so far, by what they say (see _status)
+        self._statuses: dict[tuple[int, int, bool, bool, tuple[int, ...]], SndStatus] = {}
 
     async def serve(self) -> None:
         """Run the legs and answer requests until QUIT; then stop the legs and return.
@@ -343,7 +350,7 @@ class SlaveNode:
         if isinstance(message, Quit):
             self.quit.set()
             self.stats.executed += 1
-            return Ack(Instruction.QUIT)
+            return _ACKS[Instruction.QUIT]
         if not isinstance(message, MoveLeg | StartLeg | StopLeg | ReqStatus | Dirn):
             # A reply's message sent as a request (SND_STATUS, ACK, NAK): not a slave's to do.
             return Nak(int(message.instruction), NakReason.UNKNOWN_INSTRUCTION)
@@ -355,14 +362,7 @@ class SlaveNode:
         else:
             return Nak(instr, NakReason.NO_SUCH_LEG)
         if isinstance(message, ReqStatus):
-            leg = legs[0]
-            return SndStatus(
-                leg=message.leg,
-                via=leg.via_ndx,
-                in_pos=leg.in_pos,
-                moving=leg.moving,
-                error=leg.errors.report(),
-            )
+            return self._status(message.leg, legs[0])
         if isinstance(message, MoveLeg | StartLeg) and any(leg.errors.fatal for leg in legs):
             return Nak(instr, NakReason.FATAL_LATCHED)
         for leg in legs:
@@ -377,7 +377,21 @@ class SlaveNode:
                 else:
                     leg.start_stepping(message.speed)
         self.stats.executed += 1
-        return Ack(message.instruction)
+        return _ACKS[message.instruction]
+
+    def _status(self, number: int, leg: Leg) -> SndStatus:
+        """SND_STATUS for ``leg``: one immutable message per distinct report, kept (a status
+        is asked for dozens of times a second and mostly says the same thing)."""
+        error = leg.errors.report()
+        key = (number, leg.via_ndx, leg.in_pos, leg.moving, error._wire)
+        status = self._statuses.get(key)
+        if status is None:
+            status = SndStatus(leg=number, via=leg.via_ndx, in_pos=leg.in_pos,
+                               moving=leg.moving, error=error)
+            if len(self._statuses) >= STATUS_CACHE:
+                self._statuses.clear()
+            self._statuses[key] = status
+        return status
 
     def status_line(self) -> str:
         """One short line on what the node has served and what each leg is doing."""

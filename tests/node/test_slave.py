@@ -443,3 +443,32 @@ def test_a_broken_stream_ends_the_node_with_its_error_and_brakes_the_legs() -> N
         assert node.handlers.trajectory.state.value == "stopped"
 
     run_virtual(main())
+
+
+def test_a_status_that_says_the_same_is_one_message_and_one_that_says_more_is_another() -> None:
+    async def main() -> None:
+        ours, _ = stream_pair()
+        node, _ = simulated_slave(ours, description.load(), ADDR)
+        leg = node.legs[0]
+        first, again = node.execute(ReqStatus(0)), node.execute(ReqStatus(0))
+        assert first is again  # kept: nothing changed
+        assert first == SndStatus(leg=0, via=leg.via_ndx, in_pos=leg.in_pos, moving=False,
+                                  error=ErrorRecord.NONE)
+        assert node.execute(ReqStatus(1)) != first  # another leg, another message
+        node.execute(MoveLeg(0, 2, 50))
+        moving = node.execute(ReqStatus(0))
+        assert moving == SndStatus(leg=0, via=2, in_pos=False, moving=True, error=ErrorRecord.NONE)
+        leg.errors.notify(ErrorCode.MTR_SPD_LTD, 0, 1)  # a WARNING: reported new once, then not
+        new, old = node.execute(ReqStatus(0)), node.execute(ReqStatus(0))
+        assert isinstance(new, SndStatus)
+        assert isinstance(old, SndStatus)
+        assert new.error.new
+        assert new.error.num == ErrorCode.MTR_SPD_LTD
+        assert not old.error.new
+        assert old.error.num == ErrorCode.MTR_SPD_LTD
+        ack = node.execute(MoveLeg(0, 3, 50))
+        assert ack == Ack(Instruction.MOVE_LEG)
+        assert node.execute(MoveLeg(0, 1, 50)) is ack  # one ACK per instruction serves
+        assert node.execute(StopLeg(0)) == Ack(Instruction.STOP_LEG)
+
+    run_virtual(main())
