@@ -7,12 +7,14 @@ sees the same machine:
 - ``reference``: the unmodified path where one is kept: the old joint plant
   (:class:`~hexotica.devices.sim_joint_reference.ReferenceJoint` behind
   :class:`~hexotica.devices.sim_joint_reference.ReferenceBackend`), one asyncio ``TimerHandle``
-  per periodic tick (``VirtualEventLoop.fast_ticks`` off) and the slaves and the master
+  per periodic tick (``VirtualEventLoop.fast_ticks`` off), the slaves and the master
   reading their drops in a task (``SlaveNode.callback_reads``, ``BusMaster.callback_reads``
-  off);
+  off) and asyncio's own loop iteration (``VirtualEventLoop.fast_iterations`` off);
 - ``+plant``: the fast joint plant, the rest as in ``reference``;
 - ``+ticks``: and the periodic ticks from the virtual loop's own tick heap;
-- ``pure``: and callback-driven slaves and master: everything this build does, in pure Python;
+- ``+callbacks``: and callback-driven slaves and master;
+- ``pure``: and the loop's iteration from its loop core (asyncio's, step for step): everything
+  this build does, in pure Python;
 - ``compiled``: ``pure`` with the hot leaf modules compiled by mypyc (setup.py's
   ``HEXOTICA_MYPYC``), from a build directory (``--compiled DIR``; ``--build`` makes it).
 
@@ -23,7 +25,8 @@ over ``reference``: per round, the reference's seconds over the variant's (the t
 back), the median of the rounds, on wall and on CPU time. Each walk is reduced
 to a digest (SHA-256 of its summary and every observed foot position, bit for bit), and the
 checks compare them: every run of a variant gives the same walk; the fast plant walks
-bit-identically to the reference plant; the compiled build walks bit-identically to the pure
+bit-identically to the reference plant; callback nodes and the loop core each walk
+bit-identically to what they replace; the compiled build walks bit-identically to the pure
 one. The periodic-tick fast path orders ties explicitly (docs/runtime.md), which is a different
 (equally deterministic) interleaving from asyncio's heap, so ``+ticks`` has a digest of its own.
 
@@ -56,13 +59,16 @@ from hexotica.cli.options import check_output, integer, real, write_output
 
 HELP = "whole-robot walk speed: x real time, pure and compiled, bit-identical checks"
 
-#: the variants, in the order they run and print: (name, plant, tick heap, callback slaves)
-VARIANTS: list[tuple[str, str, bool, bool]] = [
-    ("reference", "reference", False, False),
-    ("+plant", "fast", False, False),
-    ("+ticks", "fast", True, False),
-    ("pure", "fast", True, True),
-    ("compiled", "fast", True, True),
+#: the variants, in the order they run and print:
+#: (name, plant, tick heap, callback slaves and master, loop core iteration)
+Variant = tuple[str, str, bool, bool, bool]
+VARIANTS: list[Variant] = [
+    ("reference", "reference", False, False, False),
+    ("+plant", "fast", False, False, False),
+    ("+ticks", "fast", True, False, False),
+    ("+callbacks", "fast", True, True, False),
+    ("pure", "fast", True, True, True),
+    ("compiled", "fast", True, True, True),
 ]
 
 #: module path fragments -> the layer a profile line is counted in (first match wins)
@@ -133,18 +139,18 @@ def run(args: argparse.Namespace) -> int:
     variants = [v for v in VARIANTS if v[0] != "compiled" or have_compiled]
     rows: dict[str, list[dict[str, Any]]] = {v[0]: [] for v in variants}
     for _ in range(args.runs):
-        for name, plant, ticks, callbacks in variants:
+        for name, plant, ticks, callbacks, core in variants:
             where = compiled_dir if name == "compiled" else pure_dir
             assert where is not None
             rows[name].append(_child(where, {
-                "plant": plant, "ticks": ticks, "callbacks": callbacks,
+                "plant": plant, "ticks": ticks, "callbacks": callbacks, "loop_core": core,
                 "seconds": args.seconds, "seed": args.seed, "profile": False,
             }))
     profile = None
     if args.profile_seconds > 0:
         profile = _child(pure_dir, {
-            "plant": "fast", "ticks": True, "callbacks": True, "seconds": args.profile_seconds,
-            "seed": args.seed, "profile": True,
+            "plant": "fast", "ticks": True, "callbacks": True, "loop_core": True,
+            "seconds": args.profile_seconds, "seed": args.seed, "profile": True,
         })
     doc = _report(args, variants, rows, profile, compiled_dir if have_compiled else None)
     _print(doc)
@@ -240,6 +246,7 @@ def child_main(cfg: dict[str, Any]) -> dict[str, Any]:
     desc = description.load(None)
     loop = VirtualEventLoop()
     loop.fast_ticks = bool(cfg["ticks"])
+    loop.fast_iterations = bool(cfg.get("loop_core", True))
     sim = RobotSim(desc, WalkConfig(seconds=float(cfg["seconds"]), seed=int(cfg["seed"])))
     prof = cProfile.Profile() if cfg["profile"] else None
     with asyncio.Runner(loop_factory=lambda: loop) as runner:
@@ -306,11 +313,11 @@ def _layers(prof: cProfile.Profile, sim_seconds: float) -> dict[str, Any]:
 # -- the report -------------------------------------------------------------------------------
 
 
-def _report(args: argparse.Namespace, variants: list[tuple[str, str, bool, bool]],
+def _report(args: argparse.Namespace, variants: list[Variant],
             rows: dict[str, list[dict[str, Any]]], profile: dict[str, Any] | None,
             compiled_dir: Path | None) -> dict[str, Any]:
     table = []
-    for name, plant, ticks, callbacks in variants:
+    for name, plant, ticks, callbacks, core in variants:
         runs = rows[name]
         speeds = [r["sim_seconds"] / r["wall_seconds"] for r in runs]
         cpu_speeds = [r["sim_seconds"] / r["cpu_seconds"] for r in runs]
@@ -321,6 +328,7 @@ def _report(args: argparse.Namespace, variants: list[tuple[str, str, bool, bool]
             "plant": plant,
             "tick_heap": ticks,
             "callback_slaves": callbacks,
+            "loop_core": core,
             "compiled": runs[0]["compiled"],
             "x_real_time_best": round(max(speeds), 2),
             "x_real_time_median": round(statistics.median(speeds), 2),
@@ -344,8 +352,11 @@ def _report(args: argparse.Namespace, variants: list[tuple[str, str, bool, bool]
          "ok": all(len(row["digests"]) == 1 for row in table)},
         {"check": "fast plant = reference plant, bit for bit (reference vs +plant)",
          "ok": same("reference", "+plant")},
-        {"check": "callback slaves and master = reading tasks, bit for bit (+ticks vs pure)",
-         "ok": same("+ticks", "pure")},
+        {"check": "callback slaves and master = reading tasks, bit for bit (+ticks vs "
+                  "+callbacks)",
+         "ok": same("+ticks", "+callbacks")},
+        {"check": "loop core = asyncio's iteration, bit for bit (+callbacks vs pure)",
+         "ok": same("+callbacks", "pure")},
         {"check": "compiled = pure, bit for bit",
          "ok": same("pure", "compiled")},
         {"check": "every walk completed", "ok": all(not row["failures"] for row in table)},

@@ -17,17 +17,20 @@ def test_bench_walk_prints_every_variant_and_the_checks_and_writes_json(
             "--json", str(out)]
     assert cli.main(argv) == 0
     printed = capsys.readouterr().out
-    for name in ("reference", "+plant", "+ticks", "pure"):
+    for name in ("reference", "+plant", "+ticks", "+callbacks", "pure"):
         assert f"\n{name} " in printed
     assert "where a simulated second goes" in printed
     doc = json.loads(out.read_text())
     rows = {row["variant"]: row for row in doc["variants"]}
-    assert {"reference", "+plant", "+ticks", "pure"} <= set(rows)
+    assert {"reference", "+plant", "+ticks", "+callbacks", "pure"} <= set(rows)
     assert all(row["x_real_time_best"] > 0 and row["us_per_sim_pd_tick"] > 0
                for row in rows.values())
     checks = {c["check"]: c["ok"] for c in doc["checks"]}
     assert checks["fast plant = reference plant, bit for bit (reference vs +plant)"] is True
     assert checks["every run of a variant walks the same walk (same seed)"] is True
+    assert checks["loop core = asyncio's iteration, bit for bit (+callbacks vs pure)"] is True
+    assert rows["pure"]["loop_core"]
+    assert not rows["+callbacks"]["loop_core"]
     assert sum(doc["profile"]["share"].values()) == pytest.approx(1.0, abs=1e-3)
     assert doc["repr"]["short_chars"] < 200 < doc["repr"]["generated_chars"]
 
