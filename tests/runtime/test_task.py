@@ -150,40 +150,28 @@ def test_cancellation_leaves_nothing_running(coroutine: bool) -> None:
     run_virtual(main())
 
 
-def test_stop_from_inside_the_step_finishes_run() -> None:
+@pytest.mark.parametrize(("coroutine", "ends_at"), [(False, 0.04), (True, 0.042)])
+def test_stop_from_inside_the_step_finishes_run_at_once(coroutine: bool, ends_at: float) -> None:
+    # at once, not at the next deadline: a coroutine step's stop is seen right after the step
+    # (a check mypy, keeping the flag's narrowing from the check before the step, took for
+    # unreachable)
     task: FixedRateTask
 
-    def step() -> None:
+    def stop_at_four() -> None:
         if task.ticks == 4:
             task.stop()
 
-    task = FixedRateTask(step, 100.0)
-
-    async def main() -> float:
-        await task.run()
-        return asyncio.get_running_loop().time()
-
-    assert run_virtual(main()) == pytest.approx(0.04)
-    assert task.ticks == 5
-
-
-def test_stop_from_inside_a_coroutine_step_returns_at_once() -> None:
-    # not at the next deadline: the check after the step (which mypy, keeping the flag's
-    # narrowing from the check before the step, took for unreachable) is made
-    task: FixedRateTask
-
-    async def step() -> None:
+    async def slow_step() -> None:
         await asyncio.sleep(0.002)
-        if task.ticks == 4:
-            task.stop()
+        stop_at_four()
 
-    task = FixedRateTask(step, 100.0)
+    task = FixedRateTask(slow_step if coroutine else stop_at_four, 100.0)
 
     async def main() -> float:
         await task.run()
         return asyncio.get_running_loop().time()
 
-    assert run_virtual(main()) == pytest.approx(0.042)
+    assert run_virtual(main()) == pytest.approx(ends_at)
     assert task.ticks == 5
 
 
