@@ -13,6 +13,7 @@ def boom() -> None:
     raise RuntimeError("boom")
 
 
+@pytest.mark.pure_only
 def test_a_slave_that_failed_on_its_own_fails_the_test() -> None:
     async def t(m: SlavePair) -> None:
         m.node.legs[0].trajectory_tick = boom  # type: ignore[method-assign]
@@ -25,6 +26,7 @@ def test_a_slave_that_failed_on_its_own_fails_the_test() -> None:
     assert info.group_contains(SlaveFailed)
 
 
+@pytest.mark.pure_only
 def test_unless_the_test_expected_it() -> None:
     async def t(rig: BusRig) -> None:
         rig.serving.allow_failure = True

@@ -240,7 +240,7 @@ class BusMaster:
         self,
         stream: ByteStream,
         *,
-        baud: int,
+        baud: float,
         turnaround: float | None = None,
         margin: float = DEFAULT_MARGIN,
         retries: int = DEFAULT_RETRIES,

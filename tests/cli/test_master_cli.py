@@ -265,6 +265,7 @@ def test_no_slave_on_the_line_is_one_line_and_exit_1(
     assert data["per_slave"]["1"]["timeouts"] == 2
 
 
+@pytest.mark.pure_only
 def test_the_turnaround_is_counted_at_the_baud_given_on_the_command_line(
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -187,6 +187,7 @@ def test_slaves_in_separate_processes_share_the_bus_hub_and_quit_on_broadcast() 
         end(hub, TIMEOUT)
 
 
+@pytest.mark.pure_only
 def test_a_slave_whose_control_loop_dies_reports_it_and_exits_1(
     pty: Pty, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:

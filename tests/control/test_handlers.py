@@ -8,6 +8,7 @@ from hexotica.runtime import TaskState, run_virtual
 from tests.rigs import make_legs
 
 
+@pytest.mark.pure_only
 @pytest.mark.parametrize(("traj_hz", "pd_hz"), [(100.0, 1000.0), (50.0, 400.0)])
 def test_handlers_run_at_the_configured_rates(traj_hz: float, pd_hz: float) -> None:
     async def main() -> tuple[int, int, int, int]:
@@ -67,6 +68,7 @@ def test_a_halt_before_the_ticks_begin_still_ends_them() -> None:
     run_virtual(main())
 
 
+@pytest.mark.pure_only
 @pytest.mark.parametrize("tick", ["trajectory_tick", "pd_tick"])
 def test_a_raising_step_ends_both_ticks_with_its_error_and_brakes_the_legs(tick: str) -> None:
     async def main() -> None:

@@ -158,6 +158,7 @@ def test_a_fatal_error_is_surfaced_and_the_slave_refuses_to_move_the_leg() -> No
     on_bus(t)
 
 
+@pytest.mark.pure_only
 def test_a_slave_whose_control_loop_died_is_a_fatal_error_naming_the_slave_and_leg() -> None:
     async def t(rig: BusRig) -> None:
         legs = RemoteLegs(rig.master, rig.desc)
@@ -188,6 +189,7 @@ def test_a_slave_whose_control_loop_died_is_a_fatal_error_naming_the_slave_and_l
     on_bus(t)
 
 
+@pytest.mark.pure_only
 def test_a_silent_slave_is_a_leg_unreachable_caused_by_the_masters_error() -> None:
     async def t(rig: BusRig) -> None:
         leg = RemoteLegs(rig.master, rig.desc).get(Module.FRONT, Side.LEFT)

@@ -592,6 +592,7 @@ def test_on_a_bus_drop_closing_the_drop_fails_the_request_in_flight(
     on_bus(t)
 
 
+@pytest.mark.pure_only
 @pytest.mark.parametrize("callbacks", [True, False])
 def test_on_a_bus_drop_the_master_reads_by_callbacks_not_by_a_reading_task(
     callbacks: bool, monkeypatch: pytest.MonkeyPatch

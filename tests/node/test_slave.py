@@ -381,6 +381,7 @@ def test_any_sequence_of_valid_requests_gets_the_reply_its_instruction_calls_for
     run_virtual(main())
 
 
+@pytest.mark.pure_only
 def test_a_dying_control_loop_latches_fatal_brakes_and_the_slave_keeps_answering() -> None:
     async def t(m: SlavePair) -> None:
         assert await m.reply(MoveLeg(0, 2, 100)) == Ack(Instruction.MOVE_LEG)

@@ -65,6 +65,7 @@ def test_a_real_walk_under_noise_keeps_exactly_once() -> None:
     assert o.check.acknowledged == o.check.executed
 
 
+@pytest.mark.pure_only
 def test_the_check_finds_the_double_executions_of_a_slave_without_its_seq_cache(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:

@@ -9,6 +9,7 @@ from hexotica.proto import ErrorCode, Severity
 from hexotica.runtime import run_virtual
 
 
+@pytest.mark.pure_only
 def test_a_slave_whose_control_loop_dies_fails_the_walking_robot_naming_slave_and_leg() -> None:
     async def main() -> None:
         async with hexotica.simulated_robot(seed=3) as robot:

@@ -37,6 +37,7 @@ def test_two_runs_with_the_same_seed_walk_the_same_walk(default_digest: str) -> 
     assert walk_digest(walk(seed=1)) != default_digest
 
 
+@pytest.mark.pure_only
 def test_the_old_plant_walks_the_same_walk_bit_for_bit(
     default_digest: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
