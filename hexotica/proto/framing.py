@@ -248,10 +248,11 @@ class DecoderStats:
 #: Decoder.feed splits at most this many bytes at once (a bound on its temporary memory)
 _FEED_CHUNK = 1 << 16
 
-#: the last chunk that held exactly one whole frame, and what it decoded to. A bus hands the
-#: same bytes object to every listener (the simulated bus does, to each drop), and what one
-#: whole frame decodes to depends on its bytes alone, so the second listener on reuses it.
-_LAST_WHOLE: list[Any] = [None, None]
+#: the last chunk that held exactly one whole frame and what it decoded to, as one pair (so
+#: that a decoder on another thread never sees one's bytes with the other's result). A bus
+#: hands the same bytes object to every listener (the simulated bus does, to each drop), and
+#: what one whole frame decodes to depends on its bytes alone: the second listener on reuses it.
+_LAST_WHOLE: list[tuple[Any, Any]] = [(None, None)]
 
 
 class Decoder:
@@ -275,7 +276,7 @@ class Decoder:
 
     def feed(self, data: bytes | bytearray | memoryview) -> list[Frame]:
         """Decode ``data``, continuing the previous call's partial frame; return whole frames."""
-        last = _LAST_WHOLE
+        last = _LAST_WHOLE[0]
         if data is last[0] and not (self._partial or self._discarding):
             result = last[1]  # these very bytes, one whole frame, decoded for another listener
         else:
@@ -292,7 +293,7 @@ class Decoder:
                 return []
             result = decode_piece(piece)
             if type(data) is bytes:
-                last[0], last[1] = data, result
+                _LAST_WHOLE[0] = (data, result)
         if type(result) is Frame:
             if type(result.message) is Invalid:
                 self.stats.invalid += 1
