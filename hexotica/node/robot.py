@@ -92,6 +92,8 @@ MIN_SCALE = 0.2
 MAX_FOOT_SPEED = 0.255  # m/s
 #: new replies between two computations of the round-trip percentiles in a snapshot
 RTT_EVERY = 50
+#: gait ticks between two computations of the gait handler's lateness p99 in a snapshot
+LATENESS_EVERY = 50
 #: how long closing waits for the gait step under way before cancelling it (s)
 STEP_GRACE = 2.0
 #: the least static stability margin (m, in the nominal model of
@@ -225,6 +227,7 @@ class Robot:
         self._tick_event = asyncio.Event()
         self._telemetry: _Feed[Snapshot] = _Feed()
         self._rtt_cache: tuple[int, float | None, float | None] | None = None
+        self._late_cache: tuple[int, float] | None = None
         self._transactions: _Feed[Transaction] = _Feed()
         self.t0 = 0.0
         self._open = False
@@ -548,7 +551,15 @@ class Robot:
         feet = tuple(
             body.via_point(self.desc, ident, t.via if t.via is not None else 0, t.alpha_sent)
             for t, ident in zip(tracks, self.ids, strict=True))
-        late = self._task.stats.lateness_p99
+        # the percentile over the task's window is recomputed every LATENESS_EVERY ticks (at
+        # 50 Hz it was most of a snapshot's cost, as the round trips' were), and at every new
+        # tick while there are fewer (then it is cheap, and the first second shows one)
+        st = self._task.stats
+        cached = self._late_cache
+        if cached is None or (st.ticks != cached[0] and (
+                st.ticks - cached[0] >= LATENESS_EVERY or st.ticks <= LATENESS_EVERY)):
+            self._late_cache = cached = (st.ticks, st.lateness_p99)
+        late = cached[1]
         return Snapshot(
             t=self.now, gait=self._gait.name, walking=self.walking, command=self._command,
             speed=self._speed, steps=self.steps, cycles=self.cycles, pose=self.odometry,

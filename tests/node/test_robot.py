@@ -357,3 +357,29 @@ def test_leaving_brakes_with_several_stops_in_bounded_time_whatever_the_margin()
     assert seen["copies"] >= 2
     assert seen["closed"] - seen["left"] < 5.0  # not the minute a reply could take
     assert seen["moving"] == 0
+
+
+def test_a_snapshots_gait_lateness_is_the_tasks_p99_recomputed_every_lateness_every_ticks() -> None:
+    from hexotica.node.robot import LATENESS_EVERY
+
+    async def body(robot: Robot) -> None:
+        await robot.walk("tripod")
+        stats = robot._task.stats
+        computed = set()
+        for _ in range(200):
+            await asyncio.sleep(0.02)
+            snap = robot.snapshot()
+            cache = robot._late_cache
+            assert cache is not None
+            at, p99 = cache
+            computed.add(at)
+            if stats.ticks <= LATENESS_EVERY:
+                assert at == stats.ticks  # every new tick while there are few
+            assert 0 <= stats.ticks - at < LATENESS_EVERY
+            if at == stats.ticks:
+                assert snap.lateness_p99_ms == (None if math.isnan(p99) else round(p99 * 1e3, 4))
+                assert p99 == stats.lateness_p99 or math.isnan(p99)
+        assert stats.ticks > 3 * LATENESS_EVERY
+        assert len(computed) <= LATENESS_EVERY + stats.ticks // LATENESS_EVERY + 1
+
+    on_robot(body)
