@@ -188,3 +188,11 @@ def test_round_half_even_breaks_ties_to_even_like_round(n: int) -> None:
 
     for x in (n + 0.5, math.nextafter(n + 0.5, 0.0), math.nextafter(n + 0.5, math.inf), float(n)):
         assert round_half_even(x) == round(x), x
+
+
+@pytest.mark.parametrize("raw", [0.5, 1.5, 2.5, 127.5, 128.5, 254.5, 200.49999999999997, 3.0])
+def test_the_motor_words_inline_rounding_is_round_on_ties_too(raw: float) -> None:
+    # Motor.drive spells round_half_even out (the 1 kHz path); ties go to even, as round()
+    motor = Motor(RecordingBackend(), 0, 0, 1, 0)
+    motor.drive(raw)  # k 1, offset 0: the speed is the raw word
+    assert motor.last.word == round(raw) == motor.word_for(raw).word

@@ -146,3 +146,12 @@ def test_a_reversal_integrates_the_same_in_one_jump_as_in_many_small_reads() -> 
     assert b.angle == pytest.approx(a.angle, rel=1e-9)
     assert b.velocity == pytest.approx(a.velocity, rel=1e-9)
     assert a.velocity < 0
+
+
+@pytest.mark.parametrize("raw", [0.5, 1.5, 2.5, 127.5, 128.5, 254.5, 2.4999999999999996])
+def test_the_pot_counts_inline_rounding_is_round_on_ties_too(raw: float) -> None:
+    # pot_count spells adc.round_half_even out (the 1 kHz path); ties go to even, as round()
+    p = JointParams(pot_k=1.0, pot_offset=0.0, pot_noise_counts=0.0, min_angle=-1e3,
+                    max_angle=1e3, initial_angle=raw)
+    joint = SimJoint(p, random.Random(0), Clock())
+    assert joint.pot_count() == round(raw)
