@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 from hexotica.control.description import LegId, Module, RobotDescription, Side
 from hexotica.control.kinematics import Vec3
@@ -85,3 +86,66 @@ def via_point(desc: RobotDescription, ident: LegId, via: int, alpha: float) -> V
 def wrap(angle: float) -> float:
     """``angle`` wrapped into [-pi, pi)."""
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@dataclass(frozen=True, slots=True)
+class Pose:
+    """Where the body is in the frame it started in: ``x`` forward, ``y`` left (m),
+    ``heading`` counter-clockwise (rad, in [-pi, pi))."""
+
+    x: float = 0.0
+    y: float = 0.0
+    heading: float = 0.0
+
+    def __str__(self) -> str:
+        return (f"Pose(x={self.x:+.4f} m, y={self.y:+.4f} m, "
+                f"heading={math.degrees(self.heading):+.2f} deg)")
+
+
+@dataclass(frozen=True, slots=True)
+class Twist:
+    """A body velocity: ``vx`` forward, ``vy`` left (m/s), ``wz`` counter-clockwise (rad/s)."""
+
+    vx: float = 0.0
+    vy: float = 0.0
+    wz: float = 0.0
+
+    @property
+    def is_zero(self) -> bool:
+        return self.vx == 0.0 and self.vy == 0.0 and self.wz == 0.0
+
+
+#: the slowest a leg pushes, relative to the fastest (a foot near the turning centre)
+MIN_SCALE = 0.2
+#: the fastest foot on the wire (PROTOCOL.md: MOVE_LEG's speed is one byte of mm/s)
+MAX_FOOT_SPEED = 0.255  # m/s
+
+
+@dataclass(frozen=True, slots=True)
+class LegCommands:
+    """What a body velocity asks of each leg (in the order of the centres it was computed for):
+    its direction of travel (rad, DIRN), its stance speed relative to the fastest leg's, and
+    the fastest foot's speed (m/s)."""
+
+    alphas: tuple[float, ...]
+    scales: tuple[float, ...]
+    fastest: float
+
+
+def leg_commands(twist: Twist, centres: Sequence[Sequence[float]]) -> LegCommands:
+    """The twist-to-leg rule: for a leg whose foot stands on average at ``r`` (body frame, m),
+    the body point above it moves at ``v + wz x r = (vx - wz r_y, vy + wz r_x)``; its direction
+    is the leg's direction of travel and its size, relative to the fastest leg's, the leg's
+    stance-speed scale (at least :data:`MIN_SCALE`). ValueError if a foot would have to move
+    faster than the wire's :data:`MAX_FOOT_SPEED`, or slower than its 1 mm/s."""
+    vel = [(twist.vx - twist.wz * c[1], twist.vy + twist.wz * c[0]) for c in centres]
+    speeds = [math.hypot(vx, vy) for vx, vy in vel]
+    fastest = max(speeds)
+    if fastest > MAX_FOOT_SPEED:
+        raise ValueError(f"{twist} needs a foot speed of {fastest * 1000:.0f} mm/s; the "
+                         f"wire allows {MAX_FOOT_SPEED * 1000:.0f}")
+    if fastest * 1000.0 < 1.0:
+        raise ValueError(f"{twist} is slower than the wire's 1 mm/s foot speed")
+    alphas = tuple(math.atan2(vy, vx) if s > 0 else 0.0
+                   for (vx, vy), s in zip(vel, speeds, strict=True))
+    return LegCommands(alphas, tuple(max(MIN_SCALE, s / fastest) for s in speeds), fastest)

@@ -30,7 +30,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from hexotica.control.gait import LIFT_OFF, TOUCH_DOWN, GaitEvent
+from hexotica.control.gait_log import LIFT_OFF, TOUCH_DOWN, GaitEvent
 
 Vec2 = tuple[float, float]
 #: a pose (x, y, heading) at a time: (t, x, y, heading)

@@ -15,36 +15,10 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from hexotica.control.body import Pose, Twist
 from hexotica.proto import ErrorRecord, Message
 
 Vec3 = tuple[float, float, float]
-
-
-@dataclass(frozen=True, slots=True)
-class Pose:
-    """Where the body is in the frame it started in: ``x`` forward, ``y`` left (m),
-    ``heading`` counter-clockwise (rad, in [-pi, pi))."""
-
-    x: float = 0.0
-    y: float = 0.0
-    heading: float = 0.0
-
-    def __str__(self) -> str:
-        return (f"Pose(x={self.x:+.4f} m, y={self.y:+.4f} m, "
-                f"heading={math.degrees(self.heading):+.2f} deg)")
-
-
-@dataclass(frozen=True, slots=True)
-class Twist:
-    """A body velocity: ``vx`` forward, ``vy`` left (m/s), ``wz`` counter-clockwise (rad/s)."""
-
-    vx: float = 0.0
-    vy: float = 0.0
-    wz: float = 0.0
-
-    @property
-    def is_zero(self) -> bool:
-        return self.vx == 0.0 and self.vy == 0.0 and self.wz == 0.0
 
 
 class LegPhase(enum.Enum):

@@ -1,6 +1,7 @@
 import pytest
 
-from hexotica.control.gait import GaitLog, Paths, foot_speed
+from hexotica.control.gait import Paths, foot_speed
+from hexotica.control.gait_log import GaitLog
 from hexotica.control.leg_info import LegErrorLatched
 from hexotica.control.tripod import Tripod
 from hexotica.proto import ErrorCode, ErrorRecord, Severity

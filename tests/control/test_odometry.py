@@ -4,7 +4,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from hexotica.control.gait import GaitEvent
+from hexotica.control.gait_log import GaitEvent
 from hexotica.control.odometry import (
     Odometer,
     fit_twist,

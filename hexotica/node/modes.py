@@ -1,0 +1,195 @@
+"""The Robot's modes, as one table: every (mode, event) pair says what comes next.
+
+Theory of operation
+-------------------
+Like h11's ``_state.py``: the modes of a :class:`~hexotica.node.robot.Robot` and the events that
+move it are enums, and :data:`TABLE` maps *every* pair to the mode that follows, or to a
+refusal (:data:`REFUSED`: the call raises at once, the mode is left as it was). Nothing else
+changes a robot's mode (:meth:`Modes.on`), so no event can leave it half-moved, and a test
+checks that the table is total.
+
+Draining (:attr:`Mode.STOPPING`, :attr:`Mode.CHANGING`, :attr:`Mode.TAKING_OUT`) is the only
+mode that waits for the legs: each gait tick brings the feet toward the ground, and the
+:attr:`Event.DRAINED` of the tick that finds every foot down ends it. Every waiter of a stop
+waits on a tick, and is released by whatever ends the stop (:class:`StopWaiters`): the robot
+standing (they return), a command that walks on instead (:class:`StopOverridden`), a failure
+(:class:`RobotFailed`), a halt or the context's exit (:class:`RobotClosed`).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import enum
+
+from hexotica.errors import HexoticaError
+
+
+class RobotFailed(HexoticaError):
+    """The robot stopped itself: ``__cause__`` says why (a phase timed out, a leg fault...)."""
+
+
+class RobotClosed(HexoticaError):
+    """The robot no longer takes commands: its ``async with`` block has exited, or it was
+    halted (:meth:`~hexotica.node.robot.Robot.halt`)."""
+
+
+class StopOverridden(HexoticaError):
+    """A :meth:`~hexotica.node.robot.Robot.stop` under way was overridden by a command that
+    walks on (``walk``, a non-zero ``drive``): the robot did not come to stand."""
+
+
+class Mode(enum.Enum):
+    #: every foot on the ground, nothing moving (at the start, and after a stop)
+    STANDING = "standing"
+    #: the gait steps
+    WALKING = "walking"
+    #: draining, then STOP_LEG: every foot to the ground, then the robot stands
+    STOPPING = "stopping"
+    #: draining, then the next gait takes the legs over and walks on
+    CHANGING = "changing gait"
+    #: draining, then the legs out of service are lifted and the wave walks on without them
+    TAKING_OUT = "taking a leg out"
+    #: braked after an error; every command raises RobotFailed
+    FAILED = "failed"
+    #: braked by :meth:`~hexotica.node.robot.Robot.halt`, or the context has exited: every
+    #: command raises RobotClosed
+    CLOSED = "closed"
+
+
+#: the modes in which ticks drain the gait
+DRAINING = frozenset({Mode.STOPPING, Mode.CHANGING, Mode.TAKING_OUT})
+#: the modes whose legs may still be moving (``Robot.walking``)
+MOVING = DRAINING | {Mode.WALKING}
+
+
+class Event(enum.Enum):
+    #: ``walk()``, ``drive()`` with a non-zero twist
+    WALK = "walk"
+    #: ``stop()``, ``drive(0, 0, 0)``
+    STOP = "stop"
+    #: ``change_gait()`` (to a gait other than the one selected)
+    CHANGE_GAIT = "change_gait"
+    #: ``disable_leg()``, or a leg lost during a tick (a FATAL error, a phase timed out)
+    TAKE_OUT = "take_out"
+    #: a tick found every foot on the ground
+    DRAINED = "drained"
+    #: an error failed the robot
+    FAIL = "fail"
+    #: ``halt()``, or the ``async with`` block exited
+    CLOSE = "close"
+
+
+class _Refused:
+    def __repr__(self) -> str:
+        return "REFUSED"
+
+
+#: the call raises at once (RobotFailed in FAILED, RobotClosed in CLOSED)
+REFUSED = _Refused()
+
+S, W, P, C, T, F, X = (Mode.STANDING, Mode.WALKING, Mode.STOPPING, Mode.CHANGING,
+                       Mode.TAKING_OUT, Mode.FAILED, Mode.CLOSED)
+E = Event
+
+#: (mode, event) -> the next mode, or REFUSED. A drain overridden by a walk drains on (the feet
+#: must be down before a gait takes the legs over) and then walks; a leg taken out while
+#: standing is lifted at the next tick and the robot stands (STOPPING). DRAINED outside a drain
+#: cannot happen (only a draining tick sends it) and is ignored.
+TABLE: dict[tuple[Mode, Event], Mode | _Refused] = {
+    (S, E.WALK): W, (S, E.STOP): S, (S, E.CHANGE_GAIT): S, (S, E.TAKE_OUT): P,
+    (S, E.DRAINED): S, (S, E.FAIL): F, (S, E.CLOSE): X,
+
+    (W, E.WALK): W, (W, E.STOP): P, (W, E.CHANGE_GAIT): C, (W, E.TAKE_OUT): T,
+    (W, E.DRAINED): W, (W, E.FAIL): F, (W, E.CLOSE): X,
+
+    (P, E.WALK): C, (P, E.STOP): P, (P, E.CHANGE_GAIT): P, (P, E.TAKE_OUT): P,
+    (P, E.DRAINED): S, (P, E.FAIL): F, (P, E.CLOSE): X,
+
+    (C, E.WALK): C, (C, E.STOP): P, (C, E.CHANGE_GAIT): C, (C, E.TAKE_OUT): T,
+    (C, E.DRAINED): W, (C, E.FAIL): F, (C, E.CLOSE): X,
+
+    (T, E.WALK): T, (T, E.STOP): P, (T, E.CHANGE_GAIT): T, (T, E.TAKE_OUT): T,
+    (T, E.DRAINED): W, (T, E.FAIL): F, (T, E.CLOSE): X,
+
+    (F, E.WALK): REFUSED, (F, E.STOP): REFUSED, (F, E.CHANGE_GAIT): REFUSED,
+    (F, E.TAKE_OUT): REFUSED, (F, E.DRAINED): F, (F, E.FAIL): F, (F, E.CLOSE): X,
+
+    (X, E.WALK): REFUSED, (X, E.STOP): REFUSED, (X, E.CHANGE_GAIT): REFUSED,
+    (X, E.TAKE_OUT): REFUSED, (X, E.DRAINED): X, (X, E.FAIL): X, (X, E.CLOSE): X,
+}
+
+
+class StopWaiters:
+    """Whoever awaits a stop, any number of tasks: one future per stop under way, released
+    with a defined outcome (the module docstring). A waiter that is cancelled leaves the
+    others waiting."""
+
+    def __init__(self) -> None:
+        self._future: asyncio.Future[None] | None = None
+
+    def __bool__(self) -> bool:
+        return self._future is not None
+
+    async def wait(self) -> None:
+        if self._future is None:
+            self._future = asyncio.get_running_loop().create_future()
+            # retrieved here, so that a stop whose waiters were all cancelled logs nothing
+            self._future.add_done_callback(lambda f: f.cancelled() or f.exception())
+        await asyncio.shield(self._future)
+
+    def release(self, error: BaseException | None = None) -> None:
+        """Return every waiter (``error`` None) or raise ``error`` in each."""
+        future, self._future = self._future, None
+        if future is None or future.done():
+            return
+        if error is None:
+            future.set_result(None)
+        else:
+            future.set_exception(error)
+
+
+class Modes:
+    """A robot's mode, moved only by :meth:`on` along :data:`TABLE`."""
+
+    def __init__(self) -> None:
+        self.mode = Mode.STANDING
+        #: the error that failed the robot (the first one), and why in words
+        self.failure: HexoticaError | None = None
+        self.failure_text = ""
+        #: why the robot no longer takes commands, once it does not
+        self.closed_text = ""
+
+    def check(self, event: Event) -> Mode:
+        """The mode ``event`` would move to; raises RobotFailed or RobotClosed if refused."""
+        nxt = TABLE[(self.mode, event)]
+        if isinstance(nxt, _Refused):
+            raise self.refusal()
+        return nxt
+
+    def on(self, event: Event) -> Mode:
+        """Move along the table (or raise, as :meth:`check`); returns the mode before."""
+        before, self.mode = self.mode, self.check(event)
+        return before
+
+    def refusal(self) -> HexoticaError:
+        """The error a refused call raises in this mode."""
+        if self.mode is Mode.CLOSED:
+            return RobotClosed(self.closed_text or "the robot is closed")
+        err = RobotFailed(f"robot failed: {self.failure_text}")
+        err.__cause__ = self.failure
+        return err
+
+    def fail(self, exc: HexoticaError, text: str | None = None) -> bool:
+        """Fail the robot with ``exc`` unless it has failed or closed already (the first error
+        is the one kept). True if this call failed it."""
+        if self.mode is Mode.FAILED or self.mode is Mode.CLOSED:
+            return False
+        self.failure = exc
+        self.failure_text = str(exc) if text is None else text
+        self.on(Event.FAIL)
+        return True
+
+    def close(self, why: str) -> None:
+        if self.mode is not Mode.CLOSED:
+            self.closed_text = why
+        self.on(Event.CLOSE)
