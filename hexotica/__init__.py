@@ -15,21 +15,28 @@ __version__ = "0.1.0"
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from hexotica.node.robot import Robot, RobotFailed, simulated_robot
-    from hexotica.node.telemetry import Pose, Snapshot, Twist
+    from hexotica.control.body import Pose, Twist
+    from hexotica.node.modes import Mode, RobotClosed, RobotFailed, StopOverridden
+    from hexotica.node.robot import Robot
+    from hexotica.node.simulated import simulated_robot
+    from hexotica.node.telemetry import Snapshot
 
 #: the public API, imported on first use so that ``import hexotica`` (and the command line's
 #: ``--help``) stays light
 _EXPORTS = {
     "Robot": "hexotica.node.robot",
-    "RobotFailed": "hexotica.node.robot",
-    "simulated_robot": "hexotica.node.robot",
-    "Pose": "hexotica.node.telemetry",
-    "Twist": "hexotica.node.telemetry",
+    "RobotFailed": "hexotica.node.modes",
+    "RobotClosed": "hexotica.node.modes",
+    "StopOverridden": "hexotica.node.modes",
+    "Mode": "hexotica.node.modes",
+    "simulated_robot": "hexotica.node.simulated",
+    "Pose": "hexotica.control.body",
+    "Twist": "hexotica.control.body",
     "Snapshot": "hexotica.node.telemetry",
 }
 
-__all__ = ["Pose", "Robot", "RobotFailed", "Snapshot", "Twist", "__version__", "simulated_robot"]
+__all__ = ["Mode", "Pose", "Robot", "RobotClosed", "RobotFailed", "Snapshot", "StopOverridden",
+           "Twist", "__version__", "simulated_robot"]
 
 
 def __getattr__(name: str) -> Any:

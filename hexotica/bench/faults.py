@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from hexotica.cli.options import check_output, integer, real, write_output
-from hexotica.node.simulation import SIM_MARGIN
+from hexotica.node.simulated import SIM_MARGIN
 from hexotica.node.soak import Job, Outcome, run_jobs
 from hexotica.proto.wire import DEFAULT_GIVE_UP
 

@@ -230,8 +230,8 @@ def walk_digest(result: Any) -> str:
 def child_main(cfg: dict[str, Any]) -> dict[str, Any]:
     """Walk once as ``cfg`` says; the figures as a JSON-ready dict."""
     from hexotica.control import description, simulated
+    from hexotica.node.batch_walk import RobotSim, WalkConfig
     from hexotica.node.bus_master import BusMaster
-    from hexotica.node.simulation import RobotSim, WalkConfig
     from hexotica.node.slave import SlaveNode
     from hexotica.runtime import VirtualEventLoop
 

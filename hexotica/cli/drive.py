@@ -49,9 +49,10 @@ from hexotica.node.teleop import KEYS, Action, Command, Teleop
 
 if TYPE_CHECKING:
     from hexotica.cli.drive_panel import Screen
+    from hexotica.control.body import Twist
     from hexotica.devices import BusFaults
     from hexotica.node.robot import Robot
-    from hexotica.node.telemetry import Snapshot, Twist
+    from hexotica.node.telemetry import Snapshot
 
 HELP = "drive the robot from the keyboard: arrows, a/d turn, 1/2/3 gait, space stops, q quits"
 
@@ -180,7 +181,8 @@ def _check(args: argparse.Namespace) -> list[Step] | None:
 def open_robot(args: argparse.Namespace) -> AbstractAsyncContextManager[Robot]:
     """The robot the options name: simulated (default) or on ``--port``."""
     from hexotica.control import description
-    from hexotica.node.robot import Robot, simulated_robot
+    from hexotica.node.robot import Robot
+    from hexotica.node.simulated import simulated_robot
 
     desc = description.load(args.robot)
     if args.port is not None:

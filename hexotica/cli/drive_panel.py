@@ -22,7 +22,8 @@ from collections.abc import Sequence
 from rich.console import Console
 from rich.text import Text
 
-from hexotica.node.telemetry import LegPhase, LegSnapshot, Pose, Snapshot, Twist
+from hexotica.control.body import Pose, Twist
+from hexotica.node.telemetry import LegPhase, LegSnapshot, Snapshot
 from hexotica.node.teleop import KEYS, Action
 from hexotica.proto import ErrorCode, Severity
 

@@ -35,8 +35,8 @@ if TYPE_CHECKING:
     from rich.progress import Progress, TaskID
 
     from hexotica.control.description import RobotDescription
+    from hexotica.node.batch_walk import RobotSim, WalkConfig, WalkResult
     from hexotica.node.robot import Robot
-    from hexotica.node.simulation import RobotSim, WalkConfig, WalkResult
 
 HELP = "walk the simulated robot: bus, slaves, master and a gait in one process"
 NO_MATPLOTLIB = "matplotlib is not installed: pip install 'hexotica[plots]'"
@@ -55,7 +55,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="simulated seconds to walk (default: 10)")
     parser.add_argument("--alpha", type=float, default=0.0, metavar="RAD",
                         help="direction of travel, rad counter-clockwise from forward (default 0)")
-    from hexotica.node.simulation import DEFAULT_SPEED
+    from hexotica.node.batch_walk import DEFAULT_SPEED
 
     parser.add_argument("--speed", type=float, metavar="MM_S",
                         help="stance foot speed = nominal body speed, mm/s (default: "
@@ -88,7 +88,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def _config(args: argparse.Namespace) -> WalkConfig:
     from hexotica.devices import BusFaults
-    from hexotica.node.simulation import WalkConfig
+    from hexotica.node.batch_walk import WalkConfig
 
     if not (math.isfinite(args.seconds) and 0 < args.seconds <= MAX_SECONDS):
         raise UsageError(f"--seconds must be in (0, {MAX_SECONDS:g}], got {args.seconds}")
@@ -105,7 +105,7 @@ def _config(args: argparse.Namespace) -> WalkConfig:
         faults = BusFaults.parse(args.faults)
     except ValueError as exc:
         raise UsageError(f"--faults: {exc}") from None
-    from hexotica.node.simulation import JointFaultAt
+    from hexotica.node.batch_walk import JointFaultAt
 
     names = {f"{m} {side}" for m in ("FRONT", "MID", "REAR") for side in ("RIGHT", "LEFT")}
     joint_faults = []
@@ -196,7 +196,7 @@ def _walk(desc: RobotDescription, cfg: WalkConfig, *, realtime: bool,
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from hexotica.node.simulation import RobotSim
+    from hexotica.node.batch_walk import RobotSim
     from hexotica.runtime import run_precise, run_virtual
 
     console = Console(stderr=True)

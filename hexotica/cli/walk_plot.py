@@ -18,7 +18,7 @@ import math
 from pathlib import Path
 
 from hexotica.control.description import Module, Side
-from hexotica.node.simulation import WalkResult
+from hexotica.node.batch_walk import WalkResult
 
 _MODULE_Y = {Module.FRONT: 1.0, Module.MID: 0.0, Module.REAR: -1.0}
 _COLOURS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b"]

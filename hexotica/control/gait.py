@@ -373,7 +373,8 @@ class GaitBase:
     async def drain_step(self) -> bool:
         """One step of bringing every foot to the ground (to stop, or before another gait takes
         over): no leg is lifted any more, a leg in the air goes on to touch-down, a stance
-        stroke runs to its end. True once every leg stands at touch-down or lift-off."""
+        stroke runs to its end. True once every leg stands at touch-down or lift-off, or has
+        not been moved yet."""
         self.calls += 1
         done = True
         for t in self.tracks:
@@ -388,8 +389,7 @@ class GaitBase:
             elif t.via == RAISED_AHEAD:
                 await self.send(t, TOUCH_DOWN, self.air_speed)
                 done = False
-            elif t.via is None:
-                done = False
+            # a leg never sent anywhere (via None) stands where it was placed: nothing to wait for
         return done
 
     def adopt(self, tracks: Sequence[LegTrack]) -> None:

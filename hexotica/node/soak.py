@@ -167,7 +167,8 @@ def run_job(job: Job) -> Outcome:
     """Walk ``job`` on virtual time in this process and check it (see the module docstring)."""
     from hexotica.control import description
     from hexotica.devices import BusFaults
-    from hexotica.node.simulation import SIM_MARGIN, RobotSim, WalkConfig
+    from hexotica.node.batch_walk import RobotSim, WalkConfig
+    from hexotica.node.simulated import SIM_MARGIN
     from hexotica.runtime import run_virtual
 
     desc = description.load(job.robot)

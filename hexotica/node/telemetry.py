@@ -15,7 +15,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from hexotica.control.body import Pose, Twist
+from hexotica.control.body import Pose as Pose  # re-exported: the body frame is their home
+from hexotica.control.body import Twist as Twist
 from hexotica.proto import ErrorRecord, Message
 
 Vec3 = tuple[float, float, float]

@@ -15,7 +15,7 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass, field, replace
 
-from hexotica.node.telemetry import Twist
+from hexotica.control.body import Twist
 
 #: per key press
 STEP_V = 0.01  # m/s

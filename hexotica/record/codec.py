@@ -24,16 +24,15 @@ from collections.abc import Mapping, Sequence
 from functools import lru_cache
 from typing import Any
 
+from hexotica.control.body import Pose, Twist
 from hexotica.node.telemetry import (
     BusFigures,
     JointSample,
     LegPhase,
     LegSnapshot,
-    Pose,
     SimTruth,
     Snapshot,
     Transaction,
-    Twist,
     Vec3,
     as_dict,
 )

@@ -31,9 +31,9 @@ from collections.abc import Sequence
 from typing import Any
 
 from hexotica.control import kinematics
-from hexotica.control.body import hip, to_leg
+from hexotica.control.body import Pose, hip, to_leg
 from hexotica.control.description import LegId, Module, RobotDescription, Side
-from hexotica.node.telemetry import LegPhase, LegSnapshot, Pose, Snapshot, as_dict
+from hexotica.node.telemetry import LegPhase, LegSnapshot, Snapshot, as_dict
 from hexotica.node.teleop import BROWSER_KEYS, KEYS
 from hexotica.proto import ErrorCode
 

@@ -46,9 +46,10 @@ from typing import Any, Protocol
 
 from aiohttp import WSMsgType, web
 
+from hexotica.control.body import Twist
 from hexotica.control.description import RobotDescription
 from hexotica.errors import HexoticaError
-from hexotica.node.telemetry import Snapshot, Twist, as_dict
+from hexotica.node.telemetry import Snapshot, as_dict
 from hexotica.node.teleop import Action, Command, Teleop
 from hexotica.view.frames import Framer, History
 from hexotica.view.replay import Replay, Rewind

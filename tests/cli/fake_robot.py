@@ -8,7 +8,8 @@ import math
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
-from hexotica.node.telemetry import BusFigures, LegPhase, LegSnapshot, Pose, Snapshot, Twist
+from hexotica.control.body import Pose, Twist
+from hexotica.node.telemetry import BusFigures, LegPhase, LegSnapshot, Snapshot
 from hexotica.proto import ErrorRecord
 
 LEGS = ("FRONT RIGHT", "MID RIGHT", "REAR RIGHT", "FRONT LEFT", "MID LEFT", "REAR LEFT")

@@ -20,7 +20,8 @@ from hexotica.cli import main
 from hexotica.cli.drive import Outcome, Wait, parse_script
 from hexotica.cli.drive_panel import FrameWriter, Screen, keys_help, render
 from hexotica.errors import HexoticaError
-from hexotica.node.robot import Robot, RobotFailed, simulated_robot
+from hexotica.node.robot import Robot, RobotFailed
+from hexotica.node.simulated import simulated_robot
 from hexotica.node.teleop import KEYS, STEP_V, STEP_W
 from hexotica.runtime import run_virtual
 from tests.cli.fake_robot import LEGS, FakeRobot, fake_robot

@@ -12,7 +12,7 @@ import pytest
 from hexotica.cli import main
 from hexotica.control import description
 from hexotica.devices import BusFaults, JointFault
-from hexotica.node.simulation import RobotSim, WalkConfig, WalkResult
+from hexotica.node.batch_walk import RobotSim, WalkConfig, WalkResult
 from hexotica.runtime import run_virtual
 
 

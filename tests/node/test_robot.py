@@ -360,7 +360,7 @@ def test_leaving_brakes_with_several_stops_in_bounded_time_whatever_the_margin()
 
 
 def test_a_snapshots_gait_lateness_is_the_tasks_p99_recomputed_every_lateness_every_ticks() -> None:
-    from hexotica.node.robot import LATENESS_EVERY
+    from hexotica.node.reporting import LATENESS_EVERY
 
     async def body(robot: Robot) -> None:
         await robot.walk("tripod")
@@ -369,7 +369,7 @@ def test_a_snapshots_gait_lateness_is_the_tasks_p99_recomputed_every_lateness_ev
         for _ in range(200):
             await asyncio.sleep(0.02)
             snap = robot.snapshot()
-            cache = robot._late_cache
+            cache = robot.reporter._late_cache
             assert cache is not None
             at, p99 = cache
             computed.add(at)

@@ -12,8 +12,8 @@ import pytest
 from hexotica.bench.walk import is_compiled, package_parent, walk_digest
 from hexotica.control import description, simulated
 from hexotica.devices import sim_joint_reference
+from hexotica.node.batch_walk import RobotSim, WalkConfig, WalkResult
 from hexotica.node.bus_master import BusMaster
-from hexotica.node.simulation import RobotSim, WalkConfig, WalkResult
 from hexotica.node.slave import SlaveNode
 from hexotica.runtime import VirtualEventLoop, run_virtual
 

@@ -1,6 +1,7 @@
 from hexotica.control import description
 from hexotica.devices import BusFaults
-from hexotica.node.simulation import SIM_MARGIN, RobotSim, WalkConfig, WalkResult
+from hexotica.node.batch_walk import RobotSim, WalkConfig, WalkResult
+from hexotica.node.simulated import SIM_MARGIN
 from hexotica.runtime import run_virtual
 
 

@@ -10,18 +10,16 @@ from collections.abc import AsyncIterator
 from typing import Generic, TypeVar
 
 from hexotica.control import description
-from hexotica.control.body import hip
+from hexotica.control.body import Pose, Twist, hip
 from hexotica.control.description import RobotDescription
 from hexotica.node.telemetry import (
     BusFigures,
     JointSample,
     LegPhase,
     LegSnapshot,
-    Pose,
     SimTruth,
     Snapshot,
     Transaction,
-    Twist,
 )
 from hexotica.proto import (
     Ack,

@@ -13,9 +13,9 @@ import math
 from collections.abc import AsyncIterator
 
 from hexotica.control import description
-from hexotica.control.body import hip, stance_centre
+from hexotica.control.body import Pose, Twist, hip, stance_centre
 from hexotica.control.description import RobotDescription
-from hexotica.node.telemetry import BusFigures, LegPhase, LegSnapshot, Pose, Snapshot, Twist
+from hexotica.node.telemetry import BusFigures, LegPhase, LegSnapshot, Snapshot
 from hexotica.proto import ErrorRecord
 
 TRIPOD_A = {"FRONT RIGHT", "MID LEFT", "REAR RIGHT"}

@@ -5,8 +5,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from hexotica.control import description
-from hexotica.control.body import stance_centre, to_body
-from hexotica.node.telemetry import JointSample, LegPhase, Pose, SimTruth
+from hexotica.control.body import Pose, stance_centre, to_body
+from hexotica.node.telemetry import JointSample, LegPhase, SimTruth
 from hexotica.view.frames import Framer, History, convex_hull, leg_id
 from tests.view.fake_robot import FakeRobot
 

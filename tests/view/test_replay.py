@@ -4,7 +4,8 @@ from dataclasses import replace
 
 import pytest
 
-from hexotica.node.telemetry import Pose, Snapshot
+from hexotica.control.body import Pose
+from hexotica.node.telemetry import Snapshot
 from hexotica.runtime import run_virtual
 from hexotica.view import Replay, Rewind
 from tests.view.fake_robot import FakeRobot

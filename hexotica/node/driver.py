@@ -1,0 +1,279 @@
+"""The gait driver: what the Robot's commands and ticks do to the gait, mode by mode.
+
+Theory of operation
+-------------------
+A :class:`GaitDriver` owns the gait walking now, the mode (:mod:`hexotica.node.modes`, the only
+place it changes), the command, and the legs out of service. The Robot's commands call it and
+return at once, except :meth:`GaitDriver.stop`, which waits for the tick that finds every foot
+on the ground; each gait tick calls :meth:`GaitDriver.tick`:
+
+- WALKING: one step of the gait's handler.
+- STOPPING, CHANGING, TAKING_OUT (draining): one step of bringing every foot to the ground
+  (:meth:`~hexotica.control.gait.GaitBase.drain_step`). Once every foot is down the legs taken
+  out are lifted clear, and then a stop broadcasts STOP_LEG and stands, a change hands the legs
+  to the selected gait (:meth:`~hexotica.control.gait.GaitBase.adopt`), which walks on.
+
+A call may come while a tick awaits the bus: the tick acts on the mode it finds after each
+await, so a drain overridden while it brakes walks on, and a stop that comes during a change's
+hand-over drains (at once: every foot is down) at the next tick.
+
+A leg that holds a phase up past its timeout or latches a FATAL error is taken out, as
+:meth:`GaitDriver.take_out` does for ``disable_leg``: the wave walks on over the others in the
+order that keeps the body stable by the widest margin, or, if none keeps
+:data:`MIN_MARGIN`, the robot fails. A failure brakes every leg (the ``brake`` callback) and
+keeps the first error: what failed the robot is what it reports.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Awaitable, Callable, Sequence
+
+from hexotica.control import body
+from hexotica.control.body import Twist
+from hexotica.control.description import RobotDescription
+from hexotica.control.gait import RAISED_AHEAD, GaitBase, Paths, StepTimeout
+from hexotica.control.gaits import gait_spec, make_gait
+from hexotica.control.leg_info import LegErrorLatched, LegFault, RemoteLegs
+from hexotica.control.stability import wave_order
+from hexotica.control.wave import Wave
+from hexotica.errors import HexoticaError
+from hexotica.node.modes import (
+    DRAINING,
+    MOVING,
+    Event,
+    Mode,
+    Modes,
+    RobotClosed,
+    RobotFailed,
+    StopOverridden,
+    StopWaiters,
+)
+from hexotica.proto import Severity
+
+#: the least static stability margin (m, in the nominal model of
+#: :func:`~hexotica.control.stability.wave_order`) a gait without some legs must keep
+MIN_MARGIN = 0.003
+
+
+class GaitDriver:
+    """The gait, the mode and the command of one robot (see the module docstring). ``brake``
+    stops every leg at once (the bus master's emergency stop); ``now`` is the robot's time."""
+
+    def __init__(self, legs: RemoteLegs, desc: RobotDescription, *, gait: str,
+                 brake: Callable[[], Awaitable[None]], now: Callable[[], float]) -> None:
+        self.legs = legs
+        self.paths = Paths.of(desc.leg.via_points)
+        self.stroke = self.paths.stance
+        self.ids = [leg.ident for leg in legs]
+        self.names = [f"{i.module.value} {i.side.value}" for i in self.ids]
+        #: each foot's stance centre (body frame, m): where the twist-to-leg rule puts it
+        self.centres = [body.stance_centre(desc, i)[:2] for i in self.ids]
+        self.modes = Modes()
+        self.gait: GaitBase = make_gait(gait, list(legs), paths=self.paths)
+        #: what the gait object is: its registry name and the wave order it was made for
+        self._made: tuple[str, tuple[int, ...] | None] = (gait, None)
+        #: the gait the next walk uses, and the one a drain hands the legs over to
+        self.selected = gait
+        self.command = Twist()
+        self.speed = 0.0  # the commanded stance speed of the fastest foot, mm/s (0: default)
+        #: legs taken out of service: (time since start, leg name, why)
+        self.legs_lost: list[tuple[float, str, str]] = []
+        self._order: list[int] | None = None  # the wave order while legs are out
+        self._to_lift: list[int] = []  # legs taken out, to lift once the others stand
+        self._stops = StopWaiters()
+        self._brake = brake
+        self._now = now
+        #: handler calls, steps and cycles of the gaits walked before this one
+        self._calls_before = self._steps_before = self._cycles_before = 0
+
+    # -- what the Robot reads --------------------------------------------------------------------
+
+    @property
+    def mode(self) -> Mode:
+        return self.modes.mode
+
+    @property
+    def moving(self) -> bool:
+        """Walking, or draining to a stop or to another gait."""
+        return self.modes.mode in MOVING
+
+    @property
+    def steps(self) -> int:
+        return self._steps_before + self.gait.steps
+
+    @property
+    def cycles(self) -> int:
+        return self._cycles_before + self.gait.cycles
+
+    @property
+    def calls(self) -> int:
+        """Gait handler calls, over every gait walked."""
+        return self._calls_before + self.gait.calls
+
+    # -- commands ----------------------------------------------------------------------------
+
+    def walk(self, twist: Twist, gait: str) -> None:
+        """Walk with body velocity ``twist`` in ``gait``; everything is checked before anything
+        changes (ValueError, or the refusal of a failed or closed robot)."""
+        self.modes.check(Event.WALK)
+        cmd = body.leg_commands(twist, self.centres)
+        self._check_gait(gait, walking=self.moving)
+        if gait != self.selected:
+            self.change_gait(gait)
+        before = self.modes.on(Event.WALK)
+        if before is Mode.STOPPING:
+            self._stops.release(StopOverridden(
+                f"stop overridden: walking on at {twist} before the robot stood"))
+        self.command, self.speed = twist, cmd.fastest * 1000.0
+        for track in self.gait.tracks:
+            track.alpha, track.scale = cmd.alphas[track.index], cmd.scales[track.index]
+        self._set_gait_speed()
+
+    def change_gait(self, name: str) -> None:
+        """Select gait ``name``: standing, at once; walking, from the next moment every foot is
+        on the ground (a drain); stopping, for the next walk."""
+        self.modes.check(Event.CHANGE_GAIT)
+        self._check_gait(name, walking=self.moving)
+        if name == self.selected:
+            return
+        self.selected = name
+        if self.modes.on(Event.CHANGE_GAIT) is Mode.STANDING:
+            self._replace_gait(name)
+
+    async def stop(self) -> None:
+        """Drain, brake, stand; every caller returns once the robot stands (or raises: the
+        module docstring of :mod:`hexotica.node.modes`)."""
+        self.modes.on(Event.STOP)
+        self.command, self.speed = Twist(), 0.0
+        if self.modes.mode is Mode.STOPPING:
+            await self._stops.wait()
+
+    async def take_out(self, legs: Sequence[int], why: str,
+                       error: HexoticaError | None = None) -> None:
+        """Take ``legs`` out of service (the module docstring); the robot fails if no stable
+        gait is left without them."""
+        self.modes.check(Event.TAKE_OUT)
+        tracks = self.gait.tracks
+        if not gait_spec(self.selected).walks or not gait_spec(self._made[0]).walks:
+            await self.fail(error or RobotFailed(f"{why} (in {self.gait.name}, not a walk)"))
+            return
+        out = {t.index for t in tracks if not t.enabled} | set(legs)
+        keep = [i for i in range(len(tracks)) if i not in out]
+        order, margin = wave_order(self.centres, keep, self.stroke)
+        if margin < MIN_MARGIN:
+            lost = ", ".join(self.names[i] for i in sorted(out))
+            text = (f"{why}; no statically stable gait is left without {lost} "
+                    f"(best margin {margin * 100:.1f} cm): stopped")
+            await self.fail(error or RobotFailed(text), text)
+            return
+        for i in sorted(set(legs)):
+            if tracks[i].enabled:
+                tracks[i].enabled = False
+                self.legs_lost.append((self._now(), self.names[i], why))
+                self._to_lift.append(i)
+        self._order = order
+        self.selected = "wave"
+        self.modes.on(Event.TAKE_OUT)
+
+    async def fail(self, exc: HexoticaError, text: str | None = None) -> None:
+        """Fail the robot with ``exc`` (the first error is the one kept), brake every leg, and
+        release whoever waits for a stop."""
+        if self.modes.fail(exc, text):
+            self._stops.release(self.modes.refusal())
+            await self._brake()
+
+    def close(self, why: str) -> None:
+        """No more commands (RobotClosed), whoever waits for a stop is released."""
+        self.modes.close(why)
+        self._stops.release(RobotClosed(why))
+
+    # -- the tick ----------------------------------------------------------------------------
+
+    async def tick(self) -> None:
+        """One gait tick (the module docstring); an error fails the robot."""
+        try:
+            try:
+                if self.modes.mode is Mode.WALKING:
+                    await self.gait.step()
+                elif self.modes.mode in DRAINING and await self.gait.drain_step():
+                    await self._drained()
+            except StepTimeout as exc:
+                late = [self.names.index(name) for name, _, _ in exc.late]
+                await self.take_out(late, str(exc), exc)
+            except LegErrorLatched as exc:
+                if exc.severity is not Severity.FATAL:
+                    raise
+                await self.take_out([self._index_of(exc.slave, exc.leg or 0)], str(exc), exc)
+        except (RobotFailed, RobotClosed):
+            pass  # a take-out refused: the robot has failed or closed meanwhile
+        except HexoticaError as exc:
+            await self.fail(exc)
+
+    async def _drained(self) -> None:
+        await self._lift()
+        if self.modes.mode is Mode.STOPPING:
+            await self.legs.stop_all()
+            if self.modes.mode is Mode.STOPPING:  # nothing walked on while it braked
+                if self._made != self._wanted():
+                    self._replace_gait(self.selected)
+                self.modes.on(Event.DRAINED)
+                self._stops.release()
+                return
+        if self.modes.mode is Mode.CHANGING or self.modes.mode is Mode.TAKING_OUT:
+            old = self.gait
+            self._replace_gait(self.selected)
+            self.gait.adopt(old.tracks)
+            self.modes.on(Event.DRAINED)
+        # else: a stop came while the legs were handed over: the next tick drains and brakes
+
+    async def _lift(self) -> None:
+        """Send the legs taken out clear of the ground (a dead leg may refuse: it is left)."""
+        while self._to_lift:
+            i = self._to_lift.pop(0)
+            with contextlib.suppress(LegFault):
+                await self.legs[i].move(RAISED_AHEAD, max(self.gait.air_speed, 60))
+
+    # -- helpers -----------------------------------------------------------------------------
+
+    def _check_gait(self, name: str, *, walking: bool) -> None:
+        spec = gait_spec(name)
+        if not spec.walks and walking:
+            raise ValueError(f"{name} is not a walk: stop the robot first")
+        if self._order is not None and name != "wave":
+            raise ValueError(f"with {len(self.legs_lost)} leg(s) out of service only the wave "
+                             f"walks; not {name}")
+
+    def _wanted(self) -> tuple[str, tuple[int, ...] | None]:
+        return self.selected, None if self._order is None else tuple(self._order)
+
+    def _replace_gait(self, name: str) -> None:
+        old = self.gait
+        if self._order is not None:
+            new: GaitBase = Wave(list(self.legs), paths=self.paths,
+                                 order=[(self.ids[i].module, self.ids[i].side)
+                                        for i in self._order])
+        else:
+            new = make_gait(name, list(self.legs), paths=self.paths)
+        for mine, theirs in zip(new.tracks, old.tracks, strict=True):
+            mine.take_state(theirs)
+        new.log = old.log
+        new.faults = old.faults
+        self._calls_before += old.calls
+        self._steps_before += old.steps
+        self._cycles_before += old.cycles
+        self.gait = new
+        self._made = (name, None if self._order is None else tuple(self._order))
+        self._set_gait_speed()
+
+    def _set_gait_speed(self) -> None:
+        """The commanded speed, as far as the gait's swing can keep up with it (a gait whose
+        swing would pass 255 mm/s walks at the fastest speed it can)."""
+        speed = self.speed or gait_spec(self.selected).default_speed
+        self.gait.set_speed(min(speed, self.gait.max_speed))
+
+    def _index_of(self, slave: int, leg: int) -> int:
+        for i, info in enumerate(self.legs):
+            if info.slave_num == slave and info.leg_num == leg:
+                return i
+        raise ValueError(f"no leg {leg} on slave {slave}")
