@@ -45,6 +45,7 @@ from hexotica.cli import UsageError
 from hexotica.cli.options import integer, real
 from hexotica.cli.recording import add_record_option, check_record, recording
 from hexotica.cli.viewing import add_view_option, check_view, viewing
+from hexotica.node.modes import StopOverridden
 from hexotica.node.teleop import KEYS, Action, Command, Teleop
 
 if TYPE_CHECKING:
@@ -311,6 +312,8 @@ async def _sender(robot: Drivable, screen: Screen, todo: asyncio.Queue[str]) -> 
                 await _send(robot, command)
             except ValueError as exc:  # a command the robot cannot follow: say so, go on
                 screen.note(f"{robot.now:7.2f} s  {_label(name)}: refused: {exc}")
+            except StopOverridden as exc:  # another operator (the page) walked on meanwhile
+                screen.note(f"{robot.now:7.2f} s  {_label(name)}: {exc}")
         finally:
             todo.task_done()
 

@@ -8,7 +8,7 @@ import contextlib
 import io
 import math
 import os
-from collections.abc import AsyncIterator, Callable
+from collections.abc import AsyncIterator, Callable, Coroutine
 from pathlib import Path
 from typing import Any
 
@@ -215,8 +215,9 @@ def _drive_real(script: str, *, seed: int = 0,
             if setup is not None:
                 setup(robot)
             with Screen(Console(file=io.StringIO(), force_terminal=False), "test") as screen:
-                outcome = await drive_cli.drive(robot, screen, script=parse_script(script),
-                                                seconds=None)
+                async with asyncio.timeout(120):  # virtual seconds: a wedged drive fails
+                    outcome = await drive_cli.drive(robot, screen,
+                                                    script=parse_script(script), seconds=None)
         return outcome, screen
 
     return run_virtual(go())
@@ -350,3 +351,55 @@ def test_record_writes_the_drive_as_mcap(tmp_path: Path,
 def test_record_to_a_directory_is_a_usage_error(tmp_path: Path,
                                                 capsys: pytest.CaptureFixture[str]) -> None:
     assert "--record" in _usage(["drive", "--script", "q", "--record", str(tmp_path)], capsys)
+
+
+def _later(at: float, call: Callable[[], Coroutine[Any, Any, None]]) -> Callable[[Robot], None]:
+    """A setup that makes ``call`` from another task (the live page, say) at ``at`` seconds."""
+    def setup(robot: Robot) -> None:
+        loop = asyncio.get_running_loop()
+        made: list[asyncio.Task[None]] = []
+        loop.call_later(at, lambda: made.append(loop.create_task(call())))
+    return setup
+
+
+def test_keys_back_to_back_walk_stop_and_quit_at_once() -> None:
+    async def go() -> tuple[Outcome, float]:
+        async with simulated_robot() as robot:
+            with Screen(Console(file=io.StringIO(), force_terminal=False), "test") as screen:
+                async with asyncio.timeout(30):
+                    outcome = await drive_cli.drive(robot, screen,
+                                                    script=parse_script("up,space,q"),
+                                                    seconds=None)
+                return outcome, robot.now
+
+    outcome, took = run_virtual(go())
+    assert outcome is Outcome.QUIT
+    assert took < 5.0
+
+
+def test_a_gait_key_right_after_the_first_walks_in_that_gait() -> None:
+    _, screen = _drive_real("up,2,wait 6,q")
+    end = screen.last
+    assert end is not None
+    assert end.gait == "ripple"
+    assert end.steps >= 2
+    assert end.pose.x > 0.01
+
+
+def test_a_stop_from_the_page_while_the_terminals_stop_drains_lets_both_return() -> None:
+    def setup(robot: Robot) -> None:
+        _later(2.05, robot.stop)(robot)
+
+    outcome, screen = _drive_real("up,wait 2,space,q", setup=setup)
+    assert outcome is Outcome.QUIT
+    assert screen.last is not None
+    assert not screen.last.walking
+
+
+def test_a_drive_from_the_page_overriding_the_terminals_stop_is_noted_and_q_is_read() -> None:
+    def setup(robot: Robot) -> None:
+        _later(2.05, lambda: robot.drive(0.0, 0.03, 0.0))(robot)
+
+    outcome, screen = _drive_real("up,wait 2,space,wait 1,q", setup=setup)
+    assert outcome is Outcome.QUIT
+    assert any("stop overridden" in note for note in screen.notes)

@@ -410,6 +410,6 @@ class RobotModes(RuleBasedStateMachine):
             self.runner.close()
 
 
-RobotModes.TestCase.settings = settings(max_examples=10, stateful_step_count=10,
+RobotModes.TestCase.settings = settings(max_examples=100, stateful_step_count=25,
                                         deadline=None)
 test_random_call_sequences_keep_the_robot_total = RobotModes.TestCase
