@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import asyncio
 from collections.abc import Awaitable, Callable, Coroutine
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -413,3 +414,11 @@ class RobotModes(RuleBasedStateMachine):
 RobotModes.TestCase.settings = settings(max_examples=100, stateful_step_count=25,
                                         deadline=None)
 test_random_call_sequences_keep_the_robot_total = RobotModes.TestCase
+
+
+def test_docs_robot_md_shows_the_table_of_the_code() -> None:
+    text = (Path(__file__).parents[2] / "docs" / "robot.md").read_text()
+    for mode in Mode:
+        nexts = [TABLE[(mode, e)] for e in Event]
+        cells = [n.value if isinstance(n, Mode) else "refused" for n in nexts]
+        assert f"| {mode.value} | " + " | ".join(cells) + " |" in text
