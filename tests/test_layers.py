@@ -16,7 +16,7 @@ ROOT = Path(hexotica.__file__).parent
 ALLOWED = {
     "proto": {"errors"},
     "runtime": {"errors"},
-    "devices": {"errors", "runtime"},
+    "devices": {"errors", "proto", "runtime"},
     "control": {"errors", "proto", "runtime", "devices"},
     "node": {"errors", "proto", "runtime", "devices", "control"},
     "record": {"errors", "proto", "runtime", "devices", "control", "node"},

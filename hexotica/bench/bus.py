@@ -54,13 +54,15 @@ from hexotica.cli.options import check_output, integer, write_output
 from hexotica.devices import ByteStream, LinkClosed, SimBus, open_serial
 from hexotica.errors import HexoticaError
 from hexotica.proto import Ack, Decoder, Frame, Instruction, MoveLeg, encode
-from hexotica.proto.wire import turnaround_s
+from hexotica.proto.wire import LineTiming
 
 HELP = "bus: transaction rate over SimBus vs the wire-time limit, and hub round-trip latency"
 #: most transactions or round trips one part runs (1000 take about 3 s per real loop)
 MAX_COUNT = 1_000_000
 
 BAUD = 115200
+#: the line's timing (wire times, turnaround): the one formula the bus master and SimBus use
+TIMING = LineTiming(BAUD)
 #: how early the precise run's bus wakes before a delivery to spin until it is due
 SPIN = 300e-6
 #: an overall bound on every wait of the benchmark
@@ -79,11 +81,6 @@ def request(seq: int) -> bytes:
 def ack(seq: int) -> bytes:
     """Slave 1's ACK of MOVE_LEG: 10 bytes on the wire."""
     return encode(Frame(addr=1, seq=seq, message=Ack(Instruction.MOVE_LEG), reply=True))
-
-
-def turnaround(baud: float) -> float:
-    """PROTOCOL.md section 3: max(1 ms, 3.5 character times); see :mod:`hexotica.proto.wire`."""
-    return turnaround_s(baud)
 
 
 Pending = list[Frame]
@@ -113,7 +110,7 @@ async def _transactions(n: int, timed: bool, spin: float) -> dict[str, float]:
     real = not getattr(loop, "is_virtual", False)
     bus = SimBus(BAUD, spin=spin if real else 0.0)
     master, slave = bus.attach("master"), bus.attach("slave1")
-    gap = turnaround(BAUD)
+    gap = TIMING.turnaround
     wait: Callable[[float], Coroutine[Any, Any, None]]
     if spin > 0 and real:
         from hexotica.runtime import HybridWait
@@ -175,8 +172,8 @@ async def _transactions(n: int, timed: bool, spin: float) -> dict[str, float]:
     server.cancel()
     with contextlib.suppress(asyncio.CancelledError):
         await server
-    wire = (len(request(0)) + len(ack(0))) * bus.byte_time
-    limit = 1.0 / (wire + gap)
+    wire = TIMING.wire_time(len(request(0)) + len(ack(0)))
+    limit = 1.0 / TIMING.exchange(len(request(0)), len(ack(0)))
     rate = done / elapsed
     durations.sort()
     median = statistics.median(durations)
@@ -364,7 +361,7 @@ def run(args: argparse.Namespace) -> int:
     check_output(args.json, "--json")
     console = Console(width=None if sys.stdout.isatty() else 120)
     results: dict[str, Any] = {"baud": BAUD, "request_bytes": len(request(0)),
-                               "ack_bytes": len(ack(0)), "turnaround_s": turnaround(BAUD)}
+                               "ack_bytes": len(ack(0)), "turnaround_s": TIMING.turnaround}
     steps: list[tuple[str, Callable[[], Any]]] = [
         *((f"rate {kind}", lambda kind=kind: transaction_rate(kind, args.transactions))
           for kind, *_ in RATE_RUNS),
@@ -381,7 +378,7 @@ def run(args: argparse.Namespace) -> int:
 
     limit = results["rate_virtual"]["limit_per_s"]
     rate = Table(title=f"Transactions over SimBus at {BAUD} baud: 4-byte MOVE_LEG + ACK, "
-                       f"turnaround {turnaround(BAUD) * 1e3:.1f} ms, limit {limit:.1f}/s")
+                       f"turnaround {TIMING.turnaround * 1e3:.1f} ms, limit {limit:.1f}/s")
     for col in ("loop", "writes", "tx/s", "of limit", "median tx", "p99 tx", "at median",
                 "line busy", "late", "pushed"):
         rate.add_column(col, justify="right", no_wrap=True)

@@ -44,6 +44,7 @@ from hexotica.devices import Drop, SimBus
 from hexotica.node.bus_master import BusMaster, SlaveUnreachable
 from hexotica.node.slave import simulated_slave
 from hexotica.proto import Decoder, Frame, ReqStatus, encode
+from hexotica.proto.wire import MAX_REPLY_BYTES, LineTiming
 from hexotica.runtime import precise_loop_factory, virtual_loop_factory
 
 HELP = "master: BusMaster transactions vs the wire-time limit and a bare master, 3 slaves"
@@ -52,8 +53,10 @@ MAX_SECONDS = 600.0
 
 BAUD = 115200
 ADDRESSES = (1, 2, 3)
-TURNAROUND = 1e-3
-LIMIT = 1.0 / (30 * 10 / BAUD + TURNAROUND)
+#: the line's timing: REQ_STATUS (11 bytes) + a turnaround + SND_STATUS (19) per transaction
+TIMING = LineTiming(BAUD)
+LIMIT = 1.0 / TIMING.exchange(len(encode(Frame(addr=1, seq=0, message=ReqStatus(0)))),
+                              MAX_REPLY_BYTES)
 
 
 async def _bare(drop: Drop, n: int, rtts: list[float]) -> None:

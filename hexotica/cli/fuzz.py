@@ -45,7 +45,6 @@ from hexotica.proto import (
     DropReason,
     ErrorRecord,
     Frame,
-    Instruction,
     Message,
     MoveLeg,
     Nak,
@@ -60,16 +59,10 @@ from hexotica.proto import (
     encode,
     reference,
 )
+from hexotica.proto.replies import ACKED
 
 HELP = "fuzz the protocol decoder with random and mutated byte streams"
 
-_ACKED = [
-    Instruction.MOVE_LEG,
-    Instruction.START_LEG,
-    Instruction.STOP_LEG,
-    Instruction.DIRN,
-    Instruction.QUIT,
-]
 
 
 class FuzzFailure(HexoticaError):
@@ -97,7 +90,7 @@ def random_frame(rng: random.Random) -> Frame:
         error = ErrorRecord(r(256), r(256), r(3), Severity(r(4)), bool(r(2)))
         return Frame(addr, seq, SndStatus(r(255), r(4), bool(r(2)), bool(r(2)), error), reply=True)
     if kind == 7:
-        return Frame(addr, seq, Ack(rng.choice(_ACKED)), reply=True)
+        return Frame(addr, seq, Ack(rng.choice(ACKED)), reply=True)
     if kind == 8:
         return Frame(addr, seq, Nak(r(256), NakReason(r(1, 5))), reply=True)
     broadcasts: list[Message] = [

@@ -39,7 +39,6 @@ from hexotica.control.latch import display
 from hexotica.errors import HexoticaError
 from hexotica.proto import (
     ALL_LEGS,
-    Ack,
     Dirn,
     ErrorRecord,
     Message,
@@ -52,6 +51,7 @@ from hexotica.proto import (
     StartLeg,
     StopLeg,
 )
+from hexotica.proto.replies import acknowledges
 
 
 class NoAnswer(HexoticaError):
@@ -104,11 +104,13 @@ class LegUnreachable(LegFault):
     """The slave driving the leg did not answer."""
 
 
-def _expect_ack(reply: Message, slave: int, leg: int | None) -> None:
+def _expect_answer(request: Message, reply: Message, slave: int, leg: int | None) -> None:
+    """``reply`` must be ``request``'s positive answer (:mod:`hexotica.proto.replies`): a NAK
+    raises :class:`LegRefused`, anything else that does not answer it :class:`LegFault`."""
     if isinstance(reply, Nak):
         raise LegRefused(slave, leg, reply)
-    if not isinstance(reply, Ack):  # a well-behaved Requester never lets this through
-        raise LegFault(f"slave {slave}: unexpected reply {reply!r}", slave, leg)
+    if not acknowledges(request, reply):  # a well-behaved Requester never lets this through
+        raise LegFault(f"slave {slave}: unexpected reply {reply!r} to {request!r}", slave, leg)
 
 
 async def _ask(bus: Requester, slave: int, leg: int | None, message: Message) -> Message:
@@ -197,7 +199,7 @@ class LegInfo:
 
     async def _command(self, message: Message) -> None:
         reply = await _ask(self.bus, self.slave_num, self.leg_num, message)
-        _expect_ack(reply, self.slave_num, self.leg_num)
+        _expect_answer(message, reply, self.slave_num, self.leg_num)
 
     async def status(self) -> SndStatus:
         """The leg's status (seed ``leg_info_rq_stat``): via index, in position, moving and the
@@ -206,10 +208,8 @@ class LegInfo:
         if request is None or request.leg != self.leg_num:
             request = self._req_status = ReqStatus(self.leg_num)
         reply = await _ask(self.bus, self.slave_num, self.leg_num, request)
-        if isinstance(reply, Nak):
-            raise LegRefused(self.slave_num, self.leg_num, reply)
-        if not isinstance(reply, SndStatus):
-            raise LegFault(f"unexpected reply {reply!r}", self.slave_num, self.leg_num)
+        _expect_answer(request, reply, self.slave_num, self.leg_num)
+        assert isinstance(reply, SndStatus)  # what acknowledges a REQ_STATUS
         self.last_status = reply
         if reply.error.severity != Severity.NONE:
             self.last_error = reply.error
@@ -270,12 +270,14 @@ class LegInfo:
 async def leg_info_dirn(bus: Requester, slave: int, alpha: float) -> None:
     """Set the direction of travel of every leg of ``slave`` (seed ``leg_info_dirn``): DIRN for
     ALL_LEGS, acknowledged. :meth:`RemoteLegs.dirn` also remembers it for crash recovery."""
-    _expect_ack(await _ask(bus, slave, None, Dirn(ALL_LEGS, alpha)), slave, None)
+    request = Dirn(ALL_LEGS, alpha)
+    _expect_answer(request, await _ask(bus, slave, None, request), slave, None)
 
 
 async def leg_info_quit(bus: Requester, slave: int) -> None:
     """Ask ``slave`` to quit (seed ``leg_info_quit``): QUIT, acknowledged."""
-    _expect_ack(await _ask(bus, slave, None, Quit()), slave, None)
+    request = Quit()
+    _expect_answer(request, await _ask(bus, slave, None, request), slave, None)
 
 
 class RemoteLegs(Sequence[LegInfo]):

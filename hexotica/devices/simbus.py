@@ -4,7 +4,8 @@ Theory of operation
 -------------------
 Every drop (:meth:`SimBus.attach`) has a UART: a write queues its bytes behind what that drop
 is still sending, and each byte then occupies the line for ``bits_per_byte / baudrate`` seconds
-(10 bits for 8N1). A write is one *burst* ``[start, end)``. Nothing listens before talking
+(10 bits for 8N1; the line's :class:`~hexotica.proto.wire.LineTiming`, as the bus master's).
+A write is one *burst* ``[start, end)``. Nothing listens before talking
 (RS-485 has no carrier sense), so when bursts of two drops overlap in time, the bytes that
 overlap are garbled in both: a collision, as on a real line. Bytes reach every other drop (and
 the sender too when ``echo`` is on: a two-wire transceiver hears itself) when the burst's last
@@ -50,6 +51,7 @@ from collections.abc import Callable
 
 from hexotica.devices.bus_faults import BusFaults, BusStats, geometric_skip
 from hexotica.devices.streams import Inbox, LinkClosed
+from hexotica.proto.wire import BITS_PER_BYTE, LineTiming
 
 #: byte times of garbage the line may have queued ahead of now; a burst beyond that is absorbed
 #: (the line is all noise already). Without the bound, garbage faster than the line carries
@@ -160,10 +162,12 @@ class SimBus:
     """One half-duplex line shared by drops (see the module docstring)."""
 
     def __init__(self, baudrate: float, *, echo: bool = False, faults: BusFaults | None = None,
-                 rng: random.Random | None = None, bits_per_byte: int = 10,
+                 rng: random.Random | None = None, bits_per_byte: int = BITS_PER_BYTE,
                  spin: float = 0.0) -> None:
         if not 0 < baudrate < math.inf:
             raise ValueError(f"baud rate must be positive and finite, got {baudrate}")
+        #: the line's timing (wire time of a byte or a frame), as the bus master counts it
+        self.timing = LineTiming(baudrate, bits_per_byte=bits_per_byte)
         if not 0 <= spin < math.inf:
             raise ValueError(f"spin must be finite and >= 0, got {spin}")
         self.baudrate = baudrate
@@ -173,8 +177,8 @@ class SimBus:
         self.spin = spin
         self.faults = faults or BusFaults()
         self.rng = rng or random.Random(0)
-        #: seconds one byte occupies the line
-        self.byte_time = bits_per_byte / baudrate
+        #: seconds one byte occupies the line (``timing.byte_time``, kept at hand for the hot path)
+        self.byte_time = self.timing.byte_time
         self._stats = BusStats()
         self._drops: dict[str, Drop] = {}
         self._active: list[_Burst] = []

@@ -10,7 +10,8 @@ dropped: frames without RSP (our own echo on a two-wire adapter, another master)
 another transaction (a late answer to an earlier attempt that already gave up, a confused
 slave), and whatever the decoder could not frame.
 
-Reply deadline, absolute on the loop's monotonic clock, fixed when the request is written::
+Reply deadline, absolute on the loop's monotonic clock, fixed when the request is written
+(:class:`~hexotica.proto.wire.LineTiming`, the one home of the formula)::
 
     deadline = t_write + wire(request) + turnaround + wire(SND_STATUS) + margin
     wire(n bytes) = n * bits_per_byte / baud              (8N1: 10 bits a byte)
@@ -19,7 +20,10 @@ SND_STATUS (19 bytes on the wire) is the longest reply, so the deadline does not
 the slave answers. Bytes that arrive never move it: garbage on the line cannot keep a dead
 slave's transaction alive. ``turnaround`` defaults to PROTOCOL.md's max(1 ms, 3.5 character
 times); ``margin`` covers what the wire formula cannot see (a USB adapter's latency timer, the
-slave's and our own scheduling).
+slave's and our own scheduling). The policy (line timing, margin, retries, give-up silence) is
+a :class:`BusPolicy`, built from the robot description with overrides
+(:meth:`BusPolicy.from_description`). Which reply answers which request is
+:mod:`hexotica.proto.replies`'s.
 
 On a missed deadline the same frame (same seq) is sent again, after a quiet gap: at least
 ``wire(SND_STATUS)`` after the deadline (a late reply that had started by the deadline has
@@ -79,24 +83,23 @@ from types import TracebackType
 
 import numpy as np
 
+from hexotica.control.description import RobotDescription
 from hexotica.control.leg_info import NoAnswer
 from hexotica.devices import ByteStream, LinkClosed
 from hexotica.errors import HexoticaError
 from hexotica.proto import (
     ALL_LEGS,
-    Ack,
     Decoder,
     Frame,
     Invalid,
     Message,
-    Nak,
     RemoteProtocolError,
     ReqStatus,
-    SndStatus,
     StopLeg,
     encode,
 )
-from hexotica.proto.wire import BITS_PER_BYTE, DEFAULT_GIVE_UP, MAX_REPLY_BYTES, turnaround_s
+from hexotica.proto.replies import acknowledges, answers
+from hexotica.proto.wire import BITS_PER_BYTE, DEFAULT_GIVE_UP, LineTiming
 
 #: default allowance for what the wire formula does not see (USB latency timer: FTDI's is 16 ms)
 DEFAULT_MARGIN = 0.020
@@ -218,6 +221,55 @@ class MasterStats:
         }
 
 
+@dataclass(frozen=True)
+class BusPolicy:
+    """How the master runs the line: its :class:`~hexotica.proto.wire.LineTiming`, the reply
+    ``margin`` (s) beyond the wire formula, the ``retries`` after a first attempt, and the
+    ``give_up`` silence (s; 0: after one request's ``1 + retries`` attempts). See the module
+    docstring. Raises ValueError for a negative or non-finite value (a NaN margin made a
+    deadline that never came)."""
+
+    timing: LineTiming
+    margin: float = DEFAULT_MARGIN
+    retries: int = DEFAULT_RETRIES
+    give_up: float = DEFAULT_GIVE_UP
+
+    def __post_init__(self) -> None:
+        if self.retries < 0:
+            raise ValueError(f"retries must not be negative, got {self.retries}")
+        for name in ("margin", "give_up"):
+            value = getattr(self, name)
+            # NaN passes no comparison, so ask for what is allowed: a finite allowance
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be finite and >= 0, got {value}")
+
+    @classmethod
+    def from_description(
+        cls,
+        desc: RobotDescription,
+        *,
+        baud: int | None = None,
+        margin: float | None = None,
+        retries: int | None = None,
+        give_up: float | None = None,
+    ) -> BusPolicy:
+        """The policy for the robot described by ``desc``: its baud (or ``baud``), the
+        turnaround it sets at that baud, its ``bus.give_up``; the margin and retries are the
+        module's defaults. Each keyword that is not None overrides its value."""
+        rate = desc.baud if baud is None else baud
+        return cls(LineTiming(rate, desc.turnaround_s(rate)),
+                   margin=DEFAULT_MARGIN if margin is None else margin,
+                   retries=DEFAULT_RETRIES if retries is None else retries,
+                   give_up=desc.give_up if give_up is None else give_up)
+
+    def master(self, stream: ByteStream, *, seq_start: int | None = None) -> BusMaster:
+        """A :class:`BusMaster` on ``stream`` that runs this policy."""
+        t = self.timing
+        return BusMaster(stream, baud=t.baud, turnaround=t.turnaround, margin=self.margin,
+                         retries=self.retries, give_up=self.give_up, seq_start=seq_start,
+                         bits_per_byte=t.bits_per_byte)
+
+
 class _InFlight:
     __slots__ = ("addr", "future", "seq")
 
@@ -248,18 +300,14 @@ class BusMaster:
         seq_start: int | None = None,
         bits_per_byte: int = BITS_PER_BYTE,
     ) -> None:
-        if not 0 < baud < math.inf:
-            raise ValueError(f"baud must be positive, got {baud}")
-        # NaN passes no comparison, so ask for what is allowed: a finite deadline allowance
-        finite = (margin, give_up) if turnaround is None else (margin, give_up, turnaround)
-        if retries < 0 or not all(math.isfinite(x) and x >= 0 for x in finite):
-            raise ValueError("retries must not be negative, margin, give_up and turnaround "
-                             f"must be finite and >= 0, got {retries}, {margin}, {give_up}, "
-                             f"{turnaround}")
+        self.policy = policy = BusPolicy(LineTiming(baud, turnaround, bits_per_byte),
+                                         margin=margin, retries=retries, give_up=give_up)
         self.stream = stream
-        self.baud = baud
-        self.byte_time = bits_per_byte / baud
-        self.turnaround = turnaround_s(baud) if turnaround is None else turnaround
+        #: the line's timing: wire times, the turnaround, the reply window
+        self.timing = timing = policy.timing
+        self.baud = timing.baud
+        self.byte_time = timing.byte_time
+        self.turnaround = timing.turnaround
         self.margin = margin
         self.retries = retries
         #: seconds a slave must have been silent before it is given up (0: after one request's
@@ -290,21 +338,16 @@ class BusMaster:
 
     def wire_time(self, nbytes: int) -> float:
         """Seconds ``nbytes`` occupy the line at the baud rate."""
-        return nbytes * self.byte_time
+        return self.timing.wire_time(nbytes)
 
     def reply_window(self, request_bytes: int) -> float:
         """Seconds from writing a request of ``request_bytes`` to its reply deadline."""
-        return (
-            self.wire_time(request_bytes)
-            + self.turnaround
-            + self.wire_time(MAX_REPLY_BYTES)
-            + self.margin
-        )
+        return self.timing.reply_window(request_bytes, self.margin)
 
     @property
     def quiet_gap(self) -> float:
         """The shortest wait between a missed deadline and the retry."""
-        return self.wire_time(MAX_REPLY_BYTES)
+        return self.timing.quiet_gap
 
     # -- lifecycle ---------------------------------------------------------------------------
 
@@ -595,24 +638,17 @@ class BusMaster:
         self, addr: int, seq: int, request: Message, reply: Message, rtt: float
     ) -> Message:
         st, per = self.stats, self.stats.slave(addr)
-        instr = int(request.instruction)
-        if isinstance(reply, Nak):
-            ok = int(reply.instruction) == instr
-        elif isinstance(request, ReqStatus):
-            ok = isinstance(reply, SndStatus) and reply.leg == request.leg
-        else:
-            ok = isinstance(reply, Ack) and int(reply.instruction) == instr
-        if not ok:
+        if not answers(request, reply):
             raise RemoteProtocolError(
                 f"slave {addr} answered {request!r} with {reply!r}, which does not answer it"
             )
         st.replies += 1
         per.replies += 1
-        if isinstance(reply, Nak):
+        if acknowledges(request, reply):
+            st.acknowledged[addr, seq, request] += 1
+        else:  # answers() holds: a NAK
             st.naks += 1
             per.naks += 1
-        else:
-            st.acknowledged[addr, seq, request] += 1
         st.record_rtt(rtt)
         since = self._silent_since.pop(addr, None)
         if since is not None:

@@ -213,7 +213,7 @@ class Hub:
         bus = self.bus
         drop = bus.attach(name)
         out = asyncio.create_task(self._to_tcp(drop, name, writer))
-        backlog = PACED_BACKLOG * bus.byte_time
+        backlog = bus.timing.wire_time(PACED_BACKLOG)
         full_since: float | None = None  # since when the drop has kept its UART full
         babbling = False
         try:

@@ -72,7 +72,6 @@ from hexotica.devices import ByteStream, LinkClosed, SimJoint
 from hexotica.errors import HexoticaError
 from hexotica.proto import (
     ALL_LEGS,
-    Ack,
     Decoder,
     Dirn,
     ErrorCode,
@@ -91,11 +90,10 @@ from hexotica.proto import (
     StopLeg,
     encode,
 )
+from hexotica.proto.replies import ACKS
 
 #: at most this many distinct SND_STATUS messages are kept per node (then the cache starts over)
 STATUS_CACHE = 1024
-#: the ACK of each request that is acknowledged: a message is immutable, so one of each serves
-_ACKS = {cls.instruction: Ack(cls.instruction) for cls in (MoveLeg, StartLeg, StopLeg, Dirn, Quit)}
 
 
 class SlaveFailed(HexoticaError):
@@ -350,7 +348,7 @@ class SlaveNode:
         if isinstance(message, Quit):
             self.quit.set()
             self.stats.executed += 1
-            return _ACKS[Instruction.QUIT]
+            return ACKS[Instruction.QUIT]
         if not isinstance(message, MoveLeg | StartLeg | StopLeg | ReqStatus | Dirn):
             # A reply's message sent as a request (SND_STATUS, ACK, NAK): not a slave's to do.
             return Nak(int(message.instruction), NakReason.UNKNOWN_INSTRUCTION)
@@ -377,7 +375,7 @@ class SlaveNode:
                 else:
                     leg.start_stepping(message.speed)
         self.stats.executed += 1
-        return _ACKS[message.instruction]
+        return ACKS[message.instruction]
 
     def _status(self, number: int, leg: Leg) -> SndStatus:
         """SND_STATUS for ``leg``: one immutable message per distinct report, kept (a status

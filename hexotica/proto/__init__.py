@@ -33,6 +33,7 @@ from hexotica.proto.framing import (
 )
 from hexotica.proto.messages import (
     ALPHA_MAX,
+    MAX_SPEED,
     Ack,
     Dirn,
     ErrorRecord,
@@ -51,6 +52,7 @@ __all__ = [
     "ALL_LEGS",
     "ALPHA_MAX",
     "MAX_PAYLOAD",
+    "MAX_SPEED",
     "MAX_WIRE_RUN",
     "Ack",
     "Decoder",

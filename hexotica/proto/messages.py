@@ -317,6 +317,15 @@ class MoveLeg(WireStruct):
         self._validate()
 
 
+def _highest(cls: type[WireStruct], name: str) -> int:
+    return max(cls.LAYOUT.fields[cls.LAYOUT.index(name)].valids)
+
+
+#: the fastest foot speed a MOVE_LEG can ask for, mm/s: the largest value its schema's
+#: ``speed`` field holds (one byte). The one home of "255 mm/s".
+MAX_SPEED = _highest(MoveLeg, "speed")
+
+
 @_bind(sc.START_LEG)
 @dataclass(frozen=True, slots=True)
 class StartLeg(WireStruct):

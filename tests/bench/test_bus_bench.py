@@ -7,6 +7,7 @@ import pytest
 from hexotica import cli
 from hexotica.bench import bus
 from hexotica.proto import Ack, Decoder, Instruction, MoveLeg
+from hexotica.proto.wire import LineTiming
 
 
 def test_the_benchmarked_transaction_is_a_4_byte_move_leg_and_its_ack() -> None:
@@ -17,9 +18,10 @@ def test_the_benchmarked_transaction_is_a_4_byte_move_leg_and_its_ack() -> None:
     assert (len(bus.request(7)), len(bus.ack(7))) == (13, 10)
 
 
-def test_turnaround_is_the_protocol_default() -> None:
-    assert bus.turnaround(115200) == pytest.approx(1e-3)
-    assert bus.turnaround(9600) == pytest.approx(3.5 * 10 / 9600)
+def test_the_bench_times_the_line_with_the_protocol_timing() -> None:
+    assert bus.TIMING.turnaround == pytest.approx(1e-3)
+    assert LineTiming(115200) == bus.TIMING
+    assert bus.TIMING.exchange(13, 10) == pytest.approx(23 * 10 / 115200 + 1e-3)
 
 
 def test_on_virtual_time_the_bus_reaches_the_wire_time_limit_exactly() -> None:

@@ -431,3 +431,26 @@ def test_the_mode_says_what_the_leg_was_last_told() -> None:
         assert all(each.mode is LegMode.IDLE for each in legs)
 
     run_virtual(main())
+
+
+def test_a_reply_that_answers_another_request_is_a_leg_fault() -> None:
+    # the reply table (hexotica.proto.replies): an ACK of STOP_LEG does not acknowledge a
+    # MOVE_LEG, and a status of leg 0 does not answer REQ_STATUS for leg 1
+    class Confused:
+        async def request(self, addr: int, message: Message) -> Message:
+            if isinstance(message, ReqStatus):
+                return SndStatus(leg=0, via=0, in_pos=True, moving=False, error=ErrorRecord.NONE)
+            return Ack(Instruction.STOP_LEG)
+
+        async def broadcast(self, message: Message) -> None:
+            pass
+
+    async def main() -> None:
+        leg = LegInfo(Confused(), 7, 1, Side.LEFT, Module.REAR)
+        with pytest.raises(LegFault, match="unexpected reply"):
+            await leg.move(2, 50)
+        await leg.stop()  # the ACK of STOP_LEG does answer a STOP_LEG
+        with pytest.raises(LegFault, match="unexpected reply"):
+            await leg.status()
+
+    run_virtual(main())

@@ -473,3 +473,15 @@ def test_a_status_that_says_the_same_is_one_message_and_one_that_says_more_is_an
         assert node.execute(StopLeg(0)) == Ack(Instruction.STOP_LEG)
 
     run_virtual(main())
+
+
+def test_the_slave_answers_every_request_as_the_reply_table_says() -> None:
+    from hexotica.proto.replies import acknowledges
+
+    async def t(pair: SlavePair) -> None:
+        for message in (MoveLeg(0, 1, 50), StartLeg(0, 50), StopLeg(0), ReqStatus(1),
+                        Dirn(ALL_LEGS, 0.25), Quit()):
+            reply = pair.node.execute(message)
+            assert acknowledges(message, reply), (message, reply)
+
+    with_slave(t)
