@@ -172,7 +172,7 @@ async def _main(args: argparse.Namespace, desc: RobotDescription) -> int:
         main.cancel()
 
     from hexotica.devices import open_serial
-    from hexotica.node.bus_master import DEFAULT_MARGIN, BusMaster
+    from hexotica.node.bus_master import BusPolicy
     from hexotica.node.duplicates import DuplicateWatch
 
     def twice(addr: int) -> None:
@@ -182,10 +182,9 @@ async def _main(args: argparse.Namespace, desc: RobotDescription) -> int:
 
     stream = open_serial(args.port, baud, rs485=args.rs485, echo=args.echo)
     watch = DuplicateWatch(stream, on_duplicate=twice)
-    master = BusMaster(watch, baud=baud, retries=args.retries,
-                       margin=DEFAULT_MARGIN if args.margin is None else args.margin,
-                       turnaround=desc.turnaround_s(baud),
-                       give_up=desc.give_up if args.give_up is None else args.give_up)
+    policy = BusPolicy.from_description(desc, baud=baud, margin=args.margin,
+                                        retries=args.retries, give_up=args.give_up)
+    master = policy.master(watch)
     robot = Robot(master, desc, rate=args.rate, quit_on_close=not args.keep_slaves)
     with_signal = _add_signal(loop, on_sigterm)
     try:

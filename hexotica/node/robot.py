@@ -64,7 +64,7 @@ from hexotica.control.stability import wave_order
 from hexotica.control.wave import Wave
 from hexotica.devices import BusFaults, SimBus
 from hexotica.errors import HexoticaError
-from hexotica.node.bus_master import BusMaster, MasterStats
+from hexotica.node.bus_master import BusMaster, BusPolicy, MasterStats
 from hexotica.node.telemetry import (
     BusFigures,
     LegPhase,
@@ -255,17 +255,14 @@ class Robot:
         ``robot`` (default: the packaged one). Every leg is asked for its status first; a
         slave that does not answer raises :class:`~hexotica.control.leg_info.LegFault`."""
         from hexotica.devices import open_serial
-        from hexotica.node.bus_master import DEFAULT_MARGIN, DEFAULT_RETRIES
 
         desc = _description(robot)
         rate_baud = baud or desc.baud
+        policy = BusPolicy.from_description(desc, baud=rate_baud, margin=margin,
+                                            retries=retries, give_up=give_up)
         stream = open_serial(port, rate_baud, rs485=rs485, echo=echo)
         try:
-            master = BusMaster(stream, baud=rate_baud,
-                               margin=DEFAULT_MARGIN if margin is None else margin,
-                               retries=DEFAULT_RETRIES if retries is None else retries,
-                               turnaround=desc.turnaround_s(rate_baud),
-                               give_up=desc.give_up if give_up is None else give_up)
+            master = policy.master(stream)
             async with cls(master, desc, rate=rate, quit_on_close=quit_on_close) as bot:
                 yield bot
         finally:
@@ -786,10 +783,9 @@ def build_simulated_robot(
         node, joints = simulated_slave(bus.attach(f"slave{spec.address}"), desc, spec.address,
                                        seed=seed)
         sim.add(node, joints)
-    master = BusMaster(bus.attach("master"), baud=desc.baud, seq_start=seed % 256,
-                       turnaround=desc.turnaround_s(desc.baud),
-                       margin=sim_margin() if margin is None else margin,
-                       give_up=desc.give_up if give_up is None else give_up)
+    policy = BusPolicy.from_description(desc, margin=sim_margin() if margin is None else margin,
+                                        give_up=give_up)
+    master = policy.master(bus.attach("master"), seq_start=seed % 256)
     return Robot(master, desc, rate=rate, quit_on_close=True, sim=sim, gait=gait)
 
 

@@ -38,7 +38,7 @@ def test_every_request_has_one_kind_of_positive_answer() -> None:
 
 @pytest.mark.parametrize("request_", REQUESTS, ids=lambda m: type(m).__name__)
 def test_what_answers_a_request_and_what_does_not(request_: Message) -> None:
-    instr = request_.instruction
+    instr = Instruction(request_.instruction)
     positive: Message = _status(1) if isinstance(request_, ReqStatus) else Ack(instr)
     assert acknowledges(request_, positive)
     assert answers(request_, positive)
