@@ -56,7 +56,6 @@ from hexotica.errors import HexoticaError
 from hexotica.proto import Ack, Decoder, Frame, Instruction, MoveLeg, encode
 from hexotica.proto.wire import LineTiming
 
-HELP = "bus: transaction rate over SimBus vs the wire-time limit, and hub round-trip latency"
 #: most transactions or round trips one part runs (1000 take about 3 s per real loop)
 MAX_COUNT = 1_000_000
 

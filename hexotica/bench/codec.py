@@ -69,7 +69,6 @@ from hexotica.proto import (
     reference,
 )
 
-HELP = "frame encode/decode cost vs pymodbus RTU and pymavlink v2"
 T = TypeVar("T")
 
 #: traffic per codec is built up front, three codecs' worth of objects and wire bytes: a
@@ -544,6 +543,8 @@ def run(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """For ``benchmarks/codec.py``: parse ``argv`` like the subcommand and run."""
-    parser = argparse.ArgumentParser(prog="benchmarks/codec.py", description=HELP)
+    from hexotica.cli import BENCHES
+
+    parser = argparse.ArgumentParser(prog="benchmarks/codec.py", description=BENCHES["codec"][1])
     configure(parser)
     return run(parser.parse_args(argv))

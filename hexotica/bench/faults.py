@@ -34,8 +34,6 @@ from hexotica.node.simulation import SIM_MARGIN
 from hexotica.node.soak import Job, Outcome, run_jobs
 from hexotica.proto.wire import DEFAULT_GIVE_UP
 
-HELP = "faults: walk distance vs bus fault rate, old give-up policy vs the silence window"
-
 #: name -> (give_up s, margin s)
 POLICIES: dict[str, tuple[float, float]] = {
     "before": (0.0, 0.020),

@@ -59,10 +59,6 @@ from hexotica.runtime import (
 )
 from hexotica.runtime.task import WaitArg
 
-HELP = (
-    "timer lateness at a fixed rate: naive, absolute, hexotica default/precise, uvloop, cyclictest"
-)
-
 #: a strategy's slice: (rate_hz, ticks, SCHED_FIFO priority or None) -> that slice's samples
 SliceRun = Callable[[float, int, int | None], Slice]
 

@@ -42,7 +42,6 @@ from hexotica.control.kinematics import (
     joint_velocities,
 )
 
-HELP = "per-tick cost of the leg kinematics (FK + joint velocities), one leg and six"
 #: longest time per measurement (there are eleven)
 MAX_SECONDS = 60.0
 

@@ -46,8 +46,8 @@ from hexotica.node.slave import simulated_slave
 from hexotica.proto import Decoder, Frame, ReqStatus, encode
 from hexotica.proto.wire import MAX_REPLY_BYTES, LineTiming
 from hexotica.runtime import precise_loop_factory, virtual_loop_factory
+from hexotica.runtime.stats import percentile
 
-HELP = "master: BusMaster transactions vs the wire-time limit and a bare master, 3 slaves"
 #: longest line time per row (the run is about four rows of it)
 MAX_SECONDS = 600.0
 
@@ -113,8 +113,8 @@ async def _measure(which: str, seconds: float, virtual: bool) -> dict[str, Any]:
         "transactions": n,
         "rate_per_s": rate,
         "of_limit": rate / LIMIT,
-        "rtt_p50_us": float(np.percentile(a, 50)) * 1e6,
-        "rtt_p99_us": float(np.percentile(a, 99)) * 1e6,
+        "rtt_p50_us": percentile(a, 50) * 1e6,
+        "rtt_p99_us": percentile(a, 99) * 1e6,
         "wall_s": wall,
         **extra,
     }

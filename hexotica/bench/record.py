@@ -29,7 +29,6 @@ from hexotica.cli.options import check_output, real, write_output
 
 #: plain: no consumer; feeds: both feeds drained and dropped; record: --record
 MODES = ("plain", "feeds", "record")
-HELP = "cost of --record on a simulated walk (sim s per wall s, with and without); file size"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:

@@ -37,8 +37,6 @@ from typing import Any
 
 from hexotica.cli.options import check_output, write_output
 
-HELP = "view: CPU per simulated second with and without the live view and a browser"
-
 #: the walk the view watches
 DRIVE = (0.05, 0.0, 0.1)
 #: seconds of walk shown before the screenshot is taken

@@ -57,8 +57,6 @@ from typing import Any
 from hexotica.cli import UsageError
 from hexotica.cli.options import check_output, integer, real, write_output
 
-HELP = "whole-robot walk speed: x real time, pure and compiled, bit-identical checks"
-
 #: the variants, in the order they run and print:
 #: (name, plant, tick heap, callback slaves and master, loop core iteration)
 Variant = tuple[str, str, bool, bool, bool]

@@ -2,9 +2,10 @@
 
 Each subcommand lives in its own module, which exposes::
 
-    HELP: str                                           # one line for ``hexotica --help``
     def configure(parser: argparse.ArgumentParser) -> None
     def run(args: argparse.Namespace) -> int            # the exit status
+
+and its one-line help is written in :data:`COMMANDS` (or :data:`BENCHES`), the only place.
 
 Only the chosen subcommand's module is imported, so ``hexotica --help`` stays fast and one
 command's heavy imports (matplotlib, uvloop, pymodbus) never slow another. Exit status: 0 on
@@ -23,30 +24,48 @@ from types import ModuleType
 from hexotica import __version__
 from hexotica.errors import HexoticaError
 
-#: subcommand -> (module, one-line help). The module is imported only when chosen.
+#: subcommand -> (module, one-line help). The module is imported only when chosen. Each help
+#: line is written here and nowhere else: ``hexotica --help`` lists it and ``hexotica NAME
+#: --help`` opens with it, without importing any command module.
 COMMANDS: dict[str, tuple[str, str]] = {
     "fuzz": ("hexotica.cli.fuzz", "fuzz the protocol decoder with random and mutated byte streams"),
-    "bus": ("hexotica.cli.bus", "run a bus hub: each TCP connection is a drop on one line"),
-    "slave": ("hexotica.cli.slave", "run one leg slave on simulated joints until QUIT"),
-    "master": ("hexotica.cli.master", "walk the robot: drive slaves in other processes"),
-    "walk": ("hexotica.cli.walk", "walk the simulated robot: bus, slaves, master and gait"),
-    "soak": ("hexotica.cli.soak", "fault campaigns: N simulated walks per fault setting"),
-    "drive": ("hexotica.cli.drive", "drive the robot from the keyboard, a status panel in place"),
-    "urdf": ("hexotica.cli.urdf", "write the URDF of the robot description (for RViz, Foxglove)"),
-    "replay": ("hexotica.cli.replay", "replay a recording in the live view: play, pause, seek"),
+    "bus": ("hexotica.cli.bus",
+            "run a bus hub: every TCP connection is one drop on a shared half-duplex line"),
+    "slave": ("hexotica.cli.slave",
+              "run one leg slave on simulated joints, serving the bus protocol until QUIT"),
+    "master": ("hexotica.cli.master",
+               "walk the robot: drive slaves in other processes over the bus (master controller)"),
+    "walk": ("hexotica.cli.walk",
+             "walk the simulated robot: bus, slaves, master and a gait in one process"),
+    "soak": ("hexotica.cli.soak",
+             "fault campaigns: N simulated walks per fault setting, in parallel"),
+    "drive": ("hexotica.cli.drive", "drive the robot from the keyboard: arrows, a/d turn, 1/2/3 "
+              "gait, space stops, q quits"),
+    "urdf": ("hexotica.cli.urdf",
+             "write the URDF of the robot description (body, 6 legs x coxa/femur/tibia)"),
+    "replay": ("hexotica.cli.replay",
+               "replay a recording (hexotica walk --record) in the live view: play, pause, seek"),
 }
 
-#: ``hexotica bench NAME`` -> (module, one-line help).
+#: ``hexotica bench NAME`` -> (module, one-line help), written once as for :data:`COMMANDS`.
 BENCHES: dict[str, tuple[str, str]] = {
     "codec": ("hexotica.bench.codec", "frame encode/decode cost vs pymodbus RTU and pymavlink v2"),
-    "bus": ("hexotica.bench.bus", "transactions over SimBus vs the wire-time limit; hub latency"),
-    "kinematics": ("hexotica.bench.kinematics", "per-tick cost of leg kinematics, 1 and 6 legs"),
-    "master": ("hexotica.bench.master", "BusMaster transactions vs the wire-time limit, 3 slaves"),
-    "record": ("hexotica.bench.record", "cost of --record on a simulated walk; file size, topics"),
-    "jitter": ("hexotica.bench.jitter", "fixed-rate timer lateness vs asyncio, uvloop, cyclictest"),
-    "faults": ("hexotica.bench.faults", "walk distance vs bus fault rate, before and after"),
-    "walk": ("hexotica.bench.walk", "whole-robot walk speed, pure and compiled, bit-identical"),
-    "view": ("hexotica.bench.view", "live view: CPU per simulated second with and without a page"),
+    "bus": ("hexotica.bench.bus",
+            "transaction rate over SimBus vs the wire-time limit, and hub round-trip latency"),
+    "kinematics": ("hexotica.bench.kinematics",
+                   "per-tick cost of the leg kinematics (FK + joint velocities), one leg and six"),
+    "master": ("hexotica.bench.master",
+               "BusMaster transactions vs the wire-time limit and a bare master, 3 slaves"),
+    "record": ("hexotica.bench.record", "cost of --record on a simulated walk (sim s per wall s, "
+               "with and without); file size"),
+    "jitter": ("hexotica.bench.jitter", "timer lateness at a fixed rate: naive, absolute, "
+               "hexotica default/precise, uvloop, cyclictest"),
+    "faults": ("hexotica.bench.faults",
+               "walk distance vs bus fault rate, old give-up policy vs the silence window"),
+    "walk": ("hexotica.bench.walk",
+             "whole-robot walk speed: x real time, pure and compiled, bit-identical checks"),
+    "view": ("hexotica.bench.view",
+             "CPU per simulated second with and without the live view and a browser"),
 }
 
 

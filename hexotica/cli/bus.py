@@ -31,8 +31,6 @@ from hexotica.devices import BusFaults
 from hexotica.node.hub import Hub, is_loopback
 from hexotica.runtime import run_precise
 
-HELP = "run a bus hub: every TCP connection is one drop on a shared half-duplex line"
-
 #: where the hub listens by default (loopback; 4850 is unassigned)
 DEFAULT_LISTEN = "127.0.0.1:4850"
 

@@ -53,7 +53,6 @@ if TYPE_CHECKING:
     from hexotica.node.robot import Robot
     from hexotica.node.telemetry import Snapshot, Twist
 
-HELP = "drive the robot from the keyboard: arrows, a/d turn, 1/2/3 gait, space stops, q quits"
 
 #: panel redraws per second
 REDRAW_HZ = 10.0

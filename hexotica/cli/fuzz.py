@@ -61,9 +61,6 @@ from hexotica.proto import (
 )
 from hexotica.proto.replies import ACKED
 
-HELP = "fuzz the protocol decoder with random and mutated byte streams"
-
-
 
 class FuzzFailure(HexoticaError):
     """The decoder raised, lost an intact frame, overflowed or disagreed with construct."""

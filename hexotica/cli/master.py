@@ -46,14 +46,13 @@ from hexotica.cli.options import (
 )
 from hexotica.cli.recording import add_record_option, check_record, recording
 from hexotica.cli.viewing import add_view_option, check_view, viewing
-from hexotica.proto import ALPHA_MAX
+from hexotica.proto import ALPHA_MAX, MAX_SPEED
 
 if TYPE_CHECKING:
     from hexotica.control.description import RobotDescription
     from hexotica.node.duplicates import DuplicateWatch
     from hexotica.node.robot import Robot
 
-HELP = "walk the robot: drive slaves in other processes over the bus (master controller)"
 
 GAITS = ("tripod", "ripple", "wave", "exercise")
 DEFAULT_STEPS = 8
@@ -124,8 +123,8 @@ def _check(args: argparse.Namespace) -> None:
         raise UsageError(f"--seconds must be a finite number > 0, got {args.seconds}")
     if args.speed is None:
         args.speed = default_speed(args.gait)
-    if not 1 <= args.speed <= 255:
-        raise UsageError(f"--speed must be 1..255 mm/s, got {args.speed}")
+    if not 1 <= args.speed <= MAX_SPEED:
+        raise UsageError(f"--speed must be 1..{MAX_SPEED} mm/s, got {args.speed}")
     if not (math.isfinite(args.turn) and abs(args.turn) <= MAX_TURN):
         raise UsageError(f"--turn must be within -{MAX_TURN:g}..{MAX_TURN:g} rad/s, "
                          f"got {args.turn}")

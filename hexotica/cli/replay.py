@@ -28,7 +28,6 @@ if TYPE_CHECKING:
     from hexotica.node.telemetry import Snapshot
     from hexotica.view import Replay
 
-HELP = "replay a recording (hexotica walk --record) in the live view: play, pause, seek"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:

@@ -32,7 +32,6 @@ if TYPE_CHECKING:
     from hexotica.control.description import RobotDescription
     from hexotica.node.slave import SlaveNode
 
-HELP = "run one leg slave on simulated joints, serving the bus protocol until QUIT"
 
 
 class SlaveDied(HexoticaError):

@@ -31,7 +31,6 @@ from hexotica.cli.options import check_output, integer, real, write_output
 if TYPE_CHECKING:
     from hexotica.node.soak import Outcome, SettingReport
 
-HELP = "fault campaigns: N simulated walks per fault setting, in parallel"
 NO_MATPLOTLIB = "matplotlib is not installed: pip install 'hexotica[plots]'"
 NO_DASK = "--dask needs the distributed package: pip install 'hexotica[dask]'"
 #: the settings run when no --faults is given

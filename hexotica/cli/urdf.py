@@ -14,8 +14,6 @@ from pathlib import Path
 
 from hexotica.cli.options import check_output, write_output
 
-HELP = "write the URDF of the robot description (body, 6 legs x coxa/femur/tibia)"
-
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--robot", type=Path, metavar="FILE",

@@ -29,7 +29,7 @@ from hexotica.cli import UsageError
 from hexotica.cli.options import check_output, check_plot, real, write_output
 from hexotica.cli.recording import add_record_option, check_record, recording
 from hexotica.cli.viewing import add_view_option, check_view, viewing
-from hexotica.proto import ALPHA_MAX
+from hexotica.proto import ALPHA_MAX, MAX_SPEED
 
 if TYPE_CHECKING:
     from rich.progress import Progress, TaskID
@@ -38,7 +38,6 @@ if TYPE_CHECKING:
     from hexotica.node.robot import Robot
     from hexotica.node.simulation import RobotSim, WalkConfig, WalkResult
 
-HELP = "walk the simulated robot: bus, slaves, master and a gait in one process"
 NO_MATPLOTLIB = "matplotlib is not installed: pip install 'hexotica[plots]'"
 #: longest walk the command accepts (simulated seconds); the picture keeps every sample
 MAX_SECONDS = 3600.0
@@ -96,8 +95,9 @@ def _config(args: argparse.Namespace) -> WalkConfig:
         raise UsageError(f"--alpha must be within -{ALPHA_MAX}..{ALPHA_MAX} rad, got {args.alpha}")
     turning = math.isfinite(args.turn) and args.turn != 0
     if args.speed is not None and not (math.isfinite(args.speed) and (
-            1 <= args.speed <= 255 or (turning and args.speed == 0))):
-        raise UsageError(f"--speed must be 1..255 mm/s (or 0 with --turn), got {args.speed}")
+            1 <= args.speed <= MAX_SPEED or (turning and args.speed == 0))):
+        raise UsageError(f"--speed must be 1..{MAX_SPEED} mm/s (or 0 with --turn), "
+                         f"got {args.speed}")
     if not (math.isfinite(args.turn) and abs(args.turn) <= MAX_TURN):
         raise UsageError(f"--turn must be within -{MAX_TURN:g}..{MAX_TURN:g} rad/s, "
                          f"got {args.turn}")

@@ -55,13 +55,11 @@ from typing import Protocol, runtime_checkable
 from hexotica.control.description import Module, Side
 from hexotica.control.leg_info import LegErrorLatched
 from hexotica.errors import HexoticaError
-from hexotica.proto import ErrorRecord, Severity, SndStatus
+from hexotica.proto import MAX_SPEED, ErrorRecord, Severity, SndStatus
 
 #: the via points (docs/control.md): 0 touch-down ahead, 1 lift-off behind, 2 raised behind,
 #: 3 raised ahead. The stance stroke is 0 -> 1; the swing is 1 -> 2 -> 3 -> 0.
 TOUCH_DOWN, LIFT_OFF, RAISED_BEHIND, RAISED_AHEAD = 0, 1, 2, 3
-#: the highest foot speed on the wire (PROTOCOL.md: one byte, mm/s)
-MAX_SPEED = 255
 #: the least speed (mm/s) of a foot in the air while a new gait walks the legs to its start-up
 #: positions (an unloaded leg; faster than a slow gait's own swing, so a change does not drag)
 REPOSITION_SPEED = 120

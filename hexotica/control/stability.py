@@ -16,27 +16,36 @@ from collections.abc import Sequence
 Vec2 = tuple[float, float]
 
 
-def convex_hull(points: Sequence[Vec2]) -> list[Vec2]:
-    """The convex hull of ``points``, counter-clockwise, without collinear points (Andrew's
-    monotone chain)."""
-    pts = sorted(set(points))
-    if len(pts) <= 2:
-        return pts
+def hull_indices(points: Sequence[Vec2]) -> list[int]:
+    """Indices of ``points`` on their convex hull, counter-clockwise from the lowest (x, y),
+    without collinear points (Andrew's monotone chain); all of them, in that order, when there
+    are fewer than three. The package's one convex hull (the live view draws it too)."""
+    order = sorted(range(len(points)), key=points.__getitem__)
+    if len(order) < 3:
+        return order
 
-    def cross(o: Vec2, a: Vec2, b: Vec2) -> float:
-        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+    def cross(o: int, a: int, b: int) -> float:
+        (ox, oy), (ax, ay), (bx, by) = points[o], points[a], points[b]
+        return (ax - ox) * (by - oy) - (ay - oy) * (bx - ox)
 
-    lower: list[Vec2] = []
-    for p in pts:
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
+    lower: list[int] = []
+    for i in order:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], i) <= 0:
             lower.pop()
-        lower.append(p)
-    upper: list[Vec2] = []
-    for p in reversed(pts):
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
+        lower.append(i)
+    upper: list[int] = []
+    for i in reversed(order):
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], i) <= 0:
             upper.pop()
-        upper.append(p)
+        upper.append(i)
     return lower[:-1] + upper[:-1]
+
+
+def convex_hull(points: Sequence[Vec2]) -> list[Vec2]:
+    """The convex hull of ``points``, counter-clockwise, without collinear or repeated points
+    (:func:`hull_indices` of the distinct points)."""
+    pts = sorted(set(points))
+    return [pts[i] for i in hull_indices(pts)]
 
 
 def _segment_distance(p: Vec2, a: Vec2, b: Vec2) -> float:

@@ -100,6 +100,7 @@ from hexotica.proto import (
 )
 from hexotica.proto.replies import acknowledges, answers
 from hexotica.proto.wire import BITS_PER_BYTE, DEFAULT_GIVE_UP, LineTiming
+from hexotica.runtime.stats import percentile
 
 #: default allowance for what the wire formula does not see (USB latency timer: FTDI's is 16 ms)
 DEFAULT_MARGIN = 0.020
@@ -196,9 +197,7 @@ class MasterStats:
         A round trip is timed from the transaction's first write, so retried ones count with
         their retries.
         """
-        if not self._rtt:
-            return math.nan
-        return float(np.percentile(np.frombuffer(self._rtt, dtype=np.float64), q))
+        return percentile(np.frombuffer(self._rtt, dtype=np.float64), q)
 
     def summary(self) -> dict[str, float | int]:
         return {

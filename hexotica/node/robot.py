@@ -74,7 +74,7 @@ from hexotica.node.telemetry import (
     Transaction,
     Twist,
 )
-from hexotica.proto import ErrorRecord, Message, Severity, StopLeg
+from hexotica.proto import MAX_SPEED, ErrorRecord, Message, Severity, StopLeg
 from hexotica.runtime import FixedRateTask
 
 if TYPE_CHECKING:
@@ -88,8 +88,8 @@ DEFAULT_RATE = 50.0
 FEED_DEPTH = 256
 #: the slowest a leg pushes, relative to the fastest (a foot near the turning centre)
 MIN_SCALE = 0.2
-#: the fastest foot on the wire (PROTOCOL.md: MOVE_LEG's speed is one byte of mm/s)
-MAX_FOOT_SPEED = 0.255  # m/s
+#: the fastest foot on the wire, m/s (MOVE_LEG's speed field: :data:`hexotica.proto.MAX_SPEED`)
+MAX_FOOT_SPEED = MAX_SPEED / 1000.0
 #: new replies between two computations of the round-trip percentiles in a snapshot
 RTT_EVERY = 50
 #: gait ticks between two computations of the gait handler's lateness p99 in a snapshot
@@ -343,8 +343,8 @@ class Robot:
         re-targets the walk (changing gaits as :meth:`change_gait` does). Returns at once."""
         spec = gait_spec(gait)
         mm_s = spec.default_speed if speed is None else speed
-        if not (math.isfinite(mm_s) and 1 <= mm_s <= 255):
-            raise ValueError(f"speed must be 1..255 mm/s, got {speed}")
+        if not (math.isfinite(mm_s) and 1 <= mm_s <= MAX_SPEED):
+            raise ValueError(f"speed must be 1..{MAX_SPEED} mm/s, got {speed}")
         if not (math.isfinite(alpha) and abs(alpha) <= math.pi + 1e-4):
             raise ValueError(f"alpha must be a finite angle in -pi..pi rad, got {alpha}")
         v = mm_s / 1000.0

@@ -45,6 +45,7 @@ from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 from hexotica.proto import Message
+from hexotica.runtime.stats import percentile
 
 #: examples of each kind of defect kept per walk
 EXAMPLES = 5
@@ -264,17 +265,6 @@ class SettingReport:
         doc["check"] = {**asdict(self.check), "defects": self.check.defects}
         doc["failures"] = self.failures[:EXAMPLES]
         return doc
-
-
-def percentile(values: Sequence[float], q: float) -> float:
-    """The ``q``-th percentile (0..100), linear between the closest ranks; nan when empty."""
-    if not values:
-        return math.nan
-    xs = sorted(values)
-    k = (len(xs) - 1) * q / 100.0
-    lo = math.floor(k)
-    hi = min(lo + 1, len(xs) - 1)
-    return xs[lo] + (xs[hi] - xs[lo]) * (k - lo)
 
 
 def summarise(outcomes: Sequence[Outcome]) -> list[SettingReport]:

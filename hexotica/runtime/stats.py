@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from array import array
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -116,7 +117,7 @@ class TaskStats:
 
     def lateness(self, q: float) -> float:
         """The ``q``-th percentile (0..100, numpy's linear method) of the windowed lateness."""
-        return _percentile(self.lateness_samples(), q)
+        return percentile(self.lateness_samples(), q)
 
     @property
     def lateness_p50(self) -> float:
@@ -137,7 +138,7 @@ class TaskStats:
 
     @property
     def exec_p99(self) -> float:
-        return _percentile(self.exec_samples(), 99)
+        return percentile(self.exec_samples(), 99)
 
     def summary(self) -> StatsSummary:
         """A consistent snapshot of every figure (one sort per ring)."""
@@ -169,9 +170,13 @@ class TaskStats:
         )
 
 
-def _percentile(samples: npt.NDArray[np.float64], q: float) -> float:
+def percentile(samples: Sequence[float] | npt.NDArray[np.float64], q: float) -> float:
+    """The ``q``-th percentile (0..100) of ``samples``, numpy's linear method (linear between
+    the closest ranks); nan when there are none. The one percentile of the package: task
+    lateness, the bus master's round trips, the soak's distances, the benchmarks'.
+    ValueError for a ``q`` outside 0..100."""
     if not 0 <= q <= 100:
         raise ValueError(f"percentile must be within 0..100, got {q}")
-    if samples.size == 0:
+    if len(samples) == 0:
         return math.nan
     return float(np.percentile(samples, q))

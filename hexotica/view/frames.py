@@ -33,6 +33,7 @@ from typing import Any
 from hexotica.control import kinematics
 from hexotica.control.body import hip, to_leg
 from hexotica.control.description import LegId, Module, RobotDescription, Side
+from hexotica.control.stability import hull_indices
 from hexotica.node.telemetry import LegPhase, LegSnapshot, Pose, Snapshot, as_dict
 from hexotica.node.teleop import BROWSER_KEYS, KEYS
 from hexotica.proto import ErrorCode
@@ -54,30 +55,6 @@ def leg_id(name: str) -> LegId:
         return LegId(Module[module], Side[side])
     except KeyError:
         raise ValueError(f"not a leg name: {name!r}") from None
-
-
-def convex_hull(points: Sequence[Point]) -> list[int]:
-    """Indices of ``points`` on their convex hull, counter-clockwise (Andrew's monotone chain);
-    all of them when there are fewer than three."""
-    order = sorted(range(len(points)), key=lambda i: points[i])
-    if len(order) < 3:
-        return order
-
-    def cross(o: int, a: int, b: int) -> float:
-        (ox, oy), (ax, ay), (bx, by) = points[o], points[a], points[b]
-        return (ax - ox) * (by - oy) - (ay - oy) * (bx - ox)
-
-    lower: list[int] = []
-    for i in order:
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], i) <= 0:
-            lower.pop()
-        lower.append(i)
-    upper: list[int] = []
-    for i in reversed(order):
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], i) <= 0:
-            upper.pop()
-        upper.append(i)
-    return lower[:-1] + upper[:-1]
 
 
 def _plane(p: Sequence[float]) -> Point:
@@ -135,7 +112,7 @@ class Framer:
             feet = list(snap.feet_commanded)
             ground = [leg.phase is LegPhase.STANCE for leg in snap.legs]
         standing = [i for i, on in enumerate(ground) if on and i < len(feet)]
-        hull = convex_hull([(feet[i][0], feet[i][1]) for i in standing])
+        hull = hull_indices([(feet[i][0], feet[i][1]) for i in standing])
         side = []
         for i, leg in enumerate(snap.legs):
             ident = self._id(leg.name)

@@ -6,8 +6,9 @@ from hypothesis import strategies as st
 
 from hexotica.control import description
 from hexotica.control.body import stance_centre, to_body
+from hexotica.control.stability import hull_indices as convex_hull
 from hexotica.node.telemetry import JointSample, LegPhase, Pose, SimTruth
-from hexotica.view.frames import Framer, History, convex_hull, leg_id
+from hexotica.view.frames import Framer, History, leg_id
 from tests.view.fake_robot import FakeRobot
 
 DESC = description.load()
