@@ -13,7 +13,7 @@ from hexotica.view import frames
 
 
 def test_the_foot_speed_limit_is_the_move_leg_schema_s_everywhere() -> None:
-    assert gait.MAX_SPEED is proto.MAX_SPEED
+    assert vars(gait)["MAX_SPEED"] is proto.MAX_SPEED
     assert robot.MAX_FOOT_SPEED == proto.MAX_SPEED / 1000.0
 
 
@@ -45,7 +45,7 @@ def test_one_percentile_serves_the_tasks_the_master_and_the_soak() -> None:
 
 
 def test_one_convex_hull_serves_the_stability_margin_and_the_live_view() -> None:
-    assert frames.hull_indices is stability.hull_indices
+    assert vars(frames)["hull_indices"] is stability.hull_indices
     pts = [(0.0, 0.0), (1.0, 0.0), (0.5, 0.2), (1.0, 1.0), (0.0, 1.0), (0.5, 0.0)]
     assert stability.hull_indices(pts) == [0, 1, 3, 4]
     assert stability.convex_hull(pts) == [pts[i] for i in (0, 1, 3, 4)]
