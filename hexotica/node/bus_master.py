@@ -87,6 +87,7 @@ from hexotica.control.description import RobotDescription
 from hexotica.control.leg_info import NoAnswer
 from hexotica.devices import ByteStream, LinkClosed
 from hexotica.errors import HexoticaError
+from hexotica.node.telemetry import Transaction
 from hexotica.proto import (
     ALL_LEGS,
     Decoder,
@@ -269,6 +270,23 @@ class BusPolicy:
                          bits_per_byte=t.bits_per_byte)
 
 
+class _Attempts:
+    """One transaction's own account, kept as it runs: when it was asked for, when its first
+    copy went out, how many copies were written, and the round trip once answered."""
+
+    __slots__ = ("asked", "copies", "first", "rtt")
+
+    def __init__(self, asked: float) -> None:
+        self.asked = asked
+        self.first = math.nan
+        self.copies = 0
+        self.rtt = math.nan
+
+
+#: what :meth:`BusMaster.add_listener` calls with each transaction
+TransactionListener = Callable[[Transaction], None]
+
+
 class _InFlight:
     __slots__ = ("addr", "future", "seq")
 
@@ -332,6 +350,32 @@ class BusMaster:
         self._link_error: BaseException | None = None
         #: loop time of the last bytes heard (for the quiet gap before a retry)
         self.last_rx = -math.inf
+        self._listeners: list[TransactionListener] = []
+
+    # -- reports -----------------------------------------------------------------------------
+
+    def add_listener(self, listener: TransactionListener) -> Callable[[], None]:
+        """Call ``listener`` with a :class:`~hexotica.node.telemetry.Transaction` at the end
+        of every request, answered or not, and of every broadcast (an emergency stop's copies
+        included, one each); returns the function that removes it.
+
+        The master's own account: ``t`` is the loop time the request was made, ``attempts``
+        the copies actually written, ``rtt`` the round trip from the first write to the reply
+        (nan without one), and ``wait`` the time from the request to its first write (the
+        slave's previous transaction, the line, a late reply's quiet gap: not part of the
+        round trip). A listener runs inside the master: it must be quick and must not raise.
+        """
+        self._listeners.append(listener)
+
+        def remove() -> None:
+            with contextlib.suppress(ValueError):
+                self._listeners.remove(listener)
+
+        return remove
+
+    def _report(self, transaction: Transaction) -> None:
+        for listener in self._listeners:
+            listener(transaction)
 
     # -- timing ------------------------------------------------------------------------------
 
@@ -491,8 +535,16 @@ class BusMaster:
         lock = self._slave_locks.get(addr)
         if lock is None:  # (not setdefault: that would make a Lock per request)
             lock = self._slave_locks[addr] = asyncio.Lock()
-        async with lock:
-            return await self._transact(addr, message)
+        record = _Attempts(asyncio.get_running_loop().time())
+        reply: Message | None = None
+        try:
+            async with lock:
+                reply = await self._transact(addr, message, record)
+            return reply
+        finally:
+            if self._listeners:
+                self._report(Transaction(record.asked, addr, message, reply, record.copies,
+                                         record.rtt, record.first - record.asked))
 
     def silence(self, addr: int) -> float:
         """Seconds ``addr`` has been silent: since the first copy of a request to it that is
@@ -500,7 +552,7 @@ class BusMaster:
         since = self._silent_since.get(addr)
         return 0.0 if since is None else asyncio.get_running_loop().time() - since
 
-    async def _transact(self, addr: int, message: Message) -> Message:
+    async def _transact(self, addr: int, message: Message, record: _Attempts) -> Message:
         loop = asyncio.get_running_loop()
         st, per = self.stats, self.stats.slave(addr)
         st.requests += 1
@@ -511,7 +563,6 @@ class BusMaster:
         least = 1 if addr in self._unreachable else 1 + self.retries  # attempts at least
         stops = self._stops
         future: asyncio.Future[Message] = loop.create_future()
-        first = math.nan
         attempt = 0
         try:
             while True:
@@ -524,7 +575,7 @@ class BusMaster:
                         raise self._link_error
                     sent = loop.time()
                     if attempt == 0:
-                        first = sent
+                        record.first = sent
                         st.sent[addr, seq, message] += 1
                     else:
                         st.retries += 1
@@ -535,6 +586,7 @@ class BusMaster:
                     keep = False  # leave _inflight to _settle: a reply is still expected
                     try:
                         await self.stream.write(wire)
+                        record.copies += 1
                         try:
                             async with asyncio.timeout_at(deadline):
                                 reply = await asyncio.shield(future)
@@ -556,7 +608,7 @@ class BusMaster:
                                                        silent) from None
                             if await self._quiet_gap(deadline, future):
                                 return self._accept(addr, seq, message, future.result(),
-                                                    loop.time() - first)
+                                                    record)
                         else:
                             if attempt and loop.time() < (
                                 sent + self.wire_time(len(wire)) + self.turnaround
@@ -567,7 +619,7 @@ class BusMaster:
                                 # (:meth:`_settle`) rather than collide with it.
                                 keep = True
                                 self._expect_duplicate(addr, seq, deadline)
-                            return self._accept(addr, seq, message, reply, loop.time() - first)
+                            return self._accept(addr, seq, message, reply, record)
                     except asyncio.CancelledError:
                         # Abandoned with a reply possibly on its way: the next request or
                         # broadcast must not drive the line into it, so it waits for it first
@@ -634,7 +686,7 @@ class BusMaster:
             return True
 
     def _accept(
-        self, addr: int, seq: int, request: Message, reply: Message, rtt: float
+        self, addr: int, seq: int, request: Message, reply: Message, record: _Attempts
     ) -> Message:
         st, per = self.stats, self.stats.slave(addr)
         if not answers(request, reply):
@@ -648,6 +700,8 @@ class BusMaster:
         else:  # answers() holds: a NAK
             st.naks += 1
             per.naks += 1
+        # the round trip: from the transaction's first write to its reply, retries included
+        record.rtt = rtt = asyncio.get_running_loop().time() - record.first
         st.record_rtt(rtt)
         since = self._silent_since.pop(addr, None)
         if since is not None:
@@ -665,6 +719,7 @@ class BusMaster:
         """
         self.start()
         loop = asyncio.get_running_loop()
+        asked = loop.time()
         async with self._lock:
             await self._settle()
             seq = self._bcast_seq
@@ -675,6 +730,8 @@ class BusMaster:
             sent = loop.time()
             await self.stream.write(wire)
             self.stats.broadcasts += 1
+            if self._listeners:  # a broadcast has no reply: one copy, no round trip
+                self._report(Transaction(asked, 0, message, None, 1, math.nan, sent - asked))
             delay = sent + self.wire_time(len(wire)) + self.turnaround - loop.time()
             if delay > 0:
                 await asyncio.sleep(delay)
@@ -722,10 +779,13 @@ class BusMaster:
                     seq = self._bcast_seq
                     self._bcast_seq = (seq + 1) % 256
                     frame = Frame(addr=0, seq=seq, message=StopLeg(ALL_LEGS), broadcast=True)
-                    at = loop.time() + period
+                    sent = loop.time()
+                    at = sent + period
                     await self.stream.write(encode(frame))
                     written += 1
                     self.stats.broadcasts += 1
                     self.stats.emergency_copies += 1
+                    if self._listeners:
+                        self._report(Transaction(sent, 0, frame.message, None, 1, math.nan, 0.0))
                     await asyncio.sleep(max(0.0, at - loop.time()))
         return written

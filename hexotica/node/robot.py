@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import enum
 import math
 import random
@@ -74,7 +75,7 @@ from hexotica.node.telemetry import (
     Transaction,
     Twist,
 )
-from hexotica.proto import MAX_SPEED, ErrorRecord, Message, Severity, StopLeg
+from hexotica.proto import MAX_SPEED, ErrorRecord, Severity
 from hexotica.runtime import FixedRateTask
 
 if TYPE_CHECKING:
@@ -147,37 +148,6 @@ class _Feed(Generic[T]):
             self.queues.remove(q)
 
 
-class _ObservedBus:
-    """The master's requester for the legs, telling the robot about every transaction."""
-
-    def __init__(self, master: BusMaster, robot: Robot) -> None:
-        self.master = master
-        self.robot = robot
-
-    async def request(self, addr: int, message: Message) -> Message:
-        if not self.robot._transactions:
-            return await self.master.request(addr, message)
-        per = self.master.stats.slave(addr)
-        tries = per.retries
-        loop = asyncio.get_running_loop()
-        t0 = loop.time()
-        reply: Message | None = None
-        try:
-            reply = await self.master.request(addr, message)
-            return reply
-        finally:
-            rtt = loop.time() - t0 if reply is not None else math.nan
-            self.robot._transactions.put(Transaction(
-                t0 - self.robot.t0, addr, message, reply, 1 + per.retries - tries, rtt))
-
-    async def broadcast(self, message: Message) -> None:
-        t0 = asyncio.get_running_loop().time()
-        await self.master.broadcast(message)
-        if self.robot._transactions:  # a broadcast has no reply: attempts 1, no round trip
-            self.robot._transactions.put(
-                Transaction(t0 - self.robot.t0, 0, message, None, 1, math.nan))
-
-
 class Robot:
     """The robot (see the module docstring). Build it with :func:`simulated_robot` or
     :meth:`connect`, or over your own :class:`BusMaster` and use it as ``async with``."""
@@ -196,7 +166,7 @@ class Robot:
         self.desc = desc
         self.sim = sim
         self.quit_on_close = quit_on_close
-        self.remote = RemoteLegs(_ObservedBus(master, self), desc)
+        self.remote = RemoteLegs(master, desc)
         self.paths = Paths.of(desc.leg.via_points)
         self.stroke = self.paths.stance
         self.ids = [leg.ident for leg in self.remote]
@@ -271,6 +241,8 @@ class Robot:
     async def __aenter__(self) -> Robot:
         loop = asyncio.get_running_loop()
         self.t0 = loop.time()
+        # the master reports every transaction itself (attempts, round trip, wait for the line)
+        self._unlisten = self.master.add_listener(self._on_transaction)
         self.master.start()
         self._open = True
         try:
@@ -302,6 +274,7 @@ class Robot:
             # shielded: a cancelled application must still brake its robot
             await asyncio.shield(self._brake(quit=quit))
         finally:
+            self._unlisten()
             self._telemetry.close()
             self._transactions.close()
             self._tick_event.set()
@@ -326,11 +299,7 @@ class Robot:
         several times, as nothing acknowledges it, in a time bounded whatever the margin),
         then QUIT if asked."""
         with contextlib.suppress(HexoticaError, OSError):
-            t0 = asyncio.get_running_loop().time() - self.t0
-            copies = await self.master.emergency_stop()
-            if self._transactions:
-                for _ in range(copies):
-                    self._transactions.put(Transaction(t0, 0, StopLeg(0xFF), None, 1, math.nan))
+            await self.master.emergency_stop()  # each copy is reported by the master
             if quit:
                 await self.remote.quit_all()
 
@@ -571,9 +540,14 @@ class Robot:
             yield snap
 
     async def transactions(self) -> AsyncIterator[Transaction]:
-        """Every bus transaction the legs make, until the robot closes."""
+        """Every bus transaction the legs make, until the robot closes (``t`` in seconds
+        since the robot started)."""
         async for tr in self._transactions.items():
             yield tr
+
+    def _on_transaction(self, tr: Transaction) -> None:
+        if self._transactions:
+            self._transactions.put(dataclasses.replace(tr, t=tr.t - self.t0))
 
     # -- the tick ------------------------------------------------------------------------------
 

@@ -136,9 +136,11 @@ class Snapshot:
 
 @dataclass(frozen=True, slots=True)
 class Transaction:
-    """One bus transaction as the master saw it: the request, the reply (None: no answer
-    after every attempt), how many copies were sent, and the round trip (s, first write to
-    reply; nan without one)."""
+    """One bus transaction as the master saw it (:meth:`BusMaster.add_listener
+    <hexotica.node.bus_master.BusMaster.add_listener>`): when it was asked for (s), the
+    request, the reply (None: no answer), how many copies were written, the round trip (s,
+    first write to reply; nan without one), and the wait before the first write (s: the line
+    or the slave busy with another transaction; nan if nothing was written; not recorded)."""
 
     t: float
     addr: int
@@ -146,6 +148,7 @@ class Transaction:
     reply: Message | None
     attempts: int
     rtt: float
+    wait: float = math.nan
 
 
 def as_dict(value: Any) -> Any:

@@ -258,6 +258,9 @@ def test_the_transaction_feed_sees_every_request_with_its_reply() -> None:
         # every answered request, in order (the one in flight has no reply yet)
         assert len(seen) == robot.master_stats.replies - before > 20
         assert all(tr.reply is not None and tr.rtt > 0 for tr in seen)
+        # the master's own account, on the robot's clock: one copy each on a clean line
+        assert all(tr.attempts == 1 and tr.wait >= 0 for tr in seen)
+        assert 0 <= seen[0].t <= robot.now
 
     on_robot(body)
 
