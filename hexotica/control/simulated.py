@@ -5,17 +5,18 @@ Each local leg ``i`` gets three :class:`~hexotica.devices.SimJoint` s on chip se
 description's plant, pot and motor parameters, the hard stops ``hard_stop_margin`` outside the
 joint ranges, and the joints starting at the posture that puts the foot at the via points'
 centre (a leg standing in its neutral stance). Noise comes from one seeded ``random.Random``
-per joint, derived from ``seed``, so runs replay exactly.
+per joint, derived from ``seed``, the slave's address, the leg and the joint
+(:func:`hexotica.devices.seeds.stream`), so runs replay exactly and no two joints of the robot
+draw the same noise.
 """
 
 from __future__ import annotations
 
-import random
 from collections.abc import Callable
 
 from hexotica.control.description import RobotDescription
 from hexotica.control.kinematics import inverse
-from hexotica.devices import JointParams, SimBackend, SimJoint
+from hexotica.devices import JointParams, SimBackend, SimJoint, seeds
 
 
 def joint_params(desc: RobotDescription, joint: int, initial_angle: float) -> JointParams:
@@ -49,9 +50,11 @@ def neutral_posture(desc: RobotDescription) -> tuple[float, float, float]:
 
 
 def simulated_backend(
-    desc: RobotDescription, legs: int, clock: Callable[[], float], seed: int = 0
+    desc: RobotDescription, legs: int, clock: Callable[[], float], seed: int = 0,
+    address: int = 0,
 ) -> tuple[SimBackend, list[list[SimJoint]]]:
-    """A :class:`SimBackend` with ``legs`` legs of three joints; also the joints, by leg."""
+    """A :class:`SimBackend` with ``legs`` legs of three joints, for the slave at bus
+    ``address``; also the joints, by leg."""
     backend = SimBackend()
     q = neutral_posture(desc)
     joints: list[list[SimJoint]] = []
@@ -59,7 +62,7 @@ def simulated_backend(
         row = []
         for j in range(3):
             joint = SimJoint(
-                joint_params(desc, j, q[j]), random.Random(seed * 1000 + i * 10 + j), clock
+                joint_params(desc, j, q[j]), seeds.stream(seed, "pot", address, i, j), clock
             )
             backend.add_joint(i, j, j, joint)
             row.append(joint)

@@ -33,11 +33,10 @@ import asyncio
 import contextlib
 import ipaddress
 import os
-import random
 import socket
 from collections.abc import Callable
 
-from hexotica.devices import BusFaults, Drop, LinkClosed, SimBus
+from hexotica.devices import BusFaults, Drop, LinkClosed, SimBus, seeds
 from hexotica.errors import HexoticaError
 
 #: baud rate that faults pace at when no baud is given
@@ -89,7 +88,7 @@ class Hub:
             baud = FAULTS_BAUD
         self.baud = baud
         self.echo = echo
-        self.bus = (SimBus(baud, echo=echo, faults=faults, rng=random.Random(seed))
+        self.bus = (SimBus(baud, echo=echo, faults=faults, rng=seeds.stream(seed, "bus"))
                     if baud is not None else None)
         self.on_change = on_change
         self.stall = stall

@@ -42,7 +42,6 @@ import contextlib
 import dataclasses
 import enum
 import math
-import random
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -63,7 +62,7 @@ from hexotica.control.leg_info import (
 from hexotica.control.odometry import Odometer
 from hexotica.control.stability import wave_order
 from hexotica.control.wave import Wave
-from hexotica.devices import BusFaults, SimBus
+from hexotica.devices import BusFaults, SimBus, seeds
 from hexotica.errors import HexoticaError
 from hexotica.node.bus_master import BusMaster, BusPolicy, MasterStats
 from hexotica.node.telemetry import (
@@ -751,7 +750,7 @@ def build_simulated_robot(
 
     desc = _description(robot)
     line_faults = BusFaults.parse(faults) if isinstance(faults, str) else faults
-    bus = SimBus(desc.baud, faults=line_faults or BusFaults(), rng=random.Random(seed))
+    bus = SimBus(desc.baud, faults=line_faults or BusFaults(), rng=seeds.stream(seed, "bus"))
     sim = Simulation(desc, bus, observe_hz=observe_hz)
     for spec in desc.slaves:
         node, joints = simulated_slave(bus.attach(f"slave{spec.address}"), desc, spec.address,
@@ -759,7 +758,7 @@ def build_simulated_robot(
         sim.add(node, joints)
     policy = BusPolicy.from_description(desc, margin=sim_margin() if margin is None else margin,
                                         give_up=give_up)
-    master = policy.master(bus.attach("master"), seq_start=seed % 256)
+    master = policy.master(bus.attach("master"), seq_start=seeds.derive(seed, "seq") % 256)
     return Robot(master, desc, rate=rate, quit_on_close=True, sim=sim, gait=gait)
 
 

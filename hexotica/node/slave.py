@@ -436,7 +436,7 @@ def simulated_slave(
     """
     loop = asyncio.get_running_loop()
     ids = description.leg_ids_for(desc, address, legs)
-    backend, joints = simulated_backend(desc, len(ids), loop.time, seed)
+    backend, joints = simulated_backend(desc, len(ids), loop.time, seed, address)
     leg_objs = [Leg(i, ident, desc, backend, loop.time) for i, ident in enumerate(ids)]
     handlers = LegHandlers(leg_objs, desc.control.trajectory_hz, desc.control.pd_hz)
     turnaround = desc.turnaround_s(baud or desc.baud)
