@@ -25,6 +25,7 @@ COMPILED = [
     "hexotica/devices/sim_joint.py",
     "hexotica/devices/sim_backend.py",
     "hexotica/devices/adc.py",
+    "hexotica/devices/counts.py",
     "hexotica/devices/motor.py",
     "hexotica/control/leg.py",
     "hexotica/control/kinematics.py",

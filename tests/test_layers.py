@@ -1,9 +1,12 @@
 """Imports point downward only: cli and bench wire everything, node is the library that wires the
 layers below it into nodes and the robot (and never the command line), control may use proto,
-devices and runtime, and proto imports nothing of ours but the error root
-(tests/proto/test_layering.py also keeps I/O out of proto)."""
+devices and runtime, devices and runtime are siblings over proto (a device gets its clock
+injected), and proto imports nothing of ours but the error root
+(tests/proto/test_layering.py also keeps I/O out of proto). No two modules import each other,
+directly or round a circle, whether at the top, inside a function or for type checking only."""
 
 import ast
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -16,7 +19,7 @@ ROOT = Path(hexotica.__file__).parent
 ALLOWED = {
     "proto": {"errors"},
     "runtime": {"errors"},
-    "devices": {"errors", "proto", "runtime"},
+    "devices": {"errors", "proto"},
     "control": {"errors", "proto", "runtime", "devices"},
     "node": {"errors", "proto", "runtime", "devices", "control"},
     "record": {"errors", "proto", "runtime", "devices", "control", "node"},
@@ -54,3 +57,102 @@ def test_package_imports_only_the_layers_below_it(package: str) -> None:
 def test_every_package_is_listed() -> None:
     packages = {p.name for p in ROOT.iterdir() if (p / "__init__.py").exists()}
     assert packages == set(ALLOWED)
+
+
+#: circles known and being cut, each with where: an entry must still be a circle (so it goes
+#: when the cut lands), and no other circle may appear
+KNOWN_CIRCLES: dict[frozenset[str], str] = {
+    # issue 15 item 2 (the lead's tree): the Robot takes a ground-truth callback, the
+    # Simulation a failure callback, and the two stop importing each other
+    frozenset({"hexotica.node.robot", "hexotica.node.simulation"}): "issue 15 item 2",
+}
+
+
+def _modules() -> dict[str, Path]:
+    mods = {}
+    for path in ROOT.rglob("*.py"):
+        parts = list(path.relative_to(ROOT.parent).with_suffix("").parts)
+        if parts[-1] == "__init__":
+            parts.pop()
+        mods[".".join(parts)] = path
+    return mods
+
+
+def _imported_modules(path: Path, mods: dict[str, Path]) -> Iterator[str]:
+    """The modules of ours ``path`` imports anywhere in it (``from pkg import sub`` names the
+    submodule when there is one, else the package)."""
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            yield from (a.name for a in node.names if a.name in mods)
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module in mods:
+            for a in node.names:
+                sub = f"{node.module}.{a.name}"
+                yield sub if sub in mods else node.module
+
+
+def import_graph() -> dict[str, set[str]]:
+    mods = _modules()
+    return {m: set(_imported_modules(p, mods)) - {m} for m, p in mods.items()}
+
+
+def import_circles(graph: dict[str, set[str]]) -> list[frozenset[str]]:
+    """Every set of modules that import each other round a circle (Tarjan's strongly
+    connected components of more than one module)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    circles: list[frozenset[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = {stack.pop()}
+            while v not in component:
+                component.add(stack.pop())
+            if len(component) > 1:
+                circles.append(frozenset(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return circles
+
+
+def test_no_module_imports_another_that_imports_it_back() -> None:
+    circles = import_circles(import_graph())
+    assert [sorted(c) for c in circles if c not in KNOWN_CIRCLES] == []
+    assert [KNOWN_CIRCLES[c] for c in KNOWN_CIRCLES if c not in circles] == [], \
+        "a known circle has been cut: remove it from KNOWN_CIRCLES"
+
+
+def test_the_circle_check_finds_circles_of_any_length() -> None:
+    graph = {"a": {"b"}, "b": {"c"}, "c": {"a", "d"}, "d": set(), "e": {"f"}, "f": {"e"},
+             "g": {"a"}}
+    assert sorted(sorted(c) for c in import_circles(graph)) == [["a", "b", "c"], ["e", "f"]]
+
+
+def test_the_graph_sees_type_checking_and_function_level_imports(tmp_path: Path) -> None:
+    source = tmp_path / "m.py"
+    source.write_text(
+        "from typing import TYPE_CHECKING\n"
+        "from hexotica.devices import seeds, BusFaults\n"
+        "if TYPE_CHECKING:\n"
+        "    from hexotica.devices.sim_joint import SimJoint\n"
+        "def f() -> None:\n"
+        "    import hexotica.proto.wire\n"
+    )
+    assert set(_imported_modules(source, _modules())) == {
+        "hexotica.devices.seeds", "hexotica.devices", "hexotica.devices.sim_joint",
+        "hexotica.proto.wire"}
+    graph = import_graph()
+    # the circle issue 15 cut: adc names the joint for its fast path's type, and the joint
+    # imports the counts' leaf, not adc
+    assert "hexotica.devices.sim_joint" in graph["hexotica.devices.adc"]
+    assert "hexotica.devices.adc" not in graph["hexotica.devices.sim_joint"]

@@ -17,6 +17,7 @@ from collections.abc import Callable
 from hexotica.control.description import RobotDescription
 from hexotica.control.kinematics import inverse
 from hexotica.devices import JointParams, SimBackend, SimJoint, seeds
+from hexotica.runtime import virtual_clock_of
 
 
 def joint_params(desc: RobotDescription, joint: int, initial_angle: float) -> JointParams:
@@ -56,13 +57,16 @@ def simulated_backend(
     """A :class:`SimBackend` with ``legs`` legs of three joints, for the slave at bus
     ``address``; also the joints, by leg."""
     backend = SimBackend()
+    # a virtual loop's clock, handed to the joints to read as a field (None on a real clock)
+    fast = virtual_clock_of(clock)
     q = neutral_posture(desc)
     joints: list[list[SimJoint]] = []
     for i in range(legs):
         row = []
         for j in range(3):
             joint = SimJoint(
-                joint_params(desc, j, q[j]), seeds.stream(seed, "pot", address, i, j), clock
+                joint_params(desc, j, q[j]), seeds.stream(seed, "pot", address, i, j), clock,
+                fast
             )
             backend.add_joint(i, j, j, joint)
             row.append(joint)

@@ -5,10 +5,14 @@
 - :class:`Adc` and :class:`Motor` are ADC.LIB and MOTOR.LIB.
 - :class:`ByteStream` is what nodes talk over: :func:`stream_pair` (in memory),
   :func:`open_serial` (pyserial-asyncio: ports and URLs), :class:`SimBus` drops.
+- The fast paths a simulation offers are declared, not probed: :class:`JointShortcuts` (a
+  backend's joints, called directly), :class:`CallbackStream` (deliveries by callback),
+  :class:`StampedStream` (arrival times); the joint's clock is injected
+  (:class:`~hexotica.devices.sim_joint.FastClock`).
 """
 
 from hexotica.devices.adc import Adc
-from hexotica.devices.backend import Backend, DeviceError
+from hexotica.devices.backend import Backend, DeviceError, JointShortcuts
 from hexotica.devices.bus_faults import BusFaults, BusStats
 from hexotica.devices.motor import Motor, MotorCommand
 from hexotica.devices.serial_port import SerialPortError, SerialStream, open_serial
@@ -17,10 +21,12 @@ from hexotica.devices.sim_joint import JointFault, JointParams, SimJoint
 from hexotica.devices.simbus import Drop, SimBus
 from hexotica.devices.streams import (
     ByteStream,
+    CallbackStream,
     EchoSuppressed,
     LinkClosed,
     LinkError,
     MemoryStream,
+    StampedStream,
     stream_pair,
 )
 
@@ -30,11 +36,13 @@ __all__ = [
     "BusFaults",
     "BusStats",
     "ByteStream",
+    "CallbackStream",
     "DeviceError",
     "Drop",
     "EchoSuppressed",
     "JointFault",
     "JointParams",
+    "JointShortcuts",
     "LinkClosed",
     "LinkError",
     "MemoryStream",
@@ -45,6 +53,7 @@ __all__ = [
     "SimBackend",
     "SimBus",
     "SimJoint",
+    "StampedStream",
     "open_serial",
     "stream_pair",
 ]

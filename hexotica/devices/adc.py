@@ -7,15 +7,15 @@ seed's; the reset pulse that ``adc_init`` gives belongs to the :class:`Backend`.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Final
+from typing import TYPE_CHECKING
 
-from hexotica.devices.backend import Backend
+from hexotica.devices.backend import Backend, JointShortcuts
+from hexotica.devices.counts import ADC_MAX, count_for, round_half_even
 
 if TYPE_CHECKING:
     from hexotica.devices.sim_joint import SimJoint
 
-#: the largest count an 8-bit converter returns
-ADC_MAX: Final = 255
+__all__ = ["ADC_MAX", "Adc", "count_for", "round_half_even"]
 
 
 class Adc:
@@ -37,8 +37,8 @@ class Adc:
         self.offset = offset
         backend.adc_reset(cs)
         # a simulated backend's joint at this address, called directly (see backend.py)
-        offer = getattr(backend, "adc_joint", None)
-        self._joint: SimJoint | None = None if offer is None else offer(cs, device)
+        self._joint: SimJoint | None = (
+            backend.adc_joint(cs, device) if isinstance(backend, JointShortcuts) else None)
 
     def read_count(self) -> int:
         """The raw conversion, 0..255."""
@@ -66,30 +66,3 @@ class Adc:
     def to_count(self, value: float) -> int:
         """The count nearest to ``value``, clamped to 0..255 (the inverse of the conversion)."""
         return count_for(value, self.k, self.offset)
-
-
-def count_for(value: float, k: float, offset: float) -> int:
-    """``round((value - offset) / k)`` clamped to 0..255; NaN reads as 0 (a rail)."""
-    raw = (value - offset) / k
-    if math.isnan(raw):
-        return 0
-    if raw >= ADC_MAX:
-        return ADC_MAX
-    if raw <= 0:
-        return 0
-    return round_half_even(raw)
-
-
-def round_half_even(x: float) -> int:
-    """``round(x)`` (ties to even) for a finite ``x`` from 0 to 2**52, to the bit.
-
-    The 1 kHz paths (a pot's count, a motor's word) round three times per leg and tick; in
-    the compiled build the builtin costs a method lookup and a call each time, this costs a
-    few instructions. Exact: ``int`` truncates, which is the floor for ``x >= 0``, and
-    ``x - n`` is then exact (Sterbenz), so the tie test sees the true fraction.
-    """
-    n = int(x)
-    frac = x - n
-    if frac > 0.5 or (frac == 0.5 and n & 1):
-        n += 1
-    return n

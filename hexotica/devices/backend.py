@@ -9,18 +9,21 @@ implementing four methods, and :class:`~hexotica.devices.adc.Adc` and
 :class:`~hexotica.devices.motor.Motor` never change.
 
 :class:`~hexotica.devices.sim_backend.SimBackend` is the simulated board behind it. It also
-offers a shortcut that the protocol does not require: ``adc_joint(cs, device)`` and
-``motor_joint(cs, device)`` hand an :class:`~hexotica.devices.Adc` or
-:class:`~hexotica.devices.Motor` the simulated joint at that address, which it then calls
+offers a shortcut that the protocol does not require, declared as :class:`JointShortcuts`:
+``adc_joint(cs, device)`` and ``motor_joint(cs, device)`` hand an :class:`~hexotica.devices.Adc`
+or :class:`~hexotica.devices.Motor` the simulated joint at that address, which it then calls
 directly (no address lookup, no dispatch, a native call in the compiled build). A backend
-without them is used through the four methods below, as before.
+that is not a :class:`JointShortcuts` is used through the four methods of :class:`Backend`.
 """
 
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 from hexotica.errors import HexoticaError
+
+if TYPE_CHECKING:
+    from hexotica.devices.sim_joint import SimJoint
 
 
 class DeviceError(HexoticaError):
@@ -45,4 +48,18 @@ class Backend(Protocol):
 
     def motor_brake(self, cs: int, device: int, on: bool) -> None:
         """Set or release a motor driver's brake line."""
+        ...
+
+
+@runtime_checkable
+class JointShortcuts(Protocol):
+    """The optional fast path of a simulated backend (see the module docstring): the joint
+    behind an address, for an ADC or a motor to call directly; None where none is wired."""
+
+    def adc_joint(self, cs: int, device: int) -> SimJoint | None:
+        """The joint whose pot ADC (cs, device) reads, or None."""
+        ...
+
+    def motor_joint(self, cs: int, device: int) -> SimJoint | None:
+        """The joint motor (cs, device) drives, or None. The caller guarantees words 0..255."""
         ...

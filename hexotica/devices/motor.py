@@ -9,16 +9,15 @@ ERR_MTR_SPD_LTD.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Final, NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
-from hexotica.devices.adc import round_half_even
-from hexotica.devices.backend import Backend
+from hexotica.devices.backend import Backend, JointShortcuts
+from hexotica.devices.counts import WORD_MAX, round_half_even
 
 if TYPE_CHECKING:
     from hexotica.devices.sim_joint import SimJoint
 
-#: the largest motor command word
-WORD_MAX: Final = 255
+__all__ = ["WORD_MAX", "Motor", "MotorCommand"]
 
 
 class MotorCommand(NamedTuple):
@@ -48,8 +47,8 @@ class Motor:
         self.k = k
         self.offset = offset
         # a simulated backend's joint at this address, called directly (see backend.py)
-        offer = getattr(backend, "motor_joint", None)
-        self._joint: SimJoint | None = None if offer is None else offer(cs, device)
+        self._joint: SimJoint | None = (
+            backend.motor_joint(cs, device) if isinstance(backend, JointShortcuts) else None)
         # every command this motor can give, made once (set_speed runs at 1 kHz per joint)
         self._commands = [MotorCommand(w, False) for w in range(WORD_MAX + 1)]
         self._high = MotorCommand(WORD_MAX, True)

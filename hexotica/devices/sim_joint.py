@@ -20,7 +20,10 @@ The plant is deliberately small, cheap and deterministic:
 
 Time is pulled, never pushed: the joint has no task. Every read or command first integrates up
 to ``clock()`` (the running loop's ``time()`` in practice), so the same plant runs on the real,
-precise or virtual clock. Commands take effect from the instant they are given.
+precise or virtual clock. Commands take effect from the instant they are given. The clock is
+injected, never looked up: a device does not import the runtime. Whoever builds the joint on a
+virtual loop may also hand it that loop's clock as a :class:`FastClock` (its ``now`` field is
+the number ``clock()`` returns), which the hot paths read without a call.
 
 Faults (:class:`JointFault`, combinable) stand in for what ERROR.LIB must catch:
 BLOCKED (the joint cannot move), POT_DISCONNECTED (the wiper floats to the 0 rail),
@@ -35,9 +38,16 @@ import math
 import random
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Protocol
 
-from hexotica.devices.adc import ADC_MAX
-from hexotica.runtime import virtual_clock_of
+from hexotica.devices.counts import ADC_MAX
+
+
+class FastClock(Protocol):
+    """A clock read as a field: ``now`` is always what the joint's ``clock()`` would return
+    (a virtual loop's :class:`~hexotica.runtime.VirtualClock`)."""
+
+    now: float
 
 
 class JointFault(enum.Flag):
@@ -121,13 +131,13 @@ class SimJoint:
     """
 
     def __init__(self, params: JointParams, rng: random.Random,
-                 clock: Callable[[], float]) -> None:
+                 clock: Callable[[], float], fast_clock: FastClock | None = None) -> None:
         self.params = params
         self._rng = rng
         self._random = rng.random
         self._clock = clock
         # a virtual loop's clock is read as a field, not called (the same number)
-        self._vclock = virtual_clock_of(clock)
+        self._vclock = fast_clock
         self._t = clock()
         self._angle = min(max(params.initial_angle, params.min_angle), params.max_angle)
         self._velocity = 0.0

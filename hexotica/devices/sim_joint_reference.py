@@ -14,16 +14,17 @@ import math
 import random
 from collections.abc import Callable
 
-from hexotica.devices.adc import count_for
 from hexotica.devices.backend import DeviceError
-from hexotica.devices.sim_joint import JointFault, JointParams
+from hexotica.devices.counts import count_for
+from hexotica.devices.sim_joint import FastClock, JointFault, JointParams
 
 
 class ReferenceJoint:
     """The joint plant as it was before the fast path (kept verbatim, see the module docstring)."""
 
     def __init__(self, params: JointParams, rng: random.Random,
-                 clock: Callable[[], float]) -> None:
+                 clock: Callable[[], float], fast_clock: FastClock | None = None) -> None:
+        # SimJoint's signature, so that it stands in for one; the old plant calls its clock
         self.params = params
         self._rng = rng
         self._clock = clock

@@ -15,6 +15,7 @@ raise :class:`LinkClosed`; writes raise :class:`LinkClosed` at once.
 from __future__ import annotations
 
 import asyncio
+from collections.abc import Callable
 from typing import Protocol, runtime_checkable
 
 from hexotica.errors import HexoticaError
@@ -43,6 +44,33 @@ class ByteStream(Protocol):
     async def close(self) -> None:
         """Close the link; idempotent."""
         ...
+
+
+@runtime_checkable
+class CallbackStream(ByteStream, Protocol):
+    """The optional fast path of an in-process stream (a simulated bus drop,
+    :class:`~hexotica.devices.simbus.Drop`): each delivery handed to a callback as it arrives,
+    and bytes put on the line from plain code, with no task wake-up. A node that finds it uses
+    it by name; any other :class:`ByteStream` is read with ``await read()``."""
+
+    def set_receiver(self, on_data: Callable[[bytes], None] | None,
+                     on_close: Callable[[], None] | None = None) -> None:
+        """Hand every delivery to ``on_data`` (None: back to :meth:`read`); ``on_close()``
+        once if the stream closes meanwhile."""
+        ...
+
+    def send(self, data: bytes) -> None:
+        """Put ``data`` on the line now (``write`` without the yield)."""
+        ...
+
+
+@runtime_checkable
+class StampedStream(ByteStream, Protocol):
+    """A stream that knows when its last bytes arrived: ``rx_time``, on the loop's clock (a
+    UART's receive timestamp; a simulated drop's last stop bit), for a slave to count its
+    turnaround from rather than from when its code got to run."""
+
+    rx_time: float
 
 
 class Inbox:

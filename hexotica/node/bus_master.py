@@ -86,6 +86,7 @@ import numpy as np
 from hexotica.control.description import RobotDescription
 from hexotica.control.leg_info import NoAnswer
 from hexotica.devices import ByteStream, LinkClosed
+from hexotica.devices.streams import CallbackStream
 from hexotica.errors import HexoticaError
 from hexotica.node.telemetry import Transaction
 from hexotica.proto import (
@@ -407,9 +408,8 @@ class BusMaster:
         one, then raise that error)."""
         loop = asyncio.get_running_loop()
         try:
-            set_receiver = getattr(self.stream, "set_receiver", None)
-            if self.callback_reads and set_receiver is not None:
-                await self._read_by_callbacks(loop, set_receiver)
+            if self.callback_reads and isinstance(self.stream, CallbackStream):
+                await self._read_by_callbacks(loop, self.stream.set_receiver)
             while True:
                 data = await self.stream.read()
                 self.last_rx = loop.time()

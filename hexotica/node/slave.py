@@ -69,6 +69,7 @@ from hexotica.control.latch import NO_JOINT
 from hexotica.control.leg import Leg
 from hexotica.control.simulated import simulated_backend
 from hexotica.devices import ByteStream, LinkClosed, SimJoint
+from hexotica.devices.streams import CallbackStream, StampedStream
 from hexotica.errors import HexoticaError
 from hexotica.proto import (
     ALL_LEGS,
@@ -149,6 +150,8 @@ class SlaveNode:
         if not 0 <= turnaround < math.inf:
             raise ValueError(f"turnaround must be finite and >= 0, got {turnaround}")
         self.stream = stream
+        #: the stream, if it stamps its arrivals (:class:`~hexotica.devices.StampedStream`)
+        self._stamped: StampedStream | None = stream if isinstance(stream, StampedStream) else None
         self.address = address
         self.legs = list(legs)
         self.handlers = handlers
@@ -186,10 +189,9 @@ class SlaveNode:
 
     async def _answer(self) -> None:
         try:
-            set_receiver = getattr(self.stream, "set_receiver", None)
-            send = getattr(self.stream, "send", None)
-            if self.callback_reads and set_receiver is not None and send is not None:
-                await self._serve_callbacks(set_receiver, send)
+            stream = self.stream
+            if self.callback_reads and isinstance(stream, CallbackStream):
+                await self._serve_callbacks(stream.set_receiver, stream.send)
                 return
             while not self.quit.is_set():
                 data = await self.stream.read()
@@ -407,7 +409,10 @@ class SlaveNode:
 
     def _arrival_time(self) -> float:
         now = asyncio.get_running_loop().time()
-        stamp = getattr(self.stream, "rx_time", None)
+        stamped = self._stamped
+        if stamped is None:
+            return now
+        stamp = stamped.rx_time
         if isinstance(stamp, float) and math.isfinite(stamp) and stamp <= now:
             return stamp
         return now
