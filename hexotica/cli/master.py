@@ -46,14 +46,13 @@ from hexotica.cli.options import (
 )
 from hexotica.cli.recording import add_record_option, check_record, recording
 from hexotica.cli.viewing import add_view_option, check_view, viewing
-from hexotica.proto import ALPHA_MAX
+from hexotica.proto import ALPHA_MAX, MAX_SPEED
 
 if TYPE_CHECKING:
     from hexotica.control.description import RobotDescription
     from hexotica.node.duplicates import DuplicateWatch
     from hexotica.node.robot import Robot
 
-HELP = "walk the robot: drive slaves in other processes over the bus (master controller)"
 
 GAITS = ("tripod", "ripple", "wave", "exercise")
 DEFAULT_STEPS = 8
@@ -124,8 +123,8 @@ def _check(args: argparse.Namespace) -> None:
         raise UsageError(f"--seconds must be a finite number > 0, got {args.seconds}")
     if args.speed is None:
         args.speed = default_speed(args.gait)
-    if not 1 <= args.speed <= 255:
-        raise UsageError(f"--speed must be 1..255 mm/s, got {args.speed}")
+    if not 1 <= args.speed <= MAX_SPEED:
+        raise UsageError(f"--speed must be 1..{MAX_SPEED} mm/s, got {args.speed}")
     if not (math.isfinite(args.turn) and abs(args.turn) <= MAX_TURN):
         raise UsageError(f"--turn must be within -{MAX_TURN:g}..{MAX_TURN:g} rad/s, "
                          f"got {args.turn}")
@@ -172,7 +171,7 @@ async def _main(args: argparse.Namespace, desc: RobotDescription) -> int:
         main.cancel()
 
     from hexotica.devices import open_serial
-    from hexotica.node.bus_master import DEFAULT_MARGIN, BusMaster
+    from hexotica.node.bus_master import BusPolicy
     from hexotica.node.duplicates import DuplicateWatch
 
     def twice(addr: int) -> None:
@@ -182,10 +181,9 @@ async def _main(args: argparse.Namespace, desc: RobotDescription) -> int:
 
     stream = open_serial(args.port, baud, rs485=args.rs485, echo=args.echo)
     watch = DuplicateWatch(stream, on_duplicate=twice)
-    master = BusMaster(watch, baud=baud, retries=args.retries,
-                       margin=DEFAULT_MARGIN if args.margin is None else args.margin,
-                       turnaround=desc.turnaround_s(baud),
-                       give_up=desc.give_up if args.give_up is None else args.give_up)
+    policy = BusPolicy.from_description(desc, baud=baud, margin=args.margin,
+                                        retries=args.retries, give_up=args.give_up)
+    master = policy.master(watch)
     robot = Robot(master, desc, rate=args.rate, quit_on_close=not args.keep_slaves)
     with_signal = _add_signal(loop, on_sigterm)
     try:

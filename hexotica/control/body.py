@@ -36,6 +36,7 @@ from dataclasses import dataclass
 
 from hexotica.control.description import LegId, Module, RobotDescription, Side
 from hexotica.control.kinematics import Vec3
+from hexotica.proto import MAX_SPEED
 
 _X_OF_MODULE = {Module.FRONT: 0.5, Module.MID: 0.0, Module.REAR: -0.5}
 
@@ -117,8 +118,8 @@ class Twist:
 
 #: the slowest a leg pushes, relative to the fastest (a foot near the turning centre)
 MIN_SCALE = 0.2
-#: the fastest foot on the wire (PROTOCOL.md: MOVE_LEG's speed is one byte of mm/s)
-MAX_FOOT_SPEED = 0.255  # m/s
+#: the fastest foot on the wire, m/s (MOVE_LEG's speed field: :data:`hexotica.proto.MAX_SPEED`)
+MAX_FOOT_SPEED = MAX_SPEED / 1000.0
 
 
 @dataclass(frozen=True, slots=True)

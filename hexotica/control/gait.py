@@ -62,10 +62,8 @@ from hexotica.control.gait_log import TOUCH_DOWN as TOUCH_DOWN
 from hexotica.control.gait_log import GaitLog
 from hexotica.control.leg_info import LegErrorLatched
 from hexotica.errors import HexoticaError
-from hexotica.proto import ErrorRecord, Severity, SndStatus
+from hexotica.proto import MAX_SPEED, ErrorRecord, Severity, SndStatus
 
-#: the highest foot speed on the wire (PROTOCOL.md: one byte, mm/s)
-MAX_SPEED = 255
 #: the least speed (mm/s) of a foot in the air while a new gait walks the legs to its start-up
 #: positions (an unloaded leg; faster than a slow gait's own swing, so a change does not drag)
 REPOSITION_SPEED = 120

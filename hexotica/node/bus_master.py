@@ -10,7 +10,8 @@ dropped: frames without RSP (our own echo on a two-wire adapter, another master)
 another transaction (a late answer to an earlier attempt that already gave up, a confused
 slave), and whatever the decoder could not frame.
 
-Reply deadline, absolute on the loop's monotonic clock, fixed when the request is written::
+Reply deadline, absolute on the loop's monotonic clock, fixed when the request is written
+(:class:`~hexotica.proto.wire.LineTiming`, the one home of the formula)::
 
     deadline = t_write + wire(request) + turnaround + wire(SND_STATUS) + margin
     wire(n bytes) = n * bits_per_byte / baud              (8N1: 10 bits a byte)
@@ -19,7 +20,10 @@ SND_STATUS (19 bytes on the wire) is the longest reply, so the deadline does not
 the slave answers. Bytes that arrive never move it: garbage on the line cannot keep a dead
 slave's transaction alive. ``turnaround`` defaults to PROTOCOL.md's max(1 ms, 3.5 character
 times); ``margin`` covers what the wire formula cannot see (a USB adapter's latency timer, the
-slave's and our own scheduling).
+slave's and our own scheduling). The policy (line timing, margin, retries, give-up silence) is
+a :class:`BusPolicy`, built from the robot description with overrides
+(:meth:`BusPolicy.from_description`). Which reply answers which request is
+:mod:`hexotica.proto.replies`'s.
 
 On a missed deadline the same frame (same seq) is sent again, after a quiet gap: at least
 ``wire(SND_STATUS)`` after the deadline (a late reply that had started by the deadline has
@@ -79,24 +83,26 @@ from types import TracebackType
 
 import numpy as np
 
+from hexotica.control.description import RobotDescription
 from hexotica.control.leg_info import NoAnswer
 from hexotica.devices import ByteStream, LinkClosed
+from hexotica.devices.streams import CallbackStream
 from hexotica.errors import HexoticaError
+from hexotica.node.telemetry import Transaction
 from hexotica.proto import (
     ALL_LEGS,
-    Ack,
     Decoder,
     Frame,
     Invalid,
     Message,
-    Nak,
     RemoteProtocolError,
     ReqStatus,
-    SndStatus,
     StopLeg,
     encode,
 )
-from hexotica.proto.wire import BITS_PER_BYTE, DEFAULT_GIVE_UP, MAX_REPLY_BYTES, turnaround_s
+from hexotica.proto.replies import acknowledges, answers
+from hexotica.proto.wire import BITS_PER_BYTE, DEFAULT_GIVE_UP, LineTiming
+from hexotica.runtime.stats import percentile
 
 #: default allowance for what the wire formula does not see (USB latency timer: FTDI's is 16 ms)
 DEFAULT_MARGIN = 0.020
@@ -193,9 +199,7 @@ class MasterStats:
         A round trip is timed from the transaction's first write, so retried ones count with
         their retries.
         """
-        if not self._rtt:
-            return math.nan
-        return float(np.percentile(np.frombuffer(self._rtt, dtype=np.float64), q))
+        return percentile(np.frombuffer(self._rtt, dtype=np.float64), q)
 
     def summary(self) -> dict[str, float | int]:
         return {
@@ -216,6 +220,72 @@ class MasterStats:
             "rtt_p99_s": self.rtt(99),
             "rtt_max_s": self.rtt(100),
         }
+
+
+@dataclass(frozen=True)
+class BusPolicy:
+    """How the master runs the line: its :class:`~hexotica.proto.wire.LineTiming`, the reply
+    ``margin`` (s) beyond the wire formula, the ``retries`` after a first attempt, and the
+    ``give_up`` silence (s; 0: after one request's ``1 + retries`` attempts). See the module
+    docstring. Raises ValueError for a negative or non-finite value (a NaN margin made a
+    deadline that never came)."""
+
+    timing: LineTiming
+    margin: float = DEFAULT_MARGIN
+    retries: int = DEFAULT_RETRIES
+    give_up: float = DEFAULT_GIVE_UP
+
+    def __post_init__(self) -> None:
+        if self.retries < 0:
+            raise ValueError(f"retries must not be negative, got {self.retries}")
+        for name in ("margin", "give_up"):
+            value = getattr(self, name)
+            # NaN passes no comparison, so ask for what is allowed: a finite allowance
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be finite and >= 0, got {value}")
+
+    @classmethod
+    def from_description(
+        cls,
+        desc: RobotDescription,
+        *,
+        baud: int | None = None,
+        margin: float | None = None,
+        retries: int | None = None,
+        give_up: float | None = None,
+    ) -> BusPolicy:
+        """The policy for the robot described by ``desc``: its baud (or ``baud``), the
+        turnaround it sets at that baud, its ``bus.give_up``; the margin and retries are the
+        module's defaults. Each keyword that is not None overrides its value."""
+        rate = desc.baud if baud is None else baud
+        return cls(LineTiming(rate, desc.turnaround_s(rate)),
+                   margin=DEFAULT_MARGIN if margin is None else margin,
+                   retries=DEFAULT_RETRIES if retries is None else retries,
+                   give_up=desc.give_up if give_up is None else give_up)
+
+    def master(self, stream: ByteStream, *, seq_start: int | None = None) -> BusMaster:
+        """A :class:`BusMaster` on ``stream`` that runs this policy."""
+        t = self.timing
+        return BusMaster(stream, baud=t.baud, turnaround=t.turnaround, margin=self.margin,
+                         retries=self.retries, give_up=self.give_up, seq_start=seq_start,
+                         bits_per_byte=t.bits_per_byte)
+
+
+class _Attempts:
+    """One transaction's own account, kept as it runs: when it was asked for, when its first
+    copy went out, how many copies were written, and the round trip once answered."""
+
+    __slots__ = ("asked", "copies", "first", "rtt")
+
+    def __init__(self, asked: float) -> None:
+        self.asked = asked
+        self.first = math.nan
+        self.copies = 0
+        self.rtt = math.nan
+
+
+#: what :meth:`BusMaster.add_listener` calls with each transaction
+TransactionListener = Callable[[Transaction], None]
 
 
 class _InFlight:
@@ -248,18 +318,14 @@ class BusMaster:
         seq_start: int | None = None,
         bits_per_byte: int = BITS_PER_BYTE,
     ) -> None:
-        if not 0 < baud < math.inf:
-            raise ValueError(f"baud must be positive, got {baud}")
-        # NaN passes no comparison, so ask for what is allowed: a finite deadline allowance
-        finite = (margin, give_up) if turnaround is None else (margin, give_up, turnaround)
-        if retries < 0 or not all(math.isfinite(x) and x >= 0 for x in finite):
-            raise ValueError("retries must not be negative, margin, give_up and turnaround "
-                             f"must be finite and >= 0, got {retries}, {margin}, {give_up}, "
-                             f"{turnaround}")
+        self.policy = policy = BusPolicy(LineTiming(baud, turnaround, bits_per_byte),
+                                         margin=margin, retries=retries, give_up=give_up)
         self.stream = stream
-        self.baud = baud
-        self.byte_time = bits_per_byte / baud
-        self.turnaround = turnaround_s(baud) if turnaround is None else turnaround
+        #: the line's timing: wire times, the turnaround, the reply window
+        self.timing = timing = policy.timing
+        self.baud = timing.baud
+        self.byte_time = timing.byte_time
+        self.turnaround = timing.turnaround
         self.margin = margin
         self.retries = retries
         #: seconds a slave must have been silent before it is given up (0: after one request's
@@ -285,26 +351,47 @@ class BusMaster:
         self._link_error: BaseException | None = None
         #: loop time of the last bytes heard (for the quiet gap before a retry)
         self.last_rx = -math.inf
+        self._listeners: list[TransactionListener] = []
+
+    # -- reports -----------------------------------------------------------------------------
+
+    def add_listener(self, listener: TransactionListener) -> Callable[[], None]:
+        """Call ``listener`` with a :class:`~hexotica.node.telemetry.Transaction` at the end
+        of every request, answered or not, and of every broadcast (an emergency stop's copies
+        included, one each); returns the function that removes it.
+
+        The master's own account: ``t`` is the loop time the request was made, ``attempts``
+        the copies actually written, ``rtt`` the round trip from the first write to the reply
+        (nan without one), and ``wait`` the time from the request to its first write (the
+        slave's previous transaction, the line, a late reply's quiet gap: not part of the
+        round trip). A listener runs inside the master: it must be quick and must not raise.
+        """
+        self._listeners.append(listener)
+
+        def remove() -> None:
+            with contextlib.suppress(ValueError):
+                self._listeners.remove(listener)
+
+        return remove
+
+    def _report(self, transaction: Transaction) -> None:
+        for listener in self._listeners:
+            listener(transaction)
 
     # -- timing ------------------------------------------------------------------------------
 
     def wire_time(self, nbytes: int) -> float:
         """Seconds ``nbytes`` occupy the line at the baud rate."""
-        return nbytes * self.byte_time
+        return self.timing.wire_time(nbytes)
 
     def reply_window(self, request_bytes: int) -> float:
         """Seconds from writing a request of ``request_bytes`` to its reply deadline."""
-        return (
-            self.wire_time(request_bytes)
-            + self.turnaround
-            + self.wire_time(MAX_REPLY_BYTES)
-            + self.margin
-        )
+        return self.timing.reply_window(request_bytes, self.margin)
 
     @property
     def quiet_gap(self) -> float:
         """The shortest wait between a missed deadline and the retry."""
-        return self.wire_time(MAX_REPLY_BYTES)
+        return self.timing.quiet_gap
 
     # -- lifecycle ---------------------------------------------------------------------------
 
@@ -321,9 +408,8 @@ class BusMaster:
         one, then raise that error)."""
         loop = asyncio.get_running_loop()
         try:
-            set_receiver = getattr(self.stream, "set_receiver", None)
-            if self.callback_reads and set_receiver is not None:
-                await self._read_by_callbacks(loop, set_receiver)
+            if self.callback_reads and isinstance(self.stream, CallbackStream):
+                await self._read_by_callbacks(loop, self.stream.set_receiver)
             while True:
                 data = await self.stream.read()
                 self.last_rx = loop.time()
@@ -449,8 +535,16 @@ class BusMaster:
         lock = self._slave_locks.get(addr)
         if lock is None:  # (not setdefault: that would make a Lock per request)
             lock = self._slave_locks[addr] = asyncio.Lock()
-        async with lock:
-            return await self._transact(addr, message)
+        record = _Attempts(asyncio.get_running_loop().time())
+        reply: Message | None = None
+        try:
+            async with lock:
+                reply = await self._transact(addr, message, record)
+            return reply
+        finally:
+            if self._listeners:
+                self._report(Transaction(record.asked, addr, message, reply, record.copies,
+                                         record.rtt, record.first - record.asked))
 
     def silence(self, addr: int) -> float:
         """Seconds ``addr`` has been silent: since the first copy of a request to it that is
@@ -458,7 +552,7 @@ class BusMaster:
         since = self._silent_since.get(addr)
         return 0.0 if since is None else asyncio.get_running_loop().time() - since
 
-    async def _transact(self, addr: int, message: Message) -> Message:
+    async def _transact(self, addr: int, message: Message, record: _Attempts) -> Message:
         loop = asyncio.get_running_loop()
         st, per = self.stats, self.stats.slave(addr)
         st.requests += 1
@@ -469,7 +563,6 @@ class BusMaster:
         least = 1 if addr in self._unreachable else 1 + self.retries  # attempts at least
         stops = self._stops
         future: asyncio.Future[Message] = loop.create_future()
-        first = math.nan
         attempt = 0
         try:
             while True:
@@ -482,7 +575,7 @@ class BusMaster:
                         raise self._link_error
                     sent = loop.time()
                     if attempt == 0:
-                        first = sent
+                        record.first = sent
                         st.sent[addr, seq, message] += 1
                     else:
                         st.retries += 1
@@ -493,6 +586,7 @@ class BusMaster:
                     keep = False  # leave _inflight to _settle: a reply is still expected
                     try:
                         await self.stream.write(wire)
+                        record.copies += 1
                         try:
                             async with asyncio.timeout_at(deadline):
                                 reply = await asyncio.shield(future)
@@ -514,7 +608,7 @@ class BusMaster:
                                                        silent) from None
                             if await self._quiet_gap(deadline, future):
                                 return self._accept(addr, seq, message, future.result(),
-                                                    loop.time() - first)
+                                                    record)
                         else:
                             if attempt and loop.time() < (
                                 sent + self.wire_time(len(wire)) + self.turnaround
@@ -525,7 +619,7 @@ class BusMaster:
                                 # (:meth:`_settle`) rather than collide with it.
                                 keep = True
                                 self._expect_duplicate(addr, seq, deadline)
-                            return self._accept(addr, seq, message, reply, loop.time() - first)
+                            return self._accept(addr, seq, message, reply, record)
                     except asyncio.CancelledError:
                         # Abandoned with a reply possibly on its way: the next request or
                         # broadcast must not drive the line into it, so it waits for it first
@@ -592,27 +686,22 @@ class BusMaster:
             return True
 
     def _accept(
-        self, addr: int, seq: int, request: Message, reply: Message, rtt: float
+        self, addr: int, seq: int, request: Message, reply: Message, record: _Attempts
     ) -> Message:
         st, per = self.stats, self.stats.slave(addr)
-        instr = int(request.instruction)
-        if isinstance(reply, Nak):
-            ok = int(reply.instruction) == instr
-        elif isinstance(request, ReqStatus):
-            ok = isinstance(reply, SndStatus) and reply.leg == request.leg
-        else:
-            ok = isinstance(reply, Ack) and int(reply.instruction) == instr
-        if not ok:
+        if not answers(request, reply):
             raise RemoteProtocolError(
                 f"slave {addr} answered {request!r} with {reply!r}, which does not answer it"
             )
         st.replies += 1
         per.replies += 1
-        if isinstance(reply, Nak):
+        if acknowledges(request, reply):
+            st.acknowledged[addr, seq, request] += 1
+        else:  # answers() holds: a NAK
             st.naks += 1
             per.naks += 1
-        else:
-            st.acknowledged[addr, seq, request] += 1
+        # the round trip: from the transaction's first write to its reply, retries included
+        record.rtt = rtt = asyncio.get_running_loop().time() - record.first
         st.record_rtt(rtt)
         since = self._silent_since.pop(addr, None)
         if since is not None:
@@ -630,6 +719,7 @@ class BusMaster:
         """
         self.start()
         loop = asyncio.get_running_loop()
+        asked = loop.time()
         async with self._lock:
             await self._settle()
             seq = self._bcast_seq
@@ -640,6 +730,8 @@ class BusMaster:
             sent = loop.time()
             await self.stream.write(wire)
             self.stats.broadcasts += 1
+            if self._listeners:  # a broadcast has no reply: one copy, no round trip
+                self._report(Transaction(asked, 0, message, None, 1, math.nan, sent - asked))
             delay = sent + self.wire_time(len(wire)) + self.turnaround - loop.time()
             if delay > 0:
                 await asyncio.sleep(delay)
@@ -687,10 +779,13 @@ class BusMaster:
                     seq = self._bcast_seq
                     self._bcast_seq = (seq + 1) % 256
                     frame = Frame(addr=0, seq=seq, message=StopLeg(ALL_LEGS), broadcast=True)
-                    at = loop.time() + period
+                    sent = loop.time()
+                    at = sent + period
                     await self.stream.write(encode(frame))
                     written += 1
                     self.stats.broadcasts += 1
                     self.stats.emergency_copies += 1
+                    if self._listeners:
+                        self._report(Transaction(sent, 0, frame.message, None, 1, math.nan, 0.0))
                     await asyncio.sleep(max(0.0, at - loop.time()))
         return written

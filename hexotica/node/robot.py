@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import math
 from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
@@ -51,13 +52,13 @@ from hexotica.control.gaits import WALKING_GAITS, gait_spec
 from hexotica.control.leg_info import LegFault, RemoteLegs, survey
 from hexotica.control.odometry import Odometer
 from hexotica.errors import HexoticaError
-from hexotica.node.bus_master import BusMaster, MasterStats
+from hexotica.node.bus_master import BusMaster, BusPolicy, MasterStats
 from hexotica.node.driver import MIN_MARGIN, GaitDriver
 from hexotica.node.feeds import Feed
 from hexotica.node.modes import Mode, RobotClosed, RobotFailed, StopOverridden
 from hexotica.node.reporting import Reporter
 from hexotica.node.telemetry import BusFigures, LegSnapshot, SimTruth, Snapshot, Transaction
-from hexotica.proto import ErrorRecord, Message, Severity, StopLeg
+from hexotica.proto import MAX_SPEED, ErrorRecord, Severity
 from hexotica.runtime import FixedRateTask
 
 if TYPE_CHECKING:
@@ -67,38 +68,6 @@ if TYPE_CHECKING:
 DEFAULT_RATE = 50.0
 #: how long closing waits for the gait step under way before cancelling it (s)
 STEP_GRACE = 2.0
-
-
-class _ObservedBus:
-    """The master's requester for the legs, telling ``publish`` about every transaction while
-    ``wanted()`` (someone listens)."""
-
-    def __init__(self, master: BusMaster, publish: Callable[[Transaction], None],
-                 wanted: Callable[[], bool], now: Callable[[], float]) -> None:
-        self.master = master
-        self._publish = publish
-        self._wanted = wanted
-        self._now = now
-
-    async def request(self, addr: int, message: Message) -> Message:
-        if not self._wanted():
-            return await self.master.request(addr, message)
-        per = self.master.stats.slave(addr)
-        tries = per.retries
-        t0 = self._now()
-        reply: Message | None = None
-        try:
-            reply = await self.master.request(addr, message)
-            return reply
-        finally:
-            rtt = self._now() - t0 if reply is not None else math.nan
-            self._publish(Transaction(t0, addr, message, reply, 1 + per.retries - tries, rtt))
-
-    async def broadcast(self, message: Message) -> None:
-        t0 = self._now()
-        await self.master.broadcast(message)
-        if self._wanted():  # a broadcast has no reply: attempts 1, no round trip
-            self._publish(Transaction(t0, 0, message, None, 1, math.nan))
 
 
 class Robot:
@@ -126,9 +95,7 @@ class Robot:
         self.t0 = 0.0
         self._telemetry: Feed[Snapshot] = Feed()
         self._transactions: Feed[Transaction] = Feed()
-        self.remote = RemoteLegs(_ObservedBus(master, self._transactions.put,
-                                              self._transactions.__bool__, lambda: self.now),
-                                 desc)
+        self.remote = RemoteLegs(master, desc)
         self.driver = GaitDriver(self.remote, desc, gait=gait, brake=self._brake_now,
                                  now=lambda: self.now)
         d = self.driver
@@ -169,17 +136,14 @@ class Robot:
         ``robot`` (default: the packaged one). Every leg is asked for its status first; a
         slave that does not answer raises :class:`~hexotica.control.leg_info.LegFault`."""
         from hexotica.devices import open_serial
-        from hexotica.node.bus_master import DEFAULT_MARGIN, DEFAULT_RETRIES
 
         desc = _description(robot)
         rate_baud = baud or desc.baud
+        policy = BusPolicy.from_description(desc, baud=rate_baud, margin=margin,
+                                            retries=retries, give_up=give_up)
         stream = open_serial(port, rate_baud, rs485=rs485, echo=echo)
         try:
-            master = BusMaster(stream, baud=rate_baud,
-                               margin=DEFAULT_MARGIN if margin is None else margin,
-                               retries=DEFAULT_RETRIES if retries is None else retries,
-                               turnaround=desc.turnaround_s(rate_baud),
-                               give_up=desc.give_up if give_up is None else give_up)
+            master = policy.master(stream)
             async with cls(master, desc, rate=rate, quit_on_close=quit_on_close) as bot:
                 yield bot
         finally:
@@ -190,6 +154,8 @@ class Robot:
             raise RobotClosed("a Robot is entered once")
         loop = asyncio.get_running_loop()
         self.t0 = loop.time()
+        # the master reports every transaction itself (attempts, round trip, wait for the line)
+        self._unlisten = self.master.add_listener(self._on_transaction)
         self.master.start()
         self._open = True
         try:
@@ -226,6 +192,7 @@ class Robot:
             # shielded: a cancelled application must still brake its robot
             await asyncio.shield(self._brake(quit=quit))
         finally:
+            self._unlisten()
             self._telemetry.close()
             self._transactions.close()
             await self.master.close()
@@ -249,11 +216,7 @@ class Robot:
         several times, as nothing acknowledges it, in a time bounded whatever the margin),
         then QUIT if asked."""
         with contextlib.suppress(HexoticaError, OSError):
-            t0 = self.now
-            copies = await self.master.emergency_stop()
-            if self._transactions:
-                for _ in range(copies):
-                    self._transactions.put(Transaction(t0, 0, StopLeg(0xFF), None, 1, math.nan))
+            await self.master.emergency_stop()  # each copy is reported by the master
             if quit:
                 await self.remote.quit_all()
 
@@ -272,8 +235,8 @@ class Robot:
         self._check_alive()
         spec = gait_spec(gait)
         mm_s = spec.default_speed if speed is None else speed
-        if not (math.isfinite(mm_s) and 1 <= mm_s <= 255):
-            raise ValueError(f"speed must be 1..255 mm/s, got {speed}")
+        if not (math.isfinite(mm_s) and 1 <= mm_s <= MAX_SPEED):
+            raise ValueError(f"speed must be 1..{MAX_SPEED} mm/s, got {speed}")
         if not (math.isfinite(alpha) and abs(alpha) <= math.pi + 1e-4):
             raise ValueError(f"alpha must be a finite angle in -pi..pi rad, got {alpha}")
         v = mm_s / 1000.0
@@ -446,9 +409,14 @@ class Robot:
             yield snap
 
     async def transactions(self) -> AsyncIterator[Transaction]:
-        """Every bus transaction the legs make, until the robot closes."""
+        """Every bus transaction the legs make, until the robot closes (``t`` in seconds
+        since the robot started)."""
         async for tr in self._transactions.items():
             yield tr
+
+    def _on_transaction(self, tr: Transaction) -> None:
+        if self._transactions:
+            self._transactions.put(dataclasses.replace(tr, t=tr.t - self.t0))
 
     def track(self, end: float) -> list[tuple[float, float, float, float]]:
         """The odometry's whole track up to loop time ``end``: (t, x, y, heading), loop time

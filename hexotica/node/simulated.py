@@ -12,15 +12,14 @@ and the master's first sequence number.
 from __future__ import annotations
 
 import asyncio
-import random
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
 
 from hexotica.control import description
 from hexotica.control.description import RobotDescription
-from hexotica.devices import BusFaults, SimBus
-from hexotica.node.bus_master import BusMaster
+from hexotica.devices import BusFaults, SimBus, seeds
+from hexotica.node.bus_master import BusPolicy
 from hexotica.node.robot import DEFAULT_RATE, Robot
 from hexotica.node.simulation import Simulation
 from hexotica.node.slave import simulated_slave
@@ -81,16 +80,15 @@ def build_simulated_robot(
     ``async with run_simulated(robot)``)."""
     desc = robot if isinstance(robot, RobotDescription) else description.load(robot)
     line_faults = BusFaults.parse(faults) if isinstance(faults, str) else faults
-    bus = SimBus(desc.baud, faults=line_faults or BusFaults(), rng=random.Random(seed))
+    bus = SimBus(desc.baud, faults=line_faults or BusFaults(), rng=seeds.stream(seed, "bus"))
     sim = Simulation(desc, bus, observe_hz=observe_hz)
     for spec in desc.slaves:
         node, joints = simulated_slave(bus.attach(f"slave{spec.address}"), desc, spec.address,
                                        seed=seed)
         sim.add(node, joints)
-    master = BusMaster(bus.attach("master"), baud=desc.baud, seq_start=seed % 256,
-                       turnaround=desc.turnaround_s(desc.baud),
-                       margin=sim_margin() if margin is None else margin,
-                       give_up=desc.give_up if give_up is None else give_up)
+    policy = BusPolicy.from_description(desc, margin=sim_margin() if margin is None else margin,
+                                        give_up=give_up)
+    master = policy.master(bus.attach("master"), seq_start=seeds.derive(seed, "seq") % 256)
     return Robot(master, desc, rate=rate, quit_on_close=True, sim=sim, truth=sim.truth,
                  gait=gait)
 

@@ -69,10 +69,10 @@ from hexotica.control.latch import NO_JOINT
 from hexotica.control.leg import Leg
 from hexotica.control.simulated import simulated_backend
 from hexotica.devices import ByteStream, LinkClosed, SimJoint
+from hexotica.devices.streams import CallbackStream, StampedStream
 from hexotica.errors import HexoticaError
 from hexotica.proto import (
     ALL_LEGS,
-    Ack,
     Decoder,
     Dirn,
     ErrorCode,
@@ -91,11 +91,10 @@ from hexotica.proto import (
     StopLeg,
     encode,
 )
+from hexotica.proto.replies import ACKS
 
 #: at most this many distinct SND_STATUS messages are kept per node (then the cache starts over)
 STATUS_CACHE = 1024
-#: the ACK of each request that is acknowledged: a message is immutable, so one of each serves
-_ACKS = {cls.instruction: Ack(cls.instruction) for cls in (MoveLeg, StartLeg, StopLeg, Dirn, Quit)}
 
 
 class SlaveFailed(HexoticaError):
@@ -151,6 +150,8 @@ class SlaveNode:
         if not 0 <= turnaround < math.inf:
             raise ValueError(f"turnaround must be finite and >= 0, got {turnaround}")
         self.stream = stream
+        #: the stream, if it stamps its arrivals (:class:`~hexotica.devices.StampedStream`)
+        self._stamped: StampedStream | None = stream if isinstance(stream, StampedStream) else None
         self.address = address
         self.legs = list(legs)
         self.handlers = handlers
@@ -188,10 +189,9 @@ class SlaveNode:
 
     async def _answer(self) -> None:
         try:
-            set_receiver = getattr(self.stream, "set_receiver", None)
-            send = getattr(self.stream, "send", None)
-            if self.callback_reads and set_receiver is not None and send is not None:
-                await self._serve_callbacks(set_receiver, send)
+            stream = self.stream
+            if self.callback_reads and isinstance(stream, CallbackStream):
+                await self._serve_callbacks(stream.set_receiver, stream.send)
                 return
             while not self.quit.is_set():
                 data = await self.stream.read()
@@ -350,7 +350,7 @@ class SlaveNode:
         if isinstance(message, Quit):
             self.quit.set()
             self.stats.executed += 1
-            return _ACKS[Instruction.QUIT]
+            return ACKS[Instruction.QUIT]
         if not isinstance(message, MoveLeg | StartLeg | StopLeg | ReqStatus | Dirn):
             # A reply's message sent as a request (SND_STATUS, ACK, NAK): not a slave's to do.
             return Nak(int(message.instruction), NakReason.UNKNOWN_INSTRUCTION)
@@ -377,7 +377,7 @@ class SlaveNode:
                 else:
                     leg.start_stepping(message.speed)
         self.stats.executed += 1
-        return _ACKS[message.instruction]
+        return ACKS[message.instruction]
 
     def _status(self, number: int, leg: Leg) -> SndStatus:
         """SND_STATUS for ``leg``: one immutable message per distinct report, kept (a status
@@ -409,7 +409,10 @@ class SlaveNode:
 
     def _arrival_time(self) -> float:
         now = asyncio.get_running_loop().time()
-        stamp = getattr(self.stream, "rx_time", None)
+        stamped = self._stamped
+        if stamped is None:
+            return now
+        stamp = stamped.rx_time
         if isinstance(stamp, float) and math.isfinite(stamp) and stamp <= now:
             return stamp
         return now
@@ -438,7 +441,7 @@ def simulated_slave(
     """
     loop = asyncio.get_running_loop()
     ids = description.leg_ids_for(desc, address, legs)
-    backend, joints = simulated_backend(desc, len(ids), loop.time, seed)
+    backend, joints = simulated_backend(desc, len(ids), loop.time, seed, address)
     leg_objs = [Leg(i, ident, desc, backend, loop.time) for i, ident in enumerate(ids)]
     handlers = LegHandlers(leg_objs, desc.control.trajectory_hz, desc.control.pd_hz)
     turnaround = desc.turnaround_s(baud or desc.baud)
