@@ -359,7 +359,7 @@ class Robot:
         return self.driver.cycles
 
     @property
-    def handler_calls(self) -> int:
+    def calls(self) -> int:
         """Gait handler calls, over every gait walked."""
         return self.driver.calls
 
