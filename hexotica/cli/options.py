@@ -10,8 +10,10 @@ Bad command-line use exits 2 with a message that says what is allowed, before an
   the message names the allowed range, the same words for every option.
 - :func:`check_output` is called for every output path before the measuring starts: a run of
   minutes must not end in a traceback because ``--json`` named a directory. The path must not
-  be a directory, and its parent directory must exist (missing parents are created now, as
-  the write would) and be writable; otherwise :class:`~hexotica.cli.UsageError` (exit 2).
+  be a directory, the system must take its name (a name longer than the file system's limit,
+  255 bytes on most, fails here, not in the write), and its parent directory must exist
+  (missing parents are created now, as the write would) and be writable; otherwise
+  :class:`~hexotica.cli.UsageError` (exit 2).
 - :class:`Bound` and the bounds below are the ranges shared by the commands that drive a line
   (``--rate``, ``--margin``, ``--retries``, ``--baud``): one home for each, so that the master,
   the slave and the hub refuse the same values in the same words.
@@ -157,6 +159,12 @@ def check_output(path: Path | None, option: str) -> None:
 
     if path is None:
         return
+    try:
+        path.stat()
+    except (FileNotFoundError, NotADirectoryError):
+        pass  # not there yet (or under a file): the parent is checked below
+    except OSError as exc:  # a name too long, a loop of links: the write would fail the same
+        raise UsageError(f"{option} {path}: {exc.strerror or exc}") from None
     if path.is_dir():
         raise UsageError(f"{option} {path}: is a directory, expected a file name")
     parent = path.parent

@@ -183,3 +183,31 @@ def test_a_bench_length_that_is_not_a_finite_positive_number_exits_2(
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert f"{argv[-1]}: expected a" in err
+
+
+#: a command line with a too-long output name -> the function that starts the work
+LONG_NAMES: list[tuple[list[str], str, str, str]] = [
+    (["urdf", "--output"], ".urdf", "hexotica.record.urdf", "urdf"),
+    (["walk", "--seconds", "1", "--json"], ".json", "hexotica.cli.walk", "_walk"),
+    (["walk", "--seconds", "1", "--record"], ".mcap", "hexotica.cli.walk", "_walk"),
+    (["walk", "--seconds", "1", "--plot"], ".png", "hexotica.cli.walk", "_walk"),
+    (["soak", "--seeds", "1", "--json"], ".json", "hexotica.node.soak", "run_jobs"),
+]
+
+
+@pytest.mark.parametrize(("argv", "suffix", "module", "func"), LONG_NAMES)
+def test_a_file_name_too_long_exits_2_in_one_line_before_the_work(
+    argv: list[str], suffix: str, module: str, func: str, tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
+) -> None:
+    import importlib
+
+    monkeypatch.setattr(importlib.import_module(module), func, _boom)
+    target = tmp_path / ("a" * 300 + suffix)
+    with pytest.raises(SystemExit) as exc:
+        cli.main([*argv, str(target)])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert f"{argv[-1]} {target}: File name too long" in err
+    assert err.count("\n") == 1  # one line, no traceback
+    assert not target.parent.joinpath("a").exists()
