@@ -56,6 +56,8 @@ def read(path: Path) -> tuple[list[Snapshot], RobotDescription | None]:
     from hexotica.record import read_recording
 
     rec = read_recording(path)
+    if rec.damage:  # what came before the damage is replayed
+        print(f"hexotica replay: warning: {path}: {rec.damage}", file=sys.stderr)
     return list(rec.snapshots), rec.desc
 
 

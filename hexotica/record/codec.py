@@ -9,6 +9,12 @@ of :data:`hexotica.record.schemas.TOPICS` (the simulation's topics only when it 
 so a reader gathers them back by ``sequence``; :func:`snapshot` rebuilds the value from them.
 A :class:`~hexotica.node.telemetry.Transaction` is one ``/hexotica/transactions`` message.
 
+Stamps are wall-clock time, nanoseconds since the epoch, as ``ros2 bag`` writes them: the
+recorder passes ``origin``, the wall-clock nanoseconds at run time 0, and a run time ``t``
+(s) is stamped ``origin + t * 1e9``. The run's own time stays in the messages that carry
+``t`` (``/hexotica/state``, ``/hexotica/transactions``), which is what the reader goes by, so
+a recording stamped from 0 (before the origin was added) reads back the same.
+
 What a ROS type cannot hold exactly is carried beside it: the time unrounded (``t``, besides
 the header's nanosecond stamp), ``None`` as NaN (numbers) or -1 (the via point), a message
 as its wire frame (which :func:`hexotica.proto.decode` turns back into the same message)
@@ -57,18 +63,20 @@ _NAN = math.nan
 _CODES = {int(c): c.name for c in ErrorCode}
 
 
-def stamp(t: float) -> Msg:
-    ns = time_ns(t)
+def stamp(t: float, origin: int = 0) -> Msg:
+    """The ``builtin_interfaces/Time`` of run time ``t`` (see :func:`time_ns`)."""
+    ns = time_ns(t, origin)
     return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
 
 
-def time_ns(t: float) -> int:
-    """A run time (s) as the recordings' integer nanoseconds."""
-    return max(0, round(t * 1e9))
+def time_ns(t: float, origin: int = 0) -> int:
+    """A run time (s) as the recordings' integer nanoseconds: ``origin`` (the wall-clock ns
+    since the epoch at run time 0) plus ``t`` in ns."""
+    return origin + max(0, round(t * 1e9))
 
 
-def _header(t: float, frame: str) -> Msg:
-    return {"stamp": stamp(t), "frame_id": frame}
+def _header(t: float, frame: str, origin: int = 0) -> Msg:
+    return {"stamp": stamp(t, origin), "frame_id": frame}
 
 
 def _pose(p: Pose) -> Msg:
@@ -105,20 +113,23 @@ def _transform(header: Msg, joint: Joint, q: float = 0.0) -> Msg:
                           "rotation": {"x": qx, "y": qy, "z": qz, "w": qw}}}
 
 
-def static_transforms(chain: Sequence[Joint], t: float) -> Msg:
+def static_transforms(chain: Sequence[Joint], t: float, origin: int = 0) -> Msg:
     """The ``/tf_static`` message: the URDF's fixed joints (the feet)."""
-    return {"transforms": [_transform(_header(t, j.parent), j) for j in chain if j.axis is None]}
+    return {"transforms": [_transform(_header(t, j.parent, origin), j)
+                           for j in chain if j.axis is None]}
 
 
 def snapshot_messages(s: Snapshot, previous: Snapshot | None = None,
-                      joints: Mapping[str, Joint] | None = None) -> list[tuple[str, Msg]]:
+                      joints: Mapping[str, Joint] | None = None,
+                      origin: int = 0) -> list[tuple[str, Msg]]:
     """The (topic, message) pairs of snapshot ``s``; ``previous`` (the last snapshot
     recorded) decides which legs' errors changed (``/hexotica/errors``). With ``joints`` (the
     URDF's, by name) and a simulation, ``/tf`` also places every leg link at the measured
-    joint angles, so a viewer draws the legs without a ``robot_state_publisher``."""
+    joint angles, so a viewer draws the legs without a ``robot_state_publisher``. Headers
+    are stamped ``origin`` + ``s.t`` (:func:`time_ns`)."""
     t = s.t
-    body = _header(t, BASE_FRAME)
-    odom = _header(t, ODOM_FRAME)
+    body = _header(t, BASE_FRAME, origin)
+    odom = {"stamp": body["stamp"], "frame_id": ODOM_FRAME}
     half = 0.5 * s.pose.heading
     transforms = [{
         "header": odom, "child_frame_id": BASE_FRAME,
@@ -202,12 +213,12 @@ def _described(addr: int, message: Message | None, reply: bool) -> tuple[str, st
     return kind, _fields(message), _frame(addr, message, reply)
 
 
-def transaction_message(tx: Transaction) -> Msg:
-    """The ``/hexotica/transactions`` message of ``tx``."""
+def transaction_message(tx: Transaction, origin: int = 0) -> Msg:
+    """The ``/hexotica/transactions`` message of ``tx`` (stamped ``origin`` + ``tx.t``)."""
     reply = tx.reply
     request_type, request, request_frame = _described(tx.addr, tx.request, False)
     reply_type, reply_fields, reply_frame = _described(tx.addr, reply, True)
-    return {"header": _header(tx.t, ""), "t": tx.t, "addr": tx.addr,
+    return {"header": _header(tx.t, "", origin), "t": tx.t, "addr": tx.addr,
             "request_type": request_type, "request": request, "request_frame": request_frame,
             "reply_type": reply_type, "reply": reply_fields, "reply_frame": reply_frame,
             "attempts": tx.attempts, "timeout": reply is None and tx.addr != 0,

@@ -10,22 +10,30 @@ value into ROS 2 messages (:mod:`hexotica.record.codec`, CDR bytes from
 the 1 kHz path; each feed has its own bounded queue in the robot, so a recorder that falls
 behind loses snapshots (the summary counts what was written), never slows the robot.
 
-Every message is stamped in the run's own time: ``log_time`` = ``publish_time`` = the
+Every message is stamped in wall-clock time, nanoseconds since the epoch, as ``ros2 bag``
+writes them: ``log_time`` = ``publish_time`` = ``header.stamp`` = ``origin_ns`` + the
 snapshot's or transaction's ``t`` (seconds since the robot started, on the robot's loop clock;
-virtual time in a simulation) in nanoseconds. The per-snapshot messages share the MCAP
-``sequence`` (the snapshot's number, from 1), so a reader puts the snapshot back together.
+virtual time in a simulation) in nanoseconds, where ``origin_ns`` is the wall clock at run
+time 0, taken once on entry (so the stamps keep the run's own spacing, on virtual time too).
+The run time itself stays in the messages (``/hexotica/state.t``, ``/hexotica/transactions.t``)
+and ``origin_ns`` in the run metadata. The per-snapshot messages share the MCAP ``sequence``
+(the snapshot's number, from 1), so a reader puts the snapshot back together. Each channel
+carries rosbag2's ``offered_qos_profiles`` metadata (:attr:`Topic.qos
+<hexotica.record.schemas.Topic.qos>`): transient local for ``/tf_static`` and
+``/robot_description``, reliable and volatile for the rest.
 
 On entry the recorder writes the ``hexotica.run`` metadata (version, wall-clock start, the
 robot description as data and as its TOML text, the hips), the URDF as an attachment and on
-``/robot_description``. On exit it lets the feeds' queues drain, records the robot's snapshot
-of that moment (so the last pose is the robot's final odometry), writes the
-``hexotica.summary`` metadata (messages per topic, snapshots and transactions written, the
-last pose and bus figures, and whatever the command added with :meth:`Recorder.note`) and
-closes the file. A recording cut short (the process killed) has no summary; the reader reads
-it up to the damage.
+``/robot_description``, and flushes them: a file that cannot take them (a full disk) fails
+the entry with :class:`RecordingError`, before the run. On exit it lets the feeds' queues
+drain, records the robot's snapshot of that moment (so the last pose is the robot's final
+odometry), writes the ``hexotica.summary`` metadata (messages per topic, snapshots and
+transactions written, the last pose and bus figures, and whatever the command added with
+:meth:`Recorder.note`) and closes the file. A recording cut short (the process killed) has
+no summary; the reader reads it up to the damage.
 
-A failure to write (disk full) stops the recording and is raised on exit as
-:class:`RecordingError`; the robot is not disturbed.
+A failure to write later (the disk filling up) stops the recording and is raised on exit as
+one :class:`RecordingError` (a failing close included); the robot is not disturbed.
 """
 
 from __future__ import annotations
@@ -33,9 +41,10 @@ from __future__ import annotations
 import asyncio
 import datetime
 import json
+import time
 import tomllib
 from collections import Counter
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Callable
 from importlib import resources
 from pathlib import Path
 from time import process_time
@@ -102,8 +111,13 @@ class Recorder:
     """Records ``robot`` to the MCAP file ``path`` while the ``async with`` block runs."""
 
     def __init__(self, robot: Recordable, path: str | Path, *,
-                 compression: CompressionType = CompressionType.ZSTD) -> None:
+                 compression: CompressionType = CompressionType.ZSTD,
+                 wall_clock: Callable[[], int] = time.time_ns) -> None:
+        """``wall_clock`` gives the wall-clock ns since the epoch (the stamps' origin)."""
         self._robot = robot
+        self._wall_clock = wall_clock
+        #: the wall clock (ns since the epoch) at run time 0, taken on entry
+        self.origin_ns = 0
         self.path = Path(path)
         self._compression = compression
         self._file: IO[bytes] | None = None
@@ -132,6 +146,7 @@ class Recorder:
             self._writer = Writer(self._file, chunk_size=CHUNK_SIZE,
                                   compression=self._compression)
             self._writer.start(profile="ros2", library=f"hexotica {hexotica.__version__}")
+            self._file.flush()
         except OSError as exc:
             self._close_file()
             raise RecordingError(f"cannot write {self.path}: {exc.strerror or exc}") from None
@@ -142,8 +157,13 @@ class Recorder:
         await asyncio.sleep(0)
         try:
             self._start(self._robot.snapshot())
+            self._file.flush()  # the first write: a full disk fails here, before the run
         except OSError as exc:
-            self._failure = exc
+            for task in self._tasks:
+                task.cancel()
+            await asyncio.wait(self._tasks)
+            self._close_file()
+            raise RecordingError(f"cannot write {self.path}: {exc.strerror or exc}") from None
         return self
 
     async def __aexit__(self, kind: type[BaseException] | None, exc: BaseException | None,
@@ -171,7 +191,7 @@ class Recorder:
         if self._failure is not None and kind is None:
             err = self._failure
             reason = err.strerror if isinstance(err, OSError) and err.strerror else err
-            raise RecordingError(f"recording {self.path} failed: {reason}") from err
+            raise RecordingError(f"recording {self.path} failed: {reason}") from None
 
     def note(self, **data: Any) -> None:
         """Add ``data`` (plain, JSON-ready values) to the summary written on exit."""
@@ -211,8 +231,9 @@ class Recorder:
         try:
             async for tx in self._robot.transactions():
                 t0 = process_time()
-                self._write("/hexotica/transactions", codec.transaction_message(tx),
-                            codec.time_ns(tx.t), self.transactions + 1)
+                self._write("/hexotica/transactions",
+                            codec.transaction_message(tx, self.origin_ns),
+                            codec.time_ns(tx.t, self.origin_ns), self.transactions + 1)
                 self.transactions += 1
                 self.busy += process_time() - t0
         except (OSError, ValueError) as exc:
@@ -224,19 +245,23 @@ class Recorder:
         assert self._writer is not None
         channel = self._channels.get(topic)
         if channel is None:
-            kind = TOPIC[topic].type
+            spec = TOPIC[topic]
+            kind = spec.type
             schema = self._writer.register_schema(kind, SchemaEncoding.ROS2,
                                                   definition(kind).encode())
-            ident = self._writer.register_channel(topic, MessageEncoding.CDR, schema)
+            ident = self._writer.register_channel(
+                topic, MessageEncoding.CDR, schema,
+                metadata={"offered_qos_profiles": spec.qos})
             channel = self._channels[topic] = (ident, encoder(kind))
         self._writer.add_message(channel[0], log_time=ns, data=channel[1](message),
                                  publish_time=ns, sequence=sequence)
         self.counts[topic] += 1
 
     def _write_snapshot(self, s: Snapshot) -> None:
-        ns = codec.time_ns(s.t)
+        ns = codec.time_ns(s.t, self.origin_ns)
         sequence = self.snapshots + 1
-        for topic, message in codec.snapshot_messages(s, self._last, self._joints):
+        for topic, message in codec.snapshot_messages(s, self._last, self._joints,
+                                                      self.origin_ns):
             self._write(topic, message, ns, sequence)
         self._last = s
         self.snapshots += 1
@@ -244,11 +269,13 @@ class Recorder:
     def _start(self, now: Snapshot) -> None:
         assert self._writer is not None
         self._requests_at_start = now.bus.requests
+        self.origin_ns = self._wall_clock() - codec.time_ns(now.t)
         desc = self._robot.desc
         text = urdf(desc)
         hips = [list(h) for h in now.hips]
         self._writer.add_metadata("hexotica.run", {
             "t_start": json.dumps(now.t),
+            "origin_ns": json.dumps(self.origin_ns),
             "bus_at_start": json.dumps(as_dict(now.bus)),
             "hexotica": hexotica.__version__,
             "started_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
@@ -257,10 +284,11 @@ class Recorder:
             "description": json.dumps(as_dict(desc)),
             "robot_toml": json.dumps(_description_text(desc)),
         })
-        ns = codec.time_ns(now.t)
-        self._writer.add_attachment(0, ns, "robot.urdf", "application/xml", text.encode())
+        ns = codec.time_ns(now.t, self.origin_ns)
+        self._writer.add_attachment(ns, ns, "robot.urdf", "application/xml", text.encode())
         self._write("/robot_description", {"data": text}, ns, 0)
-        self._write("/tf_static", codec.static_transforms(self._chain, now.t), ns, 0)
+        self._write("/tf_static", codec.static_transforms(self._chain, now.t, self.origin_ns),
+                    ns, 0)
 
     def _finish(self, now: Snapshot) -> None:
         assert self._writer is not None
@@ -284,6 +312,12 @@ class Recorder:
         self._writer.finish()  # type: ignore[no-untyped-call]
 
     def _close_file(self) -> None:
+        # Closing flushes what is buffered: a full disk can fail it (the file is closed all
+        # the same). The first failure is the one reported.
         if self._file is not None:
-            self._file.close()
-            self._file = None
+            file, self._file = self._file, None
+            try:
+                file.close()
+            except OSError as exc:
+                if self._failure is None:
+                    self._failure = exc

@@ -14,7 +14,17 @@ is that description loaded again) and
 ``summary`` (``hexotica.summary``: what was written, the last pose, the command's own notes).
 
 A recording whose writer was killed has no summary: its ``summary`` is empty, and what the
-file holds up to its last complete chunk is read.
+file holds up to its last complete chunk is read. Damage anywhere (a chunk whose CRC or
+compression fails, a record cut short, a message that does not decode) ends the reading
+there: what came before is kept and :attr:`Recording.damage` says where and why (``hexotica
+replay`` prints it as a warning); only damage before the run metadata rejects the file.
+
+Everything else wrong is one :class:`RecordingReadError` line, never a traceback: a file
+that is not MCAP, a channel of ours whose type is not the one we record (another program's
+``/tf`` or ``/hexotica/state``), a channel that is not ROS 2, run metadata whose values are
+not what the recorder writes. Topics that are not ours are skipped. Stamps are not read
+back: the run time is in the messages (``/hexotica/state.t``, ``/hexotica/transactions.t``),
+so recordings stamped from 0 (before stamps were wall-clock time) read the same.
 """
 
 from __future__ import annotations
@@ -41,11 +51,16 @@ from hexotica.errors import HexoticaError
 from hexotica.node.telemetry import Snapshot, Transaction, Vec3
 from hexotica.proto import ProtocolError
 from hexotica.record import codec
+from hexotica.record.schemas import TOPIC, TOPICS
 
 _NOT_PER_SNAPSHOT = frozenset({"/robot_description", "/tf_static",
                                "/hexotica/transactions", "/hexotica/errors"})
 _REQUIRED = frozenset({"/hexotica/state", "/hexotica/bus", "/hexotica/legs", "/cmd_vel",
                        "/hexotica/pose/odometry", "/hexotica/feet/commanded"})
+_SIM = frozenset(t.name for t in TOPICS if t.sim_only and t.name != "/hexotica/errors")
+#: what the record stream raises on bytes that are not what they should be
+_DAMAGE = (McapError, EndOfFile, struct.error, ZstdError, RuntimeError, ValueError, KeyError,
+           IndexError, OverflowError)
 
 
 class RecordingReadError(HexoticaError):
@@ -69,6 +84,8 @@ class Recording:
     messages: dict[str, int] = field(default_factory=dict)
     #: the robot description recorded with the run (None if the recording has none)
     desc: RobotDescription | None = None
+    #: where the file is damaged and why ("" if it is whole); what came before was read
+    damage: str = ""
     _times: list[float] = field(default_factory=list, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -95,8 +112,22 @@ class Recording:
 _PLAIN_TEXT = frozenset({"hexotica", "started_utc", "robot"})
 
 
-def _values(metadata: dict[str, str]) -> dict[str, Any]:
-    return {k: v if k in _PLAIN_TEXT else json.loads(v) for k, v in metadata.items()}
+def _values(name: str, metadata: dict[str, str]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in metadata.items():
+        try:
+            out[k] = v if k in _PLAIN_TEXT else json.loads(v)
+        except ValueError:
+            raise McapError(f"{name} {k} is not JSON") from None
+    return out
+
+
+def _check_channel(record: Channel, schema: Schema | None) -> None:
+    """A channel of ours must have our type: a message of another would not decode as ours."""
+    spec = TOPIC.get(record.topic)
+    kind = None if schema is None else schema.name
+    if spec is not None and kind != spec.type:
+        raise McapError(f"{record.topic} is {kind or 'schemaless'}, expected {spec.type}")
 
 
 def read_recording(path: str | Path) -> Recording:
@@ -112,52 +143,85 @@ def read_recording(path: str | Path) -> Recording:
     transactions: list[Transaction] = []
     counts: Counter[str] = Counter()
     factory = DecoderFactory()
+    damage = ""
     try:
         with path.open("rb") as f:
-            records = StreamReader(f).records
+            records = StreamReader(f, validate_crcs=True).records
             while True:
+                at = f.tell()
                 try:
                     record = next(records)
                 except StopIteration:
                     break
-                except (EndOfFile, struct.error, ZstdError, RuntimeError) as exc:
+                except _DAMAGE as exc:
                     if not run:  # nothing of ours before the damage
-                        raise McapError(str(exc) or type(exc).__name__) from None
-                    break  # cut short: keep what came before
+                        raise McapError(_reason(exc)) from None
+                    damage = f"damaged after byte {at}: {_reason(exc)}"
+                    break  # keep what came before
                 if isinstance(record, Message):
-                    topic, decode = channels[record.channel_id]
+                    channel = channels.get(record.channel_id)
+                    if channel is None:
+                        continue  # a topic that is not ours
+                    topic, decode = channel
+                    try:
+                        if topic == "/hexotica/transactions":
+                            tx = codec.transaction(decode(record.data))
+                        else:
+                            message = decode(record.data)
+                    except (*_DAMAGE, ProtocolError, AttributeError, TypeError) as exc:
+                        damage = (f"a {topic} message (sequence {record.sequence}) does not "
+                                  f"decode: {_reason(exc)}")
+                        break
                     counts[topic] += 1
                     if topic == "/hexotica/transactions":
-                        transactions.append(codec.transaction(decode(record.data)))
+                        transactions.append(tx)
                     elif topic not in _NOT_PER_SNAPSHOT:
-                        groups.setdefault(record.sequence, {})[topic] = decode(record.data)
+                        groups.setdefault(record.sequence, {})[topic] = message
                 elif isinstance(record, Schema):
                     schemas[record.id] = record
                 elif isinstance(record, Channel) and record.id not in channels:
-                    decoder = factory.decoder_for(record.message_encoding,
-                                                  schemas.get(record.schema_id))
+                    if record.topic not in TOPIC:
+                        continue
+                    schema = schemas.get(record.schema_id)
+                    _check_channel(record, schema)
+                    decoder = factory.decoder_for(record.message_encoding, schema)
                     if decoder is None:
                         raise McapError(f"{record.topic} is not ROS 2 (CDR with a ros2msg schema)")
                     channels[record.id] = (record.topic, decoder)
                 elif isinstance(record, Metadata) and record.name == "hexotica.run":
-                    run = _values(record.metadata)
+                    run = _values(record.name, record.metadata)
                 elif isinstance(record, Metadata) and record.name == "hexotica.summary":
-                    summary = _values(record.metadata)
+                    summary = _values(record.name, record.metadata)
                 elif isinstance(record, Attachment) and record.name == "robot.urdf":
-                    urdf = record.data.decode()
+                    urdf = record.data.decode(errors="replace")
     except OSError as exc:
         raise RecordingReadError(f"cannot read {path}: {exc.strerror or exc}") from None
-    except (McapError, ProtocolError, ValueError, KeyError, AttributeError) as exc:
-        raise RecordingReadError(f"{path}: not a hexotica recording ({exc})") from None
-    hips: tuple[Vec3, ...] = tuple(tuple(h) for h in run.get("hips", ()))
-    # a snapshot cut in two by the end of a truncated file is left out
-    snapshots = [codec.snapshot(g, hips) for _, g in sorted(groups.items())
-                 if g.keys() >= _REQUIRED]
+    except (McapError, ProtocolError, ValueError, KeyError, AttributeError, TypeError) as exc:
+        raise RecordingReadError(f"{path}: not a hexotica recording ({_reason(exc)})") from None
+    try:
+        hips: tuple[Vec3, ...] = tuple((float(x), float(y), float(z))
+                                       for x, y, z in run.get("hips", ()))
+    except (TypeError, ValueError) as exc:
+        raise RecordingReadError(f"{path}: hexotica.run hips is not a list of (x, y, z) "
+                                 f"points ({_reason(exc)})") from None
+    # a snapshot cut in two by the damage (or the end of a truncated file) is left out
+    simulated = any(g.keys() & _SIM for g in groups.values())
+    try:
+        snapshots = [codec.snapshot(g, hips) for _, g in sorted(groups.items())
+                     if g.keys() >= _REQUIRED and (not simulated or g.keys() >= _SIM)]
+    except (ValueError, KeyError, IndexError, AttributeError, TypeError) as exc:
+        raise RecordingReadError(f"{path}: not a hexotica recording (a snapshot does not "
+                                 f"read back: {_reason(exc)})") from None
     snapshots.sort(key=lambda s: s.t)
     transactions.sort(key=lambda tx: tx.t)
     return Recording(path=path, snapshots=snapshots, transactions=transactions,
                      summary=summary, run=run, urdf=urdf, messages=dict(counts),
-                     desc=_description(run, path))
+                     desc=_description(run, path), damage=damage)
+
+
+def _reason(exc: BaseException) -> str:
+    text = str(exc)
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
 def _description(run: dict[str, Any], path: Path) -> RobotDescription | None:

@@ -110,15 +110,52 @@ class Topic:
     type: str  # pkg/msg/Type
     what: str  # one line, for docs/recording.md
     sim_only: bool = False
+    #: written once at the start and offered transient local (latched), as ROS 2 publishes
+    #: ``/tf_static`` and ``/robot_description``: a subscriber that comes later still gets it
+    latched: bool = False
+
+    @property
+    def qos(self) -> str:
+        """The channel's ``offered_qos_profiles`` metadata, as rosbag2 writes it (see
+        :func:`offered_qos_profiles`)."""
+        return offered_qos_profiles(latched=self.latched)
+
+
+#: rmw's enum values (rmw/types.h): KEEP_LAST, RELIABLE, TRANSIENT_LOCAL / VOLATILE, AUTOMATIC
+_KEEP_LAST, _RELIABLE, _TRANSIENT_LOCAL, _VOLATILE, _AUTOMATIC = 1, 1, 1, 2, 1
+#: RMW_DURATION_INFINITE as rosbag2 writes it (sec, nsec)
+_INFINITE = (9223372036, 854775807)
+
+
+@cache
+def offered_qos_profiles(*, latched: bool) -> str:
+    """One publisher's QoS as the YAML text rosbag2 puts in an MCAP channel's
+    ``offered_qos_profiles`` metadata (and in metadata.yaml up to its version 8, the format
+    Humble writes and every later rosbag2 still reads: the policies as rmw's integers).
+
+    Reliable, keep last; transient local (depth 1) for a ``latched`` topic, else volatile
+    (depth 10); deadline, lifespan and the liveliness lease infinite, liveliness automatic.
+    ``ros2 bag play`` offers each topic with the profile recorded for it, so tf2's static
+    listener and a RobotModel started after the play began still get the latched ones."""
+    sec, nsec = _INFINITE
+    forever = f"\n    sec: {sec}\n    nsec: {nsec}"
+    return (f"- history: {_KEEP_LAST}\n  depth: {1 if latched else 10}\n"
+            f"  reliability: {_RELIABLE}\n"
+            f"  durability: {_TRANSIENT_LOCAL if latched else _VOLATILE}\n"
+            f"  deadline:{forever}\n  lifespan:{forever}\n  liveliness: {_AUTOMATIC}\n"
+            f"  liveliness_lease_duration:{forever}\n"
+            "  avoid_ros_namespace_conventions: false")
 
 
 #: every topic a recording may hold (docs/recording.md is this table)
 TOPICS = (
-    Topic("/robot_description", "std_msgs/msg/String", "the URDF (hexotica urdf), once at start"),
+    Topic("/robot_description", "std_msgs/msg/String", "the URDF (hexotica urdf), once at start",
+          latched=True),
     Topic("/tf", "tf2_msgs/msg/TFMessage",
           "odom -> base_link from the odometry; in simulation every leg link at the measured"
           " joint angles"),
-    Topic("/tf_static", "tf2_msgs/msg/TFMessage", "the feet's fixed joints, once at start"),
+    Topic("/tf_static", "tf2_msgs/msg/TFMessage", "the feet's fixed joints, once at start",
+          latched=True),
     Topic("/joint_states", "sensor_msgs/msg/JointState",
           "18 joints: measured angle (rad) and velocity (rad/s)", sim_only=True),
     Topic("/joint_commands", "sensor_msgs/msg/JointState",

@@ -108,18 +108,6 @@ def test_any_ros2_reader_decodes_every_topic_and_counts_match_the_summary(
     assert back.run["hips"][0] == [0.15, -0.06, 0.0]
 
 
-def test_stamps_are_the_run_time_in_nanoseconds(tmp_path: Path) -> None:
-    path = tmp_path / "run.mcap"
-    robot, _ = record_fake(path, ticks=5)
-    times = {s.t for s in robot.produced}
-    with path.open("rb") as f:
-        for _s, channel, message in make_reader(f).iter_messages(topics=["/hexotica/state"]):
-            assert channel.topic == "/hexotica/state"
-            assert any(abs(message.log_time - t * 1e9) < 1 for t in times) or (
-                message.log_time > max(times) * 1e9)
-    assert min(times) == pytest.approx(0.02)
-
-
 def test_without_a_simulation_the_sim_topics_are_absent(tmp_path: Path) -> None:
     path = tmp_path / "hw.mcap"
     record_fake(path, sim=False, ticks=5)
