@@ -270,7 +270,7 @@ def child_main(cfg: dict[str, Any]) -> dict[str, Any]:
         "pd_step_us": pd_exec / pd_ticks * 1e6 if pd_ticks else None,
         "digest": walk_digest(result),
         "failure": result.failure,
-        "steps": result.gait.steps,
+        "steps": result.steps,
     }
     if prof is not None:
         out["profile"] = _layers(prof, result.sim_seconds)

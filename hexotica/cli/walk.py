@@ -219,11 +219,11 @@ def _walk(desc: RobotDescription, cfg: WalkConfig, *, realtime: bool,
 
 
 def _tick(sim: RobotSim, progress: Progress, task: TaskID) -> None:
-    gait = sim.gait
-    if gait is None:
+    robot = sim.robot
+    if robot is None:
         return
     done = sim.elapsed
-    info = f"steps {gait.steps}, cycles {gait.cycles}, {gait.calls} handler calls"
+    info = f"steps {robot.steps}, cycles {robot.cycles}, {robot.calls} handler calls"
     progress.update(task, completed=min(done, sim.config.seconds), info=info)
 
 

@@ -46,7 +46,7 @@ def write_plot(result: WalkResult, path: str | Path) -> Path:
     grid = fig.add_gridspec(2, 3, height_ratios=[1.0, 1.25], hspace=0.32, wspace=0.28)
     title = (
         f"hexotica walk: {result.gait.name}, {result.sim_seconds:.1f} s simulated, "
-        f"{result.gait.cycles} cycles, {result.distance * 100:.1f} cm "
+        f"{result.cycles} cycles, {result.distance * 100:.1f} cm "
         f"(alpha {cfg.alpha:+.2f} rad, {cfg.stance_speed:g} mm/s, seed {cfg.seed})"
     )
     fig.suptitle(title, fontsize=12)

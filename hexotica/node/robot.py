@@ -211,8 +211,9 @@ class Robot:
         self._stopped: asyncio.Event | None = None  # set when a drain for stop() is done
         self._command = Twist()
         self._speed = 0.0  # the gait's stance speed, mm/s
-        self._steps_before = 0  # steps and cycles of the gaits before this one
+        self._steps_before = 0  # steps, cycles and handler calls of the gaits before this one
         self._cycles_before = 0
+        self._calls_before = 0
         #: what failed the robot (the error itself: a StepTimeout, a LegFault...), and why in
         #: words (the error's own text, or more)
         self.failure: HexoticaError | None = None
@@ -517,6 +518,11 @@ class Robot:
         return self._cycles_before + self._gait.cycles
 
     @property
+    def calls(self) -> int:
+        """Gait handler calls made, over every gait walked."""
+        return self._calls_before + self._gait.calls
+
+    @property
     def odometry(self) -> Pose:
         """Where the commanded stance strokes have carried the body (start frame, REP 103)."""
         _, x, y, h = self.odometer.pose_at(asyncio.get_running_loop().time())
@@ -634,6 +640,7 @@ class Robot:
         new.faults = old.faults
         self._steps_before += old.steps
         self._cycles_before += old.cycles
+        self._calls_before += old.calls
         self._gait = new
 
     async def _fail(self, exc: HexoticaError, text: str | None = None) -> None:

@@ -306,6 +306,10 @@ class WalkResult:
     warnings: int  # WARNINGs the master heard in SND_STATUS
     recoveries: int  # moves LegInfo re-sent because a slave had lost them
     latched_at_end: list[tuple[str, ErrorRecord]]
+    #: over every gait the robot walked (a stop and another gait between), not ``gait``'s only
+    steps: int
+    cycles: int
+    handler_calls: int
     failure: str | None = None
     #: odometry: (t, x, y, heading) in the start frame, from the commanded strokes
     poses: list[tuple[float, float, float, float]] = field(default_factory=list)
@@ -379,9 +383,9 @@ class WalkResult:
             "stance_speed_mm_s": self.config.stance_speed,
             "faults": str(self.config.faults),
             "sim_seconds": round(self.sim_seconds, 6),
-            "handler_calls": g.calls,
-            "steps": g.steps,
-            "cycles": g.cycles,
+            "handler_calls": self.handler_calls,
+            "steps": self.steps,
+            "cycles": self.cycles,
             "turn_rad_s": self.config.turn,
             "distance_m": round(self.distance, 6),
             "displacement_m": [round(self.pose.x, 6), round(self.pose.y, 6)],
@@ -581,6 +585,9 @@ class RobotSim:
             warnings=sum(leg.warnings for leg in robot.remote),
             recoveries=sum(leg.recoveries for leg in robot.remote),
             latched_at_end=latched,
+            steps=robot.steps,
+            cycles=robot.cycles,
+            handler_calls=robot.calls,
             failure=failure,
             poses=[(t - t0, x, y, h) for t, x, y, h in poses],
             reply_margin=robot.master.margin,

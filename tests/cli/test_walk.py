@@ -292,3 +292,42 @@ def test_a_walk_whose_odometry_the_feet_do_not_bear_out_fails() -> None:
     assert r.failure is not None
     assert "odometry and the simulated feet disagree" in r.failure
     assert r.distance > 0.2 > r.plant_distance()
+
+
+def test_after_a_stop_and_another_gait_the_summary_counts_the_whole_walk() -> None:
+    # As a page's keys do it: stop, then a gait key, then walk on in the new gait.
+    import asyncio
+    import contextlib
+    from collections.abc import AsyncIterator
+
+    from hexotica.node.robot import Robot
+
+    before: dict[str, int] = {}
+
+    async def switch(robot: Robot) -> None:
+        await robot.wait(seconds=2.0)
+        await robot.stop()
+        gait = robot.gait_object
+        before.update(steps=gait.steps, cycles=gait.cycles, calls=gait.calls)
+        await robot.change_gait("ripple")
+        await robot.walk("ripple")
+
+    @contextlib.asynccontextmanager
+    async def around(robot: Robot) -> AsyncIterator[None]:
+        task = asyncio.create_task(switch(robot))
+        yield
+        await task
+
+    async def go() -> WalkResult:
+        return await RobotSim(description.load(), WalkConfig(seconds=6.0)).run(around=around)
+
+    r = run_virtual(go())
+    assert r.failure is None
+    assert r.gait.name == "ripple"
+    assert before["steps"] > 0
+    assert r.gait.steps > 0
+    s = r.summary()
+    assert s["gait"] == "ripple"
+    assert s["steps"] == r.steps == before["steps"] + r.gait.steps
+    assert s["cycles"] == r.cycles == before["cycles"] + r.gait.cycles
+    assert s["handler_calls"] == r.handler_calls == before["calls"] + r.gait.calls
