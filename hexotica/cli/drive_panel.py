@@ -102,7 +102,9 @@ def render(snap: Snapshot, *, title: str, notes: Sequence[str] = (),
         text.append(line + "\n", "dim")
     _row(text, "pose", pose_text(snap.pose) + "  (odometry)")
     if snap.sim is not None:
-        _row(text, "sim", pose_text(snap.sim.pose) + "  (simulated feet)")
+        margin = snap.sim.stability_margin
+        _row(text, "sim", pose_text(snap.sim.pose) + "  (simulated feet)"
+             + ("" if math.isnan(margin) else f"  margin {margin:.3f} m"))
     walking = Text("walking", "green") if snap.walking else Text("standing", "dim")
     _row(text, "command", Text.assemble(twist_text(snap.command), "  ", walking))
     late = "" if snap.lateness_p99_ms is None else f"  late p99 {snap.lateness_p99_ms:.1f} ms"

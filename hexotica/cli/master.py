@@ -254,8 +254,8 @@ def _report(robot: Robot, args: argparse.Namespace, watch: DuplicateWatch | None
 
     track = robot.odometer.track(asyncio.get_running_loop().time())
     pose, distance = track[-1], path_length(track)
-    print(f"walk: {robot.steps} steps, {robot.cycles} cycles, {distance * 100:.1f} cm "
-          f"odometry, displacement ({pose[1] * 100:+.1f}, {pose[2] * 100:+.1f}) cm, heading "
+    print(f"walk: {robot.steps} steps, {robot.cycles} cycles, {distance:.3f} m "
+          f"odometry, displacement ({pose[1]:+.3f}, {pose[2]:+.3f}) m, heading "
           f"{math.degrees(pose[3]):+.1f} deg")
     print(f"transactions: {st.requests} requests, {st.replies} replies, {st.retries} retries, "
           f"{st.timeouts} timeouts, {st.unreachable} unreachable, {st.naks} NAKs, "

@@ -244,20 +244,22 @@ def print_summary(result: WalkResult, console: object, *, realtime: bool = False
                           f"wall ({speedup:.1f}x real time, {clock})")
     table.add_row("gait", f"{s['steps']} steps (phases), {s['cycles']} full cycles, "
                           f"{s['handler_calls']} handler calls; stance "
-                          f"{result.config.stance_speed:g} mm/s, alpha {result.config.alpha:+.3f}"
+                          f"{result.config.stance_speed:g} mm/s, alpha "
+                          f"{math.degrees(result.config.alpha):+.1f} deg"
                           + (f", turn {result.config.turn:+.3f} rad/s" if result.config.turn
                              else ""))
     odo, feet = result.pose, result.plant_pose
-    table.add_row("distance", f"{result.distance * 100:.1f} cm odometry (the stance strokes the "
+    # lengths in m, angles in degrees: as the live page and the drive panel show them
+    table.add_row("distance", f"{result.distance:.3f} m odometry (the stance strokes the "
                               f"master commanded, rigid body over the feet on the ground); "
-                              f"{result.plant_distance() * 100:.1f} cm from the simulated feet")
-    table.add_row("pose", f"odometry x {odo.x * 100:+.1f} cm, y {odo.y * 100:+.1f} cm, heading "
+                              f"{result.plant_distance():.3f} m from the simulated feet")
+    table.add_row("pose", f"odometry x {odo.x:+.3f} m, y {odo.y:+.3f} m, heading "
                           f"{math.degrees(odo.heading):+.1f} deg; simulated feet x "
-                          f"{feet.x * 100:+.1f} cm, y {feet.y * 100:+.1f} cm, heading "
+                          f"{feet.x:+.3f} m, y {feet.y:+.3f} m, heading "
                           f"{math.degrees(feet.heading):+.1f} deg (REP 103: x forward, y left)")
     margin = result.min_stability_margin
     table.add_row("stability", "never stood up" if math.isnan(margin) else
-                  f"min static margin {margin * 100:.1f} cm"
+                  f"min static margin {margin:.3f} m"
                   + (" [red](negative: it would have fallen)" if margin < 0 else ""))
     table.add_row("bus", f"{bus.utilisation * 100:.1f}% utilised at {result.desc.baud} baud, "
                          f"{s['transactions']} transactions + {s['broadcasts']} broadcasts, "

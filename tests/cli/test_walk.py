@@ -331,3 +331,17 @@ def test_after_a_stop_and_another_gait_the_summary_counts_the_whole_walk() -> No
     assert s["steps"] == r.steps == before["steps"] + r.gait.steps
     assert s["cycles"] == r.cycles == before["cycles"] + r.gait.cycles
     assert s["handler_calls"] == r.handler_calls == before["calls"] + r.gait.calls
+
+
+def test_the_summary_has_one_unit_per_quantity_as_the_page_and_panel(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setenv("COLUMNS", "250")
+    assert main(["walk", "--seconds", "2", "--alpha", "0.5",
+                 "--plot", str(tmp_path / "w.png")]) == 0
+    out = capsys.readouterr().out
+    assert "alpha +28.6 deg" in out  # degrees, as the page and the drive panel show alpha
+    assert re.search(r"\d\.\d{3} m odometry .* \d\.\d{3} m from the simulated feet", out)
+    assert re.search(r"odometry x [+-]\d\.\d{3} m, y [+-]\d\.\d{3} m, heading [+-]\d+\.\d deg", out)
+    assert re.search(r"min static margin \d\.\d{3} m", out)
+    assert " cm" not in out

@@ -4,6 +4,7 @@ a page of another origin. Skipped when no chromium is installed (CI installs it)
 from __future__ import annotations
 
 import asyncio
+import re
 from collections.abc import AsyncIterator
 from typing import Any
 
@@ -106,3 +107,29 @@ async def test_a_page_of_another_origin_cannot_open_the_websocket(browser: Chrom
             await runner.cleanup()
         assert view.pages == set()
         assert robot.calls == []
+
+
+async def test_the_page_waits_for_the_robot_then_labels_what_it_draws(browser: Chromium) -> None:
+    robot = FakeRobot()  # not entered yet: no frame comes
+    conn = "document.getElementById('conn').textContent"
+    async with ViewServer(robot, "127.0.0.1", 0) as view:
+        tab = await browser.tab(view.url)
+        said = await tab.wait_for(f"window.hexoticaView.hello !== null && {conn}")
+        assert said == "connected, waiting for the robot"
+        async with robot:
+            await tab.wait_for("window.hexoticaView.frames > 0 && "
+                               "window.hexoticaView.labels.length > 0")
+            said = await tab.evaluate(conn)
+            labels = await tab.evaluate("window.hexoticaView.labels")
+            alphas = await tab.evaluate(
+                "[...document.querySelectorAll('#legs tr')].map((r) => r.cells[4].textContent)")
+            speeds = await tab.evaluate(
+                "[...document.querySelectorAll('#legs tr')].map((r) => r.cells[5].textContent)")
+    assert said == "connected"
+    # in the side view's plane the stance pair and the raised pair are one point each
+    assert sorted(label["text"] for label in labels) == ["0/1", "2/3"]
+    a, b = labels
+    assert abs(a["x"] - b["x"]) > 20 or abs(a["y"] - b["y"]) > 12  # apart, not overprinted
+    assert len(alphas) == 6
+    assert all(re.fullmatch(r"[+-]\d+ deg", text) for text in alphas), alphas
+    assert all(re.fullmatch(r"\d+ mm/s", text) for text in speeds), speeds

@@ -1,5 +1,8 @@
 // Hexotica live view: draws what the server computes (hexotica/view/frames.py); no robotics
 // here, only scaling and strokes. Frames: REP 103 (x forward, y left, z up), metres, radians.
+// What a person reads has one unit per quantity, each labelled, as the drive panel and the
+// summaries print them: lengths in m, angles in degrees, the body's command in m/s and rad/s,
+// foot speeds in mm/s (the wire's unit), times in s.
 "use strict";
 
 (() => {
@@ -17,7 +20,9 @@
   const state = {
     hello: null, frame: null, track: [], truth: [], phases: [], window: 12, chosen: 0,
     frames: 0, replay: null, pending: false,
+    labels: [],  // the side view's via-point labels as drawn: {text, x, y} (for tests)
   };
+  const WAITING = "waiting for the robot";
   window.hexoticaView = state;  // for tests and the curious
 
   const query = new URLSearchParams(location.search);
@@ -28,9 +33,10 @@
 
   function connect() {
     ws = new WebSocket(wsUrl);
-    ws.onopen = () => { $("conn").textContent = "connected"; };
+    ws.onopen = () => { $("conn").textContent = state.frame ? "connected" : `connected, ${WAITING}`; };
     ws.onclose = () => {
       $("conn").textContent = "disconnected";
+      state.frame = null;  // what comes after a reconnection is waited for again
       setTimeout(connect, 1000);
     };
     ws.onmessage = (event) => onMessage(JSON.parse(event.data));
@@ -74,6 +80,10 @@
 
   function onHello(hello) {
     state.hello = hello;
+    if (!state.frame) {
+      $("conn").textContent = `connected, ${WAITING}`;
+      drawWaiting();
+    }
     $("mode").textContent = hello.mode;
     const choice = $("leg-choice");
     choice.replaceChildren(...hello.legs.map((name, i) => new Option(name, String(i))));
@@ -97,6 +107,7 @@
   }
 
   function onFrame(f) {
+    if (!state.frame) $("conn").textContent = "connected";
     state.frame = f;
     state.frames += 1;
     const last = state.track[state.track.length - 1];
@@ -127,6 +138,9 @@
   }
 
   const fmt = (v, n = 3) => (v === null || v === undefined ? "-" : Number(v).toFixed(n));
+  const signed = (v, n) => (v === null || v === undefined ? "-"
+    : `${v >= 0 ? "+" : ""}${Number(v).toFixed(n)}`);
+  const degrees = (rad) => (rad === null || rad === undefined ? null : (rad * 180) / Math.PI);
 
   function updateText(f) {
     $("sim-time").textContent = f.t.toFixed(2);
@@ -138,11 +152,12 @@
     $("cmd-vy").textContent = fmt(f.command.vy);
     $("cmd-wz").textContent = fmt(f.command.wz);
     $("stance-speed").textContent = fmt(f.speed, 0);
-    const deg = (f.pose.heading * 180) / Math.PI;
-    let pose = `odometry x ${fmt(f.pose.x)} m, y ${fmt(f.pose.y)} m, heading ${fmt(deg, 1)} deg`;
+    let pose = `odometry x ${signed(f.pose.x, 3)} m, y ${signed(f.pose.y, 3)} m, heading `
+      + `${signed(degrees(f.pose.heading), 1)} deg`;
     if (f.sim) {
-      pose += `; truth x ${fmt(f.sim.pose.x)} m, y ${fmt(f.sim.pose.y)} m, stability margin `
-        + `${fmt(f.sim.stability_margin * 1000, 1)} mm`;
+      pose += `; simulated feet x ${signed(f.sim.pose.x, 3)} m, y ${signed(f.sim.pose.y, 3)} m, `
+        + `heading ${signed(degrees(f.sim.pose.heading), 1)} deg; stability margin `
+        + `${fmt(f.sim.stability_margin, 3)} m`;
     }
     $("pose").textContent = pose;
     const rows = $("legs").rows;
@@ -154,8 +169,8 @@
       cells[1].className = leg.phase;
       cells[2].textContent = leg.via === null ? "-" : String(leg.via);
       cells[3].textContent = leg.in_position ? "yes" : "no";
-      cells[4].textContent = fmt(leg.alpha, 2);
-      cells[5].textContent = String(leg.speed);
+      cells[4].textContent = `${signed(degrees(leg.alpha), 0)} deg`;
+      cells[5].textContent = `${leg.speed} mm/s`;
       const err = f.errors[i];
       cells[6].textContent = err ? `${leg.error.severity} ${err} (joint ${leg.error.angle})` : "none";
       cells[6].className = err ? "err" : "";
@@ -176,6 +191,25 @@
     drawSide(f);
     drawGait(f);
   }
+
+  function drawWaiting() {
+    ["top", "side", "gait-diagram"].forEach((id) => {
+      const cv = $(id);
+      const g = cv.getContext("2d");
+      g.fillStyle = COLORS.bg; g.fillRect(0, 0, cv.width, cv.height);
+      g.fillStyle = COLORS.muted; g.font = "14px sans-serif"; g.textAlign = "center";
+      g.fillText(`${WAITING}...`, cv.width / 2, cv.height / 2);
+      g.textAlign = "start";
+    });
+  }
+
+  // A tick step of 1, 2 or 5 times a power of ten giving marks at least `px` pixels apart
+  function tickStep(scale, px) {
+    const raw = px / scale;
+    const p = 10 ** Math.floor(Math.log10(raw));
+    return [1, 2, 5, 10].map((k) => k * p).find((s) => s >= raw);
+  }
+  const tickText = (v, step) => (Math.abs(v) < step / 2 ? "0" : v.toFixed(Math.max(0, -Math.floor(Math.log10(step) + 1e-9))));
 
   function drawTop(f) {
     const cv = $("top");
@@ -205,6 +239,19 @@
       const x = sx(0, k / 10);
       g.beginPath(); g.moveTo(x, 0); g.lineTo(x, H); g.stroke();
     }
+    // the grid's world coordinates along the edges (m), and the world axes in the corner
+    g.fillStyle = COLORS.muted; g.font = "10px sans-serif";
+    for (let k = Math.floor((bx - half) * 10); k <= Math.ceil((bx + half) * 10); k++) {
+      const y = sy(k / 10, 0);
+      if (y > 28 && y < H - 40) g.fillText(tickText(k / 10, 0.1), 3, y - 2);
+    }
+    for (let k = Math.floor((by - half) * 10); k <= Math.ceil((by + half) * 10); k++) {
+      const x = sx(0, k / 10);
+      if (x > 30 && x < W - 90) g.fillText(tickText(k / 10, 0.1), x + 2, H - 4);
+    }
+    g.fillText("x (m)", 3, 12);
+    g.fillText("y (m)", W - 118, H - 4);
+    axes(g, W - 40, 52, "x", "y");
     polyline(g, state.truth, sx, sy, COLORS.truth, [4, 4]);
     polyline(g, state.track, sx, sy, COLORS.track, []);
 
@@ -281,8 +328,18 @@
     }
     // scale bar
     g.fillStyle = COLORS.hip; g.font = "12px sans-serif";
-    g.fillRect(12, H - 16, 0.1 * scale, 3);
-    g.fillText("10 cm", 12, H - 22);
+    g.fillRect(40, H - 26, 0.1 * scale, 3);
+    g.fillText("0.1 m (grid)", 40, H - 32);
+  }
+
+  // world axes as REP 103 draws them from above: x forward (up the screen), y left
+  function axes(g, x0, y0, up, left) {
+    const n = 30;
+    arrow(g, x0, y0, x0, y0 - n, COLORS.hip, 1.5, 6);
+    arrow(g, x0, y0, x0 - n, y0, COLORS.hip, 1.5, 6);
+    g.fillStyle = COLORS.hip; g.font = "12px sans-serif";
+    g.fillText(up, x0 + 4, y0 - n + 4);
+    g.fillText(left, x0 - n - 2, y0 + 14);
   }
 
   function polyline(g, pts, sx, sy, color, dash) {
@@ -294,13 +351,13 @@
     g.setLineDash([]);
   }
 
-  function arrow(g, x0, y0, x1, y1, color) {
+  function arrow(g, x0, y0, x1, y1, color, width = 3, head = 10) {
     const a = Math.atan2(y1 - y0, x1 - x0);
-    g.strokeStyle = color; g.fillStyle = color; g.lineWidth = 3;
+    g.strokeStyle = color; g.fillStyle = color; g.lineWidth = width;
     g.beginPath(); g.moveTo(x0, y0); g.lineTo(x1, y1); g.stroke();
     g.beginPath(); g.moveTo(x1, y1);
-    g.lineTo(x1 - 10 * Math.cos(a - 0.4), y1 - 10 * Math.sin(a - 0.4));
-    g.lineTo(x1 - 10 * Math.cos(a + 0.4), y1 - 10 * Math.sin(a + 0.4));
+    g.lineTo(x1 - head * Math.cos(a - 0.4), y1 - head * Math.sin(a - 0.4));
+    g.lineTo(x1 - head * Math.cos(a + 0.4), y1 - head * Math.sin(a + 0.4));
     g.closePath(); g.fill();
   }
 
@@ -317,19 +374,40 @@
     const i = state.chosen;
     const s = f.side[i];
     if (!s) return;
+    // scales: r outward from the hip axis, z up, both in m, the hip axis at 0
+    const step = tickStep(scale, 40);
+    g.font = "10px sans-serif"; g.lineWidth = 1;
+    for (let r = Math.ceil(-ox / scale / step) * step; ox + r * scale < W; r += step) {
+      const x = ox + r * scale;
+      g.strokeStyle = COLORS.grid; g.beginPath(); g.moveTo(x, 0); g.lineTo(x, H - 22); g.stroke();
+      g.fillStyle = COLORS.muted; g.fillText(tickText(r, step), x + 2, H - 24);
+    }
+    for (let z = Math.ceil((oy - H + 22) / scale / step) * step; oy - z * scale > 8; z += step) {
+      const y = oy - z * scale;
+      g.strokeStyle = COLORS.grid; g.beginPath(); g.moveTo(0, y); g.lineTo(W, y); g.stroke();
+      g.fillStyle = COLORS.muted; g.fillText(tickText(z, step), W - 30, y - 2);
+    }
+    g.fillStyle = COLORS.muted;
+    g.fillText("r (m), outward from the hip", W - 150, H - 12);
+    g.fillText("z (m)", W - 30, 10);
     // the ground at the stance height of the via points
     const groundZ = Math.min(...state.hello.via_points.map((p) => p[1]));
     g.strokeStyle = COLORS.ground; g.lineWidth = 2;
     const [, gy] = px([0, groundZ]);
     g.beginPath(); g.moveTo(0, gy); g.lineTo(W, gy); g.stroke();
-    // body stub and via points
+    // body stub and via points; in this plane the stance pair (0, 1) and the raised pair
+    // (2, 3) fall on one point each (they differ only along the stroke): one label per point
     g.fillStyle = COLORS.body; g.fillRect(0, oy - 8, ox, 16);
+    const spots = [];
     state.hello.via_points.forEach((p, k) => {
       const [x, y] = px(p);
-      g.fillStyle = COLORS.muted; g.font = "11px sans-serif";
-      g.fillText(String(k), x + 5, y - 5);
-      g.beginPath(); g.arc(x, y, 2.5, 0, 2 * Math.PI); g.fill();
+      const near = spots.find((q) => Math.hypot(q.x - x, q.y - y) < 12);
+      if (near) near.names.push(k); else spots.push({ x, y, names: [k] });
     });
+    state.labels = spots.map((q) => ({ text: q.names.join("/"), x: q.x + 5, y: q.y - 5 }));
+    g.fillStyle = COLORS.muted; g.font = "11px sans-serif";
+    spots.forEach((q) => { g.beginPath(); g.arc(q.x, q.y, 2.5, 0, 2 * Math.PI); g.fill(); });
+    state.labels.forEach((l) => g.fillText(l.text, l.x, l.y));
     const pts = [[0, 0], s.femur, s.knee, s.foot].map(px);
     g.strokeStyle = COLORS.leg; g.lineWidth = 6; g.lineCap = "round";
     g.beginPath(); pts.forEach(([x, y], k) => (k === 0 ? g.moveTo(x, y) : g.lineTo(x, y))); g.stroke();
@@ -346,6 +424,7 @@
     const leg = f.legs[i];
     g.fillStyle = COLORS.hip; g.font = "12px sans-serif";
     g.fillText(`${leg.name}: ${leg.phase}, via ${leg.via === null ? "-" : leg.via}`, 8, H - 8);
+    g.fillStyle = COLORS.hip;
   }
 
   function drawGait(f) {
@@ -374,13 +453,14 @@
         g.fillRect(tx(a), top + rowH * i + 2, Math.max(1, tx(b) - tx(a)), rowH - 4);
       });
     }
-    // whole seconds
+    // whole seconds of run time
     g.fillStyle = COLORS.hip;
     for (let s = Math.ceil(t0); s <= t1; s++) {
       const x = tx(s);
       g.fillRect(x, H - 16, 1, 4);
       if (s % 2 === 0) g.fillText(`${s}`, x - 4, H - 2);
     }
+    g.fillText("t (s)", 4, H - 2);
   }
 
   // -- controls ---------------------------------------------------------------------------------
