@@ -159,7 +159,8 @@ async def _main(args: argparse.Namespace, desc: RobotDescription) -> int:
     steps = None if args.seconds is not None else (args.steps or DEFAULT_STEPS)
     how_long = f"{args.seconds:g} s" if args.seconds is not None else f"{steps} steps"
     print(f"hexotica master: {args.gait} for {how_long} at {args.speed} mm/s, alpha "
-          f"{math.degrees(args.alpha):+.1f} deg, turn {args.turn:g} rad/s, on {args.port} at {baud} baud",
+          f"{math.degrees(args.alpha):+.1f} deg, turn {args.turn:g} rad/s, on {args.port} "
+          f"at {baud} baud",
           file=sys.stderr, flush=True)
     loop = asyncio.get_running_loop()
     main = asyncio.current_task()

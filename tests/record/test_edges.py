@@ -74,6 +74,18 @@ def test_stamps_are_wall_clock_ns_and_the_run_time_stays_in_the_messages(
     assert back.damage == ""
 
 
+def test_a_recording_stamped_from_zero_as_before_reads_the_same(tmp_path: Path) -> None:
+    new, old = tmp_path / "new.mcap", tmp_path / "old.mcap"
+    _record(new)
+    back = read_recording(new)
+    _copy(new, old, shift=back.run["origin_ns"])  # log times from the run's start, as before
+    with old.open("rb") as f:
+        assert min(m.log_time for _s, _c, m in make_reader(f).iter_messages()) < 10**9
+    again = read_recording(old)
+    assert again.snapshots == back.snapshots
+    assert repr(again.transactions) == repr(back.transactions)  # equal, NaN round trips too
+
+
 # -- item 8: rosbag2's QoS metadata ----------------------------------------------------------
 
 
@@ -122,9 +134,10 @@ def test_rosbags_reads_the_qos_and_every_message(tmp_path: Path) -> None:
 
 
 def _copy(src: Path, dst: Path, *, metadata: Callable[[Metadata], dict[str, str]] | None = None,
-          message: Callable[[Channel, Message, int], bytes] | None = None) -> None:
+          message: Callable[[Channel, Message, int], bytes] | None = None,
+          shift: int = 0) -> None:
     """Copy a recording record by record, through a fresh writer (uncompressed chunks),
-    changing the metadata or messages on the way."""
+    changing the metadata or messages on the way (``shift``: ns taken off every log time)."""
     channels: dict[int, Channel] = {}
     numbers: dict[str, int] = {}
     with src.open("rb") as f, dst.open("wb") as out:
@@ -140,7 +153,8 @@ def _copy(src: Path, dst: Path, *, metadata: Callable[[Metadata], dict[str, str]
                 topic = channels[r.channel_id].topic
                 n = numbers[topic] = numbers.get(topic, 0) + 1
                 data = r.data if message is None else message(channels[r.channel_id], r, n)
-                w.add_message(r.channel_id, r.log_time, data, r.publish_time, r.sequence)
+                w.add_message(r.channel_id, r.log_time - shift, data, r.publish_time - shift,
+                              r.sequence)
             elif isinstance(r, Metadata):
                 w.add_metadata(r.name, r.metadata if metadata is None else metadata(r))
         w.finish()  # type: ignore[no-untyped-call]
