@@ -220,7 +220,10 @@ def read_recording(path: str | Path) -> Recording:
 
 
 def _reason(exc: BaseException) -> str:
+    """What went wrong, in words: ours as they are, another library's with its error's name."""
     text = str(exc)
+    if type(exc) is McapError and text:  # raised here, already in words
+        return text
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
