@@ -158,7 +158,8 @@ async def _main(args: argparse.Namespace, desc: RobotDescription) -> int:
     steps = None if args.seconds is not None else (args.steps or DEFAULT_STEPS)
     how_long = f"{args.seconds:g} s" if args.seconds is not None else f"{steps} steps"
     print(f"hexotica master: {args.gait} for {how_long} at {args.speed} mm/s, alpha "
-          f"{args.alpha:g} rad, turn {args.turn:g} rad/s, on {args.port} at {baud} baud",
+          f"{math.degrees(args.alpha):+.1f} deg, turn {args.turn:g} rad/s, on {args.port} "
+          f"at {baud} baud",
           file=sys.stderr, flush=True)
     loop = asyncio.get_running_loop()
     main = asyncio.current_task()
@@ -252,8 +253,8 @@ def _report(robot: Robot, args: argparse.Namespace, watch: DuplicateWatch | None
 
     track = robot.odometer.track(asyncio.get_running_loop().time())
     pose, distance = track[-1], path_length(track)
-    print(f"walk: {robot.steps} steps, {robot.cycles} cycles, {distance * 100:.1f} cm "
-          f"odometry, displacement ({pose[1] * 100:+.1f}, {pose[2] * 100:+.1f}) cm, heading "
+    print(f"walk: {robot.steps} steps, {robot.cycles} cycles, {distance:.3f} m "
+          f"odometry, displacement ({pose[1]:+.3f}, {pose[2]:+.3f}) m, heading "
           f"{math.degrees(pose[3]):+.1f} deg")
     print(f"transactions: {st.requests} requests, {st.replies} replies, {st.retries} retries, "
           f"{st.timeouts} timeouts, {st.unreachable} unreachable, {st.naks} NAKs, "
