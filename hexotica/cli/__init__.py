@@ -33,6 +33,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "soak": ("hexotica.cli.soak", "fault campaigns: N simulated walks per fault setting"),
     "drive": ("hexotica.cli.drive", "drive the robot from the keyboard, a status panel in place"),
     "urdf": ("hexotica.cli.urdf", "write the URDF of the robot description (for RViz, Foxglove)"),
+    "mjcf": ("hexotica.cli.mjcf", "write the MuJoCo model (MJCF) of the robot description"),
     "replay": ("hexotica.cli.replay", "replay a recording in the live view: play, pause, seek"),
 }
 

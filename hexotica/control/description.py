@@ -27,6 +27,7 @@ on chip select ``i``; joint ``j`` (0 coxa, 1 femur, 2 tibia) is ADC device ``j``
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tomllib
 from collections.abc import Mapping, Sequence
@@ -54,6 +55,7 @@ __all__ = [
     "LegParams",
     "Module",
     "MonitorParams",
+    "PhysicsParams",
     "PlantParams",
     "RobotDescription",
     "RobotDescriptionError",
@@ -147,6 +149,34 @@ class PlantParams:
 
 
 @dataclass(frozen=True, slots=True)
+class PhysicsParams:
+    """The rigid-body model a physics simulator needs (``[physics]``; the URDF's inertials,
+    ``hexotica mjcf``, the MuJoCo joints of :mod:`hexotica.devices.physics`). SI units: kg,
+    kg m^2, N m, m. A file without the table gets :data:`DEFAULT_PHYSICS` (it came later)."""
+
+    #: the body (frame, boards, battery), kg; its centre of mass at the body frame's origin
+    body_mass: float = 0.70
+    #: the body's principal moments about x, y, z of the body frame, kg m^2 (default: a
+    #: uniform 0.30 x 0.12 x 0.03 m box of 0.70 kg)
+    body_inertia: Vec3 = (0.00089, 0.00530, 0.00609)
+    #: per leg: coxa link (hip bracket and the femur motor), femur (and the tibia motor), tibia;
+    #: kg, each a uniform rod along its member (its inertia follows from the geometry)
+    link_mass: Vec3 = (0.040, 0.040, 0.020)
+    #: a joint motor's torque at full duty and zero speed, through the gearing, N m; its
+    #: torque falls linearly to 0 at ``plant.no_load_speed`` (back-EMF) and is clipped here
+    stall_torque: float = 8.0
+    #: the torque a braked joint holds before it slips, N m
+    brake_torque: float = 8.0
+    #: the foot: a sphere of this radius centred on the tibia's end point, m
+    foot_radius: float = 0.008
+    #: Coulomb friction of a foot on the floor (rubber on a hard floor: about 0.8)
+    friction: float = 0.8
+
+
+DEFAULT_PHYSICS = PhysicsParams()
+
+
+@dataclass(frozen=True, slots=True)
 class RobotDescription:
     """Everything the slaves (and later the master) need to know about the robot."""
 
@@ -167,6 +197,8 @@ class RobotDescription:
     #: seconds a slave must have been silent before the master gives it up (``bus.give_up``;
     #: 0: after one request's attempts)
     give_up: float = DEFAULT_GIVE_UP
+    #: masses, inertias, motor torque and contact (``[physics]``)
+    physics: PhysicsParams = DEFAULT_PHYSICS
 
     def slave(self, address: int) -> SlaveSpec | None:
         """The topology entry for ``address``, or None."""
@@ -228,6 +260,15 @@ _MOTORS = {
     "k": array(3, integer(-255, 255, nonzero=True)),
     "offset": array(3, integer(1, 254)),
 }
+_PHYSICS = {
+    "body_mass": _POS,
+    "body_inertia": array(3, _POS),
+    "link_mass": array(3, _POS),
+    "stall_torque": _POS,
+    "brake_torque": number(0.0),
+    "foot_radius": number(0.0, 0.05, open_lo=True),
+    "friction": number(0.0, 5.0, open_lo=True),
+}
 _BUS = {
     "baud": integer(300, 4_000_000),
     "turnaround": number(0.0, 1.0),
@@ -271,7 +312,7 @@ def parse(doc: Mapping[str, Any], source: str = "<memory>") -> RobotDescription:
     """Validate a TOML document (as ``tomllib`` returns it) into a :class:`RobotDescription`."""
     try:
         top = table(
-            dict(doc),
+            {"physics": {}, **doc},
             "",
             {
                 "body": lambda v, p: table(v, p, {"length": _POS, "width": _POS}),
@@ -285,6 +326,9 @@ def parse(doc: Mapping[str, Any], source: str = "<memory>") -> RobotDescription:
                 "bus": lambda v, p: table(
                     {"give_up": DEFAULT_GIVE_UP, **v} if isinstance(v, dict) else v, p, _BUS),
                 "slaves": _slaves,
+                # physics came later: a file without it (or a part of it) gets the defaults
+                "physics": lambda v, p: table(
+                    {**_physics_defaults(), **v} if isinstance(v, dict) else v, p, _PHYSICS),
             },
         )
     except RobotDescriptionError as exc:
@@ -305,6 +349,13 @@ def parse(doc: Mapping[str, Any], source: str = "<memory>") -> RobotDescription:
         )
     if not top["plant"]["dead_band"] < top["plant"]["saturation"]:
         raise RobotDescriptionError(f"{source}: plant.dead_band: must be below plant.saturation")
+    a, b, c = top["physics"]["body_inertia"]
+    if not (a + b >= c and b + c >= a and c + a >= b):
+        # no rigid body has these moments (and MuJoCo refuses them)
+        raise RobotDescriptionError(
+            f"{source}: physics.body_inertia: principal moments must satisfy the triangle "
+            f"inequality (each at most the sum of the other two), got {[a, b, c]}"
+        )
     # The checks above should leave nothing for the geometry and the kinematics to refuse;
     # should one still raise ValueError, it becomes the one-line error naming the keys it came
     # from, never a traceback.
@@ -335,12 +386,19 @@ def parse(doc: Mapping[str, Any], source: str = "<memory>") -> RobotDescription:
             give_up=top["bus"]["give_up"],
             slaves=top["slaves"],
             source=source,
+            physics=PhysicsParams(**top["physics"]),
         )
         _check_reachable(desc)
         _check_spacing(desc)
     except ValueError as exc:
         raise RobotDescriptionError(f"{source}: leg.via_points: {exc}") from None
     return desc
+
+
+def _physics_defaults() -> dict[str, Any]:
+    d = DEFAULT_PHYSICS
+    return {f.name: (list(v) if isinstance(v := getattr(d, f.name), tuple) else v)
+            for f in dataclasses.fields(PhysicsParams)}
 
 
 def _check_reachable(desc: RobotDescription) -> None:

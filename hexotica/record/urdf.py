@@ -26,6 +26,12 @@ up). So each coxa joint sits at its hip with its x axis outward:
 After the coxa the chain lies in the leg's vertical plane, x along the leg and z up on both
 sides; femur and tibia turn about -y (a positive angle lifts, as ``q1`` does). The femur
 joint is ``coxa`` out along x, the tibia ``length_1`` further, the foot ``length_2`` beyond.
+
+Every link has the ``<inertial>`` and ``<collision>`` of the robot's rigid-body model
+(:mod:`hexotica.control.mjcf`, the same numbers as ``hexotica mjcf``: the description's
+``[physics]`` masses, the body box, the members as cylinders, the feet as spheres), and every
+joint's ``<limit>`` the motor's stall torque as its effort, so that pybullet or Gazebo can
+simulate it.
 """
 
 from __future__ import annotations
@@ -37,15 +43,15 @@ from dataclasses import dataclass
 from hexotica.control.body import hip
 from hexotica.control.description import LegId, Module, RobotDescription, Side
 from hexotica.control.kinematics import Vec3
+from hexotica.control.mjcf import (
+    BODY_HEIGHT,
+    MEMBER,
+    Inertial,
+    body_inertial,
+    foot_inertial,
+    link_inertial,
+)
 from hexotica.record.names import BASE_FRAME, JOINTS, joint_name, leg_prefix
-
-#: thickness of the body box and of the leg members in the drawing (m); the URDF's only
-#: numbers that are not the description's
-BODY_HEIGHT = 0.03
-MEMBER = 0.012
-FOOT_RADIUS = 0.008
-#: a URDF <limit> must name an effort; the description has none (N m, nominal)
-EFFORT = 1.0
 
 _LEG_ORDER = tuple(LegId(m, s) for m in Module for s in Side)
 
@@ -64,18 +70,31 @@ def _origin(parent: ET.Element, xyz: tuple[float, float, float],
 
 
 def _link(robot: ET.Element, name: str, geometry: tuple[str, dict[str, str]],
-          at: tuple[float, float, float], material: str) -> None:
+          at: tuple[float, float, float], material: str, inertial: Inertial,
+          collision: tuple[tuple[str, dict[str, str]], tuple[float, float, float],
+                           tuple[float, float, float]] | None) -> None:
     link = ET.SubElement(robot, "link", name=name)
     visual = ET.SubElement(link, "visual")
     _origin(visual, at)
     ET.SubElement(ET.SubElement(visual, "geometry"), geometry[0], geometry[1])
     ET.SubElement(visual, "material", name=material)
+    if collision is not None:
+        (shape, attrs), xyz, rpy = collision
+        element = ET.SubElement(link, "collision")
+        _origin(element, xyz, rpy)
+        ET.SubElement(ET.SubElement(element, "geometry"), shape, attrs)
+    element = ET.SubElement(link, "inertial")
+    _origin(element, inertial.com)
+    ET.SubElement(element, "mass", value=_num(inertial.mass))
+    ixx, iyy, izz = inertial.moments
+    ET.SubElement(element, "inertia", ixx=_num(ixx), ixy="0", ixz="0", iyy=_num(iyy), iyz="0",
+                  izz=_num(izz))
 
 
 def _joint(robot: ET.Element, name: str, kind: str, parent: str, child: str,
            xyz: tuple[float, float, float], rpy: tuple[float, float, float] = (0.0, 0.0, 0.0),
            axis: tuple[float, float, float] | None = None,
-           limit: tuple[float, float, float] | None = None) -> None:
+           limit: tuple[float, float, float] | None = None, effort: float = 0.0) -> None:
     joint = ET.SubElement(robot, "joint", name=name, type=kind)
     ET.SubElement(joint, "parent", link=parent)
     ET.SubElement(joint, "child", link=child)
@@ -84,7 +103,7 @@ def _joint(robot: ET.Element, name: str, kind: str, parent: str, child: str,
         ET.SubElement(joint, "axis", xyz=_vec(*axis))
     if limit is not None:
         lo, hi, velocity = limit
-        ET.SubElement(joint, "limit", lower=_num(lo), upper=_num(hi), effort=_num(EFFORT),
+        ET.SubElement(joint, "limit", lower=_num(lo), upper=_num(hi), effort=_num(effort),
                       velocity=_num(velocity))
 
 
@@ -144,24 +163,29 @@ def urdf(desc: RobotDescription, name: str = "hexotica") -> str:
     for material, rgba in (("body", "0.25 0.3 0.4 1"), ("leg", "0.85 0.55 0.15 1"),
                            ("foot", "0.1 0.1 0.1 1")):
         ET.SubElement(ET.SubElement(robot, "material", name=material), "color", rgba=rgba)
-    _link(robot, BASE_FRAME,
-          ("box", {"size": _vec(desc.body_length, desc.body_width, BODY_HEIGHT)}),
-          (0.0, 0.0, 0.0), "body")
+    box = ("box", {"size": _vec(desc.body_length, desc.body_width, BODY_HEIGHT)})
+    _link(robot, BASE_FRAME, box, (0.0, 0.0, 0.0), "body", body_inertial(desc),
+          (box, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)))
     g = desc.leg.geometry
+    # a member as a cylinder along the link's x axis (a URDF cylinder lies along z)
+    along_x = (0.0, 0.5 * math.pi, 0.0)
     for ident in _LEG_ORDER:
         p = leg_prefix(ident)
         links = [f"{p}_{j}_link" for j in JOINTS]
-        # the coxa link: the horizontal offset to the femur axis (a stub on the hip if none)
-        coxa_len = max(g.coxa, MEMBER)
-        _link(robot, links[0], ("box", {"size": _vec(coxa_len, MEMBER, MEMBER)}),
-              (0.5 * g.coxa, 0.0, 0.0), "leg")
-        for link, length in ((links[1], g.length_1), (links[2], g.length_2)):
-            _link(robot, link, ("box", {"size": _vec(length, MEMBER, MEMBER)}),
-                  (0.5 * length, 0.0, 0.0), "leg")
-        _link(robot, f"{p}_foot", ("sphere", {"radius": _num(FOOT_RADIUS)}),
-              (0.0, 0.0, 0.0), "foot")
+        for k, (link, length) in enumerate(zip(links, (g.coxa, g.length_1, g.length_2),
+                                               strict=True)):
+            # the coxa link: the horizontal offset to the femur axis (a stub on the hip if
+            # none, drawn but not solid)
+            drawn = max(length, MEMBER)
+            rod = ("cylinder", {"radius": _num(0.5 * MEMBER), "length": _num(length)})
+            _link(robot, link, ("box", {"size": _vec(drawn, MEMBER, MEMBER)}),
+                  (0.5 * length, 0.0, 0.0), "leg", link_inertial(desc, k),
+                  (rod, (0.5 * length, 0.0, 0.0), along_x) if length > 0 else None)
+        foot = ("sphere", {"radius": _num(desc.physics.foot_radius)})
+        _link(robot, f"{p}_foot", foot, (0.0, 0.0, 0.0), "foot", foot_inertial(desc),
+              (foot, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)))
     for j in chain(desc):
         _joint(robot, j.name, "fixed" if j.axis is None else "revolute", j.parent, j.child,
-               j.xyz, (0.0, 0.0, j.yaw), j.axis, j.limit)
+               j.xyz, (0.0, 0.0, j.yaw), j.axis, j.limit, desc.physics.stall_torque)
     ET.indent(robot)
     return '<?xml version="1.0"?>\n' + ET.tostring(robot, encoding="unicode") + "\n"

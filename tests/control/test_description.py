@@ -196,8 +196,9 @@ def test_any_non_finite_number_is_a_one_line_error_naming_its_key(
 
 
 def test_every_number_of_the_description_is_covered() -> None:
-    # the property above samples from these: the packaged description holds 68 numbers
-    assert len(NUMERIC) == 68
+    # the property above samples from these: the packaged description holds 79 numbers
+    assert len(NUMERIC) == 79
+    assert ["physics", "body_inertia", 2] in NUMERIC
     assert ["slaves", 0, "address"] in NUMERIC
     assert ["pots", "k", 2] in NUMERIC
 
