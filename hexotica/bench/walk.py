@@ -16,7 +16,10 @@ sees the same machine:
 - ``pure``: and the loop's iteration from its loop core (asyncio's, step for step): everything
   this build does, in pure Python;
 - ``compiled``: ``pure`` with the hot leaf modules compiled by mypyc (setup.py's
-  ``HEXOTICA_MYPYC``), from a build directory (``--compiled DIR``; ``--build`` makes it).
+  ``HEXOTICA_MYPYC``), from a build directory (``--compiled DIR``; ``--build`` makes it);
+- ``physics``: ``pure`` with the joints in a MuJoCo world (``--physics mujoco``: one
+  ``mj_step`` per simulated millisecond, a free body on a floor), when the physics extra is
+  installed; its ratio to ``pure`` in the same round is what the physics costs.
 
 Per variant: x real time (the walk's own ``sim_seconds / wall_seconds``, best and median of the
 rounds), the same on CPU time, microseconds of wall per simulated PD tick (all the robot's work
@@ -41,6 +44,7 @@ import asyncio
 import cProfile
 import dataclasses
 import hashlib
+import importlib.util
 import json
 import os
 import platform
@@ -69,11 +73,13 @@ VARIANTS: list[Variant] = [
     ("+callbacks", "fast", True, True, False),
     ("pure", "fast", True, True, True),
     ("compiled", "fast", True, True, True),
+    ("physics", "mujoco", True, True, True),
 ]
 
 #: module path fragments -> the layer a profile line is counted in (first match wins)
 LAYERS: list[tuple[str, str]] = [
     ("hexotica/devices/sim_joint", "joint plant"),
+    ("hexotica/devices/physics", "joint plant"),
     ("hexotica/devices/adc", "joint plant"),
     ("hexotica/devices/motor", "joint plant"),
     ("hexotica/devices/sim_backend", "joint plant"),
@@ -136,7 +142,9 @@ def run(args: argparse.Namespace) -> int:
     if args.compiled is not None and not have_compiled:
         raise UsageError(f"--compiled {args.compiled}: no compiled hexotica there "
                          "(build it with --build or benchmarks/build_compiled.py)")
-    variants = [v for v in VARIANTS if v[0] != "compiled" or have_compiled]
+    have_physics = importlib.util.find_spec("mujoco") is not None
+    variants = [v for v in VARIANTS if (v[0] != "compiled" or have_compiled)
+                and (v[0] != "physics" or have_physics)]
     rows: dict[str, list[dict[str, Any]]] = {v[0]: [] for v in variants}
     for _ in range(args.runs):
         for name, plant, ticks, callbacks, core in variants:
@@ -247,7 +255,9 @@ def child_main(cfg: dict[str, Any]) -> dict[str, Any]:
     loop = VirtualEventLoop()
     loop.fast_ticks = bool(cfg["ticks"])
     loop.fast_iterations = bool(cfg.get("loop_core", True))
-    sim = RobotSim(desc, WalkConfig(seconds=float(cfg["seconds"]), seed=int(cfg["seed"])))
+    physics = "mujoco" if cfg["plant"] == "mujoco" else None
+    sim = RobotSim(desc, WalkConfig(seconds=float(cfg["seconds"]), seed=int(cfg["seed"]),
+                                    physics=physics))
     prof = cProfile.Profile() if cfg["profile"] else None
     with asyncio.Runner(loop_factory=lambda: loop) as runner:
         cpu0 = time.process_time()
@@ -386,8 +396,15 @@ def _report(args: argparse.Namespace, variants: list[Variant],
         "speedup_over_reference_cpu": {name: ratio(name, "cpu_seconds")
                                        for name, *_ in variants},
         "checks": checks,
-        "targets": {"pure_x_real_time": 16.0, "compiled_x_real_time": 50.0},
+        "targets": {"pure_x_real_time": 16.0, "compiled_x_real_time": 50.0,
+                    "physics_x_real_time": 3.0},
     }
+    if "physics" in by:
+        # per round, the physical walk's wall seconds over the kinematic (pure) walk's
+        doc["physics_cost_over_pure"] = round(statistics.median(
+            float(p["wall_seconds"]) / float(k["wall_seconds"]) * float(k["sim_seconds"])
+            / float(p["sim_seconds"]) for p, k in zip(rows["physics"], rows["pure"],
+                                                      strict=True)), 2)
     if profile is not None:
         pure_best = by["pure"]["x_real_time_best"]
         ms_per_sim_s = 1e3 / pure_best
@@ -420,6 +437,10 @@ def _print(doc: dict[str, Any]) -> None:
               f"{doc['speedup_over_reference'][row['variant']]:>6.2f}x "
               f"{doc['speedup_over_reference_cpu'][row['variant']]:>5.2f}x  "
               f"{','.join(row['digests'])}")
+    if "physics_cost_over_pure" in doc:
+        print(f"physics: a MuJoCo walk costs {doc['physics_cost_over_pure']:.2f}x the kinematic "
+              f"(pure) walk's wall time per simulated second, round by round (target: "
+              f"{doc['targets']['physics_x_real_time']:g}x real time)")
     if "compiled" not in doc["speedup_over_reference"]:
         print("compiled: not available (hexotica bench walk --build, or "
               "python benchmarks/build_compiled.py)")

@@ -42,7 +42,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Protocol
 
 from hexotica.cli import UsageError
-from hexotica.cli.options import integer, real
+from hexotica.cli.options import add_physics_option, check_physics, integer, real
 from hexotica.cli.recording import add_record_option, check_record, recording
 from hexotica.cli.viewing import add_view_option, check_view, viewing
 from hexotica.node.teleop import KEYS, Action, Command, Teleop
@@ -139,6 +139,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         "own lateness in the simulation (default 0.020 either way)")
     add_record_option(parser)
     add_view_option(parser)
+    add_physics_option(parser)
     line = parser.add_argument_group("with --port")
     line.add_argument("--baud", type=integer(1), metavar="B", help="default: the description's")
     line.add_argument("--retries", type=integer(0), metavar="N",
@@ -165,6 +166,9 @@ def _check(args: argparse.Namespace) -> list[Step] | None:
                 raise UsageError(f"--{name} is for the simulation, not with --port")
     check_record(args)
     check_view(args)
+    check_physics(args)
+    if args.port is not None and args.physics is not None:
+        raise UsageError("--physics is for the simulation, not with --port")
     script = None
     if args.script is not None:
         try:
@@ -190,7 +194,7 @@ def open_robot(args: argparse.Namespace) -> AbstractAsyncContextManager[Robot]:
     # margin None: the simulated robot's own for the real clock (20 ms, not the 2 ms of
     # virtual time: the replies are as late as the loop, several ms on a busy machine)
     return simulated_robot(seed=args.seed or 0, robot=desc, faults=_faults(args.faults),
-                           margin=args.margin)
+                           margin=args.margin, physics=args.physics)
 
 
 def _faults(spec: str | None) -> BusFaults:

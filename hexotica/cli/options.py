@@ -151,6 +151,28 @@ def integer(lo: int | None = None, hi: int | None = None) -> Callable[[str], int
     return parse
 
 
+#: ``--physics`` (walk, drive, soak): the engines the simulated joints can be put in
+PHYSICS_ENGINES = ("mujoco",)
+NO_MUJOCO = "--physics mujoco needs the mujoco package: pip install 'hexotica[physics]'"
+
+
+def add_physics_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--physics", choices=PHYSICS_ENGINES, default=None,
+                        help="walk the simulated joints in a physics engine's world (mujoco: "
+                        "a free body, feet on a floor; the physics extra); default: the "
+                        "kinematic joints")
+
+
+def check_physics(args: argparse.Namespace) -> None:
+    """Refuse ``--physics mujoco`` before anything starts when mujoco is not installed."""
+    import importlib.util
+
+    from hexotica.cli import UsageError
+
+    if getattr(args, "physics", None) is not None and importlib.util.find_spec("mujoco") is None:
+        raise UsageError(NO_MUJOCO)
+
+
 def check_output(path: Path | None, option: str) -> None:
     """Exit 2 now (UsageError) if ``path`` cannot be written later; ``None`` is no output."""
     from hexotica.cli import UsageError

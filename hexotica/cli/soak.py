@@ -26,7 +26,14 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from hexotica.cli import UsageError
-from hexotica.cli.options import check_output, integer, real, write_output
+from hexotica.cli.options import (
+    add_physics_option,
+    check_output,
+    check_physics,
+    integer,
+    real,
+    write_output,
+)
 
 if TYPE_CHECKING:
     from hexotica.node.soak import Outcome, SettingReport
@@ -60,11 +67,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", type=Path, metavar="FILE", help="write the results as JSON")
     parser.add_argument("--plot", type=Path, metavar="FILE",
                         help="draw the distance against the fault rate (png, pdf, svg)")
+    add_physics_option(parser)
 
 
 def _check(args: argparse.Namespace) -> list[str]:
     from hexotica.devices import BusFaults
 
+    check_physics(args)
     settings = list(args.faults or DEFAULT_FAULTS)
     for spec in settings:
         try:
@@ -99,7 +108,8 @@ def run(args: argparse.Namespace) -> int:
     from hexotica.node.soak import campaign, run_jobs, summarise
 
     jobs = campaign(settings, range(args.seeds), seconds=args.seconds, gait=args.gait,
-                    give_up=args.give_up, robot=None if args.robot is None else str(args.robot))
+                    give_up=args.give_up, robot=None if args.robot is None else str(args.robot),
+                    physics=args.physics)
     workers = (os.cpu_count() or 1) if args.workers is None else args.workers
     err = Console(stderr=True)
     where = f"Dask at {args.dask}" if args.dask else f"{workers} worker processes"

@@ -26,7 +26,14 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from hexotica.cli import UsageError
-from hexotica.cli.options import check_output, check_plot, real, write_output
+from hexotica.cli.options import (
+    add_physics_option,
+    check_output,
+    check_physics,
+    check_plot,
+    real,
+    write_output,
+)
 from hexotica.cli.recording import add_record_option, check_record, recording
 from hexotica.cli.viewing import add_view_option, check_view, viewing
 from hexotica.proto import ALPHA_MAX
@@ -84,6 +91,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", type=Path, metavar="FILE", help="write the summary as JSON")
     add_record_option(parser)
     add_view_option(parser)
+    add_physics_option(parser)
 
 
 def _config(args: argparse.Namespace) -> WalkConfig:
@@ -125,12 +133,14 @@ def _config(args: argparse.Namespace) -> WalkConfig:
     check_output(args.json, "--json")
     check_record(args)
     check_view(args)
+    check_physics(args)
     if args.view is not None and not args.realtime:
         raise UsageError("--view needs --realtime (on virtual time the walk is over before a "
                          "page has loaded)")
     return WalkConfig(gait=args.gait, seconds=args.seconds, alpha=args.alpha, speed=args.speed,
                       seed=args.seed, faults=faults, turn=args.turn,
-                      joint_faults=tuple(joint_faults), give_up=args.give_up)
+                      joint_faults=tuple(joint_faults), give_up=args.give_up,
+                      physics=args.physics)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -255,6 +265,13 @@ def print_summary(result: WalkResult, console: object, *, realtime: bool = False
                           f"{math.degrees(odo.heading):+.1f} deg; simulated feet x "
                           f"{feet.x * 100:+.1f} cm, y {feet.y * 100:+.1f} cm, heading "
                           f"{math.degrees(feet.heading):+.1f} deg (REP 103: x forward, y left)")
+    body = s.get("physics")
+    if isinstance(body, dict):  # the physical body (--physics): what the "feet" above are
+        table.add_row("physics", f"{body['engine']}: body height {body['height_min_m'] * 100:.1f}"
+                      f"..{body['height_max_m'] * 100:.1f} cm, roll <= {body['roll_max_deg']:.1f}"
+                      f" deg, pitch <= {body['pitch_max_deg']:.1f} deg, stance slip mean "
+                      f"{(body['slip_mean_m_s'] or 0) * 1000:.1f} mm/s, at least "
+                      f"{body['feet_down_min']} feet down")
     margin = result.min_stability_margin
     table.add_row("stability", "never stood up" if math.isnan(margin) else
                   f"min static margin {margin * 100:.1f} cm"

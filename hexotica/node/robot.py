@@ -42,7 +42,7 @@ import contextlib
 import enum
 import math
 import random
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Sequence
 from contextlib import asynccontextmanager
 from pathlib import Path
 from types import TracebackType
@@ -63,6 +63,7 @@ from hexotica.control.odometry import Odometer
 from hexotica.control.stability import wave_order
 from hexotica.control.wave import Wave
 from hexotica.devices import BusFaults, SimBus
+from hexotica.devices.plant import JointPlant
 from hexotica.errors import HexoticaError
 from hexotica.node.bus_master import BusMaster, MasterStats
 from hexotica.node.telemetry import (
@@ -748,6 +749,7 @@ async def simulated_robot(
     observe_hz: float = 50.0,
     margin: float | None = None,
     give_up: float | None = None,
+    physics: str | None = None,
 ) -> AsyncIterator[Robot]:
     """A :class:`Robot` whose slaves are simulated on the running loop: a
     :class:`~hexotica.devices.SimBus` at the description's baud (with ``faults``, a
@@ -755,9 +757,11 @@ async def simulated_robot(
     ``[[slaves]]`` entry, the master. Virtual time under :func:`hexotica.runtime.run_virtual`
     (as fast as the CPU allows; the same seed replays exactly), real time under
     :func:`hexotica.runtime.run_precise`. ``robot.sim`` is the simulation (ground truth).
-    On exit the robot brakes, QUITs the slaves and the bus closes."""
+    On exit the robot brakes, QUITs the slaves and the bus closes. ``physics="mujoco"`` puts
+    the joints in a MuJoCo world (:mod:`hexotica.node.physics`; the ``physics`` extra)."""
     bot = build_simulated_robot(seed=seed, robot=robot, faults=faults, rate=rate,
-                                observe_hz=observe_hz, margin=margin, give_up=give_up)
+                                observe_hz=observe_hz, margin=margin, give_up=give_up,
+                                physics=physics)
     async with run_simulated(bot):
         yield bot
 
@@ -772,19 +776,24 @@ def build_simulated_robot(
     margin: float | None = None,
     gait: str = "tripod",
     give_up: float | None = None,
+    physics: str | None = None,
 ) -> Robot:
     """The parts of :func:`simulated_robot`, not yet running (call in the running loop; then
     ``async with run_simulated(robot)``)."""
+    from hexotica.node.physics import plant_for
     from hexotica.node.simulation import Simulation, sim_margin
     from hexotica.node.slave import simulated_slave
 
     desc = _description(robot)
     line_faults = BusFaults.parse(faults) if isinstance(faults, str) else faults
     bus = SimBus(desc.baud, faults=line_faults or BusFaults(), rng=random.Random(seed))
-    sim = Simulation(desc, bus, observe_hz=observe_hz)
+    plant = plant_for(physics, desc, asyncio.get_running_loop().time)
+    sim = Simulation(desc, bus, observe_hz=observe_hz, physics=plant)
     for spec in desc.slaves:
-        node, joints = simulated_slave(bus.attach(f"slave{spec.address}"), desc, spec.address,
-                                       seed=seed)
+        stream = bus.attach(f"slave{spec.address}")
+        joints: Sequence[Sequence[JointPlant]]
+        node, joints = (simulated_slave(stream, desc, spec.address, seed=seed) if plant is None
+                        else plant.slave(stream, spec.address, seed))
         sim.add(node, joints)
     master = BusMaster(bus.attach("master"), baud=desc.baud, seq_start=seed % 256,
                        turnaround=desc.turnaround_s(desc.baud),

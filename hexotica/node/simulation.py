@@ -32,7 +32,7 @@ import contextlib
 import math
 import time
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -46,7 +46,8 @@ from hexotica.control.leg import Leg
 from hexotica.control.leg_info import LegFault
 from hexotica.control.odometry import feet_step, path_length
 from hexotica.control.stability import stability_margin
-from hexotica.devices import BusFaults, BusStats, JointFault, SimBus, SimJoint
+from hexotica.devices import BusFaults, BusStats, JointFault, SimBus
+from hexotica.devices.plant import JointPlant
 from hexotica.node.bus_master import MasterStats
 from hexotica.node.slave import SlaveNode
 from hexotica.node.telemetry import JointSample, Pose, SimTruth
@@ -55,6 +56,7 @@ from hexotica.proto.wire import DEFAULT_GIVE_UP
 from hexotica.runtime import FixedRateTask
 
 if TYPE_CHECKING:
+    from hexotica.node.physics import MujocoPlant
     from hexotica.node.robot import Robot
 
 #: the stance (body) speed each gait walks at unless told otherwise, mm/s
@@ -140,6 +142,8 @@ class WalkConfig:
     #: description's ``bus.give_up``; 0: give up after one request's attempts)
     margin: float | None = None
     give_up: float | None = None
+    #: the joints' plant: None kinematic, "mujoco" a MuJoCo world (hexotica.node.physics)
+    physics: str | None = None
 
     @property
     def stance_speed(self) -> float:
@@ -159,6 +163,10 @@ class Observation:
     #: the static stability margin at each sample (m; NaN until the feet first hold the body
     #: up: before that it rests on its belly)
     margins: list[float] = field(default_factory=list)
+    #: with physics, the body at each sample: (t, height, roll, pitch, fastest stance foot's
+    #: slip (m/s; NaN: no foot down), feet on the floor, the body on the floor)
+    bodies: list[tuple[float, float, float, float, float, int, bool]] = field(
+        default_factory=list)
 
     def __repr__(self) -> str:
         return f"Observation({len(self.t)} samples, {len(self.errors)} errors)"
@@ -168,12 +176,15 @@ class Simulation:
     """The simulated side of a :func:`~hexotica.node.robot.simulated_robot`: the bus, the
     slave nodes and their joints, and the observer (see the module docstring)."""
 
-    def __init__(self, desc: RobotDescription, bus: SimBus, *, observe_hz: float = 50.0) -> None:
+    def __init__(self, desc: RobotDescription, bus: SimBus, *, observe_hz: float = 50.0,
+                 physics: MujocoPlant | None = None) -> None:
         self.desc = desc
         self.bus = bus
         self.nodes: list[SlaveNode] = []
         #: the simulated joints by leg, in the master's leg order (for fault injection)
-        self.joints: list[list[SimJoint]] = []
+        self.joints: list[list[JointPlant]] = []
+        #: the MuJoCo world the joints are in, or None (the kinematic plant)
+        self.physics = physics
         self.ids: list[LegId] = []
         self.names: list[str] = []
         self.observation = Observation()
@@ -193,10 +204,10 @@ class Simulation:
         self._stood = False
         self.t0 = 0.0
 
-    def add(self, node: SlaveNode, joints: list[list[SimJoint]]) -> None:
+    def add(self, node: SlaveNode, joints: Sequence[Sequence[JointPlant]]) -> None:
         """Add a slave node and its legs' joints (in the node's leg order)."""
         self.nodes.append(node)
-        self.joints += joints
+        self.joints += [list(leg) for leg in joints]
         for leg in node.legs:
             self.ids.append(LegId(leg.module, leg.side))
             self.names.append(f"{leg.module.value} {leg.side.value}")
@@ -208,6 +219,8 @@ class Simulation:
         loop = asyncio.get_running_loop()
         self.t0 = loop.time()
         self._pose = (self.t0, 0.0, 0.0, 0.0)
+        if self.physics is not None:
+            self.physics.start(self.ids)
         for node in self.nodes:
             task = loop.create_task(node.serve(), name=f"slave {node.address}")
             task.add_done_callback(self._slave_done)
@@ -255,7 +268,32 @@ class Simulation:
                     f"{name} {JOINTS[j]}", float(node_leg.jt_angle[j]), joint.angle,
                     joint.velocity, joint.word))
         margin = stability_margin([p[:2] for p, g in zip(feet, ground, strict=True) if g])
-        return SimTruth(self.pose, tuple(feet), tuple(ground), tuple(joints), margin)
+        body_truth = self.physics.body() if self.physics is not None else None
+        pose = self.pose if body_truth is None else body_truth.pose
+        return SimTruth(pose, tuple(feet), tuple(ground), tuple(joints), margin, body_truth)
+
+    def tipped(self) -> str | None:
+        """With physics: why the body tipped over during the walk (the first sample that did),
+        or None."""
+        from hexotica.node.physics import TIP_LIMIT
+
+        for t, z, roll, pitch, _, _, touching in self.observation.bodies:
+            if touching:
+                return f"the body touched the floor at {t:.2f} s (height {z * 100:.1f} cm)"
+            if abs(roll) > TIP_LIMIT or abs(pitch) > TIP_LIMIT:
+                return (f"the body tipped over at {t:.2f} s: roll {math.degrees(roll):+.1f} "
+                        f"deg, pitch {math.degrees(pitch):+.1f} deg (limit "
+                        f"{math.degrees(TIP_LIMIT):.0f})")
+        return None
+
+    def _observe_body(self, t: float, now: float) -> None:
+        assert self.physics is not None
+        b = self.physics.body()
+        self._pose = (now, b.pose.x, b.pose.y, b.pose.heading)
+        slips = [v for v in b.slip if not math.isnan(v)]
+        self.observation.bodies.append((t, b.height, b.roll, b.pitch,
+                                        max(slips) if slips else math.nan, sum(b.contacts),
+                                        b.body_on_floor))
 
     def _legs(self) -> list[Leg]:
         return [leg for node in self.nodes for leg in node.legs]
@@ -271,7 +309,9 @@ class Simulation:
         obs.feet.append(leg_feet)
         feet = [body.to_body(self.desc, ident, p)
                 for ident, p in zip(self.ids, leg_feet, strict=True)]
-        if self._prev is not None:
+        if self.physics is not None:
+            self._observe_body(t, now)
+        elif self._prev is not None:
             self._pose = feet_step(self._pose, self._prev, feet, now, self.ground_z)
         self._prev = feet
         obs.poses.append((t, self._pose[1], self._pose[2], self._pose[3]))
@@ -369,9 +409,34 @@ class WalkResult:
         (m); negative: it would have fallen. NaN if it never stood."""
         return min((m for m in self.observation.margins if not math.isnan(m)), default=math.nan)
 
+    def body_figures(self) -> dict[str, object] | None:
+        """With physics: the body's height (m) and tilt (deg) over the walk once its feet
+        first held it up, and the stance feet's slip (m/s); None without physics."""
+        bodies = self.observation.bodies
+        if not bodies:
+            return None
+        stood = next((k for k, m in enumerate(self.observation.margins) if not math.isnan(m)),
+                     len(bodies))
+        up = bodies[stood:] or bodies
+        heights = [b[1] for b in up]
+        slips = [b[4] for b in up if not math.isnan(b[4])]
+        return {
+            "engine": self.config.physics,
+            "height_min_m": round(min(heights), 6),
+            "height_max_m": round(max(heights), 6),
+            "height_mean_m": round(sum(heights) / len(heights), 6),
+            "roll_max_deg": round(max(abs(math.degrees(b[2])) for b in up), 4),
+            "pitch_max_deg": round(max(abs(math.degrees(b[3])) for b in up), 4),
+            "slip_max_m_s": round(max(slips), 6) if slips else None,
+            "slip_mean_m_s": round(sum(slips) / len(slips), 6) if slips else None,
+            "feet_down_min": min(b[5] for b in up),
+            "body_touched_floor": any(b[6] for b in bodies),
+        }
+
     def summary(self) -> dict[str, object]:
         """The walk's figures, JSON-ready; same seed, same summary (wall time apart)."""
         bus, ms, g = self.bus, self.master, self.gait
+        physics = self.body_figures()
         return {
             "gait": g.name,
             "seed": self.config.seed,
@@ -419,6 +484,7 @@ class WalkResult:
                 {"leg": name, "error": display(rec)} for name, rec in self.latched_at_end
             ],
             "failure": self.failure,
+            **({} if physics is None else {"physics": physics}),
         }
 
 
@@ -456,7 +522,7 @@ class RobotSim:
         return None if self.robot is None else self.robot.gait_object
 
     @property
-    def joints(self) -> list[list[SimJoint]]:
+    def joints(self) -> list[list[JointPlant]]:
         """The simulated joints by leg, in the master's leg order (for fault injection)."""
         return [] if self.robot is None or self.robot.sim is None else self.robot.sim.joints
 
@@ -494,7 +560,8 @@ class RobotSim:
         latched: list[tuple[str, ErrorRecord]] = []
         robot = self.robot = build_simulated_robot(
             seed=cfg.seed, robot=desc, faults=cfg.faults, rate=cfg.handler_hz,
-            observe_hz=cfg.observe_hz, gait=cfg.gait, margin=cfg.margin, give_up=cfg.give_up)
+            observe_hz=cfg.observe_hz, gait=cfg.gait, margin=cfg.margin, give_up=cfg.give_up,
+            physics=cfg.physics)
         sim = robot.sim
         assert sim is not None
         sim_end = t0
@@ -551,6 +618,7 @@ class RobotSim:
         obs = sim.observation
         keep = sum(1 for t in obs.t if t <= sim_end - t0 + 1e-9)
         del obs.t[keep:], obs.feet[keep:], obs.poses[keep:], obs.margins[keep:]
+        del obs.bodies[keep:]
         obs.errors = [e for e in obs.errors if e[0] <= sim_end - t0 + 1e-9]
         odo_end = poses[-1] if poses else (0.0, 0.0, 0.0, 0.0)
         feet_end = obs.poses[-1] if obs.poses else (0.0, 0.0, 0.0, 0.0)
@@ -562,8 +630,11 @@ class RobotSim:
             failure = (f"odometry and the simulated feet disagree: the master counted "
                        f"({odo_end[1] * 100:+.1f}, {odo_end[2] * 100:+.1f}) cm, the feet "
                        f"carried the body ({feet_end[1] * 100:+.1f}, {feet_end[2] * 100:+.1f}) cm")
+        if failure is None and sim.physics is not None:
+            # the physics says whether it fell; the kinematic margin is only a prediction
+            failure = sim.tipped()
         tipped = [(t, m) for t, m in zip(obs.t, obs.margins, strict=True) if m < 0]
-        if failure is None and tipped:
+        if failure is None and tipped and sim.physics is None:
             t, m = min(tipped, key=lambda x: x[1])
             failure = (f"the body would have tipped over: static stability margin "
                        f"{m * 100:.1f} cm at {t:.2f} s ({len(tipped)} samples below 0)")

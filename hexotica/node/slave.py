@@ -63,12 +63,12 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 from hexotica.control import description
-from hexotica.control.description import RobotDescription
+from hexotica.control.description import LegId, RobotDescription
 from hexotica.control.handlers import LegHandlers
 from hexotica.control.latch import NO_JOINT
 from hexotica.control.leg import Leg
 from hexotica.control.simulated import simulated_backend
-from hexotica.devices import ByteStream, LinkClosed, SimJoint
+from hexotica.devices import Backend, ByteStream, LinkClosed, SimJoint
 from hexotica.errors import HexoticaError
 from hexotica.proto import (
     ALL_LEGS,
@@ -439,8 +439,16 @@ def simulated_slave(
     loop = asyncio.get_running_loop()
     ids = description.leg_ids_for(desc, address, legs)
     backend, joints = simulated_backend(desc, len(ids), loop.time, seed)
-    leg_objs = [Leg(i, ident, desc, backend, loop.time) for i, ident in enumerate(ids)]
+    return slave_on(stream, desc, address, ids, backend, baud=baud), joints
+
+
+def slave_on(stream: ByteStream, desc: RobotDescription, address: int, ids: Sequence[LegId],
+             backend: Backend, *, baud: int | None = None) -> SlaveNode:
+    """A slave at ``address`` driving legs ``ids`` (local leg ``i`` on chip select ``i``) over
+    ``backend``'s cards: the kinematic joints of :func:`simulated_slave`, or any other plant
+    (the MuJoCo joints of :mod:`hexotica.node.physics`); call inside the running loop."""
+    clock = asyncio.get_running_loop().time
+    leg_objs = [Leg(i, ident, desc, backend, clock) for i, ident in enumerate(ids)]
     handlers = LegHandlers(leg_objs, desc.control.trajectory_hz, desc.control.pd_hz)
     turnaround = desc.turnaround_s(baud or desc.baud)
-    node = SlaveNode(stream, address, leg_objs, handlers, turnaround=turnaround)
-    return node, joints
+    return SlaveNode(stream, address, leg_objs, handlers, turnaround=turnaround)

@@ -132,6 +132,7 @@ class Job:
     give_up: float | None = None
     margin: float | None = None  # None: the simulation's default (SIM_MARGIN)
     robot: str | None = None
+    physics: str | None = None  # None: the kinematic joints; "mujoco"
 
     @property
     def policy(self) -> Job:
@@ -173,7 +174,8 @@ def run_job(job: Job) -> Outcome:
     desc = description.load(job.robot)
     margin = SIM_MARGIN if job.margin is None else job.margin
     cfg = WalkConfig(gait=job.gait, seconds=job.seconds, seed=job.seed,
-                     faults=BusFaults.parse(job.faults), give_up=job.give_up, margin=margin)
+                     faults=BusFaults.parse(job.faults), give_up=job.give_up, margin=margin,
+                     physics=job.physics)
     wall0 = time.perf_counter()
     result = run_virtual(RobotSim(desc, cfg).run())
     s, ms = result.summary(), result.master

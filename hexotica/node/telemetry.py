@@ -89,14 +89,32 @@ class JointSample:
 
 
 @dataclass(frozen=True, slots=True)
+class BodyTruth:
+    """What a physics simulation knows of the body (``--physics mujoco``): its pose in the
+    frame it started in (x forward, y left, m; z its origin's height above the floor), roll and
+    pitch (rad), and per foot in leg order whether it touches the floor and how fast it slides
+    on it (m/s, horizontal; NaN for a foot in the air)."""
+
+    pose: Pose
+    height: float
+    roll: float
+    pitch: float
+    contacts: tuple[bool, ...]
+    slip: tuple[float, ...]
+    #: the body itself (not a foot or a leg) touches the floor
+    body_on_floor: bool = False
+
+
+@dataclass(frozen=True, slots=True)
 class SimTruth:
     """What only a simulation knows: where the feet and the body really are."""
 
-    pose: Pose  # the body, from the simulated feet
+    pose: Pose  # the body, from the simulated feet (with physics: the physical body's)
     feet: tuple[Vec3, ...]  # true foot positions, body frame, in leg order
     on_ground: tuple[bool, ...]
     joints: tuple[JointSample, ...]  # 3 per leg, in leg order: coxa, femur, tibia
     stability_margin: float  # m; negative: the body would have tipped over
+    body: BodyTruth | None = None  # physics only
 
 
 @dataclass(frozen=True, slots=True)
