@@ -84,7 +84,11 @@ class PhysicsWorld:
         self.next_due = self._due_at(1)
         self._floor = self._id("geom", floor)
         self._body = self._id("geom", body)
-        self._vel = [0.0] * 6
+        self._unstable = [self.data.warning[w] for w in (
+            mj.mjtWarning.mjWARN_BADQPOS, mj.mjtWarning.mjWARN_BADQVEL,
+            mj.mjtWarning.mjWARN_BADQACC)]
+        #: why the world stopped stepping (it diverged), or None
+        self.diverged: str | None = None
 
     def _id(self, kind: str, name: str) -> int:
         mj = self._mj
@@ -107,14 +111,24 @@ class PhysicsWorld:
     def sync(self) -> None:
         """Step until the world's time is the clock's (to the step below it)."""
         now = self.now()
-        if now < self.next_due:
+        if now < self.next_due or self.diverged is not None:
             return
         due = int((now - self.t0) / self.dt + 1e-6)
         steps = self.steps
         if due > steps:
             step, model, data = self._step, self.model, self.data
-            for _ in range(due - steps):
+            qpos, qvel, qacc = self._unstable
+            for k in range(steps + 1, due + 1):
                 step(model, data)
+                if qpos.number or qvel.number or qacc.number:
+                    # MuJoCo has reset the state to the model's: what follows would be a lie,
+                    # so the world stops here (every read sees this instant) and says so
+                    self.steps = k
+                    self.diverged = (f"the MuJoCo simulation diverged at {k * self.dt:.3f} s "
+                                     "(NaN or huge positions, velocities or accelerations); "
+                                     "the world stopped there")
+                    self.next_due = math.inf
+                    return
             self.steps = due
             self.next_due = self._due_at(due + 1)
 

@@ -277,17 +277,25 @@ class Simulation:
         or None."""
         from hexotica.node.physics import TIP_LIMIT
 
+        why = []
         for t, z, roll, pitch, _, _, touching in self.observation.bodies:
             if touching:
-                return f"the body touched the floor at {t:.2f} s (height {z * 100:.1f} cm)"
+                why.append(f"the body touched the floor at {t:.2f} s (height {z * 100:.1f} cm)")
+                break
             if abs(roll) > TIP_LIMIT or abs(pitch) > TIP_LIMIT:
-                return (f"the body tipped over at {t:.2f} s: roll {math.degrees(roll):+.1f} "
-                        f"deg, pitch {math.degrees(pitch):+.1f} deg (limit "
-                        f"{math.degrees(TIP_LIMIT):.0f})")
-        return None
+                why.append(f"the body tipped over at {t:.2f} s: roll {math.degrees(roll):+.1f} "
+                           f"deg, pitch {math.degrees(pitch):+.1f} deg (limit "
+                           f"{math.degrees(TIP_LIMIT):.0f})")
+                break
+        if self.physics is not None and self.physics.world.diverged is not None:
+            why.append(self.physics.world.diverged)
+        return "; ".join(why) or None
 
     def _observe_body(self, t: float, now: float) -> None:
         assert self.physics is not None
+        diverged = self.physics.world.diverged
+        if diverged is not None and self._robot is not None and self._robot.failure is None:
+            self._robot.fail(diverged)  # nothing after this instant is physics
         b = self.physics.body()
         self._pose = (now, b.pose.x, b.pose.y, b.pose.heading)
         slips = [v for v in b.slip if not math.isnan(v)]
@@ -620,6 +628,11 @@ class RobotSim:
         del obs.t[keep:], obs.feet[keep:], obs.poses[keep:], obs.margins[keep:]
         del obs.bodies[keep:]
         obs.errors = [e for e in obs.errors if e[0] <= sim_end - t0 + 1e-9]
+        # with physics, whether it fell is the physics' to say (the kinematic margin is only a
+        # prediction), and a fall is the first thing to say about a walk
+        fell = sim.tipped() if sim.physics is not None else None
+        if fell is not None:
+            failure = fell if failure is None or failure in fell else f"{fell}; {failure}"
         odo_end = poses[-1] if poses else (0.0, 0.0, 0.0, 0.0)
         feet_end = obs.poses[-1] if obs.poses else (0.0, 0.0, 0.0, 0.0)
         gap = math.dist(odo_end[1:3], feet_end[1:3])
@@ -630,9 +643,6 @@ class RobotSim:
             failure = (f"odometry and the simulated feet disagree: the master counted "
                        f"({odo_end[1] * 100:+.1f}, {odo_end[2] * 100:+.1f}) cm, the feet "
                        f"carried the body ({feet_end[1] * 100:+.1f}, {feet_end[2] * 100:+.1f}) cm")
-        if failure is None and sim.physics is not None:
-            # the physics says whether it fell; the kinematic margin is only a prediction
-            failure = sim.tipped()
         tipped = [(t, m) for t, m in zip(obs.t, obs.margins, strict=True) if m < 0]
         if failure is None and tipped and sim.physics is None:
             t, m = min(tipped, key=lambda x: x[1])

@@ -133,3 +133,20 @@ def test_the_backend_routes_addresses_and_refuses_unwired_ones() -> None:
     with pytest.raises(DeviceError, match="no joint 'nope'"):
         world.joint("nope", "j", PARAMS, random.Random(0), 0.0)
     assert math.isfinite(joint.angle)
+
+
+def test_a_world_that_diverges_stops_there_and_says_so() -> None:
+    clock, world, joint = _joint(_model(gravity=False))
+    clock.t = 0.005
+    joint.pot_count()
+    before = world.diverged
+    assert before is None
+    world.data.qvel[0] = math.nan  # what a blown-up simulation looks like to MuJoCo
+    clock.t = 0.010
+    joint.pot_count()
+    assert world.diverged is not None
+    assert "diverged at 0.006 s" in world.diverged
+    steps = world.steps
+    clock.t = 0.5
+    joint.command(255)
+    assert world.steps == steps  # no step after the divergence: MuJoCo reset the state

@@ -118,6 +118,39 @@ def test_five_legs_stay_up_after_a_leg_is_lost() -> None:
     assert result.plant_pose.x > 0.10
 
 
+def test_a_walk_that_tips_over_fails() -> None:
+    import asyncio
+    import contextlib
+    from collections.abc import AsyncIterator
+
+    from hexotica.node.robot import Robot
+
+    @contextlib.asynccontextmanager
+    async def kick(robot: Robot) -> AsyncIterator[None]:
+        """A 5 N m roll torque on the body for 0.3 s, 2 s into the walk (no master can know)."""
+        assert robot.sim is not None
+        assert robot.sim.physics is not None
+        world = robot.sim.physics.world
+        base = world.model.body("base_link").id
+
+        def push(torque: float) -> None:
+            world.sync()
+            world.data.xfrc_applied[base, 3] = torque
+
+        loop = asyncio.get_running_loop()
+        loop.call_later(2.0, push, 5.0)
+        loop.call_later(2.3, push, 0.0)
+        yield
+
+    cfg = WalkConfig(seconds=3.0, physics="mujoco")
+    result = run_virtual(RobotSim(DESC, cfg).run(around=kick))
+    assert result.failure is not None
+    assert result.failure.startswith("the body tipped over at 2.1")
+    figures = result.body_figures()
+    assert figures is not None
+    assert float(figures["roll_max_deg"]) > 90  # type: ignore[arg-type]
+
+
 def _stand_blocked(raised: set[LegId]) -> tuple[float, str | None]:
     """The robot at its stand keyframe with every joint jammed, the ``raised`` legs folded up
     off the floor: the kinematic margin of the feet left down, and what the physics says
