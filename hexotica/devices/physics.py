@@ -48,6 +48,16 @@ from hexotica.runtime import virtual_clock_of
 JAM_TORQUE = 1000.0
 
 
+#: MuJoCo's last warnings (its default handler prints them and appends them to a
+#: MUJOCO_LOG.TXT in the working directory; ours keeps them for the world's own message)
+_WARNINGS: list[str] = []
+
+
+def _warned(text: str) -> None:
+    del _WARNINGS[:-9]
+    _WARNINGS.append(text)
+
+
 def _mujoco() -> Any:
     try:
         import mujoco
@@ -55,6 +65,8 @@ def _mujoco() -> Any:
         raise DeviceError(
             f"the MuJoCo physics needs the 'mujoco' package (pip install "
             f"'hexotica[physics]'): {exc}") from None
+    if mujoco.get_mju_user_warning() is None:  # an application's own handler stays
+        mujoco.set_mju_user_warning(_warned)
     return mujoco
 
 
@@ -124,9 +136,10 @@ class PhysicsWorld:
                     # MuJoCo has reset the state to the model's: what follows would be a lie,
                     # so the world stops here (every read sees this instant) and says so
                     self.steps = k
+                    said = f": {_WARNINGS[-1]}" if _WARNINGS else ""
                     self.diverged = (f"the MuJoCo simulation diverged at {k * self.dt:.3f} s "
-                                     "(NaN or huge positions, velocities or accelerations); "
-                                     "the world stopped there")
+                                     f"(NaN or huge positions, velocities or accelerations"
+                                     f"{said}); the world stopped there")
                     self.next_due = math.inf
                     return
             self.steps = due
