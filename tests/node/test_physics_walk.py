@@ -49,10 +49,11 @@ def test_the_same_seed_walks_the_same_physical_walk_bit_for_bit() -> None:
     cfg = WalkConfig(seconds=2.0, physics="mujoco", seed=3)
     one, two = (run_virtual(RobotSim(DESC, cfg).run()) for _ in range(2))
     assert walk_digest(one) == walk_digest(two)
-    assert one.observation.bodies == two.observation.bodies
+    # repr: exact for floats, and NaN (no foot down yet) equal to NaN
+    assert repr(one.observation.bodies) == repr(two.observation.bodies)
     assert one.summary()["physics"] == two.summary()["physics"]
     other = run_virtual(RobotSim(DESC, WalkConfig(seconds=2.0, physics="mujoco", seed=4)).run())
-    assert other.observation.bodies != one.observation.bodies  # the seed does reach the pots
+    assert repr(other.observation.bodies) != repr(one.observation.bodies)  # the seed counts
 
 
 @pytest.mark.parametrize("gait", ["tripod", "ripple", "wave"])
