@@ -125,7 +125,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     check_output(args.json, "--json")
     source = source_root()
-    compiled_dir: Path | None = args.compiled
+    # absolute: the children run with it as their working directory and their PYTHONPATH (a
+    # relative one named a directory inside itself, and the "compiled" child imported whatever
+    # hexotica the interpreter had installed)
+    compiled_dir: Path | None = None if args.compiled is None else args.compiled.resolve()
     if compiled_dir is None and source is not None:
         compiled_dir = source / "build" / "compiled"
     if args.build:

@@ -1,3 +1,4 @@
+import importlib.util
 import json
 from pathlib import Path
 
@@ -33,6 +34,31 @@ def test_bench_walk_prints_every_variant_and_the_checks_and_writes_json(
     assert not rows["+callbacks"]["loop_core"]
     assert sum(doc["profile"]["share"].values()) == pytest.approx(1.0, abs=1e-3)
     assert doc["repr"]["short_chars"] < 200 < doc["repr"]["generated_chars"]
+    if importlib.util.find_spec("mujoco") is not None:  # the physics row, beside pure
+        assert "\nphysics " in printed
+        assert rows["physics"]["plant"] == "mujoco"
+        assert not rows["physics"]["failures"]
+        assert rows["physics"]["digests"] != rows["pure"]["digests"]
+        assert doc["physics_cost_over_pure"] > 0
+        assert "physics: a MuJoCo walk costs" in printed
+
+
+def test_bench_walk_runs_a_relative_compiled_dir_compiled(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    root = package_parent()
+    if is_compiled(root) or not is_compiled(root / "build" / "compiled"):
+        pytest.skip("needs a pure install beside its compiled build (python "
+                    "benchmarks/build_compiled.py build/compiled)")
+    monkeypatch.chdir(root)
+    out = tmp_path / "walk.json"
+    argv = ["bench", "walk", "--compiled", "build/compiled", "--seconds", "1", "--runs", "1",
+            "--profile-seconds", "0", "--json", str(out)]
+    cli.main(argv)
+    capsys.readouterr()
+    rows = {row["variant"]: row for row in json.loads(out.read_text())["variants"]}
+    assert rows["compiled"]["compiled"] is True
+    assert rows["compiled"]["digests"] == rows["pure"]["digests"]
 
 
 def test_bench_walk_refuses_a_compiled_dir_without_a_build(
