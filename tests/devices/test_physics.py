@@ -150,3 +150,24 @@ def test_a_world_that_diverges_stops_there_and_says_so() -> None:
     clock.t = 0.5
     joint.command(255)
     assert world.steps == steps  # no step after the divergence: MuJoCo reset the state
+
+
+def test_on_the_real_clock_the_world_keeps_up_with_the_loops_time() -> None:
+    import asyncio
+
+    async def main() -> None:
+        loop = asyncio.get_running_loop()
+        world = PhysicsWorld(_model(gravity=False), loop.time)
+        joint = world.joint("j", "j", PARAMS, random.Random(1), STALL)
+        await asyncio.sleep(0.03)
+        before = loop.time()
+        joint.pot_count()
+        after = loop.time()
+
+        def due(t: float) -> int:
+            return int((t - world.t0) / world.dt + 1e-6)
+
+        assert due(before) <= world.steps <= due(after)
+        assert world.steps >= 30
+
+    asyncio.run(main())
