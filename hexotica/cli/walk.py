@@ -270,8 +270,9 @@ def print_summary(result: WalkResult, console: object, *, realtime: bool = False
         table.add_row("physics", f"{body['engine']}: body height {body['height_min_m'] * 100:.1f}"
                       f"..{body['height_max_m'] * 100:.1f} cm, roll <= {body['roll_max_deg']:.1f}"
                       f" deg, pitch <= {body['pitch_max_deg']:.1f} deg, stance slip mean "
-                      f"{(body['slip_mean_m_s'] or 0) * 1000:.1f} mm/s, at least "
-                      f"{body['feet_down_min']} feet down")
+                      + ("-" if body["slip_mean_m_s"] is None
+                         else f"{body['slip_mean_m_s'] * 1000:.1f} mm/s")
+                      + f", at least {body['feet_down_min']} feet down")
     margin = result.min_stability_margin
     table.add_row("stability", "never stood up" if math.isnan(margin) else
                   f"min static margin {margin * 100:.1f} cm"
