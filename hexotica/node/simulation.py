@@ -260,7 +260,11 @@ class Simulation:
     def truth(self) -> SimTruth:
         """The ground truth now (see :class:`~hexotica.node.telemetry.SimTruth`)."""
         feet = self.feet()
-        ground = [p[2] < self.ground_z for p in feet]
+        body_truth = self.physics.body() if self.physics is not None else None
+        # with physics, a foot is on the ground when it touches the floor (so the recording's
+        # and the page's feet on the ground are the physical ones)
+        ground = ([p[2] < self.ground_z for p in feet] if body_truth is None
+                  else list(body_truth.contacts))
         joints = []
         for name, leg, node_leg in zip(self.names, self.joints, self._legs(), strict=True):
             for j, joint in enumerate(leg):
@@ -268,7 +272,6 @@ class Simulation:
                     f"{name} {JOINTS[j]}", float(node_leg.jt_angle[j]), joint.angle,
                     joint.velocity, joint.word))
         margin = stability_margin([p[:2] for p, g in zip(feet, ground, strict=True) if g])
-        body_truth = self.physics.body() if self.physics is not None else None
         pose = self.pose if body_truth is None else body_truth.pose
         return SimTruth(pose, tuple(feet), tuple(ground), tuple(joints), margin, body_truth)
 

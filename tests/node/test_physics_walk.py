@@ -96,6 +96,7 @@ def test_the_snapshot_carries_the_physical_truth() -> None:
             body = truth.body
             assert body is not None
             assert body.pose == truth.pose
+            assert truth.on_ground == body.contacts  # what the recording and the page show
             assert abs(body.height - nominal_height(DESC)) < 0.01
             assert sum(body.contacts) >= 3
             down = [s for s, c in zip(body.slip, body.contacts, strict=True) if c]
