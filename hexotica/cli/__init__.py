@@ -43,6 +43,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
               "gait, space stops, q quits"),
     "urdf": ("hexotica.cli.urdf",
              "write the URDF of the robot description (body, 6 legs x coxa/femur/tibia)"),
+    "mjcf": ("hexotica.cli.mjcf",
+             "write the MuJoCo model (MJCF) of the robot description: free body, hinges, feet"),
     "replay": ("hexotica.cli.replay",
                "replay a recording (hexotica walk --record) in the live view: play, pause, seek"),
 }

@@ -29,7 +29,8 @@ from hexotica.control.gait import GaitBase
 from hexotica.control.gaits import GAITS, WALKING_GAITS
 from hexotica.control.latch import display
 from hexotica.control.odometry import path_length
-from hexotica.devices import BusFaults, BusStats, JointFault, SimJoint
+from hexotica.devices import BusFaults, BusStats, JointFault
+from hexotica.devices.plant import JointPlant
 from hexotica.errors import HexoticaError
 from hexotica.node.bus_master import MasterStats
 from hexotica.node.modes import RobotFailed
@@ -108,6 +109,8 @@ class WalkConfig:
     #: description's ``bus.give_up``; 0: give up after one request's attempts)
     margin: float | None = None
     give_up: float | None = None
+    #: the joints' plant: None kinematic, "mujoco" a MuJoCo world (hexotica.node.physics)
+    physics: str | None = None
 
     @property
     def stance_speed(self) -> float:
@@ -197,9 +200,34 @@ class WalkResult:
         (m); negative: it would have fallen. NaN if it never stood."""
         return min((m for m in self.observation.margins if not math.isnan(m)), default=math.nan)
 
+    def body_figures(self) -> dict[str, object] | None:
+        """With physics: the body's height (m) and tilt (deg) over the walk once its feet
+        first held it up, and the stance feet's slip (m/s); None without physics."""
+        bodies = self.observation.bodies
+        if not bodies:
+            return None
+        stood = next((k for k, m in enumerate(self.observation.margins) if not math.isnan(m)),
+                     len(bodies))
+        up = bodies[stood:] or bodies
+        heights = [b[1] for b in up]
+        slips = [b[4] for b in up if not math.isnan(b[4])]
+        return {
+            "engine": self.config.physics,
+            "height_min_m": round(min(heights), 6),
+            "height_max_m": round(max(heights), 6),
+            "height_mean_m": round(sum(heights) / len(heights), 6),
+            "roll_max_deg": round(max(abs(math.degrees(b[2])) for b in up), 4),
+            "pitch_max_deg": round(max(abs(math.degrees(b[3])) for b in up), 4),
+            "slip_max_m_s": round(max(slips), 6) if slips else None,
+            "slip_mean_m_s": round(sum(slips) / len(slips), 6) if slips else None,
+            "feet_down_min": min(b[5] for b in up),
+            "body_touched_floor": any(b[6] for b in bodies),
+        }
+
     def summary(self) -> dict[str, object]:
         """The walk's figures, JSON-ready; same seed, same summary (wall time apart)."""
         bus, ms, g = self.bus, self.master, self.gait
+        physics = self.body_figures()
         return {
             "gait": g.name,
             "seed": self.config.seed,
@@ -247,6 +275,7 @@ class WalkResult:
                 {"leg": name, "error": display(rec)} for name, rec in self.latched_at_end
             ],
             "failure": self.failure,
+            **({} if physics is None else {"physics": physics}),
         }
 
 
@@ -280,7 +309,7 @@ class RobotSim:
         return None if self.robot is None else self.robot.gait_object
 
     @property
-    def joints(self) -> list[list[SimJoint]]:
+    def joints(self) -> list[list[JointPlant]]:
         """The simulated joints by leg, in the master's leg order (for fault injection)."""
         return [] if self.robot is None or self.robot.sim is None else self.robot.sim.joints
 
@@ -315,7 +344,8 @@ class RobotSim:
         latched: list[tuple[str, ErrorRecord]] = []
         robot = self.robot = build_simulated_robot(
             seed=cfg.seed, robot=desc, faults=cfg.faults, rate=cfg.handler_hz,
-            observe_hz=cfg.observe_hz, gait=cfg.gait, margin=cfg.margin, give_up=cfg.give_up)
+            observe_hz=cfg.observe_hz, gait=cfg.gait, margin=cfg.margin, give_up=cfg.give_up,
+            physics=cfg.physics)
         sim = robot.sim
         assert sim is not None
         sim_end = t0
@@ -368,7 +398,13 @@ class RobotSim:
         obs = sim.observation
         keep = sum(1 for t in obs.t if t <= sim_end - t0 + 1e-9)
         del obs.t[keep:], obs.feet[keep:], obs.poses[keep:], obs.margins[keep:]
+        del obs.bodies[keep:]
         obs.errors = [e for e in obs.errors if e[0] <= sim_end - t0 + 1e-9]
+        # with physics, whether it fell is the physics' to say (the kinematic margin is only a
+        # prediction), and a fall is the first thing to say about a walk
+        fell = sim.tipped() if sim.physics is not None else None
+        if fell is not None:
+            failure = fell if failure is None or failure in fell else f"{fell}; {failure}"
         odo_end = poses[-1] if poses else (0.0, 0.0, 0.0, 0.0)
         feet_end = obs.poses[-1] if obs.poses else (0.0, 0.0, 0.0, 0.0)
         gap = math.dist(odo_end[1:3], feet_end[1:3])
@@ -380,7 +416,7 @@ class RobotSim:
                        f"({odo_end[1] * 100:+.1f}, {odo_end[2] * 100:+.1f}) cm, the feet "
                        f"carried the body ({feet_end[1] * 100:+.1f}, {feet_end[2] * 100:+.1f}) cm")
         tipped = [(t, m) for t, m in zip(obs.t, obs.margins, strict=True) if m < 0]
-        if failure is None and tipped:
+        if failure is None and tipped and sim.physics is None:
             t, m = min(tipped, key=lambda x: x[1])
             failure = (f"the body would have tipped over: static stability margin "
                        f"{m * 100:.1f} cm at {t:.2f} s ({len(tipped)} samples below 0)")

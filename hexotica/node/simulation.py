@@ -23,8 +23,9 @@ from __future__ import annotations
 
 import asyncio
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 from hexotica.control import body
 from hexotica.control.body import Pose
@@ -33,11 +34,15 @@ from hexotica.control.kinematics import LegKinematics
 from hexotica.control.leg import Leg
 from hexotica.control.odometry import feet_step
 from hexotica.control.stability import stability_margin
-from hexotica.devices import SimBus, SimJoint
+from hexotica.devices import SimBus
+from hexotica.devices.plant import JointPlant
 from hexotica.node.slave import SlaveNode
 from hexotica.node.telemetry import JointSample, SimTruth
 from hexotica.proto import ErrorRecord, Severity
 from hexotica.runtime import FixedRateTask
+
+if TYPE_CHECKING:
+    from hexotica.node.physics import MujocoPlant
 
 #: the joints of a leg, hip outward
 JOINTS = ("coxa", "femur", "tibia")
@@ -56,6 +61,10 @@ class Observation:
     #: the static stability margin at each sample (m; NaN until the feet first hold the body
     #: up: before that it rests on its belly)
     margins: list[float] = field(default_factory=list)
+    #: with physics, the body at each sample: (t, height, roll, pitch, fastest stance foot's
+    #: slip (m/s; NaN: no foot down), feet on the floor, the body on the floor)
+    bodies: list[tuple[float, float, float, float, float, int, bool]] = field(
+        default_factory=list)
 
     def __repr__(self) -> str:
         return f"Observation({len(self.t)} samples, {len(self.errors)} errors)"
@@ -65,12 +74,15 @@ class Simulation:
     """The simulated side of a :func:`~hexotica.node.simulated.simulated_robot`: the bus, the
     slave nodes and their joints, and the observer (see the module docstring)."""
 
-    def __init__(self, desc: RobotDescription, bus: SimBus, *, observe_hz: float = 50.0) -> None:
+    def __init__(self, desc: RobotDescription, bus: SimBus, *, observe_hz: float = 50.0,
+                 physics: MujocoPlant | None = None) -> None:
         self.desc = desc
         self.bus = bus
         self.nodes: list[SlaveNode] = []
         #: the simulated joints by leg, in the master's leg order (for fault injection)
-        self.joints: list[list[SimJoint]] = []
+        self.joints: list[list[JointPlant]] = []
+        #: the MuJoCo world the joints are in, or None (the kinematic plant)
+        self.physics = physics
         self.ids: list[LegId] = []
         self.names: list[str] = []
         self.observation = Observation()
@@ -85,15 +97,16 @@ class Simulation:
         self._observer: FixedRateTask | None = None
         self._observing: asyncio.Task[None] | None = None
         self._on_failure: Callable[[str], None] | None = None
+        self._diverged_reported = False
         self._pose = (0.0, 0.0, 0.0, 0.0)
         self._prev: list[tuple[float, float, float]] | None = None
         self._stood = False
         self.t0 = 0.0
 
-    def add(self, node: SlaveNode, joints: list[list[SimJoint]]) -> None:
+    def add(self, node: SlaveNode, joints: Sequence[Sequence[JointPlant]]) -> None:
         """Add a slave node and its legs' joints (in the node's leg order)."""
         self.nodes.append(node)
-        self.joints += joints
+        self.joints += [list(leg) for leg in joints]
         for leg in node.legs:
             self.ids.append(LegId(leg.module, leg.side))
             self.names.append(f"{leg.module.value} {leg.side.value}")
@@ -106,6 +119,8 @@ class Simulation:
         loop = asyncio.get_running_loop()
         self.t0 = loop.time()
         self._pose = (self.t0, 0.0, 0.0, 0.0)
+        if self.physics is not None:
+            self.physics.start(self.ids)
         for node in self.nodes:
             task = loop.create_task(node.serve(), name=f"slave {node.address}")
             task.add_done_callback(self._slave_done)
@@ -145,7 +160,11 @@ class Simulation:
     def truth(self) -> SimTruth:
         """The ground truth now (see :class:`~hexotica.node.telemetry.SimTruth`)."""
         feet = self.feet()
-        ground = [p[2] < self.ground_z for p in feet]
+        body_truth = self.physics.body() if self.physics is not None else None
+        # with physics, a foot is on the ground when it touches the floor (so the recording's
+        # and the page's feet on the ground are the physical ones)
+        ground = ([p[2] < self.ground_z for p in feet] if body_truth is None
+                  else list(body_truth.contacts))
         joints = []
         for name, leg, node_leg in zip(self.names, self.joints, self._legs(), strict=True):
             for j, joint in enumerate(leg):
@@ -153,7 +172,40 @@ class Simulation:
                     f"{name} {JOINTS[j]}", float(node_leg.jt_angle[j]), joint.angle,
                     joint.velocity, joint.word))
         margin = stability_margin([p[:2] for p, g in zip(feet, ground, strict=True) if g])
-        return SimTruth(self.pose, tuple(feet), tuple(ground), tuple(joints), margin)
+        pose = self.pose if body_truth is None else body_truth.pose
+        return SimTruth(pose, tuple(feet), tuple(ground), tuple(joints), margin, body_truth)
+
+    def tipped(self) -> str | None:
+        """With physics: why the body tipped over during the walk (the first sample that did),
+        or None."""
+        from hexotica.node.physics import TIP_LIMIT
+
+        why = []
+        for t, z, roll, pitch, _, _, touching in self.observation.bodies:
+            if touching:
+                why.append(f"the body touched the floor at {t:.2f} s (height {z * 100:.1f} cm)")
+                break
+            if abs(roll) > TIP_LIMIT or abs(pitch) > TIP_LIMIT:
+                why.append(f"the body tipped over at {t:.2f} s: roll {math.degrees(roll):+.1f} "
+                           f"deg, pitch {math.degrees(pitch):+.1f} deg (limit "
+                           f"{math.degrees(TIP_LIMIT):.0f})")
+                break
+        if self.physics is not None and self.physics.world.diverged is not None:
+            why.append(self.physics.world.diverged)
+        return "; ".join(why) or None
+
+    def _observe_body(self, t: float, now: float) -> None:
+        assert self.physics is not None
+        diverged = self.physics.world.diverged
+        if diverged is not None and not self._diverged_reported and self._on_failure is not None:
+            self._diverged_reported = True
+            self._on_failure(diverged)  # nothing after this instant is physics
+        b = self.physics.body()
+        self._pose = (now, b.pose.x, b.pose.y, b.pose.heading)
+        slips = [v for v in b.slip if not math.isnan(v)]
+        self.observation.bodies.append((t, b.height, b.roll, b.pitch,
+                                        max(slips) if slips else math.nan, sum(b.contacts),
+                                        b.body_on_floor))
 
     def _legs(self) -> list[Leg]:
         return [leg for node in self.nodes for leg in node.legs]
@@ -169,7 +221,9 @@ class Simulation:
         obs.feet.append(leg_feet)
         feet = [body.to_body(self.desc, ident, p)
                 for ident, p in zip(self.ids, leg_feet, strict=True)]
-        if self._prev is not None:
+        if self.physics is not None:
+            self._observe_body(t, now)
+        elif self._prev is not None:
             self._pose = feet_step(self._pose, self._prev, feet, now, self.ground_z)
         self._prev = feet
         obs.poses.append((t, self._pose[1], self._pose[2], self._pose[3]))

@@ -2,7 +2,7 @@ import random
 
 import pytest
 
-from hexotica.devices import seeds
+from hexotica.devices import SimJoint, seeds
 from hexotica.node.simulated import build_simulated_robot
 from hexotica.runtime import run_virtual
 
@@ -21,6 +21,7 @@ def test_no_two_random_streams_of_the_simulated_robot_are_equal(seed: int) -> No
         streams = {"bus": bot.sim.bus.rng}
         for name, leg in zip(bot.names, bot.sim.joints, strict=True):
             for j, joint in enumerate(leg):
+                assert isinstance(joint, SimJoint)
                 streams[f"{name} joint {j}"] = joint._rng
         assert len(streams) == 1 + 18
         heads = {name: _head(rng) for name, rng in streams.items()}
