@@ -35,6 +35,7 @@ COMPILED = [
     "hexotica/runtime/task.py",
     "hexotica/runtime/stats.py",
     "hexotica/runtime/ticks.py",
+    "hexotica/virtual_clock.py",
     "hexotica/devices/simbus.py",
     "hexotica/devices/bus_faults.py",
     "hexotica/control/body.py",

@@ -1,7 +1,8 @@
 """Imports point downward only: cli and bench wire everything, node is the library that wires the
 layers below it into nodes and the robot (and never the command line), control may use proto,
 devices and runtime, devices and runtime are siblings over proto (a device gets its clock
-injected), and proto imports nothing of ours but the error root
+injected; the leaf hexotica.virtual_clock, like hexotica.errors, any layer but proto may name),
+and proto imports nothing of ours but the error root
 (tests/proto/test_layering.py also keeps I/O out of proto). No two modules import each other,
 directly or round a circle, whether at the top, inside a function or for type checking only."""
 
@@ -18,14 +19,16 @@ ROOT = Path(hexotica.__file__).parent
 #: package -> the packages of ours it may import (itself always allowed)
 ALLOWED = {
     "proto": {"errors"},
-    "runtime": {"errors"},
-    "devices": {"errors", "proto"},
-    "control": {"errors", "proto", "runtime", "devices"},
-    "node": {"errors", "proto", "runtime", "devices", "control"},
-    "record": {"errors", "proto", "runtime", "devices", "control", "node"},
-    "view": {"errors", "proto", "runtime", "devices", "control", "node"},
-    "cli": {"errors", "proto", "runtime", "devices", "control", "node", "record", "view"},
-    "bench": {"errors", "proto", "runtime", "devices", "control", "node", "record", "cli", "view"},
+    "runtime": {"errors", "virtual_clock"},
+    "devices": {"errors", "proto", "virtual_clock"},
+    "control": {"errors", "proto", "runtime", "devices", "virtual_clock"},
+    "node": {"errors", "proto", "runtime", "devices", "control", "virtual_clock"},
+    "record": {"errors", "proto", "runtime", "devices", "control", "node", "virtual_clock"},
+    "view": {"errors", "proto", "runtime", "devices", "control", "node", "virtual_clock"},
+    "cli": {"errors", "proto", "runtime", "devices", "control", "node", "record", "view",
+            "virtual_clock"},
+    "bench": {"errors", "proto", "runtime", "devices", "control", "node", "record", "cli", "view",
+              "virtual_clock"},
 }
 
 

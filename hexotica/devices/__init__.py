@@ -7,8 +7,8 @@
   :func:`open_serial` (pyserial-asyncio: ports and URLs), :class:`SimBus` drops.
 - The fast paths a simulation offers are declared, not probed: :class:`JointShortcuts` (a
   backend's joints, called directly), :class:`CallbackStream` (deliveries by callback),
-  :class:`StampedStream` (arrival times); the joint's clock is injected
-  (:class:`~hexotica.devices.sim_joint.FastClock`).
+  :class:`StampedStream` (arrival times); the joint's clock is injected, a virtual loop's
+  :class:`~hexotica.virtual_clock.VirtualClock` as its fast clock.
 """
 
 from hexotica.devices.adc import Adc

@@ -22,8 +22,9 @@ Time is pulled, never pushed: the joint has no task. Every read or command first
 to ``clock()`` (the running loop's ``time()`` in practice), so the same plant runs on the real,
 precise or virtual clock. Commands take effect from the instant they are given. The clock is
 injected, never looked up: a device does not import the runtime. Whoever builds the joint on a
-virtual loop may also hand it that loop's clock as a :class:`FastClock` (its ``now`` field is
-the number ``clock()`` returns), which the hot paths read without a call.
+virtual loop may also hand it that loop's clock as its fast clock (a
+:class:`~hexotica.virtual_clock.VirtualClock`, whose ``now`` field is the number ``clock()``
+returns), which the hot paths read without a call.
 
 Faults (:class:`JointFault`, combinable) stand in for what ERROR.LIB must catch:
 BLOCKED (the joint cannot move), POT_DISCONNECTED (the wiper floats to the 0 rail),
@@ -38,16 +39,9 @@ import math
 import random
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol
 
 from hexotica.devices.counts import ADC_MAX
-
-
-class FastClock(Protocol):
-    """A clock read as a field: ``now`` is always what the joint's ``clock()`` would return
-    (a virtual loop's :class:`~hexotica.runtime.VirtualClock`)."""
-
-    now: float
+from hexotica.virtual_clock import VirtualClock
 
 
 class JointFault(enum.Flag):
@@ -131,7 +125,7 @@ class SimJoint:
     """
 
     def __init__(self, params: JointParams, rng: random.Random,
-                 clock: Callable[[], float], fast_clock: FastClock | None = None) -> None:
+                 clock: Callable[[], float], fast_clock: VirtualClock | None = None) -> None:
         self.params = params
         self._rng = rng
         self._random = rng.random

@@ -16,14 +16,15 @@ from collections.abc import Callable
 
 from hexotica.devices.backend import DeviceError
 from hexotica.devices.counts import count_for
-from hexotica.devices.sim_joint import FastClock, JointFault, JointParams
+from hexotica.devices.sim_joint import JointFault, JointParams
+from hexotica.virtual_clock import VirtualClock
 
 
 class ReferenceJoint:
     """The joint plant as it was before the fast path (kept verbatim, see the module docstring)."""
 
     def __init__(self, params: JointParams, rng: random.Random,
-                 clock: Callable[[], float], fast_clock: FastClock | None = None) -> None:
+                 clock: Callable[[], float], fast_clock: VirtualClock | None = None) -> None:
         # SimJoint's signature, so that it stands in for one; the old plant calls its clock
         self.params = params
         self._rng = rng

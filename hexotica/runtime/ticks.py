@@ -5,8 +5,9 @@ Theory of operation
 These are the parts of the virtual loop that run thousands of times per simulated second, kept
 apart from the asyncio subclass so that they can be compiled (setup.py, ``HEXOTICA_MYPYC``):
 
-- :class:`VirtualClock` holds the loop's time; its :meth:`~VirtualClock.read` *is* the loop's
-  ``time()``, so a joint or a leg reading the clock calls it directly.
+- :class:`VirtualClock` (:mod:`hexotica.virtual_clock`, a leaf every layer may name) holds the
+  loop's time; its :meth:`~VirtualClock.read` *is* the loop's ``time()``, so a joint or a leg
+  reading the clock calls it directly, and :func:`virtual_clock_of` finds it behind a reader.
 - :class:`TickHeap` is the heap of periodic ticks: one :class:`TickTimer` per periodic job,
   re-armed for each tick with an entry ``(when, -rate_hz, serial, generation, timer)``. The
   tuple order *is* the tie order documented in :mod:`hexotica.runtime.virtual`: at one instant
@@ -34,28 +35,16 @@ import math
 from collections.abc import Callable
 from typing import Any, Final, final
 
+from hexotica.virtual_clock import VirtualClock
+
+__all__ = ["LoopCore", "TickHeap", "TickTimer", "VirtualClock", "virtual_clock_of"]
+
 #: with only the loop's wake-up pipe registered, one timeout-0 poll in this many is made
 IDLE_POLL_EVERY: Final = 16
 #: asyncio's own constants for its cancelled-timer clean-up and the longest select (base_events)
 _MIN_SCHEDULED_TIMER_HANDLES: Final = 100
 _MIN_CANCELLED_TIMER_HANDLES_FRACTION: Final = 0.5
 _MAXIMUM_SELECT_TIMEOUT: Final = 24 * 3600
-
-
-@final
-class VirtualClock:
-    """The virtual clock shared by a loop and its selector."""
-
-    __slots__ = ("jumps", "now")
-
-    def __init__(self, start: float) -> None:
-        self.now = start
-        #: how many times the clock advanced (one per timer-wait that found nothing ready)
-        self.jumps = 0
-
-    def read(self) -> float:
-        """The clock's reading (the loop's ``time()``)."""
-        return self.now
 
 
 def virtual_clock_of(clock: Callable[[], float]) -> VirtualClock | None:

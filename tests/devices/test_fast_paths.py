@@ -78,13 +78,8 @@ def test_a_bus_drop_is_a_callback_stream_and_stamps_its_arrivals_a_memory_stream
     bus.close()
 
 
-class _Cell:
-    def __init__(self) -> None:
-        self.now = 0.0
-
-
 def test_the_joint_reads_the_fast_clock_it_was_handed_and_never_looks_for_one() -> None:
-    cell = _Cell()
+    cell = VirtualClock(0.0)
     calls = []
 
     def clock() -> float:
