@@ -352,6 +352,7 @@ class BusMaster:
         #: loop time of the last bytes heard (for the quiet gap before a retry)
         self.last_rx = -math.inf
         self._listeners: list[TransactionListener] = []
+        self._windows: dict[int, float] = {}
 
     # -- reports -----------------------------------------------------------------------------
 
@@ -385,8 +386,13 @@ class BusMaster:
         return self.timing.wire_time(nbytes)
 
     def reply_window(self, request_bytes: int) -> float:
-        """Seconds from writing a request of ``request_bytes`` to its reply deadline."""
-        return self.timing.reply_window(request_bytes, self.margin)
+        """Seconds from writing a request of ``request_bytes`` to its reply deadline (the
+        timing's, kept per length: a request has one of a handful)."""
+        window = self._windows.get(request_bytes)
+        if window is None:
+            window = self._windows[request_bytes] = self.timing.reply_window(request_bytes,
+                                                                             self.margin)
+        return window
 
     @property
     def quiet_gap(self) -> float:

@@ -42,7 +42,7 @@ import contextlib
 import dataclasses
 import enum
 import math
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
 from pathlib import Path
 from types import TracebackType
@@ -147,6 +147,10 @@ class _Feed(Generic[T]):
             self.queues.remove(q)
 
 
+def _nothing() -> None:
+    pass
+
+
 class Robot:
     """The robot (see the module docstring). Build it with :func:`simulated_robot` or
     :meth:`connect`, or over your own :class:`BusMaster` and use it as ``async with``."""
@@ -198,6 +202,8 @@ class Robot:
         self._rtt_cache: tuple[int, float | None, float | None] | None = None
         self._late_cache: tuple[int, float] | None = None
         self._transactions: _Feed[Transaction] = _Feed()
+        self._transaction_readers = 0  # while any, the master reports to the feed
+        self._unlisten: Callable[[], None] = _nothing
         self.t0 = 0.0
         self._open = False
 
@@ -240,8 +246,6 @@ class Robot:
     async def __aenter__(self) -> Robot:
         loop = asyncio.get_running_loop()
         self.t0 = loop.time()
-        # the master reports every transaction itself (attempts, round trip, wait for the line)
-        self._unlisten = self.master.add_listener(self._on_transaction)
         self.master.start()
         self._open = True
         try:
@@ -273,7 +277,6 @@ class Robot:
             # shielded: a cancelled application must still brake its robot
             await asyncio.shield(self._brake(quit=quit))
         finally:
-            self._unlisten()
             self._telemetry.close()
             self._transactions.close()
             self._tick_event.set()
@@ -540,9 +543,17 @@ class Robot:
 
     async def transactions(self) -> AsyncIterator[Transaction]:
         """Every bus transaction the legs make, until the robot closes (``t`` in seconds
-        since the robot started)."""
-        async for tr in self._transactions.items():
-            yield tr
+        since the robot started): the master's own reports, heard while anyone reads."""
+        if self._transaction_readers == 0:
+            self._unlisten = self.master.add_listener(self._on_transaction)
+        self._transaction_readers += 1
+        try:
+            async for tr in self._transactions.items():
+                yield tr
+        finally:
+            self._transaction_readers -= 1
+            if self._transaction_readers == 0:
+                self._unlisten()
 
     def _on_transaction(self, tr: Transaction) -> None:
         if self._transactions:
