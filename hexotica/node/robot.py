@@ -147,10 +147,6 @@ class _Feed(Generic[T]):
             self.queues.remove(q)
 
 
-def _nothing() -> None:
-    pass
-
-
 class Robot:
     """The robot (see the module docstring). Build it with :func:`simulated_robot` or
     :meth:`connect`, or over your own :class:`BusMaster` and use it as ``async with``."""
@@ -203,7 +199,7 @@ class Robot:
         self._late_cache: tuple[int, float] | None = None
         self._transactions: _Feed[Transaction] = _Feed()
         self._transaction_readers = 0  # while any, the master reports to the feed
-        self._unlisten: Callable[[], None] = _nothing
+        self._unlisten: Callable[[], None] = lambda: None
         self.t0 = 0.0
         self._open = False
 
