@@ -41,7 +41,8 @@ from typing import Any
 
 from hexotica.devices.adc import count_for
 from hexotica.devices.backend import DeviceError
-from hexotica.devices.sim_joint import FastClock, JointFault, JointParams
+from hexotica.devices.sim_joint import JointFault, JointParams
+from hexotica.virtual_clock import VirtualClock
 
 #: the friction torque (N m) that holds a BLOCKED joint: a jam, not a brake
 JAM_TORQUE = 1000.0
@@ -77,7 +78,7 @@ class PhysicsWorld:
 
     def __init__(self, xml: str, clock: Callable[[], float], *, keyframe: str | None = None,
                  floor: str = "floor", body: str = "body",
-                 fast_clock: FastClock | None = None) -> None:
+                 fast_clock: VirtualClock | None = None) -> None:
         mj = self._mj = _mujoco()
         self.model = mj.MjModel.from_xml_string(xml)
         self.data = mj.MjData(self.model)

@@ -95,6 +95,8 @@ class Robot:
         self.t0 = 0.0
         self._telemetry: Feed[Snapshot] = Feed()
         self._transactions: Feed[Transaction] = Feed()
+        self._transaction_readers = 0  # while any, the master reports to the feed
+        self._unlisten: Callable[[], None] = lambda: None
         self.remote = RemoteLegs(master, desc)
         self.driver = GaitDriver(self.remote, desc, gait=gait, brake=self._brake_now,
                                  now=lambda: self.now)
@@ -154,8 +156,6 @@ class Robot:
             raise RobotClosed("a Robot is entered once")
         loop = asyncio.get_running_loop()
         self.t0 = loop.time()
-        # the master reports every transaction itself (attempts, round trip, wait for the line)
-        self._unlisten = self.master.add_listener(self._on_transaction)
         self.master.start()
         self._open = True
         try:
@@ -192,7 +192,6 @@ class Robot:
             # shielded: a cancelled application must still brake its robot
             await asyncio.shield(self._brake(quit=quit))
         finally:
-            self._unlisten()
             self._telemetry.close()
             self._transactions.close()
             await self.master.close()
@@ -410,9 +409,17 @@ class Robot:
 
     async def transactions(self) -> AsyncIterator[Transaction]:
         """Every bus transaction the legs make, until the robot closes (``t`` in seconds
-        since the robot started)."""
-        async for tr in self._transactions.items():
-            yield tr
+        since the robot started): the master's own reports, heard while anyone reads."""
+        if self._transaction_readers == 0:
+            self._unlisten = self.master.add_listener(self._on_transaction)
+        self._transaction_readers += 1
+        try:
+            async for tr in self._transactions.items():
+                yield tr
+        finally:
+            self._transaction_readers -= 1
+            if self._transaction_readers == 0:
+                self._unlisten()
 
     def _on_transaction(self, tr: Transaction) -> None:
         if self._transactions:
