@@ -121,6 +121,10 @@ class ControlParams:
     kd: float
     course_gain: float
     pot_filter: float
+    #: the steering's acceleration limits: m/s^2 for the body's velocity, rad/s^2 for its turn
+    #: rate (:mod:`hexotica.control.steer`)
+    max_accel: float = 1.0
+    max_angular_accel: float = 6.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -203,6 +207,8 @@ _CONTROL = {
     "kd": number(0.0),
     "course_gain": number(0.0),
     "pot_filter": number(0.0),
+    "max_accel": number(0.0, open_lo=True),
+    "max_angular_accel": number(0.0, open_lo=True),
 }
 _MONITOR = {
     "window": _POS,

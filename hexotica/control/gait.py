@@ -50,12 +50,15 @@ import asyncio
 import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 from hexotica.control.description import Module, Side
 from hexotica.control.leg_info import LegErrorLatched
 from hexotica.errors import HexoticaError
 from hexotica.proto import ErrorRecord, Severity, SndStatus
+
+if TYPE_CHECKING:
+    from hexotica.control.steer import Steering
 
 #: the via points (docs/control.md): 0 touch-down ahead, 1 lift-off behind, 2 raised behind,
 #: 3 raised ahead. The stance stroke is 0 -> 1; the swing is 1 -> 2 -> 3 -> 0.
@@ -336,6 +339,8 @@ class GaitBase:
         self._phase_started: float | None = None
         #: while taking over legs from another gait: each leg's path to this gait's start
         self._reposition: dict[int, list[int]] | None = None
+        #: the master's steering, which aims every move when set (:mod:`hexotica.control.steer`)
+        self.steer: Steering | None = None
 
     # -- what each gait provides ---------------------------------------------------------------
 
@@ -415,8 +420,12 @@ class GaitBase:
         A stance stroke (to lift-off from a reported touch-down) runs at ``speed`` times the
         leg's ``scale``. The leg's new direction of travel, if it has one, is sent first when
         the move leaves the ground (lift-off to raised behind, or touch-down straight up) or is
-        the leg's first: never while the foot pushes.
+        the leg's first: never while the foot pushes. A steered gait hands the move to its
+        :attr:`steer` instead (:meth:`hexotica.control.steer.Steering.send`).
         """
+        if self.steer is not None:
+            await self.steer.send(self, track, via, speed)
+            return
         if track.alpha_sent != track.alpha and (
             track.via is None
             or (via in (RAISED_BEHIND, RAISED_AHEAD) and track.reported in (TOUCH_DOWN, LIFT_OFF))

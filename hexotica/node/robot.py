@@ -61,6 +61,7 @@ from hexotica.control.leg_info import (
 )
 from hexotica.control.odometry import Odometer
 from hexotica.control.stability import wave_order
+from hexotica.control.steer import Limits, Steering
 from hexotica.control.wave import Wave
 from hexotica.devices import BusFaults, SimBus
 from hexotica.errors import HexoticaError
@@ -204,6 +205,9 @@ class Robot:
         self.hips = tuple(body.hip(desc, i) for i in self.ids)
         self.centres = [body.stance_centre(desc, i)[:2] for i in self.ids]
         self._gait: GaitBase = make_gait(gait, list(self.remote), paths=self.paths)
+        # steering (issue 16): every gait's moves are aimed by it; see control/steer.py
+        self.steering = Steering(desc, self.ids, rate=rate)
+        self.steering.attach(self._gait)
         self.odometer = Odometer(self.stroke, self.centres)
         self._gait.log.listeners.append(self.odometer.feed)
         self._mode = _Mode.STANDING
@@ -364,6 +368,7 @@ class Robot:
         if twist.is_zero:
             await self.stop()
             return
+        self.steering.check(self._gait, twist.vx, twist.vy, twist.wz)
         await self._command_twist(twist, self._next_gait or self._gait.name)
 
     async def change_gait(self, name: str) -> None:
@@ -390,6 +395,7 @@ class Robot:
         when the robot stands. :meth:`walk` or :meth:`drive` walks again."""
         self._check_alive()
         self._command = Twist()
+        self.steering.command(0.0, 0.0, 0.0)
         if self._mode is _Mode.WALKING or self._mode is _Mode.DRAINING:
             done = self._stopped = asyncio.Event()
             self._next_gait = None
@@ -503,6 +509,12 @@ class Robot:
         return self._command
 
     @property
+    def limits(self) -> Limits:
+        """The envelope :meth:`drive` accepts in the gait walking now (fastest vx, vy, wz and
+        the combined foot-speed rule; :class:`~hexotica.control.steer.Limits`)."""
+        return self.steering.limits(self._gait)
+
+    @property
     def walking(self) -> bool:
         return self._mode is _Mode.WALKING or self._mode is _Mode.DRAINING
 
@@ -583,6 +595,8 @@ class Robot:
     async def _tick(self) -> None:
         try:
             try:
+                if self._mode is _Mode.WALKING or self._mode is _Mode.DRAINING:
+                    await self.steering.tick(self._gait)
                 if self._mode is _Mode.WALKING:
                     await self._gait.step()
                 elif self._mode is _Mode.DRAINING and await self._gait.drain_step():
@@ -632,6 +646,7 @@ class Robot:
             mine.take_state(theirs)
         new.log = old.log
         new.faults = old.faults
+        self.steering.attach(new)
         self._steps_before += old.steps
         self._cycles_before += old.cycles
         self._gait = new
@@ -672,7 +687,9 @@ class Robot:
 
     async def _command_twist(self, twist: Twist, gait: str) -> None:
         self._check_alive()
-        alphas, scales, fastest = self.leg_commands(twist)
+        alphas, _, fastest = self.leg_commands(twist)
+        scales = [1.0] * len(alphas)  # steered: a slower leg takes a shorter stroke
+        self.steering.command(twist.vx, twist.vy, twist.wz)
         self._command = twist
         self._speed = fastest * 1000.0
         if self._mode is _Mode.STANDING:

@@ -1,0 +1,444 @@
+r"""Steering: every stance foot moves with the body as one rigid body, from the next gait tick.
+
+Theory of operation
+-------------------
+The 1997 protocol moves a foot only toward one of four via points, turned about their centre
+``c`` by DIRN; a moving leg retargets to its current via point, turned (LEG.LIB
+``leg_adj_via_pts``), MOVE_LEG to a moving leg starts a new straight move from where the foot is,
+and STOP_LEG stops it where it is. With those three the master moves any stance foot along any
+straight line at any speed (``../shared/REAIM.md``). All geometry here is in the body frame
+(REP 103), where the stance via points of leg ``i`` at direction ``alpha`` are
+``c_i + R d(alpha)`` (touch-down) and ``c_i - R d(alpha)`` (lift-off), ``d = (cos, sin)``,
+``R`` half the stroke, for a left and a right leg alike (:func:`~hexotica.control.body.via_point`).
+
+For a body twist ``(vx, vy, wz)`` the foot at ``r`` must move at ``u = -(v + wz x r)``.
+
+- **A stance stroke** (the gait's move to lift-off from touch-down) and **a re-aim** (the twist
+  changed while the foot pushes): from the foot's position ``p`` (the master's model: the last
+  via point reported, then straight at the commanded speed), the ray along ``u`` leaves the stroke
+  circle after ``lam = -q.u + sqrt((q.u)^2 - |q|^2 + R^2)``, ``q = p - c``; DIRN turns the
+  lift-off point onto it (``alpha`` the angle of ``-(p + lam u - c)``) and MOVE_LEG gives the
+  speed ``|u|``. The stroke lasts the gait's stance time ``T = stroke / stance speed`` (or what
+  is left of it): the foot covers ``min(lam, |u| T)``, and where that is short of ``lam`` the
+  master sends STOP_LEG when it is covered. Strokes started in the same tick (a tripod) end
+  together: at the earliest of their ends. A slower leg takes a shorter stroke, never a longer
+  phase, so the gaits' phase timing stays what it was.
+- **A swing** lands where the next stroke needs the foot: the chord of length ``L = |u| T``
+  along ``u``, ``h = sqrt(R^2 - L^2/4)`` from the centre (outward), starts on the circle at
+  ``T0 = c + h n - (L/2) u``; DIRN to the angle of ``T0 - c`` is sent before the carry forward
+  (2 -> 3), and again to a foot in the air whenever the twist changes. The lift (1 -> 2) keeps
+  the stroke's direction, so it goes straight up. In straight walking ``L`` is the whole stroke,
+  ``h = 0``, and every DIRN is the one the seed would send: the seed's walk is unchanged.
+- **The command** is ramped toward the target at ``control.max_accel`` (m/s^2) and
+  ``control.max_angular_accel`` (rad/s^2) of the robot description, one step per gait tick; the
+  twist in force is never faster than the gait's stance speed allows (its swing must keep up).
+  A zero twist stops every stance foot where it is (STOP_LEG) within a few ticks.
+
+The master's foot model is open loop between reports (SND_STATUS has no position); each stance
+starts from a reported touch-down, so its error does not accumulate past one stroke.
+
+The envelope (:meth:`Steering.limits`) is what the gait's swing keeps up with: every foot's
+``|v + wz x c_i|`` at most the gait's fastest stance speed (and the wire's 255 mm/s).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from hexotica.control import body
+from hexotica.control.description import LegId, RobotDescription
+from hexotica.control.gait import (
+    LIFT_OFF,
+    RAISED_AHEAD,
+    RAISED_BEHIND,
+    TOUCH_DOWN,
+    LegTrack,
+    foot_speed,
+)
+
+if TYPE_CHECKING:
+    from hexotica.control.gait import GaitBase
+
+Vec2 = tuple[float, float]
+Twist3 = tuple[float, float, float]
+
+#: a foot slower than this (m/s) does not push: it stands (the centre of a turn)
+STILL = 0.0005
+#: a stroke that would end this much (m) before its lift-off point is stopped by STOP_LEG
+SHORT = 0.001
+#: DIRN's wire unit is 1e-4 rad: a smaller change is not sent
+ALPHA_EPS = 2e-4
+#: a re-aim is skipped for a stroke due to end within this share of a gait tick
+END_SLACK = 1.0
+#: the fastest foot the wire carries (m/s)
+WIRE_SPEED = 0.255
+#: the share of a gait's fastest stance speed the published envelope allows: the rest is for
+#: what the nominal timing does not see (settling into position, polling, the ramp)
+ENVELOPE_SHARE = 0.9
+
+
+@dataclass(frozen=True, slots=True)
+class Limits:
+    """The published envelope of :meth:`hexotica.Robot.drive` in one gait (REP 103, SI units):
+    each component's fastest magnitude alone, the combined rule (every foot's body-point speed
+    ``|v + wz x c_i|`` at most ``foot_speed``) and the steering's acceleration limits."""
+
+    gait: str
+    vx: float  # m/s
+    vy: float  # m/s
+    wz: float  # rad/s
+    foot_speed: float  # m/s
+    accel: float  # m/s^2
+    angular_accel: float  # rad/s^2
+
+
+def _unit(a: float) -> Vec2:
+    return (math.cos(a), math.sin(a))
+
+
+def ray_exit(q: Vec2, u: Vec2, radius: float) -> float:
+    """How far (>= 0) the ray from ``c + q`` along unit ``u`` runs to the circle of ``radius``
+    about ``c`` (REAIM.md's ``lam``); 0 for a point on or outside the circle moving out."""
+    qu = q[0] * u[0] + q[1] * u[1]
+    disc = qu * qu - (q[0] * q[0] + q[1] * q[1]) + radius * radius
+    return max(0.0, -qu + math.sqrt(max(0.0, disc)))
+
+
+class Stroke:
+    """A stance foot's planned straight move: from ``p0`` at loop time ``t0`` along unit ``u``
+    at ``speed`` (m/s, as sent) for ``dist`` (m), ending at ``t_end``; ``short`` if that is
+    before its lift-off point (a STOP_LEG ends it)."""
+
+    __slots__ = ("dist", "lam", "p0", "short", "speed", "t0", "t_end", "u")
+
+    def __init__(self, p0: Vec2, u: Vec2, speed: float, t0: float, lam: float) -> None:
+        self.p0, self.u, self.speed, self.t0, self.lam = p0, u, speed, t0, lam
+        self.dist = lam
+        self.t_end = t0 + lam / speed
+        self.short = False
+
+    def end_at(self, t_end: float) -> None:
+        self.t_end = max(self.t0, min(t_end, self.t0 + self.lam / self.speed))
+        self.dist = (self.t_end - self.t0) * self.speed
+        self.short = self.lam - self.dist > SHORT
+
+    def at(self, t: float) -> Vec2:
+        s = max(0.0, min(self.dist, (t - self.t0) * self.speed))
+        return (self.p0[0] + s * self.u[0], self.p0[1] + s * self.u[1])
+
+
+class Steering:
+    """The master's steering over the legs ``ids`` (in the gait's track order) of ``desc``;
+    see the module docstring. The Robot calls :meth:`command` with each new twist, :meth:`tick`
+    once per gait tick before the gait's step, and a gait it :meth:`attach`\\ es hands it every
+    move (:meth:`send`)."""
+
+    def __init__(self, desc: RobotDescription, ids: Sequence[LegId], *, rate: float) -> None:
+        self.desc = desc
+        self.ids = list(ids)
+        self.centres: list[Vec2] = [body.stance_centre(desc, i)[:2] for i in self.ids]
+        p = desc.leg.via_points
+        self.radius = 0.5 * math.dist(p[TOUCH_DOWN][:2], p[LIFT_OFF][:2])
+        self.accel = desc.control.max_accel
+        self.angular_accel = desc.control.max_angular_accel
+        self.tick_s = 1.0 / rate
+        #: the twist commanded, and the one in force (ramped toward it)
+        self.target: Twist3 = (0.0, 0.0, 0.0)
+        self.current: Twist3 = (0.0, 0.0, 0.0)
+        self._aimed: Twist3 = (0.0, 0.0, 0.0)  # the twist the strokes were last aimed for
+        self._last_tick: float | None = None
+        n = len(self.ids)
+        self.strokes: list[Stroke | None] = [None] * n
+        #: where a foot stopped short stands (body frame), until it leaves the ground
+        self.rest: list[Vec2 | None] = [None] * n
+        #: counters: re-aims sent (DIRN or MOVE to a pushing foot), strokes stopped short
+        self.reaims = 0
+        self.stops = 0
+
+    # -- the envelope ------------------------------------------------------------------------
+
+    def limits(self, gait: GaitBase) -> Limits:
+        """The envelope in ``gait`` (see :class:`Limits`)."""
+        top = min(WIRE_SPEED, gait.max_speed / 1000.0) * ENVELOPE_SHARE
+        reach = max(math.hypot(cx, cy) for cx, cy in self.centres)
+        return Limits(gait.name, top, top, top / reach, top, self.accel, self.angular_accel)
+
+    def check(self, gait: GaitBase, vx: float, vy: float, wz: float) -> float:
+        """The fastest foot's body-point speed (m/s) for the twist; ValueError naming the limit
+        of :meth:`limits` it passes."""
+        lim = self.limits(gait)
+        for name, value, top, unit in (("vx", vx, lim.vx, "m/s"), ("vy", vy, lim.vy, "m/s"),
+                                       ("wz", wz, lim.wz, "rad/s")):
+            if abs(value) > top + 1e-12:
+                raise ValueError(f"{name} = {value:g} {unit} is outside Robot.limits.{name} = "
+                                 f"{top:.4g} {unit} ({lim.gait})")
+        fastest = self.fastest((vx, vy, wz))
+        if fastest > lim.foot_speed + 1e-12:
+            raise ValueError(f"({vx:g}, {vy:g}, {wz:g}) needs a foot speed of "
+                             f"{fastest * 1000:.0f} mm/s, outside Robot.limits.foot_speed = "
+                             f"{lim.foot_speed * 1000:.0f} mm/s ({lim.gait})")
+        return fastest
+
+    def fastest(self, tw: Twist3) -> float:
+        """The fastest body-point speed over the feet's centres for twist ``tw`` (m/s)."""
+        return max(math.hypot(*self._point_velocity(tw, c)) for c in self.centres)
+
+    # -- the Robot's calls -------------------------------------------------------------------
+
+    def attach(self, gait: GaitBase) -> None:
+        """Steer ``gait`` (a walking gait; a bring-up routine is left as it is)."""
+        from hexotica.control.exercise import Exercise
+
+        gait.steer = None if isinstance(gait, Exercise) else self
+
+    def command(self, vx: float, vy: float, wz: float) -> None:
+        """The twist to steer to from the next tick on (ramped: :attr:`current`)."""
+        self.target = (float(vx), float(vy), float(wz))
+
+    async def tick(self, gait: GaitBase) -> None:
+        """One gait tick, before the gait's step: ramp the twist, re-aim the feet if it
+        changed, stop the strokes that have covered their distance."""
+        now = gait.now()
+        dt = self.tick_s if self._last_tick is None else min(2 * self.tick_s,
+                                                              now - self._last_tick)
+        self._last_tick = now
+        self.current = self._ramp(self.current, self.target, max(dt, 0.0))
+        tw = self.in_force(gait)
+        if _differs(tw, self._aimed):
+            self._aimed = tw
+            await self._reaim(gait, tw, now)
+        for t in gait.tracks:
+            s = self.strokes[t.index]
+            if s is None or t.reached or not t.enabled:
+                continue
+            if s.short and now >= s.t_end - 0.5 * self.tick_s:
+                await self._stop_short(gait, t, s, now)
+
+    def in_force(self, gait: GaitBase) -> Twist3:
+        """The twist in force, slowed where the gait's stance speed cannot keep up with it."""
+        tw = self.current
+        fastest = self.fastest(tw)
+        cap = gait.stance_speed / 1000.0
+        if fastest > cap > 0:
+            k = cap / fastest
+            tw = (tw[0] * k, tw[1] * k, tw[2] * k)
+        return tw
+
+    # -- the gait's moves --------------------------------------------------------------------
+
+    async def send(self, gait: GaitBase, track: LegTrack, via: int, speed: float) -> None:
+        """Send ``track``'s leg to ``via`` (the gait's :meth:`~GaitBase.send` when steered):
+        a stance stroke aimed and timed for the twist in force, a swing aimed to land where the
+        next stroke starts, anything else as the unsteered gait sends it."""
+        i = track.index
+        now = gait.now()
+        tw = self.in_force(gait)
+        alpha = track.alpha if track.via is None or track.reported is None else track.alpha_sent
+        heading = alpha
+        stroke: Stroke | None = None
+        if via == LIFT_OFF and track.reported == TOUCH_DOWN and track.reached:
+            p = self.foot(track)
+            aim = self._aim(i, p, tw)
+            if aim is None:  # this foot does not push (the centre of a turn): it stands
+                self._stand(gait, track, now, p)
+                return
+            alpha, stroke = aim
+            stroke.t0 = now
+            stroke.end_at(now + self.stance_time(gait))
+            self._end_together(gait, stroke)
+            speed = stroke.speed * 1000.0
+            heading = math.atan2(-stroke.u[1], -stroke.u[0])
+        elif via == RAISED_AHEAD or (via == TOUCH_DOWN and track.reported in (RAISED_BEHIND,
+                                                                             RAISED_AHEAD)):
+            land = self.landing(gait, i, tw)
+            if land is not None:
+                alpha = land
+        if track.via is None or abs(body.wrap(alpha - track.alpha_sent)) > ALPHA_EPS:
+            await track.leg.dirn(alpha)
+            track.alpha_sent = alpha
+        wire = foot_speed(speed)
+        await track.leg.move(via, wire)
+        track.via, track.speed, track.reached = via, wire, False
+        track.sent_at = now
+        self.strokes[i] = stroke
+        if via != LIFT_OFF:
+            self.rest[i] = None
+        if stroke is None:
+            heading = track.alpha_sent
+        gait.log.add(now, i, "move", via, wire, heading)
+
+    # -- geometry ----------------------------------------------------------------------------
+
+    def stance_time(self, gait: GaitBase) -> float:
+        """How long a stance stroke lasts in ``gait``: the stroke at its stance speed (s)."""
+        return 2.0 * self.radius / (gait.stance_speed / 1000.0)
+
+    def foot(self, track: LegTrack) -> Vec2:
+        """Where the master believes ``track``'s foot is (body frame) on the ground."""
+        i = track.index
+        s = self.strokes[i]
+        if s is not None and not track.reached:
+            return s.at(_now())
+        if self.rest[i] is not None:
+            return self.rest[i]  # type: ignore[return-value]
+        via = track.reported if track.reported in (TOUCH_DOWN, LIFT_OFF) else TOUCH_DOWN
+        x, y, _ = body.via_point(self.desc, self.ids[i], via, track.alpha_sent)
+        return (x, y)
+
+    @staticmethod
+    def _point_velocity(tw: Twist3, r: Vec2) -> Vec2:
+        return (tw[0] - tw[2] * r[1], tw[1] + tw[2] * r[0])
+
+    def _aim(self, i: int, p: Vec2, tw: Twist3) -> tuple[float, Stroke] | None:
+        """DIRN's alpha and the stroke along which the foot at ``p`` follows twist ``tw``; None
+        if the foot is to stand."""
+        vx, vy = self._point_velocity(tw, p)
+        sp = math.hypot(vx, vy)
+        if sp < STILL:
+            return None
+        u = (-vx / sp, -vy / sp)
+        c = self.centres[i]
+        q = (p[0] - c[0], p[1] - c[1])
+        lam = ray_exit(q, u, self.radius)
+        if lam < SHORT:
+            return None
+        ex, ey = q[0] + lam * u[0], q[1] + lam * u[1]
+        alpha = math.atan2(-ey, -ex)
+        wire = foot_speed(sp * 1000.0) / 1000.0
+        return alpha, Stroke(p, u, wire, 0.0, lam)
+
+    def landing(self, gait: GaitBase, i: int, tw: Twist3) -> float | None:
+        """The direction (DIRN) whose touch-down point starts the next stroke's chord for twist
+        ``tw`` (module docstring); None if the foot is not to push."""
+        c = self.centres[i]
+        r = c
+        T = self.stance_time(gait)
+        R = self.radius
+        start: Vec2 | None = None
+        for _ in range(3):  # the chord's middle sets the speed, the speed the chord
+            vx, vy = self._point_velocity(tw, r)
+            sp = math.hypot(vx, vy)
+            if sp < STILL:
+                return None
+            u = (-vx / sp, -vy / sp)
+            half = min(0.5 * sp * T, R)
+            h = math.sqrt(max(0.0, R * R - half * half))
+            n = (-u[1], u[0])
+            if n[0] * c[0] + n[1] * c[1] < 0:  # outward: the wider support polygon
+                n = (-n[0], -n[1])
+            r = (c[0] + h * n[0], c[1] + h * n[1])
+            start = (r[0] - half * u[0], r[1] - half * u[1])
+        assert start is not None
+        return math.atan2(start[1] - c[1], start[0] - c[0])
+
+    # -- what the ticks do -------------------------------------------------------------------
+
+    def _ramp(self, cur: Twist3, target: Twist3, dt: float) -> Twist3:
+        dvx, dvy = target[0] - cur[0], target[1] - cur[1]
+        dv = math.hypot(dvx, dvy)
+        step = self.accel * dt
+        if dv > step:
+            dvx, dvy = dvx * step / dv, dvy * step / dv
+        dw = target[2] - cur[2]
+        wstep = self.angular_accel * dt
+        dw = max(-wstep, min(wstep, dw))
+        return (cur[0] + dvx, cur[1] + dvy, cur[2] + dw)
+
+    async def _reaim(self, gait: GaitBase, tw: Twist3, now: float) -> None:
+        """Every pushing foot along the twist ``tw`` from where it is, for what is left of its
+        stroke's time; every foot in the air to land where the next stroke starts."""
+        groups: dict[float, list[tuple[LegTrack, Stroke | None, float]]] = {}
+        for t in gait.tracks:
+            s = self.strokes[t.index]
+            if not t.enabled or t.reached:
+                continue
+            if s is not None:
+                if s.t_end - now < END_SLACK * self.tick_s:
+                    continue  # about to end: let it
+                groups.setdefault(s.t_end, []).append((t, s, s.t_end))
+            elif t.via in (RAISED_AHEAD, TOUCH_DOWN) and (
+                    t.via == RAISED_AHEAD or t.reported in (RAISED_BEHIND, RAISED_AHEAD)):
+                land = self.landing(gait, t.index, tw)
+                if land is not None and abs(body.wrap(land - t.alpha_sent)) > ALPHA_EPS:
+                    await t.leg.dirn(land)
+                    t.alpha_sent = land
+        for members in groups.values():
+            new: list[tuple[LegTrack, float, Stroke | None]] = []
+            for t, s, t_end in members:
+                assert s is not None
+                p = s.at(now)
+                aim = self._aim(t.index, p, tw)
+                if aim is None:
+                    new.append((t, 0.0, None))
+                    continue
+                alpha, ns = aim
+                ns.t0 = now
+                ns.end_at(t_end)
+                new.append((t, alpha, ns))
+            ends = [ns.t_end for _, _, ns in new if ns is not None]
+            end = min(ends, default=now)
+            for t, alpha, ns in new:
+                if ns is None:
+                    s = self.strokes[t.index]
+                    assert s is not None
+                    s.end_at(now)
+                    s.short = True
+                    await self._stop_short(gait, t, s, now)
+                    continue
+                ns.end_at(end)
+                await self._redirect(gait, t, alpha, ns, now)
+
+    async def _redirect(self, gait: GaitBase, t: LegTrack, alpha: float, s: Stroke,
+                        now: float) -> None:
+        old = self.strokes[t.index]
+        wire = foot_speed(s.speed * 1000.0)
+        turned = abs(body.wrap(alpha - t.alpha_sent)) > ALPHA_EPS
+        if turned:
+            await t.leg.dirn(alpha)  # the moving foot retargets to its lift-off point, turned
+            t.alpha_sent = alpha
+        if wire != t.speed or not turned:
+            await t.leg.move(LIFT_OFF, wire)
+            t.speed = wire
+        self.strokes[t.index] = s
+        self.reaims += 1
+        if old is None or turned or wire != foot_speed(old.speed * 1000.0):
+            gait.log.add(now, t.index, "move", LIFT_OFF, wire,
+                         math.atan2(-s.u[1], -s.u[0]))
+
+    async def _stop_short(self, gait: GaitBase, t: LegTrack, s: Stroke, now: float) -> None:
+        """End a stroke where it is (STOP_LEG): the gait sees the stance done, at lift-off."""
+        await t.leg.stop()
+        self.stops += 1
+        self.rest[t.index] = s.at(now)
+        self.strokes[t.index] = None
+        t.via = LIFT_OFF
+        t.reached, t.reported, t.reported_at = True, LIFT_OFF, now
+        gait.log.add(now, t.index, "reached", LIFT_OFF)
+
+    def _stand(self, gait: GaitBase, t: LegTrack, now: float, p: Vec2) -> None:
+        """A stance for a foot that does not push: it is done at once, where it stands."""
+        self.rest[t.index] = p
+        self.strokes[t.index] = None
+        t.via = LIFT_OFF
+        t.reached, t.reported, t.reported_at, t.sent_at = True, LIFT_OFF, now, now
+        gait.log.add(now, t.index, "reached", LIFT_OFF)
+
+    def _end_together(self, gait: GaitBase, stroke: Stroke) -> None:
+        """Strokes started in this same tick end at the earliest of their ends."""
+        same = [s for s in self.strokes if s is not None and s.t0 == stroke.t0]
+        end = min([stroke.t_end, *(s.t_end for s in same)])
+        for s in [*same, stroke]:
+            s.end_at(end)
+
+
+def _differs(a: Twist3, b: Twist3) -> bool:
+    return abs(a[0] - b[0]) > 1e-5 or abs(a[1] - b[1]) > 1e-5 or abs(a[2] - b[2]) > 1e-5
+
+
+def _now() -> float:
+    import asyncio
+
+    return asyncio.get_running_loop().time()
