@@ -75,8 +75,12 @@ ALPHA_EPS = 2e-4
 END_SLACK = 1.0
 #: the fastest foot the wire carries (m/s)
 WIRE_SPEED = 0.255
-#: the share of a gait's fastest stance speed the published envelope allows: the rest is for
-#: what the nominal timing does not see (settling into position, polling, the ramp)
+#: the published envelope: the fastest foot (m/s, body-point speed over a foot's via-point
+#: centre) per gait, where the body's steady twist was measured within 15% of the command on
+#: the packaged robot (``hexotica bench steer``); faster, the phases' fixed overhead (settling
+#: into position, polling) takes a growing share. Never above 0.9 of what the gait's swing can
+#: keep up with (``GaitBase.max_speed``) or the wire's 255 mm/s.
+ENVELOPE: dict[str, float] = {"tripod": 0.075, "ripple": 0.030, "wave": 0.016}
 ENVELOPE_SHARE = 0.9
 
 
@@ -162,7 +166,8 @@ class Steering:
 
     def limits(self, gait: GaitBase) -> Limits:
         """The envelope in ``gait`` (see :class:`Limits`)."""
-        top = min(WIRE_SPEED, gait.max_speed / 1000.0) * ENVELOPE_SHARE
+        measured = ENVELOPE.get(gait.name.split(" ")[0], WIRE_SPEED)
+        top = min(WIRE_SPEED, gait.max_speed / 1000.0 * ENVELOPE_SHARE, measured)
         reach = max(math.hypot(cx, cy) for cx, cy in self.centres)
         return Limits(gait.name, top, top, top / reach, top, self.accel, self.angular_accel)
 
@@ -241,13 +246,14 @@ class Steering:
         stroke: Stroke | None = None
         if via == LIFT_OFF and track.reported == TOUCH_DOWN and track.reached:
             p = self.foot(track)
-            aim = self._aim(i, p, tw)
+            span = self.stance_time(gait)
+            aim = self._aim(i, p, tw, span)
             if aim is None:  # this foot does not push (the centre of a turn): it stands
                 self._stand(gait, track, now, p)
                 return
             alpha, stroke = aim
             stroke.t0 = now
-            stroke.end_at(now + self.stance_time(gait))
+            stroke.end_at(now + span)
             self._end_together(gait, stroke)
             speed = stroke.speed * 1000.0
             heading = math.atan2(-stroke.u[1], -stroke.u[0])
@@ -292,17 +298,25 @@ class Steering:
     def _point_velocity(tw: Twist3, r: Vec2) -> Vec2:
         return (tw[0] - tw[2] * r[1], tw[1] + tw[2] * r[0])
 
-    def _aim(self, i: int, p: Vec2, tw: Twist3) -> tuple[float, Stroke] | None:
-        """DIRN's alpha and the stroke along which the foot at ``p`` follows twist ``tw``; None
-        if the foot is to stand."""
-        vx, vy = self._point_velocity(tw, p)
-        sp = math.hypot(vx, vy)
-        if sp < STILL:
-            return None
-        u = (-vx / sp, -vy / sp)
+    def _aim(self, i: int, p: Vec2, tw: Twist3, span: float) -> tuple[float, Stroke] | None:
+        """DIRN's alpha and the stroke along which the foot at ``p`` follows twist ``tw`` for
+        ``span`` seconds at most; None if the foot is to stand. The direction is the body
+        point's at the middle of the path (a turning body's feet move on arcs; this chord is
+        the arc's), found by a few rounds of path -> middle -> direction."""
         c = self.centres[i]
         q = (p[0] - c[0], p[1] - c[1])
-        lam = ray_exit(q, u, self.radius)
+        mid = p
+        u: Vec2 = (0.0, 0.0)
+        sp = lam = 0.0
+        for _ in range(3):
+            vx, vy = self._point_velocity(tw, mid)
+            sp = math.hypot(vx, vy)
+            if sp < STILL:
+                return None
+            u = (-vx / sp, -vy / sp)
+            lam = ray_exit(q, u, self.radius)
+            half = 0.5 * min(lam, sp * span)
+            mid = (p[0] + half * u[0], p[1] + half * u[1])
         if lam < SHORT:
             return None
         ex, ey = q[0] + lam * u[0], q[1] + lam * u[1]
@@ -370,7 +384,13 @@ class Steering:
             for t, s, t_end in members:
                 assert s is not None
                 p = s.at(now)
-                aim = self._aim(t.index, p, tw)
+                aim = self._aim(t.index, p, tw, max(0.0, t_end - now))
+                if aim is None and any(self.target):
+                    # the ramp passes through (near) zero on its way to a new twist: creep
+                    # toward the new direction rather than end the stroke
+                    aim = self._aim(t.index, p, self.target, max(0.0, t_end - now))
+                    if aim is not None:
+                        aim[1].speed = 0.001
                 if aim is None:
                     new.append((t, 0.0, None))
                     continue

@@ -196,8 +196,8 @@ def test_any_non_finite_number_is_a_one_line_error_naming_its_key(
 
 
 def test_every_number_of_the_description_is_covered() -> None:
-    # the property above samples from these: the packaged description holds 68 numbers
-    assert len(NUMERIC) == 68
+    # the property above samples from these: the packaged description holds 70 numbers
+    assert len(NUMERIC) == 70
     assert ["slaves", 0, "address"] in NUMERIC
     assert ["pots", "k", 2] in NUMERIC
 

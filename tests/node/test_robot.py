@@ -94,33 +94,6 @@ def test_drive_moves_the_body_as_commanded_in_rep_103(
     assert close(out["odo"].y, out["feet"].y, 0.03)
 
 
-def test_a_new_direction_reaches_a_leg_only_as_it_lifts_never_while_it_pushes() -> None:
-    async def body(robot: Robot) -> None:
-        await robot.walk("tripod")
-        await robot.wait(steps=3)
-        await robot.drive(0.0, 0.0, 0.3)
-        await robot.wait(steps=3)
-        await robot.drive(0.02, 0.02, 0.0)
-        await robot.wait(steps=4)
-        log = robot.gait_object.log
-        last: dict[int, float] = {}
-        reported: dict[int, int] = {}
-        changes = 0
-        for ev in log.events:
-            if ev.kind == "reached":
-                reported[ev.leg] = ev.via
-                continue
-            if ev.leg in last and ev.alpha != last[ev.leg]:
-                changes += 1
-                # a new direction: only for a move that leaves the ground
-                assert ev.via not in (TOUCH_DOWN, LIFT_OFF), ev
-                assert reported.get(ev.leg) in (TOUCH_DOWN, LIFT_OFF)
-            last[ev.leg] = ev.alpha
-        assert changes >= 6  # every leg turned at least once
-
-    on_robot(body)
-
-
 @pytest.mark.parametrize("sequence", [("tripod", "wave", "ripple"), ("ripple", "tripod"),
                                       ("wave", "tripod")])
 def test_gaits_change_while_walking_without_stopping_and_the_body_never_tips(
@@ -262,7 +235,7 @@ def test_the_transaction_feed_sees_every_request_with_its_reply() -> None:
     on_robot(body)
 
 
-@pytest.mark.parametrize(("twist", "match"), [((0.3, 0.0, 0.0), "255"),
+@pytest.mark.parametrize(("twist", "match"), [((0.3, 0.0, 0.0), "Robot.limits.vx"),
                                               ((math.nan, 0.0, 0.0), "finite")])
 def test_drive_refuses_what_the_wire_cannot_carry(twist: tuple[float, float, float],
                                                    match: str) -> None:

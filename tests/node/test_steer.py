@@ -1,0 +1,188 @@
+"""Steering (issue 16) on virtual time against the simulated ground truth (``robot.sim.pose``):
+a new twist reaches the body at the next gait tick, stop() stops it within 1.5 cm, and arcs and
+turns inside the published envelope are followed within 15% in steady state."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+import hexotica
+from hexotica.node.robot import Robot
+from hexotica.node.telemetry import Pose
+from hexotica.runtime import run_virtual
+
+#: each gait's own default speed (m/s) for the walk before a change
+WALK = {"tripod": 0.05, "ripple": 0.025, "wave": 0.015}
+
+
+def _run(gait: str, body):  # type: ignore[no-untyped-def]
+    async def main():  # type: ignore[no-untyped-def]
+        async with hexotica.simulated_robot(seed=0) as robot:
+            if gait != "tripod":
+                await robot.change_gait(gait)
+            return await body(robot)
+
+    return run_virtual(main())
+
+
+def _along(a: Pose, b: Pose, heading: float) -> tuple[float, float]:
+    """The displacement a -> b along and across ``heading`` (start frame), m."""
+    dx, dy = b.x - a.x, b.y - a.y
+    c, s = math.cos(heading), math.sin(heading)
+    return dx * c + dy * s, -dx * s + dy * c
+
+
+@pytest.mark.parametrize("gait", ["tripod", "ripple", "wave"])
+@pytest.mark.parametrize("change", ["sideways", "turn", "backwards"])
+@pytest.mark.parametrize("at", [5.0, 5.37, 5.71])
+def test_a_new_twist_reaches_the_body_at_the_next_tick(gait: str, change: str, at: float) -> None:
+    v = WALK[gait]
+    new = {"sideways": (0.0, 0.6 * v, 0.0), "turn": (0.0, 0.0, 2.5 * v),
+           "backwards": (-v, 0.0, 0.0)}[change]
+
+    async def body(robot: Robot) -> tuple[float, float, float]:
+        await robot.drive(v, 0.0, 0.0)
+        await robot.wait(seconds=at)
+        assert robot.sim is not None
+        p0 = robot.sim.pose
+        await robot.drive(*new)
+        worst = 0.0  # the most travel in the old direction (forward) after the change
+        for _ in range(50):
+            await robot.wait(seconds=0.02)
+            fwd, _ = _along(p0, robot.sim.pose, p0.heading)
+            worst = max(worst, fwd)
+        p1 = robot.sim.pose
+        fwd, side = _along(p0, p1, p0.heading)
+        turned = body_turn(p0, p1)
+        return worst, side if change == "sideways" else -fwd, turned
+
+    worst, moved, turned = _run(gait, body)
+    assert worst <= 0.01, f"went on {worst * 100:.2f} cm in the old direction"
+    if change == "turn":
+        assert turned >= 0.5 * new[2], f"turned {turned:.3f} rad in 1 s of {new[2]} rad/s"
+    else:
+        want = math.hypot(new[0], new[1])
+        assert moved >= 0.5 * want, f"moved {moved * 100:.2f} cm in 1 s at {want * 100} cm/s"
+
+
+def body_turn(a: Pose, b: Pose) -> float:
+    return (b.heading - a.heading + math.pi) % (2 * math.pi) - math.pi
+
+
+@pytest.mark.parametrize("gait", ["tripod", "ripple", "wave"])
+@pytest.mark.parametrize("at", [0.0, 0.2, 0.45, 0.7, 0.95])
+def test_stop_at_any_moment_of_a_phase_stops_the_body_within_a_centimetre_and_a_half(
+        gait: str, at: float) -> None:
+    async def body(robot: Robot) -> tuple[float, tuple[bool, ...], bool]:
+        await robot.drive(WALK[gait], 0.0, 0.0)
+        await robot.wait(seconds=6.0)
+        # a point of the phase: a share of the gait's nominal phase after its start
+        steps = robot.steps
+        await robot.wait(steps=1)
+        assert robot.steps == steps + 1
+        await robot.wait(seconds=at * robot.gait_object.nominal_phase)
+        assert robot.sim is not None
+        p0 = robot.sim.pose
+        await robot.stop()
+        p_stop = robot.sim.pose
+        ground = robot.sim.truth().ground
+        await robot.wait(seconds=1.0)
+        p1 = robot.sim.pose
+        return max(math.dist((p0.x, p0.y), (p.x, p.y)) for p in (p_stop, p1)), ground, \
+            robot.walking
+
+    travel, ground, walking = _run(gait, body)
+    assert travel <= 0.015, f"the body went on {travel * 100:.2f} cm after stop()"
+    assert all(ground), ground
+    assert not walking
+
+
+def _steady(gait: str, twist: tuple[float, float, float]) -> tuple[float, float, float]:
+    """The body twist measured over 8 s after 5 s of ``twist`` (body frame, arc-corrected)."""
+
+    async def body(robot: Robot) -> tuple[float, float, float]:
+        await robot.drive(*twist)
+        await robot.wait(seconds=5.0)
+        assert robot.sim is not None
+        a = robot.sim.pose
+        turned, prev = 0.0, a.heading
+        span = 8.0
+        for _ in range(32):
+            await robot.wait(seconds=span / 32)
+            h = robot.sim.pose.heading
+            turned += (h - prev + math.pi) % (2 * math.pi) - math.pi
+            prev = h
+        b = robot.sim.pose
+        mid = a.heading + turned / 2
+        fwd, side = _along(a, b, mid)
+        if abs(math.sin(turned / 2)) > 1e-3:
+            k = (turned / 2) / math.sin(turned / 2)
+            fwd, side = fwd * k, side * k
+        return fwd / span, side / span, turned / span
+
+    return _run(gait, body)  # type: ignore[no-any-return]
+
+
+def _envelope_grid(gait: str) -> list[tuple[float, float, float]]:
+    async def main() -> hexotica.Robot:
+        async with hexotica.simulated_robot(seed=0) as robot:
+            if gait != "tripod":
+                await robot.change_gait(gait)
+            return robot.limits  # type: ignore[return-value]
+
+    lim = run_virtual(main())
+    f = 0.95
+    return [(f * lim.vx, 0.0, 0.0), (-f * lim.vx, 0.0, 0.0), (0.0, f * lim.vy, 0.0),
+            (0.0, 0.0, f * lim.wz), (0.0, 0.0, -0.5 * lim.wz),
+            (0.5 * lim.vx, 0.0, 0.5 * lim.wz), (-0.4 * lim.vx, 0.3 * lim.vy, -0.3 * lim.wz)]
+
+
+GRID = [(g, tw) for g in ("tripod", "ripple", "wave") for tw in _envelope_grid(g)]
+
+
+@pytest.mark.parametrize(("gait", "twist"), GRID,
+                         ids=[f"{g}-{tw[0]:+.3f},{tw[1]:+.3f},{tw[2]:+.3f}" for g, tw in GRID])
+def test_arcs_and_turns_inside_the_envelope_are_followed_within_15_percent(
+        gait: str, twist: tuple[float, float, float]) -> None:
+    got = _steady(gait, twist)
+    for want, have, name in zip(twist, got, ("vx", "vy", "wz"), strict=True):
+        scale = max(abs(want), 0.15 * max(abs(twist[0]), abs(twist[1]), 0.2 * abs(twist[2])))
+        if name == "wz":
+            scale = max(abs(want), 0.15 * max(abs(twist[0]), abs(twist[1])) / 0.2)
+        assert abs(have - want) <= 0.15 * scale, f"{name}: {have:.4f} for {want:.4f} ({got})"
+
+
+def test_drive_outside_the_envelope_raises_naming_the_limit() -> None:
+    async def body(robot: Robot) -> None:
+        lim = robot.limits
+        with pytest.raises(ValueError, match=r"Robot\.limits\.wz"):
+            await robot.drive(0.0, 0.0, 1.1 * lim.wz)
+        with pytest.raises(ValueError, match=r"Robot\.limits\.foot_speed"):
+            await robot.drive(0.9 * lim.vx, 0.0, 0.9 * lim.wz)
+        assert not robot.walking
+
+    _run("tripod", body)
+
+
+def test_the_strokes_of_one_phase_end_together_a_slow_leg_takes_a_shorter_stroke() -> None:
+    async def body(robot: Robot) -> list[float]:
+        await robot.drive(0.03, 0.0, 0.15)  # an arc: the inner legs push slower
+        await robot.wait(seconds=8.0)
+        log = robot.gait_object.log
+        # per phase of the tripod: the times its stance legs ended their strokes
+        ends: dict[float, list[float]] = {}
+        start: dict[int, float] = {}
+        for ev in log.events:
+            if ev.t < 3.0:
+                continue
+            if ev.kind == "move" and ev.via == 1 and ev.leg not in start:
+                start[ev.leg] = round(ev.t, 2)
+            elif ev.kind == "reached" and ev.via == 1 and ev.leg in start:
+                ends.setdefault(start.pop(ev.leg), []).append(ev.t)
+        return [max(v) - min(v) for v in ends.values() if len(v) == 3]
+
+    spreads = _run("tripod", body)
+    assert len(spreads) >= 4
+    assert max(spreads) <= 0.1, spreads
