@@ -46,6 +46,7 @@ BENCHES: dict[str, tuple[str, str]] = {
     "jitter": ("hexotica.bench.jitter", "fixed-rate timer lateness vs asyncio, uvloop, cyclictest"),
     "faults": ("hexotica.bench.faults", "walk distance vs bus fault rate, before and after"),
     "walk": ("hexotica.bench.walk", "whole-robot walk speed, pure and compiled, bit-identical"),
+    "steer": ("hexotica.bench.steer", "how fast and how well the body answers a new twist"),
     "view": ("hexotica.bench.view", "live view: CPU per simulated second with and without a page"),
 }
 

@@ -87,7 +87,7 @@ def test_stop_at_any_moment_of_a_phase_stops_the_body_within_a_centimetre_and_a_
         p0 = robot.sim.pose
         await robot.stop()
         p_stop = robot.sim.pose
-        ground = robot.sim.truth().ground
+        ground = robot.sim.truth().on_ground
         await robot.wait(seconds=1.0)
         p1 = robot.sim.pose
         return max(math.dist((p0.x, p0.y), (p.x, p.y)) for p in (p_stop, p1)), ground, \
@@ -171,17 +171,27 @@ def test_the_strokes_of_one_phase_end_together_a_slow_leg_takes_a_shorter_stroke
         await robot.drive(0.03, 0.0, 0.15)  # an arc: the inner legs push slower
         await robot.wait(seconds=8.0)
         log = robot.gait_object.log
-        # per phase of the tripod: the times its stance legs ended their strokes
-        ends: dict[float, list[float]] = {}
+        # every stance stroke after the first 3 s: (started, ended), by leg
+        pairs: list[tuple[float, float]] = []
         start: dict[int, float] = {}
         for ev in log.events:
-            if ev.t < 3.0:
+            if ev.t - robot.t0 < 3.0:
                 continue
             if ev.kind == "move" and ev.via == 1 and ev.leg not in start:
-                start[ev.leg] = round(ev.t, 2)
+                start[ev.leg] = ev.t
             elif ev.kind == "reached" and ev.via == 1 and ev.leg in start:
-                ends.setdefault(start.pop(ev.leg), []).append(ev.t)
-        return [max(v) - min(v) for v in ends.values() if len(v) == 3]
+                pairs.append((start.pop(ev.leg), ev.t))
+            elif ev.kind == "move" and ev.via != 1:
+                start.pop(ev.leg, None)
+        # a tripod's three strokes start within a few ms of each other
+        pairs.sort()
+        groups: list[list[tuple[float, float]]] = []
+        for p in pairs:
+            if groups and p[0] - groups[-1][0][0] < 0.05:
+                groups[-1].append(p)
+            else:
+                groups.append([p])
+        return [max(e for _, e in g) - min(e for _, e in g) for g in groups if len(g) == 3]
 
     spreads = _run("tripod", body)
     assert len(spreads) >= 4
