@@ -13,7 +13,7 @@ twist over time for a few changes, before and after).
 from __future__ import annotations
 
 import argparse
-import asyncio
+import itertools
 import json
 import math
 import os
@@ -55,7 +55,7 @@ def _wrap(a: float) -> float:
 
 def _twists(samples: list[tuple[float, float, float, float]]) -> list[tuple[float, ...]]:
     """(t, vx, vy, wz) in the body frame from poses (t, x, y, heading), over +-WINDOW."""
-    out = []
+    out: list[tuple[float, ...]] = []
     for k in range(WINDOW, len(samples) - WINDOW):
         a, b = samples[k - WINDOW], samples[k + WINDOW]
         dt = b[0] - a[0]
@@ -115,7 +115,7 @@ def measure_change(gait: str, old: tuple[float, float, float],
         residual = 0.0
     tw = _twists(poses)
     times: dict[str, float | None] = {"t50": None, "t90": None}
-    norm = [x for x in new]
+    norm = list(new)
     scale = [1.0, 1.0, 0.2]  # rad/s to m/s at a foot 20 cm out
     mag = math.sqrt(sum((n * k) ** 2 for n, k in zip(norm, scale, strict=True)))
     for t, *v in tw:
@@ -167,7 +167,7 @@ def measure_steady(gait: str, twist: tuple[float, float, float]) -> dict[str, An
         poses = _run(body)
     except ValueError as exc:
         return {"refused": str(exc)}
-    turned = sum(_wrap(b[3] - a[3]) for a, b in zip(poses, poses[1:], strict=False))
+    turned = sum(_wrap(b[3] - a[3]) for a, b in itertools.pairwise(poses))
     a, b = poses[0], poses[-1]
     span = b[0] - a[0]
     mid = a[3] + turned / 2
@@ -179,7 +179,7 @@ def measure_steady(gait: str, twist: tuple[float, float, float]) -> dict[str, An
         fwd, side = fwd * k, side * k
     got = (fwd / span, side / span, turned / span)
     errs = []
-    for want, have, k in zip(twist, got, (1.0, 1.0, 0.2), strict=True):
+    for want, have in zip(twist, got, strict=True):
         if want != 0:
             errs.append(abs(have - want) / abs(want))
     return {"measured": [round(x, 4) for x in got],
@@ -244,8 +244,8 @@ def table(results: dict[str, dict[str, Any]]) -> list[str]:
         for at in first[gait]["stops"]:
             cells = [f"{results[r][gait]['stops'][at]['residual_cm']} (stop)" for r in runs]
             lines.append(f"| {gait} | stop() at {at} of a phase | {' | '.join(cells)} |")
-    lines += ["", f"| gait | steady twist | {' | '.join(f'{r}: measured, error %' for r in runs)} |",
-              "|---|---|" + "---|" * len(runs)]
+    heads = " | ".join(f"{r}: measured, error %" for r in runs)
+    lines += ["", f"| gait | steady twist | {heads} |", "|---|---|" + "---|" * len(runs)]
     for gait in first:
         for name, row in first[gait]["steady"].items():
             cells = []
@@ -311,4 +311,4 @@ if __name__ == "__main__":
         sys.path[:] = [p for p in sys.path if Path(p).resolve() != Path(__file__).resolve().parent]
         print(json.dumps(measure(sys.argv[2:] or list(WALK))))
         sys.exit(0)
-    sys.exit(asyncio.run(asyncio.sleep(0, 0)) or 0)
+    sys.exit("run it as: hexotica bench steer (or python benchmarks/steer.py)")

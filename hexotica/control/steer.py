@@ -394,22 +394,22 @@ class Steering:
                 if aim is None:
                     new.append((t, 0.0, None))
                     continue
-                alpha, ns = aim
-                ns.t0 = now
-                ns.end_at(t_end)
-                new.append((t, alpha, ns))
+                alpha, fresh = aim
+                fresh.t0 = now
+                fresh.end_at(t_end)
+                new.append((t, alpha, fresh))
             ends = [ns.t_end for _, _, ns in new if ns is not None]
             end = min(ends, default=now)
-            for t, alpha, ns in new:
-                if ns is None:
+            for t, alpha, planned in new:
+                if planned is None:
                     s = self.strokes[t.index]
                     assert s is not None
                     s.end_at(now)
                     s.short = True
                     await self._stop_short(gait, t, s, now)
                     continue
-                ns.end_at(end)
-                await self._redirect(gait, t, alpha, ns, now)
+                planned.end_at(end)
+                await self._redirect(gait, t, alpha, planned, now)
 
     async def _redirect(self, gait: GaitBase, t: LegTrack, alpha: float, s: Stroke,
                         now: float) -> None:

@@ -15,8 +15,8 @@ at once and takes effect at the next tick:
   that leg's direction of travel (DIRN to that leg alone) and its size that leg's stance speed.
   The gait walks at the fastest leg's speed and the others push proportionally slower
   (:class:`~hexotica.control.gait.LegTrack` ``scale``). ``wz`` alone turns the robot in place.
-  A new command reaches a leg at its next via point, never mid-move
-  (:mod:`hexotica.control.gait`).
+  The steering (:mod:`hexotica.control.steer`) re-aims every foot at the next tick: stance
+  feet mid-stroke, feet in the air to land for the new motion.
 - :meth:`Robot.change_gait` drains the gait (every foot to the ground, none lifted again) and
   hands the legs to the new one, which walks them to its start-up positions and goes on.
 - :meth:`Robot.stop` drains the gait, then STOP_LEG is broadcast: every leg stops standing.

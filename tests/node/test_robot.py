@@ -10,7 +10,6 @@ from collections.abc import Awaitable, Callable
 import pytest
 
 import hexotica
-from hexotica.control.gait import LIFT_OFF, TOUCH_DOWN
 from hexotica.node.robot import Robot, RobotFailed
 from hexotica.node.telemetry import LegPhase, Snapshot
 from hexotica.proto import ErrorCode, Severity, StopLeg
