@@ -399,6 +399,10 @@ class GaitBase:
             self._reposition = None
             self.started()
 
+    def hurry(self) -> None:
+        """The stance strokes of this phase have ended early (the steering found no rigid
+        motion left to them): a gait that can, brings its legs in the air down at once."""
+
     @property
     def cycles(self) -> int:
         """Full gait cycles completed."""

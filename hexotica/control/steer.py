@@ -116,10 +116,12 @@ class Stroke:
     at ``speed`` (m/s, as sent) for ``dist`` (m), ending at ``t_end``; ``short`` if that is
     before its lift-off point (a STOP_LEG ends it)."""
 
-    __slots__ = ("dist", "lam", "p0", "short", "speed", "t0", "t_end", "u")
+    __slots__ = ("dist", "group", "lam", "p0", "short", "speed", "t0", "t_end", "u")
 
     def __init__(self, p0: Vec2, u: Vec2, speed: float, t0: float, lam: float) -> None:
         self.p0, self.u, self.speed, self.t0, self.lam = p0, u, speed, t0, lam
+        #: the strokes of one group (started or re-aimed in one gait tick) end together
+        self.group = t0
         self.dist = lam
         self.t_end = t0 + lam / speed
         self.short = False
@@ -248,11 +250,21 @@ class Steering:
             p = self.foot(track)
             span = self.stance_time(gait)
             aim = self._aim(i, p, tw, span)
-            if aim is None:  # this foot does not push (the centre of a turn): it stands
+            if aim is None or math.isnan(aim[0]):
+                # the centre of a turn stands; a stuck foot stands too, and the strokes of its
+                # group end with it (no rigid motion is left to them)
                 self._stand(gait, track, now, p)
+                if aim is not None:
+                    aim[1].t0 = now
+                    aim[1].group = self._group()
+                    aim[1].end_at(now)
+                    self.strokes[i] = aim[1]
+                    self._end_together(gait, aim[1])
+                    gait.hurry()
                 return
             alpha, stroke = aim
             stroke.t0 = now
+            stroke.group = self._group()
             stroke.end_at(now + span)
             self._end_together(gait, stroke)
             speed = stroke.speed * 1000.0
@@ -262,19 +274,24 @@ class Steering:
             land = self.landing(gait, i, tw)
             if land is not None:
                 alpha = land
-        if track.via is None or abs(body.wrap(alpha - track.alpha_sent)) > ALPHA_EPS:
+        if abs(body.wrap(alpha - track.alpha_sent)) > ALPHA_EPS:
             await track.leg.dirn(alpha)
             track.alpha_sent = alpha
         wire = foot_speed(speed)
         await track.leg.move(via, wire)
+        # the move is under way from its acknowledgement on (the unsteered gait's time, too)
+        sent = gait.now()
+        if stroke is not None:
+            stroke.t0 += sent - now
+            stroke.t_end += sent - now
         track.via, track.speed, track.reached = via, wire, False
-        track.sent_at = now
+        track.sent_at = sent
         self.strokes[i] = stroke
         if via != LIFT_OFF:
             self.rest[i] = None
         if stroke is None:
             heading = track.alpha_sent
-        gait.log.add(now, i, "move", via, wire, heading)
+        gait.log.add(sent, i, "move", via, wire, heading)
 
     # -- geometry ----------------------------------------------------------------------------
 
@@ -300,7 +317,8 @@ class Steering:
 
     def _aim(self, i: int, p: Vec2, tw: Twist3, span: float) -> tuple[float, Stroke] | None:
         """DIRN's alpha and the stroke along which the foot at ``p`` follows twist ``tw`` for
-        ``span`` seconds at most; None if the foot is to stand. The direction is the body
+        ``span`` seconds at most; None if the foot is to stand (it need not move), alpha NaN
+        and a stroke of length 0 if it is stuck (its line leaves the stroke circle at once). The direction is the body
         point's at the middle of the path (a turning body's feet move on arcs; this chord is
         the arc's), found by a few rounds of path -> middle -> direction."""
         c = self.centres[i]
@@ -317,11 +335,11 @@ class Steering:
             lam = ray_exit(q, u, self.radius)
             half = 0.5 * min(lam, sp * span)
             mid = (p[0] + half * u[0], p[1] + half * u[1])
-        if lam < SHORT:
-            return None
+        wire = foot_speed(sp * 1000.0) / 1000.0
+        if lam < SHORT:  # stuck: the line leaves the stroke circle at once
+            return math.nan, Stroke(p, u, wire, 0.0, 0.0)
         ex, ey = q[0] + lam * u[0], q[1] + lam * u[1]
         alpha = math.atan2(-ey, -ex)
-        wire = foot_speed(sp * 1000.0) / 1000.0
         return alpha, Stroke(p, u, wire, 0.0, lam)
 
     def landing(self, gait: GaitBase, i: int, tw: Twist3) -> float | None:
@@ -372,7 +390,7 @@ class Steering:
             if s is not None:
                 if s.t_end - now < END_SLACK * self.tick_s:
                     continue  # about to end: let it
-                groups.setdefault(s.t_end, []).append((t, s, s.t_end))
+                groups.setdefault(s.group, []).append((t, s, s.t_end))
             elif t.via in (RAISED_AHEAD, TOUCH_DOWN) and (
                     t.via == RAISED_AHEAD or t.reported in (RAISED_BEHIND, RAISED_AHEAD)):
                 land = self.landing(gait, t.index, tw)
@@ -396,12 +414,16 @@ class Steering:
                     continue
                 alpha, fresh = aim
                 fresh.t0 = now
+                fresh.group = s.group  # the strokes started together still end together
                 fresh.end_at(t_end)
                 new.append((t, alpha, fresh))
             ends = [ns.t_end for _, _, ns in new if ns is not None]
             end = min(ends, default=now)
+            if end <= now + 0.5 * self.tick_s and any(ns is not None for _, _, ns in new):
+                gait.hurry()  # a stuck foot ended its group: let the legs in the air come down
+            collapsed = end <= now + 0.5 * self.tick_s
             for t, alpha, planned in new:
-                if planned is None:
+                if planned is None or collapsed or math.isnan(alpha):
                     s = self.strokes[t.index]
                     assert s is not None
                     s.end_at(now)
@@ -446,9 +468,13 @@ class Steering:
         t.reached, t.reported, t.reported_at, t.sent_at = True, LIFT_OFF, now, now
         gait.log.add(now, t.index, "reached", LIFT_OFF)
 
+    def _group(self) -> float:
+        """The group of a stroke started now: the gait tick's."""
+        return self._last_tick if self._last_tick is not None else math.nan
+
     def _end_together(self, gait: GaitBase, stroke: Stroke) -> None:
         """Strokes started in this same tick end at the earliest of their ends."""
-        same = [s for s in self.strokes if s is not None and s.t0 == stroke.t0]
+        same = [s for s in self.strokes if s is not None and s.group == stroke.group]
         end = min([stroke.t_end, *(s.t_end for s in same)])
         for s in [*same, stroke]:
             s.end_at(end)

@@ -38,6 +38,7 @@ from hexotica.control.gait import (
     TOUCH_DOWN,
     GaitBase,
     LegProxy,
+    REPOSITION_SPEED,
     LegTrack,
     Paths,
     foot_speed,
@@ -103,6 +104,10 @@ class Tripod(GaitBase):
         self.tripods = (self.tripod_init(Side.RIGHT), self.tripod_init(Side.LEFT))
         #: the phase in progress: -1 is the start-up, then indexes into TRIPOD_TABLE
         self.phase: int | None = None
+        #: the stance ended early this phase: the swinging tripod goes straight down (skipping
+        #: the carry forward to raised ahead), so that the next phase starts sooner
+        self._hurry = False
+        self._hurried = False
 
     def tune(self, speed: float) -> None:
         """Stance at ``speed`` mm/s, swing at the path ratio times that."""
@@ -159,10 +164,15 @@ class Tripod(GaitBase):
             return
         done = True
         for tripod in self.tripods:
+            if self._hurry and not self._hurried and tripod.seq == SWING:
+                await self._hurry_swing(tripod)
             if not await self.chk_pos(tripod):
                 done = False
             elif tripod.ndx + 1 < len(tripod.seq):
                 tripod.ndx += 1
+                if self._hurry and tripod.seq == SWING and tripod.seq[tripod.ndx] == RAISED_AHEAD:
+                    tripod.ndx += 1
+                    tripod.speed = max(tripod.speed, REPOSITION_SPEED)
                 await self.move(tripod, tripod.seq[tripod.ndx], tripod.speed)
                 done = False
         if not done:
@@ -171,11 +181,27 @@ class Tripod(GaitBase):
         if self.phase >= 0:
             self.steps += 1
         self.phase = (self.phase + 1) % len(TRIPOD_TABLE)
+        self._hurry = self._hurried = False
         self.begin_phase()
         for tripod, seq in zip(self.tripods, TRIPOD_TABLE[self.phase], strict=True):
             tripod.seq, tripod.ndx = seq, 0
             speed = self.stance_speed if seq == STANCE else self.swing_speed
             await self.move(tripod, seq[0], speed)
+
+    def hurry(self) -> None:
+        if self.phase is not None and self.phase >= 0:
+            self._hurry = True
+
+    async def _hurry_swing(self, tripod: TripodLegs) -> None:
+        """Bring the swinging tripod down as soon as it can: at least REPOSITION_SPEED, and from
+        on its way up ahead straight down (the lift itself is finished, faster, first)."""
+        self._hurried = True
+        tripod.speed = max(tripod.speed, REPOSITION_SPEED)
+        if tripod.position == RAISED_AHEAD:
+            tripod.ndx = len(SWING) - 1
+            await self.move(tripod, TOUCH_DOWN, tripod.speed)
+        elif tripod.position is not None and not all(t.reached for t in tripod.legs):
+            await self.move(tripod, tripod.position, tripod.speed)
 
     def swinging(self) -> list[TripodLegs]:
         """The tripods whose current sequence is a swing (at most one, by construction)."""

@@ -37,12 +37,13 @@ def _along(a: Pose, b: Pose, heading: float) -> tuple[float, float]:
 
 
 #: the cases where the body does not yet move half the new twist's distance within 1 s (the
-#: 1 cm residual holds in all): the change comes just after the stance feet touched down, at the
-#: front of their stroke circle, where a sideways or backward line leaves the circle at once; the
-#: stroke ends and the body waits for the swinging legs' touch-down (docs/robot.md, "Steering")
+#: 1 cm residual holds in all): the change comes just after stance feet touched down, at the
+#: front of their stroke circle, where a sideways, turning or backward line leaves the circle at
+#: once; the stroke ends (in tripod the whole tripod's: no rigid motion is left to it) and the
+#: body waits for the swinging legs to come down (docs/robot.md, "Steering")
 SLOW_CASES = {(5.0, "backwards", "tripod"), (5.0, "backwards", "ripple"),
-              (5.37, "sideways", "tripod"), (5.37, "backwards", "tripod"),
-              (5.37, "backwards", "ripple"), (5.71, "backwards", "ripple")}
+              (5.37, "turn", "tripod"), (5.37, "backwards", "ripple"),
+              (5.71, "backwards", "ripple")}
 CASES = [pytest.param(at, change, gait, marks=[pytest.mark.xfail(
     strict=True, reason="stance feet at the front of the stroke: see SLOW_CASES")]
     if (at, change, gait) in SLOW_CASES else [])
