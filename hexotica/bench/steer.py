@@ -39,14 +39,34 @@ def _changes(v: float) -> dict[str, tuple[tuple[float, float, float], tuple[floa
     }
 
 
-def _steady(v: float) -> dict[str, tuple[float, float, float]]:
+def steady_grid(gait: str) -> dict[str, tuple[float, float, float]]:
+    """Steady twists across the gait's published envelope (``Robot.limits``), 90% of it."""
+    from hexotica.control.steer import ENVELOPE, Steering
+    from hexotica.control import description
+    from hexotica.control.gaits import make_gait
+
+    desc = description.load(None)
+    from hexotica.control.description import LegId
+
+    ids = [leg for spec in desc.slaves for leg in spec.legs]
+    lim = Steering(desc, [LegId(i.module, i.side) for i in ids], rate=50.0).limits(
+        make_gait(gait, [_Leg(i.module, i.side) for i in ids]))
+    assert lim.foot_speed <= ENVELOPE[gait]
+    f = 0.9
     return {
-        "forward": (1.2 * v, 0.0, 0.0),
-        "backwards": (-v, 0.0, 0.0),
-        "sideways": (0.0, v, 0.0),
-        "turn in place": (0.0, 0.0, 4.5 * v),
-        "arc": (0.6 * v, 0.0, 3.0 * v),
+        "forward": (f * lim.vx, 0.0, 0.0),
+        "backwards": (-f * lim.vx, 0.0, 0.0),
+        "sideways": (0.0, f * lim.vy, 0.0),
+        "turn in place": (0.0, 0.0, f * lim.wz),
+        "arc": (0.5 * lim.vx, 0.0, 0.45 * lim.wz),
     }
+
+
+class _Leg:
+    """Enough of a leg proxy to build a gait object for its limits (nothing is sent)."""
+
+    def __init__(self, module: Any, side: Any) -> None:
+        self.module, self.side = module, side
 
 
 def _wrap(a: float) -> float:
@@ -186,7 +206,7 @@ def measure_steady(gait: str, twist: tuple[float, float, float]) -> dict[str, An
             "error_pct": round(100 * max(errs), 1) if errs else None}
 
 
-def measure(gaits: list[str]) -> dict[str, Any]:
+def measure(gaits: list[str], steady: dict[str, dict[str, Any]]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for gait in gaits:
         v = WALK[gait]
@@ -195,8 +215,8 @@ def measure(gaits: list[str]) -> dict[str, Any]:
             g["changes"][name] = {"old": old, "new": new, **measure_change(gait, old, new)}
         for at in STOP_AT:
             g["stops"][f"{at:.2f}"] = measure_stop(gait, at)
-        for name, tw in _steady(v).items():
-            g["steady"][name] = {"twist": tw, **measure_steady(gait, tw)}
+        for name, tw in steady[gait].items():
+            g["steady"][name] = {"twist": tw, **measure_steady(gait, tuple(tw))}
         out[gait] = g
     return out
 
@@ -218,7 +238,8 @@ def _measure_in(tree: Path | None, gaits: list[str]) -> dict[str, Any]:
     env = dict(os.environ)
     if tree is not None:
         env["PYTHONPATH"] = str(tree)
-    proc = subprocess.run([sys.executable, __file__, "--measure", *gaits], env=env,
+    cfg = {"gaits": gaits, "steady": {g: steady_grid(g) for g in gaits}}
+    proc = subprocess.run([sys.executable, __file__, "--measure", json.dumps(cfg)], env=env,
                           capture_output=True, text=True, check=False)
     if proc.returncode != 0:
         raise RuntimeError(f"measuring in {tree or 'this tree'} failed:\n{proc.stderr[-2000:]}")
@@ -309,6 +330,7 @@ if __name__ == "__main__":
     if len(sys.argv) >= 2 and sys.argv[1] == "--measure":
         # runs with PYTHONPATH pointed at the tree to measure: only its public API is used
         sys.path[:] = [p for p in sys.path if Path(p).resolve() != Path(__file__).resolve().parent]
-        print(json.dumps(measure(sys.argv[2:] or list(WALK))))
+        cfg = json.loads(sys.argv[2])
+        print(json.dumps(measure(cfg["gaits"], cfg["steady"])))
         sys.exit(0)
     sys.exit("run it as: hexotica bench steer (or python benchmarks/steer.py)")

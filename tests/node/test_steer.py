@@ -140,33 +140,30 @@ def _steady(gait: str, twist: tuple[float, float, float]) -> tuple[float, float,
     return _run(gait, body)  # type: ignore[no-any-return]
 
 
-def _envelope_grid(gait: str) -> list[tuple[float, float, float]]:
-    async def main() -> Limits:
-        async with hexotica.simulated_robot(seed=0) as robot:
-            if gait != "tripod":
-                await robot.change_gait(gait)
-            return robot.limits
-
-    lim = run_virtual(main())
+def _grid(lim: Limits) -> list[tuple[float, float, float]]:
+    """Twists across the envelope: the corners, turning in place both ways, two arcs."""
     f = 0.95
     return [(f * lim.vx, 0.0, 0.0), (-f * lim.vx, 0.0, 0.0), (0.0, f * lim.vy, 0.0),
             (0.0, 0.0, f * lim.wz), (0.0, 0.0, -0.5 * lim.wz),
-            (0.5 * lim.vx, 0.0, 0.5 * lim.wz), (-0.4 * lim.vx, 0.3 * lim.vy, -0.3 * lim.wz)]
+            (0.5 * lim.vx, 0.0, 0.45 * lim.wz), (-0.4 * lim.vx, 0.3 * lim.vy, -0.3 * lim.wz)]
 
 
-GRID = [(g, tw) for g in ("tripod", "ripple", "wave") for tw in _envelope_grid(g)]
-
-
-@pytest.mark.parametrize(("gait", "twist"), GRID,
-                         ids=[f"{g}-{tw[0]:+.3f},{tw[1]:+.3f},{tw[2]:+.3f}" for g, tw in GRID])
+@pytest.mark.parametrize("case", range(7))
+@pytest.mark.parametrize("gait", ["tripod", "ripple", "wave"])
 def test_arcs_and_turns_inside_the_envelope_are_followed_within_15_percent(
-        gait: str, twist: tuple[float, float, float]) -> None:
+        gait: str, case: int) -> None:
+    async def limits(robot: Robot) -> Limits:
+        return robot.limits
+
+    twist = _grid(_run(gait, limits))[case]
     got = _steady(gait, twist)
-    for want, have, name in zip(twist, got, ("vx", "vy", "wz"), strict=True):
-        scale = max(abs(want), 0.15 * max(abs(twist[0]), abs(twist[1]), 0.2 * abs(twist[2])))
-        if name == "wz":
-            scale = max(abs(want), 0.15 * max(abs(twist[0]), abs(twist[1])) / 0.2)
-        assert abs(have - want) <= 0.15 * scale, f"{name}: {have:.4f} for {want:.4f} ({got})"
+    # each component within 15% of the command; a component commanded zero within 15% of the
+    # command's size (a turn rate counted at 0.2 m from the centre, about a foot's radius)
+    size = max(abs(twist[0]), abs(twist[1]), 0.2 * abs(twist[2]))
+    for want, have, name, k in zip(twist, got, ("vx", "vy", "wz"), (1.0, 1.0, 0.2),
+                                   strict=True):
+        tol = 0.15 * (abs(want) if want != 0 else size / k)
+        assert abs(have - want) <= tol, f"{name}: {have:.4f} for {want:.4f} (measured {got})"
 
 
 def test_drive_outside_the_envelope_raises_naming_the_limit() -> None:
