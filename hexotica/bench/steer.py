@@ -41,16 +41,14 @@ def _changes(v: float) -> dict[str, tuple[tuple[float, float, float], tuple[floa
 
 def steady_grid(gait: str) -> dict[str, tuple[float, float, float]]:
     """Steady twists across the gait's published envelope (``Robot.limits``), 90% of it."""
-    from hexotica.control.steer import ENVELOPE, Steering
     from hexotica.control import description
     from hexotica.control.gaits import make_gait
+    from hexotica.control.steer import ENVELOPE, Steering
 
     desc = description.load(None)
-    from hexotica.control.description import LegId
-
     ids = [leg for spec in desc.slaves for leg in spec.legs]
-    lim = Steering(desc, [LegId(i.module, i.side) for i in ids], rate=50.0).limits(
-        make_gait(gait, [_Leg(i.module, i.side) for i in ids]))
+    legs: list[Any] = [_Leg(i.module, i.side) for i in ids]
+    lim = Steering(desc, ids, rate=50.0).limits(make_gait(gait, legs))
     assert lim.foot_speed <= ENVELOPE[gait]
     f = 0.9
     return {

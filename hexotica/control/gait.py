@@ -34,9 +34,10 @@ Steering (ours; the 1997 robot walked one direction at one speed): each :class:`
 its own direction of travel ``alpha`` and stance-speed ``scale``, which the Robot sets from a
 body velocity (:mod:`hexotica.node.robot`). A gait with a :attr:`GaitBase.steer` hands every
 move to it (:mod:`hexotica.control.steer`: stance feet re-aimed mid-stroke, the Robot's way);
-without one, they take effect at the leg's next via point and never mid-move: a new direction is sent (DIRN to that leg alone) just before the leg lifts off
-for its swing, or before its very first move, so that the whole swing and the following stance
-stroke run in the new direction; a new scale applies to the next stance stroke.
+without one, they take effect at the leg's next via point and never mid-move: a new direction
+is sent (DIRN to that leg alone) just before the leg lifts off for its swing, or before its very
+first move, so that the whole swing and the following stance stroke run in the new direction;
+a new scale applies to the next stance stroke.
 
 Changing gaits while walking (:meth:`GaitBase.drain_step`, :meth:`GaitBase.adopt`): the old
 gait stops lifting legs; every leg in the air finishes its swing down to touch-down and every

@@ -318,9 +318,10 @@ class Steering:
     def _aim(self, i: int, p: Vec2, tw: Twist3, span: float) -> tuple[float, Stroke] | None:
         """DIRN's alpha and the stroke along which the foot at ``p`` follows twist ``tw`` for
         ``span`` seconds at most; None if the foot is to stand (it need not move), alpha NaN
-        and a stroke of length 0 if it is stuck (its line leaves the stroke circle at once). The direction is the body
-        point's at the middle of the path (a turning body's feet move on arcs; this chord is
-        the arc's), found by a few rounds of path -> middle -> direction."""
+        and a stroke of length 0 if it is stuck (its line leaves the stroke circle at once).
+        The direction is the body point's at the middle of the path (a turning body's feet move
+        on arcs; this chord is the arc's), found by a few rounds of path -> middle ->
+        direction."""
         c = self.centres[i]
         q = (p[0] - c[0], p[1] - c[1])
         mid = p
