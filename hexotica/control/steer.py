@@ -155,6 +155,8 @@ class Steering:
         self.target: Twist3 = (0.0, 0.0, 0.0)
         self.current: Twist3 = (0.0, 0.0, 0.0)
         self._aimed: Twist3 = (0.0, 0.0, 0.0)  # the twist the strokes were last aimed for
+        self._force_key: tuple[Twist3, float] | None = None  # in_force's last question
+        self._force: Twist3 = (0.0, 0.0, 0.0)  # ... and answer
         self._last_tick: float | None = None
         n = len(self.ids)
         self.strokes: list[Stroke | None] = [None] * n
@@ -212,26 +214,32 @@ class Steering:
         dt = self.tick_s if self._last_tick is None else min(2 * self.tick_s,
                                                               now - self._last_tick)
         self._last_tick = now
-        self.current = self._ramp(self.current, self.target, max(dt, 0.0))
+        if self.current != self.target:
+            self.current = self._ramp(self.current, self.target, max(dt, 0.0))
         tw = self.in_force(gait)
-        if _differs(tw, self._aimed):
+        if tw != self._aimed and _differs(tw, self._aimed):
             self._aimed = tw
             await self._reaim(gait, tw, now)
-        for t in gait.tracks:
-            s = self.strokes[t.index]
-            if s is None or t.reached or not t.enabled:
+        due = now + 0.5 * self.tick_s
+        for i, s in enumerate(self.strokes):
+            if s is None or not s.short or s.t_end > due:
                 continue
-            if s.short and now >= s.t_end - 0.5 * self.tick_s:
+            t = gait.tracks[i]
+            if not t.reached and t.enabled:
                 await self._stop_short(gait, t, s, now)
 
     def in_force(self, gait: GaitBase) -> Twist3:
         """The twist in force, slowed where the gait's stance speed cannot keep up with it."""
+        key = (self.current, gait.stance_speed)
+        if key == self._force_key:
+            return self._force
         tw = self.current
         fastest = self.fastest(tw)
         cap = gait.stance_speed / 1000.0
         if fastest > cap > 0:
             k = cap / fastest
             tw = (tw[0] * k, tw[1] * k, tw[2] * k)
+        self._force_key, self._force = key, tw
         return tw
 
     # -- the gait's moves --------------------------------------------------------------------
