@@ -42,13 +42,11 @@ def _changes(v: float) -> dict[str, tuple[tuple[float, float, float], tuple[floa
 def steady_grid(gait: str) -> dict[str, tuple[float, float, float]]:
     """Steady twists across the gait's published envelope (``Robot.limits``), 90% of it."""
     from hexotica.control import description
-    from hexotica.control.gaits import make_gait
     from hexotica.control.steer import ENVELOPE, Steering
 
     desc = description.load(None)
     ids = [leg for spec in desc.slaves for leg in spec.legs]
-    legs: list[Any] = [_Leg(i.module, i.side) for i in ids]
-    lim = Steering(desc, ids, rate=50.0).limits(make_gait(gait, legs))
+    lim = Steering(desc, ids, rate=50.0).limits(gait)
     assert lim.foot_speed <= ENVELOPE[gait]
     f = 0.9
     return {
@@ -58,13 +56,6 @@ def steady_grid(gait: str) -> dict[str, tuple[float, float, float]]:
         "turn in place": (0.0, 0.0, f * lim.wz),
         "arc": (0.5 * lim.vx, 0.0, 0.45 * lim.wz),
     }
-
-
-class _Leg:
-    """Enough of a leg proxy to build a gait object for its limits (nothing is sent)."""
-
-    def __init__(self, module: Any, side: Any) -> None:
-        self.module, self.side = module, side
 
 
 def _wrap(a: float) -> float:

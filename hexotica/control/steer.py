@@ -46,7 +46,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from hexotica.control import body
 from hexotica.control.description import LegId, RobotDescription
@@ -56,6 +56,7 @@ from hexotica.control.gait import (
     RAISED_BEHIND,
     TOUCH_DOWN,
     LegTrack,
+    Paths,
     foot_speed,
 )
 
@@ -168,17 +169,22 @@ class Steering:
 
     # -- the envelope ------------------------------------------------------------------------
 
-    def limits(self, gait: GaitBase) -> Limits:
-        """The envelope in ``gait`` (see :class:`Limits`)."""
+    def limits(self, gait: GaitBase | str) -> Limits:
+        """The envelope in ``gait`` (a gait, or the name of one of the registry's; see
+        :class:`Limits`)."""
+        if isinstance(gait, str):
+            from hexotica.control.gaits import make_gait
+
+            legs: list[Any] = [_Shape(i) for i in self.ids]
+            gait = make_gait(gait, legs, paths=Paths.of(self.desc.leg.via_points))
         measured = ENVELOPE.get(gait.name.split(" ")[0], WIRE_SPEED)
         top = min(WIRE_SPEED, gait.max_speed / 1000.0 * ENVELOPE_SHARE, measured)
         reach = max(math.hypot(cx, cy) for cx, cy in self.centres)
         return Limits(gait.name, top, top, top / reach, top, self.accel, self.angular_accel)
 
-    def check(self, gait: GaitBase, vx: float, vy: float, wz: float) -> float:
+    def check(self, lim: Limits, vx: float, vy: float, wz: float) -> float:
         """The fastest foot's body-point speed (m/s) for the twist; ValueError naming the limit
-        of :meth:`limits` it passes."""
-        lim = self.limits(gait)
+        of ``lim`` (:meth:`limits`) it passes."""
         for name, value, top, unit in (("vx", vx, lim.vx, "m/s"), ("vy", vy, lim.vy, "m/s"),
                                        ("wz", wz, lim.wz, "rad/s")):
             if abs(value) > top + 1e-12:
@@ -230,7 +236,7 @@ class Steering:
 
     def in_force(self, gait: GaitBase) -> Twist3:
         """The twist in force, slowed where the gait's stance speed cannot keep up with it."""
-        key = (self.current, gait.stance_speed)
+        key: tuple[Twist3, float] = (self.current, float(gait.stance_speed))
         if key == self._force_key:
             return self._force
         tw = self.current
@@ -487,6 +493,13 @@ class Steering:
         end = min([stroke.t_end, *(s.t_end for s in same)])
         for s in [*same, stroke]:
             s.end_at(end)
+
+
+class _Shape:
+    """A leg's place, enough to build a gait object for its limits (nothing is sent)."""
+
+    def __init__(self, ident: LegId) -> None:
+        self.module, self.side = ident.module, ident.side
 
 
 def _differs(a: Twist3, b: Twist3) -> bool:

@@ -368,7 +368,7 @@ class Robot:
         if twist.is_zero:
             await self.stop()
             return
-        self.steering.check(self._gait, twist.vx, twist.vy, twist.wz)
+        self.steering.check(self.limits, twist.vx, twist.vy, twist.wz)
         await self._command_twist(twist, self._next_gait or self._gait.name)
 
     async def change_gait(self, name: str) -> None:
@@ -510,9 +510,11 @@ class Robot:
 
     @property
     def limits(self) -> Limits:
-        """The envelope :meth:`drive` accepts in the gait walking now (fastest vx, vy, wz and
-        the combined foot-speed rule; :class:`~hexotica.control.steer.Limits`)."""
-        return self.steering.limits(self._gait)
+        """The envelope :meth:`drive` accepts in the gait walking now, or the one it is changing
+        to (fastest vx, vy, wz and the combined foot-speed rule;
+        :class:`~hexotica.control.steer.Limits`)."""
+        nxt = self._next_gait
+        return self.steering.limits(self._gait if nxt in (None, self._gait.name) else nxt)
 
     @property
     def walking(self) -> bool:
