@@ -273,25 +273,29 @@ def picture(results: dict[str, dict[str, Any]], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    cases = [("tripod", "forward->sideways", 1, "vy (m/s)"), ("tripod", "forward->turn", 3,
-                                                             "wz (rad/s)"),
-             ("ripple", "forward->sideways", 1, "vy (m/s)")]
+    cases = [("tripod", "forward->sideways", 2, "vy (m/s)"),
+             ("tripod", "forward->turn", 3, "wz (rad/s)"),
+             ("ripple", "forward->sideways", 2, "vy (m/s)")]
     cases = [c for c in cases if all(c[0] in r for r in results.values())]
-    fig, axes = plt.subplots(len(cases), 1, figsize=(8, 2.6 * len(cases)), squeeze=False)
-    for ax, (gait, name, comp, label) in zip(axes[:, 0], cases, strict=True):
+    fig, axes = plt.subplots(len(cases), 2, figsize=(11, 2.6 * len(cases)), squeeze=False)
+    colours = ("tab:red", "tab:blue", "tab:green")
+    for row, (gait, name, comp, label) in zip(axes, cases, strict=True):
         any_run = next(iter(results.values()))[gait]["changes"][name]
         old, new = any_run["old"], any_run["new"]
-        idx = {1: 0, 2: 1, 3: 2}[comp]
-        ts = [-0.5, 0.0, 0.0, 3.0]
-        ax.plot(ts, [old[idx], old[idx], new[idx], new[idx]], "k--", label="commanded")
-        for r, style in zip(results, ("tab:red", "tab:blue", "tab:green"), strict=False):
-            ser = results[r][gait]["changes"][name]["series"]
-            ax.plot([p[0] for p in ser], [p[comp] for p in ser], color=style,
-                    label=f"measured, {r}")
-        ax.set_title(f"{gait}: {name} at t = 0")
-        ax.set_ylabel(label)
-        ax.legend(loc="best", fontsize=8)
-    axes[-1, 0].set_xlabel("s after the change (ground truth, 0.2 s window)")
+        # series rows are (t, vx, vy, wz): the old direction (vx) left, the new one right
+        for ax, c, lab in ((row[0], 1, "vx (m/s)"), (row[1], comp, label)):
+            ts = [-0.5, 0.0, 0.0, 3.0]
+            ax.plot(ts, [old[c - 1], old[c - 1], new[c - 1], new[c - 1]], "k--",
+                    label="commanded")
+            for r, colour in zip(results, colours, strict=False):
+                ser = results[r][gait]["changes"][name]["series"]
+                ax.plot([p[0] for p in ser], [p[c] for p in ser], color=colour,
+                        label=f"measured, {r}")
+            ax.set_title(f"{gait}: {name} at t = 0, {lab.split()[0]}")
+            ax.set_ylabel(lab)
+            ax.legend(loc="best", fontsize=7)
+    for ax in axes[-1]:
+        ax.set_xlabel("s after the change (ground truth, 0.2 s window)")
     fig.tight_layout()
     fig.savefig(path, dpi=90)
 

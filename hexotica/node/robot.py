@@ -13,8 +13,9 @@ at once and takes effect at the next tick:
   ``(vx, vy, wz)`` (REP 103: x forward, y left, counter-clockwise; m/s and rad/s) becomes, for
   each leg, the velocity of the body point above its foot, ``v + wz x r``: its direction is
   that leg's direction of travel (DIRN to that leg alone) and its size that leg's stance speed.
-  The gait walks at the fastest leg's speed and the others push proportionally slower
-  (:class:`~hexotica.control.gait.LegTrack` ``scale``). ``wz`` alone turns the robot in place.
+  The gait walks at the fastest leg's speed; every other leg pushes at its own speed for the
+  same time, a shorter stroke. ``wz`` alone turns the robot in place. :attr:`Robot.limits` is
+  the envelope :meth:`Robot.drive` accepts (ValueError naming the limit outside it).
   The steering (:mod:`hexotica.control.steer`) re-aims every foot at the next tick: stance
   feet mid-stroke, feet in the air to land for the new motion.
 - :meth:`Robot.change_gait` drains the gait (every foot to the ground, none lifted again) and
