@@ -70,6 +70,11 @@ Twist3 = tuple[float, float, float]
 STILL = 0.0005
 #: a stroke that would end this much (m) before its lift-off point is stopped by STOP_LEG
 SHORT = 0.001
+#: a foot whose line leaves its stroke circle less than this (m, a tenth of the stroke) short of
+#: what the phase asks of
+#: it stands for the rest (it slips that much, at most) rather than end its group's strokes: a
+#: foot whose stroke circle turns about its own centre (a tight arc) has no straight line at all
+SLIP = 0.006
 #: DIRN's wire unit is 1e-4 rad: a smaller change is not sent
 ALPHA_EPS = 2e-4
 #: a re-aim is skipped for a stroke due to end within this share of a gait tick
@@ -83,6 +88,10 @@ WIRE_SPEED = 0.255
 #: keep up with (``GaitBase.max_speed``) or the wire's 255 mm/s.
 ENVELOPE: dict[str, float] = {"tripod": 0.075, "ripple": 0.030, "wave": 0.016}
 ENVELOPE_SHARE = 0.9
+#: the envelope leaves out turns about a point this close (m) to a foot's stroke centre: that
+#: foot would have to circle its own centre, which no straight line inside its circle does (it
+#: stands and slips, and the body follows the twist 20-25% short; measured in tripod)
+PIVOT_CLEARANCE = 0.038
 
 
 @dataclass(frozen=True, slots=True)
@@ -98,6 +107,8 @@ class Limits:
     foot_speed: float  # m/s
     accel: float  # m/s^2
     angular_accel: float  # rad/s^2
+    #: no turn about a point closer than this (m) to a foot's stroke centre
+    pivot_clearance: float = PIVOT_CLEARANCE
 
 
 def _unit(a: float) -> Vec2:
@@ -117,12 +128,14 @@ class Stroke:
     at ``speed`` (m/s, as sent) for ``dist`` (m), ending at ``t_end``; ``short`` if that is
     before its lift-off point (a STOP_LEG ends it)."""
 
-    __slots__ = ("dist", "group", "lam", "p0", "short", "speed", "t0", "t_end", "u")
+    __slots__ = ("dist", "group", "lam", "p0", "short", "speed", "t0", "t_end", "u", "want")
 
     def __init__(self, p0: Vec2, u: Vec2, speed: float, t0: float, lam: float) -> None:
         self.p0, self.u, self.speed, self.t0, self.lam = p0, u, speed, t0, lam
         #: the strokes of one group (started or re-aimed in one gait tick) end together
         self.group = t0
+        #: when the phase wants the stroke to end
+        self.want = t0
         self.dist = lam
         self.t_end = t0 + lam / speed
         self.short = False
@@ -131,6 +144,13 @@ class Stroke:
         self.t_end = max(self.t0, min(t_end, self.t0 + self.lam / self.speed))
         self.dist = (self.t_end - self.t0) * self.speed
         self.short = self.lam - self.dist > SHORT
+
+    def binding(self) -> float:
+        """The end this stroke imposes on its group: its own end at the circle, unless that
+        is at most SLIP short of what the phase wants (then it stands early, the others go
+        on)."""
+        own = self.t0 + self.lam / self.speed
+        return own if self.speed * (self.want - own) > SLIP else self.want
 
     def at(self, t: float) -> Vec2:
         s = max(0.0, min(self.dist, (t - self.t0) * self.speed))
@@ -190,6 +210,15 @@ class Steering:
             if abs(value) > top + 1e-12:
                 raise ValueError(f"{name} = {value:g} {unit} is outside Robot.limits.{name} = "
                                  f"{top:.4g} {unit} ({lim.gait})")
+        if wz != 0.0:
+            centre = (-vy / wz, vx / wz)
+            for ident, c in zip(self.ids, self.centres, strict=True):
+                if math.dist(centre, c) < lim.pivot_clearance:
+                    raise ValueError(
+                        f"({vx:g}, {vy:g}, {wz:g}) turns about ({centre[0]:.3f}, "
+                        f"{centre[1]:.3f}) m, within Robot.limits.pivot_clearance = "
+                        f"{lim.pivot_clearance:g} m of {ident.module.value} "
+                        f"{ident.side.value}'s stroke centre")
         fastest = self.fastest((vx, vy, wz))
         if fastest > lim.foot_speed + 1e-12:
             raise ValueError(f"({vx:g}, {vy:g}, {wz:g}) needs a foot speed of "
@@ -269,15 +298,15 @@ class Steering:
                 # group end with it (no rigid motion is left to them)
                 self._stand(gait, track, now, p)
                 if aim is not None:
-                    aim[1].t0 = now
+                    aim[1].t0, aim[1].want = now, now + span
                     aim[1].group = self._group()
                     aim[1].end_at(now)
                     self.strokes[i] = aim[1]
-                    self._end_together(gait, aim[1])
-                    gait.hurry()
+                    if self._end_together(gait, aim[1]) <= now + 0.5 * self.tick_s:
+                        gait.hurry()
                 return
             alpha, stroke = aim
-            stroke.t0 = now
+            stroke.t0, stroke.want = now, now + span
             stroke.group = self._group()
             stroke.end_at(now + span)
             self._end_together(gait, stroke)
@@ -428,17 +457,18 @@ class Steering:
                     new.append((t, 0.0, None))
                     continue
                 alpha, fresh = aim
-                fresh.t0 = now
+                fresh.t0, fresh.want = now, s.want
                 fresh.group = s.group  # the strokes started together still end together
                 fresh.end_at(t_end)
                 new.append((t, alpha, fresh))
-            ends = [ns.t_end for _, _, ns in new if ns is not None]
+            ends = [ns.binding() for _, _, ns in new if ns is not None]
             end = min(ends, default=now)
             if end <= now + 0.5 * self.tick_s and any(ns is not None for _, _, ns in new):
                 gait.hurry()  # a stuck foot ended its group: let the legs in the air come down
             collapsed = end <= now + 0.5 * self.tick_s
             for t, alpha, planned in new:
-                if planned is None or collapsed or math.isnan(alpha):
+                if planned is None or collapsed or math.isnan(alpha) or \
+                        planned.t0 + planned.lam / planned.speed <= now + 0.5 * self.tick_s:
                     s = self.strokes[t.index]
                     assert s is not None
                     s.end_at(now)
@@ -487,12 +517,15 @@ class Steering:
         """The group of a stroke started now: the gait tick's."""
         return self._last_tick if self._last_tick is not None else math.nan
 
-    def _end_together(self, gait: GaitBase, stroke: Stroke) -> None:
-        """Strokes started in this same tick end at the earliest of their ends."""
-        same = [s for s in self.strokes if s is not None and s.group == stroke.group]
-        end = min([stroke.t_end, *(s.t_end for s in same)])
+    def _end_together(self, gait: GaitBase, stroke: Stroke) -> float:
+        """Strokes started in this same tick end together, at the earliest end one of them
+        imposes (:meth:`Stroke.binding`); that end."""
+        same = [s for s in self.strokes if s is not None and s.group == stroke.group
+                and s is not stroke]
+        end = min([stroke.binding(), *(s.binding() for s in same)])
         for s in [*same, stroke]:
             s.end_at(end)
+        return end
 
 
 class _Shape:

@@ -141,14 +141,16 @@ def _steady(gait: str, twist: tuple[float, float, float]) -> tuple[float, float,
 
 
 def _grid(lim: Limits) -> list[tuple[float, float, float]]:
-    """Twists across the envelope: the corners, turning in place both ways, two arcs."""
+    """Twists across the envelope: the corners, turning in place both ways, three arcs."""
     f = 0.95
     return [(f * lim.vx, 0.0, 0.0), (-f * lim.vx, 0.0, 0.0), (0.0, f * lim.vy, 0.0),
             (0.0, 0.0, f * lim.wz), (0.0, 0.0, -0.5 * lim.wz),
-            (0.5 * lim.vx, 0.0, 0.45 * lim.wz), (-0.4 * lim.vx, 0.3 * lim.vy, -0.3 * lim.wz)]
+            (0.5 * lim.vx, 0.0, 0.45 * lim.wz), (-0.4 * lim.vx, 0.3 * lim.vy, -0.3 * lim.wz),
+            # a tight arc: about a point just outside the clearance beyond the left legs
+            (0.4 * lim.vx, 0.0, 0.4 * lim.vx / (0.16 + 1.1 * lim.pivot_clearance))]
 
 
-@pytest.mark.parametrize("case", range(7))
+@pytest.mark.parametrize("case", range(8))
 @pytest.mark.parametrize("gait", ["tripod", "ripple", "wave"])
 def test_arcs_and_turns_inside_the_envelope_are_followed_within_15_percent(
         gait: str, case: int) -> None:
@@ -173,6 +175,8 @@ def test_drive_outside_the_envelope_raises_naming_the_limit() -> None:
             await robot.drive(0.0, 0.0, 1.1 * lim.wz)
         with pytest.raises(ValueError, match=r"Robot\.limits\.foot_speed"):
             await robot.drive(0.9 * lim.vx, 0.0, 0.9 * lim.wz)
+        with pytest.raises(ValueError, match=r"pivot_clearance = 0.038 m of MID LEFT"):
+            await robot.drive(0.02, 0.0, 0.02 / 0.17)  # about a point 1 cm beyond its centre
         assert not robot.walking
 
     _run("tripod", body)
