@@ -22,6 +22,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+HELP = "steer: residual travel, time to 50/90% of a new twist, steady twist error, per gait"
+
 #: each gait's walking speed (m/s) before a change (its default stance speed)
 WALK = {"tripod": 0.05, "ripple": 0.025, "wave": 0.015}
 #: when the change comes (s of walking): mid-phase in all three gaits
@@ -301,6 +303,13 @@ def picture(results: dict[str, dict[str, Any]], path: Path) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from hexotica.cli import UsageError
+    from hexotica.cli.options import check_output, check_plot, write_output
+
+    check_output(args.json, "--json")
+    check_plot(args.png, "--png")
+    if args.before is not None and not (args.before / "hexotica" / "__init__.py").is_file():
+        raise UsageError(f"--before {args.before}: no hexotica package there")
     results: dict[str, dict[str, Any]] = {}
     if args.before is not None:
         results["before"] = _measure_in(args.before.resolve(), args.gaits)
@@ -311,10 +320,10 @@ def run(args: argparse.Namespace) -> int:
                          for n, c in v.items()} if k == "changes" else v)
                     for k, v in gd.items()} for g, gd in res.items()}
             for r, res in results.items()}
-    args.json.write_text(json.dumps(slim, indent=1) + "\n")
+    write_output(args.json, json.dumps(slim, indent=1) + "\n")
     print(f"json: {args.json}")
     if args.png is not None:
-        picture(results, args.png)
+        write_output(args.png, lambda path: picture(results, path))
         print(f"picture: {args.png}")
     return 0
 

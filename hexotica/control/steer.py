@@ -21,8 +21,13 @@ For a body twist ``(vx, vy, wz)`` the foot at ``r`` must move at ``u = -(v + wz 
   speed ``|u|``. The stroke lasts the gait's stance time ``T = stroke / stance speed`` (or what
   is left of it): the foot covers ``min(lam, |u| T)``, and where that is short of ``lam`` the
   master sends STOP_LEG when it is covered. Strokes started in the same tick (a tripod) end
-  together: at the earliest of their ends. A slower leg takes a shorter stroke, never a longer
-  phase, so the gaits' phase timing stays what it was.
+  together, at the earliest of their ends. A slower leg takes a shorter stroke, never a longer
+  phase, so the gaits' phase timing stays what it was. The line's direction is the body point's
+  at the middle of the path (a few rounds of path -> middle -> direction): the chord of the arc.
+- **A stuck foot** (at the edge of its circle, its line pointing out) stands; if it falls more
+  than ``SLIP`` short of the phase, the strokes of its group end with it (a rigid body, not two
+  feet pushing against one) and the gait may bring its legs in the air down at once
+  (:meth:`~hexotica.control.gait.GaitBase.hurry`); if less, the others go on and it slips.
 - **A swing** lands where the next stroke needs the foot: the chord of length ``L = |u| T``
   along ``u``, ``h = sqrt(R^2 - L^2/4)`` from the centre (outward), starts on the circle at
   ``T0 = c + h n - (L/2) u``; DIRN to the angle of ``T0 - c`` is sent before the carry forward
@@ -37,8 +42,9 @@ For a body twist ``(vx, vy, wz)`` the foot at ``r`` must move at ``u = -(v + wz 
 The master's foot model is open loop between reports (SND_STATUS has no position); each stance
 starts from a reported touch-down, so its error does not accumulate past one stroke.
 
-The envelope (:meth:`Steering.limits`) is what the gait's swing keeps up with: every foot's
-``|v + wz x c_i|`` at most the gait's fastest stance speed (and the wire's 255 mm/s).
+The envelope (:meth:`Steering.limits`): every foot's ``|v + wz x c_i|`` at most what the gait
+was measured to follow within 15% (:data:`ENVELOPE`, below what its swing keeps up with and the
+wire's 255 mm/s), and no turn about a point within :data:`PIVOT_CLEARANCE` of a foot's centre.
 """
 
 from __future__ import annotations
@@ -109,10 +115,6 @@ class Limits:
     angular_accel: float  # rad/s^2
     #: no turn about a point closer than this (m) to a foot's stroke centre
     pivot_clearance: float = PIVOT_CLEARANCE
-
-
-def _unit(a: float) -> Vec2:
-    return (math.cos(a), math.sin(a))
 
 
 def ray_exit(q: Vec2, u: Vec2, radius: float) -> float:
