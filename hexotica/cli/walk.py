@@ -138,6 +138,15 @@ def run(args: argparse.Namespace) -> int:
     from hexotica.control import description
 
     desc = description.load(args.robot)
+    if cfg.turn:  # drive()'s envelope (issue 16): refused here, in the options' terms
+        from hexotica.control.steer import check_command
+
+        v = cfg.stance_speed / 1000.0
+        try:
+            check_command(desc, cfg.gait, v * math.cos(cfg.alpha), v * math.sin(cfg.alpha),
+                          cfg.turn)
+        except ValueError as exc:
+            raise UsageError(f"--speed/--turn: {exc}") from None
     result = _walk(desc, cfg, realtime=args.realtime, record=args.record, view=args.view)
     from rich.console import Console
 

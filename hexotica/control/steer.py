@@ -530,6 +530,13 @@ class Steering:
         return end
 
 
+def check_command(desc: RobotDescription, gait: str, vx: float, vy: float, wz: float) -> None:
+    """ValueError naming the limit if :meth:`hexotica.Robot.drive` would refuse the twist in
+    ``gait`` (for a command line, which checks its options before it starts)."""
+    s = Steering(desc, [leg for spec in desc.slaves for leg in spec.legs], rate=50.0)
+    s.check(s.limits(gait), vx, vy, wz)
+
+
 class _Shape:
     """A leg's place, enough to build a gait object for its limits (nothing is sent)."""
 

@@ -227,8 +227,10 @@ def test_keys_walk_the_simulated_robot_forward_then_turn_it_in_place() -> None:
     assert end is not None
     assert end.sim is not None
     assert end.steps >= 2
-    assert end.pose.x > 0.1  # forward, by odometry and by the simulated feet
-    assert end.sim.pose.x > 0.1
+    # forward, by odometry and by the simulated feet: 3 cm/s for the 3 s after the start-up
+    # (the stop stops the body where it is: no stroke runs on to its end any more)
+    assert end.pose.x > 0.07
+    assert end.sim.pose.x > 0.07
     assert abs(end.pose.y) < 0.02
     assert end.pose.heading > math.radians(8)  # then counter-clockwise, in place
     assert end.sim.pose.heading > math.radians(8)
