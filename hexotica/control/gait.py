@@ -400,9 +400,11 @@ class GaitBase:
             self._reposition = None
             self.started()
 
-    def hurry(self) -> None:
+    def hurry(self, direct: bool = False) -> None:
         """The stance strokes of this phase have ended early (the steering found no rigid
-        motion left to them): a gait that can, brings its legs in the air down at once."""
+        motion left to them): a gait that can, brings its legs in the air down at once;
+        ``direct``: a leg still on its way up may come straight down (it lands about where it
+        lifted off)."""
 
     @property
     def cycles(self) -> int:

@@ -81,6 +81,8 @@ SHORT = 0.001
 #: it stands for the rest (it slips that much, at most) rather than end its group's strokes: a
 #: foot whose stroke circle turns about its own centre (a tight arc) has no straight line at all
 SLIP = 0.006
+#: a leg on its way up may come straight down when it lands this close (m) to where it lifted
+NEAR = 0.015
 #: DIRN's wire unit is 1e-4 rad: a smaller change is not sent
 ALPHA_EPS = 2e-4
 #: a re-aim is skipped for a stroke due to end within this share of a gait tick
@@ -305,7 +307,7 @@ class Steering:
                     aim[1].end_at(now)
                     self.strokes[i] = aim[1]
                     if self._end_together(gait, aim[1]) <= now + 0.5 * self.tick_s:
-                        gait.hurry()
+                        gait.hurry(self._lands_near(gait, tw))
                 return
             alpha, stroke = aim
             stroke.t0, stroke.want = now, now + span
@@ -314,8 +316,9 @@ class Steering:
             self._end_together(gait, stroke)
             speed = stroke.speed * 1000.0
             heading = math.atan2(-stroke.u[1], -stroke.u[0])
-        elif via == RAISED_AHEAD or (via == TOUCH_DOWN and track.reported in (RAISED_BEHIND,
-                                                                             RAISED_AHEAD)):
+        elif via == RAISED_AHEAD or (via == TOUCH_DOWN and (
+                track.reported in (RAISED_BEHIND, RAISED_AHEAD)
+                or track.via in (RAISED_BEHIND, RAISED_AHEAD))):
             land = self.landing(gait, i, tw)
             if land is not None:
                 alpha = land
@@ -443,30 +446,34 @@ class Steering:
                 if land is not None and abs(body.wrap(land - t.alpha_sent)) > ALPHA_EPS:
                     await t.leg.dirn(land)
                     t.alpha_sent = land
+        span = self.stance_time(gait)
         for members in groups.values():
             new: list[tuple[LegTrack, float, Stroke | None]] = []
-            for t, s, t_end in members:
+            for t, s, _ in members:
                 assert s is not None
                 p = s.at(now)
-                aim = self._aim(t.index, p, tw, max(0.0, t_end - now))
+                aim = self._aim(t.index, p, tw, span)
                 if aim is None and any(self.target):
                     # the ramp passes through (near) zero on its way to a new twist: creep
                     # toward the new direction rather than end the stroke
-                    aim = self._aim(t.index, p, self.target, max(0.0, t_end - now))
+                    aim = self._aim(t.index, p, self.target, span)
                     if aim is not None:
                         aim[1].speed = 0.001
                 if aim is None:
                     new.append((t, 0.0, None))
                     continue
                 alpha, fresh = aim
-                fresh.t0, fresh.want = now, s.want
+                # a re-aimed stroke runs on as far as its line allows, up to a whole stance
+                # (not only to the old phase's end: the legs in the air may now need longer)
+                fresh.t0, fresh.want = now, now + span
                 fresh.group = s.group  # the strokes started together still end together
-                fresh.end_at(t_end)
+                fresh.end_at(now + span)
                 new.append((t, alpha, fresh))
             ends = [ns.binding() for _, _, ns in new if ns is not None]
             end = min(ends, default=now)
             if end <= now + 0.5 * self.tick_s and any(ns is not None for _, _, ns in new):
-                gait.hurry()  # a stuck foot ended its group: let the legs in the air come down
+                # a stuck foot ended its group: let the legs in the air come down
+                gait.hurry(self._lands_near(gait, tw))
             collapsed = end <= now + 0.5 * self.tick_s
             for t, alpha, planned in new:
                 if planned is None or collapsed or math.isnan(alpha) or \
@@ -514,6 +521,21 @@ class Steering:
         t.via = LIFT_OFF
         t.reached, t.reported, t.reported_at, t.sent_at = True, LIFT_OFF, now, now
         gait.log.add(now, t.index, "reached", LIFT_OFF)
+
+    def _lands_near(self, gait: GaitBase, tw: Twist3) -> bool:
+        """Whether every leg on its way up lands, for ``tw``, within NEAR of where it lifted off
+        (then it may come straight down)."""
+        for t in gait.tracks:
+            if not t.enabled or t.reached or t.via != RAISED_BEHIND:
+                continue
+            land = self.landing(gait, t.index, tw)
+            if land is None:
+                return False
+            a = body.via_point(self.desc, self.ids[t.index], TOUCH_DOWN, land)
+            b = body.via_point(self.desc, self.ids[t.index], LIFT_OFF, t.alpha_sent)
+            if math.dist(a[:2], b[:2]) > NEAR:
+                return False
+        return True
 
     def _group(self) -> float:
         """The group of a stroke started now: the gait tick's."""

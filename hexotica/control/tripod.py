@@ -108,6 +108,7 @@ class Tripod(GaitBase):
         #: the carry forward to raised ahead), so that the next phase starts sooner
         self._hurry = False
         self._hurried = False
+        self._direct = False
 
     def tune(self, speed: float) -> None:
         """Stance at ``speed`` mm/s, swing at the path ratio times that."""
@@ -188,16 +189,20 @@ class Tripod(GaitBase):
             speed = self.stance_speed if seq == STANCE else self.swing_speed
             await self.move(tripod, seq[0], speed)
 
-    def hurry(self) -> None:
+    def hurry(self, direct: bool = False) -> None:
         if self.phase is not None and self.phase >= 0:
             self._hurry = True
+            self._direct = direct
 
     async def _hurry_swing(self, tripod: TripodLegs) -> None:
         """Bring the swinging tripod down as soon as it can: at least REPOSITION_SPEED, and from
-        on its way up ahead straight down (the lift itself is finished, faster, first)."""
+        on its way up ahead straight down; on its way up, the lift is finished, faster, first,
+        unless the steering said it may come straight down (``direct``)."""
         self._hurried = True
         tripod.speed = max(tripod.speed, REPOSITION_SPEED)
-        if tripod.position == RAISED_AHEAD:
+        if tripod.position == RAISED_AHEAD or (
+                self._direct and tripod.position == RAISED_BEHIND
+                and not all(t.reached for t in tripod.legs)):
             tripod.ndx = len(SWING) - 1
             await self.move(tripod, TOUCH_DOWN, tripod.speed)
         elif tripod.position is not None and not all(t.reached for t in tripod.legs):

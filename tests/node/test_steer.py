@@ -36,14 +36,12 @@ def _along(a: Pose, b: Pose, heading: float) -> tuple[float, float]:
     return dx * c + dy * s, -dx * s + dy * c
 
 
-#: the cases where the body does not yet move half the new twist's distance within 1 s (the
-#: 1 cm residual holds in all): the change comes just after stance feet touched down, at the
-#: front of their stroke circle, where a sideways, turning or backward line leaves the circle at
-#: once; the stroke ends (in tripod the whole tripod's: no rigid motion is left to it) and the
-#: body waits for the swinging legs to come down (docs/robot.md, "Steering")
-SLOW_CASES = {(5.0, "backwards", "tripod"), (5.0, "backwards", "ripple"),
-              (5.37, "turn", "tripod"), (5.37, "backwards", "ripple"),
-              (5.71, "backwards", "ripple")}
+#: the case where the body does not yet turn half the new twist's angle within 1 s (the 1 cm
+#: residual holds in all): the turn comes just as the stance tripod touched down at the front of
+#: its stroke circles, where MID LEFT's line leaves its circle at once; the tripod's strokes end
+#: (no rigid motion is left to it) and the body waits 0.85 s for the swinging tripod, which has
+#: just lifted, to come down (docs/robot.md, "Steering")
+SLOW_CASES = {(5.37, "turn", "tripod")}
 CASES = [pytest.param(at, change, gait, marks=[pytest.mark.xfail(
     strict=True, reason="stance feet at the front of the stroke: see SLOW_CASES")]
     if (at, change, gait) in SLOW_CASES else [])
