@@ -23,7 +23,7 @@ CASES: list[tuple[str, list[Step]]] = [
     ("forward: walk('tripod')", [("walk", "tripod", 10)]),
     ("sideways: drive(0, 0.03, 0)", [("drive", (0, 0.03, 0), 10)]),
     ("turn in place: drive(0, 0, 0.3)", [("drive", (0, 0, 0.3), 10)]),
-    ("arc: drive(0.03, 0, 0.2)", [("drive", (0.03, 0, 0.2), 10)]),
+    ("arc: drive(0.03, 0, 0.1)", [("drive", (0.03, 0, 0.1), 10)]),
     ("gait change: tripod 5 s, then wave 10 s", [("walk", "tripod", 5), ("gait", "wave", 10)]),
     ("the README example: tripod, sideways, ripple",
      [("walk", "tripod", 6), ("drive", (0, 0.03, 0), 0), ("gait", "ripple", 10)]),

@@ -51,13 +51,14 @@ def steady_grid(gait: str) -> dict[str, tuple[float, float, float]]:
     lim = Steering(desc, ids, rate=50.0).limits(gait)
     assert lim.foot_speed <= ENVELOPE[gait]
     f = 0.9
-    return {
+    grid = {
         "forward": (f * lim.vx, 0.0, 0.0),
         "backwards": (-f * lim.vx, 0.0, 0.0),
         "sideways": (0.0, f * lim.vy, 0.0),
         "turn in place": (0.0, 0.0, f * lim.wz),
         "arc": (0.5 * lim.vx, 0.0, 0.45 * lim.wz),
     }
+    return {name: (round(a, 4), round(b, 4), round(c, 4)) for name, (a, b, c) in grid.items()}
 
 
 def _wrap(a: float) -> float:
