@@ -22,12 +22,15 @@ from collections.abc import Sequence
 from rich.console import Console
 from rich.text import Text
 
+from hexotica.control.odometry import TwistMeter
 from hexotica.node.telemetry import LegPhase, LegSnapshot, Pose, Snapshot, Twist
 from hexotica.node.teleop import KEYS, Action
 from hexotica.proto import ErrorCode, Severity
 
 #: how many of the latest notes (keys and what they did) the panel shows
 NOTES = 4
+#: seconds of poses the panel's measured twist is taken over
+MEASURE_WINDOW = 0.5
 
 _PHASE_STYLE = {LegPhase.STANCE: "green", LegPhase.SWING: "cyan", LegPhase.LIFTED: "yellow",
                 LegPhase.IDLE: "dim"}
@@ -89,7 +92,7 @@ def _legs(text: Text, legs: Sequence[LegSnapshot]) -> None:
 
 
 def render(snap: Snapshot, *, title: str, notes: Sequence[str] = (),
-           info: Sequence[str] = ()) -> Text:
+           info: Sequence[str] = (), measured: tuple[Twist, str] | None = None) -> Text:
     """The panel for ``snap``: a header (and the ``info`` lines: where the live view is, what
     is recorded), the body's state, the legs, the bus, the keys, then the ``notes``.
 
@@ -105,6 +108,8 @@ def render(snap: Snapshot, *, title: str, notes: Sequence[str] = (),
         _row(text, "sim", pose_text(snap.sim.pose) + "  (simulated feet)")
     walking = Text("walking", "green") if snap.walking else Text("standing", "dim")
     _row(text, "command", Text.assemble(twist_text(snap.command), "  ", walking))
+    if measured is not None:  # beside the command: what the body did (issue 16)
+        _row(text, "measured", f"{twist_text(measured[0])}  ({measured[1]})")
     late = "" if snap.lateness_p99_ms is None else f"  late p99 {snap.lateness_p99_ms:.1f} ms"
     _row(text, "gait", f"{snap.gait}  stance speed {snap.speed:.0f} mm/s  "
                        f"steps {snap.steps}  cycles {snap.cycles}{late}")
@@ -230,6 +235,8 @@ class Screen:
         #: lines kept under the title (the live view's address, the recording's file)
         self.info: list[str] = []
         self.last: Snapshot | None = None
+        #: the body's twist over the last half second, from the simulated feet (or odometry)
+        self.meter = TwistMeter(MEASURE_WINDOW)
         self.frames: FrameWriter | None = None
         self._fd: int | None = None
         if console.is_terminal:
@@ -251,14 +258,15 @@ class Screen:
                 os.close(self.frames.fd)
                 self.frames = None
         elif self.last is not None:  # the notes are printed already
-            self.console.print(render(self.last, title=self.title, info=self.info),
-                               soft_wrap=True)
+            self.console.print(render(self.last, title=self.title, info=self.info,
+                                      measured=self.measured()), soft_wrap=True)
 
     def lines(self, snap: Snapshot) -> list[str]:
         """The panel for ``snap`` as terminal lines (styles as escape sequences), cropped to
         the terminal's width and to one line less than its height (a frame taller than the
         screen could not go back up over itself)."""
-        text = render(snap, title=self.title, notes=self.notes, info=self.info)
+        text = render(snap, title=self.title, notes=self.notes, info=self.info,
+                      measured=self.measured())
         width, height = self.console.size
         with self.console.capture() as capture:
             self.console.print(text, no_wrap=True, overflow="crop", crop=True, end="",
@@ -268,8 +276,18 @@ class Screen:
     def show(self, snap: Snapshot) -> None:
         """Redraw the panel for ``snap`` (on a terminal; elsewhere it is kept for the end)."""
         self.last = snap
+        pose = snap.sim.pose if snap.sim is not None else snap.pose
+        self.meter.feed(snap.t, pose.x, pose.y, pose.heading)
         if self.frames is not None:
             self.frames.submit(self.lines(snap))
+
+    def measured(self) -> tuple[Twist, str] | None:
+        """The measured twist and where it comes from, once there is one."""
+        tw = self.meter.twist()
+        if tw is None or self.last is None:
+            return None
+        source = "simulated feet" if self.last.sim is not None else "odometry"
+        return Twist(*tw), f"{source}, {MEASURE_WINDOW:g} s"
 
     def note(self, text: str) -> None:
         """Add a line under the panel (printed at once when not on a terminal)."""

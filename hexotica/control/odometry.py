@@ -199,3 +199,36 @@ def measured_poses(times: Sequence[float], feet: Sequence[Sequence[Sequence[floa
         pose = feet_step(pose, feet[k - 1], feet[k], times[k], ground_z)
         out.append(pose)
     return out
+
+
+class TwistMeter:
+    """The body twist measured from poses over the last ``window`` seconds: feed it a pose
+    ``(x, y, heading)`` (start frame) at each time, ask :meth:`twist` (body frame, REP 103:
+    ``vx, vy`` m/s, ``wz`` rad/s; None until two poses ``window / 2`` apart or more)."""
+
+    def __init__(self, window: float = 0.5) -> None:
+        if not window > 0:
+            raise ValueError(f"window must be positive, got {window}")
+        self.window = window
+        self._samples: list[PoseSample] = []
+
+    def feed(self, t: float, x: float, y: float, heading: float) -> None:
+        s = self._samples
+        if s and t <= s[-1][0]:
+            return
+        s.append((t, x, y, heading))
+        while len(s) > 2 and s[1][0] <= t - self.window:
+            s.pop(0)
+
+    def twist(self) -> tuple[float, float, float] | None:
+        s = self._samples
+        if len(s) < 2 or s[-1][0] - s[0][0] < self.window / 2:
+            return None
+        (t0, x0, y0, h0), (t1, x1, y1, h1) = s[0], s[-1]
+        dt = t1 - t0
+        dh = (h1 - h0 + math.pi) % (2.0 * math.pi) - math.pi
+        mid = h0 + dh / 2
+        c, sn = math.cos(mid), math.sin(mid)
+        dx, dy = x1 - x0, y1 - y0
+        return ((c * dx + sn * dy) / dt, (-sn * dx + c * dy) / dt, dh / dt)
+

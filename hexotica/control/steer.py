@@ -173,6 +173,7 @@ class Steering:
         self.centres: list[Vec2] = [body.stance_centre(desc, i)[:2] for i in self.ids]
         p = desc.leg.via_points
         self.radius = 0.5 * math.dist(p[TOUCH_DOWN][:2], p[LIFT_OFF][:2])
+        self.tolerance = desc.leg.in_position_tolerance
         self.accel = desc.control.max_accel
         self.angular_accel = desc.control.max_angular_accel
         self.tick_s = 1.0 / rate
@@ -319,7 +320,10 @@ class Steering:
         elif via == RAISED_AHEAD or (via == TOUCH_DOWN and (
                 track.reported in (RAISED_BEHIND, RAISED_AHEAD)
                 or track.via in (RAISED_BEHIND, RAISED_AHEAD))):
-            land = self.landing(gait, i, tw)
+            # nearest to where the foot is (raised behind) or heading (a point in the air)
+            ref = self._at(track, RAISED_BEHIND if via == RAISED_AHEAD else (
+                track.via if track.via in (RAISED_BEHIND, RAISED_AHEAD) else RAISED_AHEAD))
+            land = self.landing(gait, i, tw, ref)
             if land is not None:
                 alpha = land
         if abs(body.wrap(alpha - track.alpha_sent)) > ALPHA_EPS:
@@ -391,9 +395,26 @@ class Steering:
         alpha = math.atan2(-ey, -ex)
         return alpha, Stroke(p, u, wire, 0.0, lam)
 
-    def landing(self, gait: GaitBase, i: int, tw: Twist3) -> float | None:
+    def landing(self, gait: GaitBase, i: int, tw: Twist3,
+                ref: Sequence[float] | None = None) -> float | None:
         """The direction (DIRN) whose touch-down point starts the next stroke's chord for twist
-        ``tw`` (module docstring); None if the foot is not to push."""
+        ``tw`` (module docstring); None if the foot is not to push. A chord shorter than the
+        stroke has two places, either side of the centre: the one whose start is nearer ``ref``
+        (where the foot is or is heading: in steady state the side of the chord it just
+        pushed), else the outward one (the wider support polygon)."""
+        best: tuple[float, Vec2] | None = None
+        for side in ((1.0, -1.0) if ref is not None else (1.0,)):
+            start = self._chord_start(gait, i, tw, side)
+            if start is None:
+                return None
+            d = 0.0 if ref is None else math.dist(start, ref[:2])
+            if best is None or d < best[0] - 1e-9:
+                best = (d, start)
+        assert best is not None
+        c = self.centres[i]
+        return math.atan2(best[1][1] - c[1], best[1][0] - c[0])
+
+    def _chord_start(self, gait: GaitBase, i: int, tw: Twist3, side: float) -> Vec2 | None:
         c = self.centres[i]
         r = c
         T = self.stance_time(gait)
@@ -405,15 +426,21 @@ class Steering:
             if sp < STILL:
                 return None
             u = (-vx / sp, -vy / sp)
-            half = min(0.5 * sp * T, R)
+            # the chord is the phase's push and the in-position tolerance: the slave reports
+            # the foot there that much before the end, at the end of the phase
+            half = min(0.5 * (sp * T + self.tolerance), R)
             h = math.sqrt(max(0.0, R * R - half * half))
             n = (-u[1], u[0])
-            if n[0] * c[0] + n[1] * c[1] < 0:  # outward: the wider support polygon
+            if (n[0] * c[0] + n[1] * c[1]) * side < 0:  # side 1: outward
                 n = (-n[0], -n[1])
             r = (c[0] + h * n[0], c[1] + h * n[1])
             start = (r[0] - half * u[0], r[1] - half * u[1])
-        assert start is not None
-        return math.atan2(start[1] - c[1], start[0] - c[0])
+        return start
+
+    def _at(self, t: LegTrack, via: int) -> Vec2:
+        """Where via point ``via`` of ``t``'s leg is, turned as last sent (body frame)."""
+        x, y, _ = body.via_point(self.desc, self.ids[t.index], via, t.alpha_sent)
+        return (x, y)
 
     # -- what the ticks do -------------------------------------------------------------------
 
@@ -442,7 +469,7 @@ class Steering:
                 groups.setdefault(s.group, []).append((t, s, s.t_end))
             elif t.via in (RAISED_AHEAD, TOUCH_DOWN) and (
                     t.via == RAISED_AHEAD or t.reported in (RAISED_BEHIND, RAISED_AHEAD)):
-                land = self.landing(gait, t.index, tw)
+                land = self.landing(gait, t.index, tw, self._at(t, t.via))
                 if land is not None and abs(body.wrap(land - t.alpha_sent)) > ALPHA_EPS:
                     await t.leg.dirn(land)
                     t.alpha_sent = land
@@ -528,7 +555,7 @@ class Steering:
         for t in gait.tracks:
             if not t.enabled or t.reached or t.via != RAISED_BEHIND:
                 continue
-            land = self.landing(gait, t.index, tw)
+            land = self.landing(gait, t.index, tw, self._at(t, LIFT_OFF))
             if land is None:
                 return False
             a = body.via_point(self.desc, self.ids[t.index], TOUCH_DOWN, land)
