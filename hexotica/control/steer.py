@@ -50,7 +50,7 @@ wire's 255 mm/s), and no turn about a point within :data:`PIVOT_CLEARANCE` of a 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Coroutine, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -136,8 +136,8 @@ class Stroke:
 
     def __init__(self, p0: Vec2, u: Vec2, speed: float, t0: float, lam: float) -> None:
         self.p0, self.u, self.speed, self.t0, self.lam = p0, u, speed, t0, lam
-        #: the strokes of one group (started or re-aimed in one gait tick) end together
-        self.group = t0
+        #: the strokes of one group (started in one gait step) end together
+        self.group: tuple[int, int] = (0, 0)
         #: when the phase wants the stroke to end
         self.want = t0
         self.dist = lam
@@ -183,11 +183,11 @@ class Steering:
         self._aimed: Twist3 = (0.0, 0.0, 0.0)  # the twist the strokes were last aimed for
         self._force_key: tuple[Twist3, float] | None = None  # in_force's last question
         self._force: Twist3 = (0.0, 0.0, 0.0)  # ... and answer
-        self._last_tick: float | None = None
         n = len(self.ids)
         self.strokes: list[Stroke | None] = [None] * n
         #: where a foot stopped short stands (body frame), until it leaves the ground
         self.rest: list[Vec2 | None] = [None] * n
+        self._shorts = False  # whether a stroke is waiting for its STOP_LEG
         #: counters: re-aims sent (DIRN or MOVE to a pushing foot), strokes stopped short
         self.reaims = 0
         self.stops = 0
@@ -247,15 +247,21 @@ class Steering:
         """The twist to steer to from the next tick on (ramped: :attr:`current`)."""
         self.target = (float(vx), float(vy), float(wz))
 
-    async def tick(self, gait: GaitBase) -> None:
+    def tick(self, gait: GaitBase) -> Coroutine[Any, Any, None] | None:
         """One gait tick, before the gait's step: ramp the twist, re-aim the feet if it
-        changed, stop the strokes that have covered their distance."""
+        changed, stop the strokes that have covered their distance; the work to await, or None
+        on the common tick that has nothing to do (which then costs no coroutine)."""
+        if (self.current is self.target and self._force_key is not None
+                and self._force_key[1] == gait.stance_speed and not self._shorts):
+            return None
+        return self._tick(gait)
+
+    async def _tick(self, gait: GaitBase) -> None:
         now = gait.now()
-        dt = self.tick_s if self._last_tick is None else min(2 * self.tick_s,
-                                                              now - self._last_tick)
-        self._last_tick = now
         if self.current != self.target:
-            self.current = self._ramp(self.current, self.target, max(dt, 0.0))
+            self.current = self._ramp(self.current, self.target, self.tick_s)
+            if self.current == self.target:
+                self.current = self.target  # the same object: the next tick's quick test
         tw = self.in_force(gait)
         if tw != self._aimed and _differs(tw, self._aimed):
             self._aimed = tw
@@ -267,6 +273,10 @@ class Steering:
             t = gait.tracks[i]
             if not t.reached and t.enabled:
                 await self._stop_short(gait, t, s, now)
+        self._note_shorts()
+
+    def _note_shorts(self) -> None:
+        self._shorts = any(s is not None and s.short for s in self.strokes)
 
     def in_force(self, gait: GaitBase) -> Twist3:
         """The twist in force, slowed where the gait's stance speed cannot keep up with it."""
@@ -304,15 +314,16 @@ class Steering:
                 self._stand(gait, track, now, p)
                 if aim is not None:
                     aim[1].t0, aim[1].want = now, now + span
-                    aim[1].group = self._group()
+                    aim[1].group = self._group(gait)
                     aim[1].end_at(now)
                     self.strokes[i] = aim[1]
                     if self._end_together(gait, aim[1]) <= now + 0.5 * self.tick_s:
                         gait.hurry(self._lands_near(gait, tw))
+                self._note_shorts()
                 return
             alpha, stroke = aim
             stroke.t0, stroke.want = now, now + span
-            stroke.group = self._group()
+            stroke.group = self._group(gait)
             stroke.end_at(now + span)
             self._end_together(gait, stroke)
             speed = stroke.speed * 1000.0
@@ -344,6 +355,7 @@ class Steering:
         if stroke is None:
             heading = track.alpha_sent
         gait.log.add(sent, i, "move", via, wire, heading)
+        self._note_shorts()
 
     # -- geometry ----------------------------------------------------------------------------
 
@@ -458,7 +470,7 @@ class Steering:
     async def _reaim(self, gait: GaitBase, tw: Twist3, now: float) -> None:
         """Every pushing foot along the twist ``tw`` from where it is, for what is left of its
         stroke's time; every foot in the air to land where the next stroke starts."""
-        groups: dict[float, list[tuple[LegTrack, Stroke | None, float]]] = {}
+        groups: dict[tuple[int, int], list[tuple[LegTrack, Stroke | None, float]]] = {}
         for t in gait.tracks:
             s = self.strokes[t.index]
             if not t.enabled or t.reached:
@@ -564,9 +576,10 @@ class Steering:
                 return False
         return True
 
-    def _group(self) -> float:
-        """The group of a stroke started now: the gait tick's."""
-        return self._last_tick if self._last_tick is not None else math.nan
+    @staticmethod
+    def _group(gait: GaitBase) -> tuple[int, int]:
+        """The group of a stroke started now: the gait's step (handler call) under way."""
+        return (id(gait), gait.calls)
 
     def _end_together(self, gait: GaitBase, stroke: Stroke) -> float:
         """Strokes started in this same tick end together, at the earliest end one of them

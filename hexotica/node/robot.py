@@ -599,7 +599,9 @@ class Robot:
         try:
             try:
                 if self._mode is _Mode.WALKING or self._mode is _Mode.DRAINING:
-                    await self.steering.tick(self._gait)
+                    steering = self.steering.tick(self._gait)  # None: nothing to do
+                    if steering is not None:
+                        await steering
                 if self._mode is _Mode.WALKING:
                     await self._gait.step()
                 elif self._mode is _Mode.DRAINING and await self._gait.drain_step():
