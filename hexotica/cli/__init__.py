@@ -66,6 +66,8 @@ BENCHES: dict[str, tuple[str, str]] = {
                "walk distance vs bus fault rate, old give-up policy vs the silence window"),
     "walk": ("hexotica.bench.walk",
              "whole-robot walk speed: x real time, pure and compiled, bit-identical checks"),
+    "steer": ("hexotica.bench.steer",
+              "how fast and how well the body answers a new twist: residual travel, 50%/90%"),
     "view": ("hexotica.bench.view",
              "CPU per simulated second with and without the live view and a browser"),
 }

@@ -32,10 +32,12 @@ diagram, the odometry and the tests read it, never the slaves.
 
 Steering (ours; the 1997 robot walked one direction at one speed): each :class:`LegTrack` has
 its own direction of travel ``alpha`` and stance-speed ``scale``, which the Robot sets from a
-body velocity (:mod:`hexotica.node.robot`). They take effect at the leg's next via point and
-never mid-move: a new direction is sent (DIRN to that leg alone) just before the leg lifts off
-for its swing, or before its very first move, so that the whole swing and the following stance
-stroke run in the new direction; a new scale applies to the next stance stroke.
+body velocity (:mod:`hexotica.node.robot`). A gait with a :attr:`GaitBase.steer` hands every
+move to it (:mod:`hexotica.control.steer`: stance feet re-aimed mid-stroke, the Robot's way);
+without one, they take effect at the leg's next via point and never mid-move: a new direction
+is sent (DIRN to that leg alone) just before the leg lifts off for its swing, or before its very
+first move, so that the whole swing and the following stance stroke run in the new direction;
+a new scale applies to the next stance stroke.
 
 Changing gaits while walking (:meth:`GaitBase.drain_step`, :meth:`GaitBase.adopt`): the old
 gait stops lifting legs; every leg in the air finishes its swing down to touch-down and every
@@ -120,6 +122,13 @@ class LegProxy(Protocol):
     async def in_position(self) -> bool: ...
 
     async def resume(self) -> None: ...
+
+
+class Steer(Protocol):
+    """What aims a steered gait's moves (:class:`hexotica.control.steer.Steering`; declared
+    here so that the gaits need not import the steering, which imports them)."""
+
+    async def send(self, gait: GaitBase, track: LegTrack, via: int, speed: float) -> None: ...
 
 
 class StepTimeout(HexoticaError):
@@ -213,6 +222,8 @@ class GaitBase:
         self._phase_started: float | None = None
         #: while taking over legs from another gait: each leg's path to this gait's start
         self._reposition: dict[int, list[int]] | None = None
+        #: the master's steering, which aims every move when set (:mod:`hexotica.control.steer`)
+        self.steer: Steer | None = None
 
     # -- what each gait provides ---------------------------------------------------------------
 
@@ -270,6 +281,12 @@ class GaitBase:
             self._reposition = None
             self.started()
 
+    def hurry(self, direct: bool = False) -> None:
+        """The stance strokes of this phase have ended early (the steering found no rigid
+        motion left to them): a gait that can, brings its legs in the air down at once;
+        ``direct``: a leg still on its way up may come straight down (it lands about where it
+        lifted off)."""
+
     @property
     def cycles(self) -> int:
         """Full gait cycles completed."""
@@ -292,8 +309,12 @@ class GaitBase:
         A stance stroke (to lift-off from a reported touch-down) runs at ``speed`` times the
         leg's ``scale``. The leg's new direction of travel, if it has one, is sent first when
         the move leaves the ground (lift-off to raised behind, or touch-down straight up) or is
-        the leg's first: never while the foot pushes.
+        the leg's first: never while the foot pushes. A steered gait hands the move to its
+        :attr:`steer` instead (:meth:`hexotica.control.steer.Steering.send`).
         """
+        if self.steer is not None:
+            await self.steer.send(self, track, via, speed)
+            return
         if track.alpha_sent != track.alpha and (
             track.via is None
             or (via in (RAISED_BEHIND, RAISED_AHEAD) and track.reported in (TOUCH_DOWN, LIFT_OFF))

@@ -36,6 +36,7 @@ from hexotica.control.gait import RAISED_AHEAD, GaitBase, Paths, StepTimeout
 from hexotica.control.gaits import gait_spec, make_gait
 from hexotica.control.leg_info import LegErrorLatched, LegFault, RemoteLegs
 from hexotica.control.stability import wave_order
+from hexotica.control.steer import Limits, Steering
 from hexotica.control.wave import Wave
 from hexotica.errors import HexoticaError
 from hexotica.node.modes import (
@@ -61,7 +62,8 @@ class GaitDriver:
     stops every leg at once (the bus master's emergency stop); ``now`` is the robot's time."""
 
     def __init__(self, legs: RemoteLegs, desc: RobotDescription, *, gait: str,
-                 brake: Callable[[], Awaitable[None]], now: Callable[[], float]) -> None:
+                 brake: Callable[[], Awaitable[None]], now: Callable[[], float],
+                 rate: float) -> None:
         self.legs = legs
         self.paths = Paths.of(desc.leg.via_points)
         self.stroke = self.paths.stance
@@ -71,6 +73,9 @@ class GaitDriver:
         self.centres = [body.stance_centre(desc, i)[:2] for i in self.ids]
         self.modes = Modes()
         self.gait: GaitBase = make_gait(gait, list(legs), paths=self.paths)
+        #: the steering (issue 16): every move of a walking gait is aimed by it
+        self.steering = Steering(desc, self.ids, rate=rate)
+        self.steering.attach(self.gait)
         #: what the gait object is: its registry name and the wave order it was made for
         self._made: tuple[str, tuple[int, ...] | None] = (gait, None)
         #: the gait the next walk uses, and the one a drain hands the legs over to
@@ -99,6 +104,13 @@ class GaitDriver:
         return self.modes.mode in MOVING
 
     @property
+    def limits(self) -> Limits:
+        """The envelope :meth:`walk` accepts, in the gait selected (the one walking, or the one
+        a change hands over to; :class:`~hexotica.control.steer.Limits`)."""
+        return self.steering.limits(self.gait if self._made[0] == self.selected
+                                    else self.selected)
+
+    @property
     def steps(self) -> int:
         return self._steps_before + self.gait.steps
 
@@ -113,12 +125,15 @@ class GaitDriver:
 
     # -- commands ----------------------------------------------------------------------------
 
-    def walk(self, twist: Twist, gait: str) -> None:
-        """Walk with body velocity ``twist`` in ``gait``; everything is checked before anything
-        changes (ValueError, or the refusal of a failed or closed robot)."""
+    def walk(self, twist: Twist, gait: str, *, envelope: bool = False) -> None:
+        """Walk with body velocity ``twist`` in ``gait`` (inside :attr:`limits` if
+        ``envelope``); everything is checked before anything changes (ValueError, or the
+        refusal of a failed or closed robot)."""
         self.modes.check(Event.WALK)
-        cmd = body.leg_commands(twist, self.centres)
         self._check_gait(gait, walking=self.moving)
+        if envelope:
+            self.steering.check(self.steering.limits(gait), twist.vx, twist.vy, twist.wz)
+        cmd = body.leg_commands(twist, self.centres)
         if gait != self.selected:
             self.change_gait(gait)
         before = self.modes.on(Event.WALK)
@@ -126,8 +141,9 @@ class GaitDriver:
             self._stops.release(StopOverridden(
                 f"stop overridden: walking on at {twist} before the robot stood"))
         self.command, self.speed = twist, cmd.fastest * 1000.0
-        for track in self.gait.tracks:
-            track.alpha, track.scale = cmd.alphas[track.index], cmd.scales[track.index]
+        self.steering.command(twist.vx, twist.vy, twist.wz)
+        for track in self.gait.tracks:  # steered: a slower leg takes a shorter stroke
+            track.alpha, track.scale = cmd.alphas[track.index], 1.0
         self._set_gait_speed()
 
     def change_gait(self, name: str) -> None:
@@ -146,6 +162,7 @@ class GaitDriver:
         module docstring of :mod:`hexotica.node.modes`)."""
         self.modes.on(Event.STOP)
         self.command, self.speed = Twist(), 0.0
+        self.steering.command(0.0, 0.0, 0.0)
         if self.modes.mode is Mode.STOPPING:
             await self._stops.wait()
 
@@ -194,6 +211,10 @@ class GaitDriver:
         """One gait tick (the module docstring); an error fails the robot."""
         try:
             try:
+                if self.modes.mode in MOVING:
+                    steering = self.steering.tick(self.gait)  # None: nothing to do
+                    if steering is not None:
+                        await steering
                 if self.modes.mode is Mode.WALKING:
                     await self.gait.step()
                 elif self.modes.mode in DRAINING and await self.gait.drain_step():
@@ -259,6 +280,7 @@ class GaitDriver:
             mine.take_state(theirs)
         new.log = old.log
         new.faults = old.faults
+        self.steering.attach(new)
         self._calls_before += old.calls
         self._steps_before += old.steps
         self._cycles_before += old.cycles

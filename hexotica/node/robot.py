@@ -51,6 +51,7 @@ from hexotica.control.gait import GaitBase
 from hexotica.control.gaits import WALKING_GAITS, gait_spec
 from hexotica.control.leg_info import LegFault, RemoteLegs, survey
 from hexotica.control.odometry import Odometer
+from hexotica.control.steer import Limits, Steering
 from hexotica.errors import HexoticaError
 from hexotica.node.bus_master import BusMaster, BusPolicy, MasterStats
 from hexotica.node.driver import MIN_MARGIN, GaitDriver
@@ -99,7 +100,7 @@ class Robot:
         self._unlisten: Callable[[], None] = lambda: None
         self.remote = RemoteLegs(master, desc)
         self.driver = GaitDriver(self.remote, desc, gait=gait, brake=self._brake_now,
-                                 now=lambda: self.now)
+                                 now=lambda: self.now, rate=rate)
         d = self.driver
         self.ids, self.names, self.centres = d.ids, d.names, d.centres
         self.paths, self.stroke = d.paths, d.stroke
@@ -244,8 +245,8 @@ class Robot:
     async def drive(self, vx: float, vy: float, wz: float) -> None:
         """Walk with body velocity ``vx`` forward, ``vy`` left (m/s), ``wz`` counter-clockwise
         (rad/s), in the selected gait; all zero is :meth:`stop` (and waits as it does).
-        Otherwise returns at once; each leg takes the command at its next via point.
-        ValueError if a foot would have to push faster than the wire's 255 mm/s."""
+        Otherwise returns at once; the steering re-aims every foot at the next tick.
+        ValueError outside :attr:`limits` (naming the limit)."""
         self._check_alive()
         twist = Twist(float(vx), float(vy), float(wz))
         if not all(math.isfinite(x) for x in (twist.vx, twist.vy, twist.wz)):
@@ -253,7 +254,7 @@ class Robot:
         if twist.is_zero:
             await self.stop()
             return
-        self.driver.walk(twist, self.driver.selected)
+        self.driver.walk(twist, self.driver.selected, envelope=True)
 
     async def change_gait(self, name: str) -> None:
         """Walk in gait ``name`` from the next moment every foot is on the ground; the robot
@@ -333,6 +334,19 @@ class Robot:
     def selected_gait(self) -> str:
         """The gait the robot walks, or will once a change under way is done."""
         return self.driver.selected
+
+    @property
+    def limits(self) -> Limits:
+        """The envelope :meth:`drive` accepts in the gait walking now, or the one it is changing
+        to (fastest vx, vy, wz and the combined foot-speed rule;
+        :class:`~hexotica.control.steer.Limits`); outside it :meth:`drive` raises ValueError
+        naming the limit."""
+        return self.driver.limits
+
+    @property
+    def steering(self) -> Steering:
+        """The steering (:mod:`hexotica.control.steer`): its counters, the twist in force."""
+        return self.driver.steering
 
     @property
     def gait_object(self) -> GaitBase:
