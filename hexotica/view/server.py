@@ -24,11 +24,20 @@ Security (a web page on another site must not be able to drive the robot):
 - The default address is loopback (127.0.0.1).
 - ``/ws`` refuses (403) a handshake whose ``Origin`` is not the page's own
   (``http://`` + the ``Host`` it was asked for), and one without an ``Origin``.
-- On a loopback address every request must name a loopback ``Host`` (127.0.0.1, localhost,
-  [::1]; any port, for a tunnel): a foreign name that resolves to 127.0.0.1 (DNS rebinding)
-  gets 403.
+- Every request must carry a ``Host`` header (400 otherwise, and no traceback: a request the
+  client got wrong is logged at debug level only). On a loopback address the ``Host`` must name
+  a loopback host, by the same rule as :func:`is_loopback` (localhost, any 127.x.y.z, [::1];
+  any port, for a tunnel): a foreign name that resolves to 127.0.0.1 (DNS rebinding) gets 403.
 - On any other address a token is required (one is made unless given): ``/`` and ``/ws`` refuse
   a request without ``?token=...``; :attr:`ViewServer.url` carries it, for the command to print.
+
+What a page sends cannot hold up the robot on the same loop: a page's messages are read at most
+``MESSAGES_PER_TURN`` at a time before the handler yields to the loop, and a page that sends
+faster than ``MESSAGE_RATE`` a second (beyond a burst of ``MESSAGE_BURST``: a person at the
+keys, with auto-repeat, sends tens a second) is closed with code 1008, "too many messages".
+Leaving the server is bounded too: each page gets ``CLOSE_TIMEOUT`` seconds to take its close
+frame, then its connection is cut (a page that stopped reading, its socket buffer full, would
+otherwise hold the close for ever).
 """
 
 from __future__ import annotations
@@ -44,7 +53,8 @@ from collections.abc import AsyncIterator, Awaitable, Callable
 from importlib import resources
 from typing import Any, Protocol
 
-from aiohttp import WSMsgType, web
+from aiohttp import WSCloseCode, WSMsgType, web
+from aiohttp.http_exceptions import HttpProcessingError
 
 from hexotica.control.description import RobotDescription
 from hexotica.errors import HexoticaError
@@ -59,6 +69,13 @@ DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8765
 #: frames a second sent to each page, at most
 DEFAULT_RATE = 25.0
+#: a page's messages handled one after another before the handler yields to the loop
+MESSAGES_PER_TURN = 8
+#: messages a second a page may send, sustained, and the burst it may send at once
+MESSAGE_RATE = 50.0
+MESSAGE_BURST = 100.0
+#: seconds a page has to take its close frame when the view closes (then it is cut off)
+CLOSE_TIMEOUT = 2.0
 _LOOPBACK_NAMES = {"localhost", "127.0.0.1", "::1", "[::1]"}
 _STATIC = {"view.js": "application/javascript", "view.css": "text/css"}
 _HEADERS = {
@@ -112,12 +129,33 @@ def parse_address(text: str, *, default_host: str = DEFAULT_HOST) -> tuple[str, 
 
 
 def is_loopback(host: str) -> bool:
+    """True for localhost and a loopback address (127.0.0.0/8, ::1, ::ffff:127.x.y.z), with or
+    without brackets."""
     if host in _LOOPBACK_NAMES:
         return True
     try:
-        return ipaddress.ip_address(host.strip("[]")).is_loopback
+        ip = ipaddress.ip_address(host.strip("[]"))
     except ValueError:
         return False
+    mapped = ip.ipv4_mapped if isinstance(ip, ipaddress.IPv6Address) else None
+    return ip.is_loopback or (mapped is not None and mapped.is_loopback)
+
+
+class _ClientErrors(logging.Filter):
+    """aiohttp logs a request it could not parse (no Host header, a bad request line) with a
+    traceback at ERROR; it answered 400 already, and the mistake is the client's: kept at debug
+    level, without the traceback."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        exc = record.exc_info[1] if record.exc_info else None
+        if isinstance(exc, HttpProcessingError) and 400 <= (exc.code or 0) < 500:
+            log.debug("view: bad request answered %s: %s", exc.code, exc.message)
+            return False
+        return True
+
+
+_http_log = logging.getLogger(f"{__name__}.http")
+_http_log.addFilter(_ClientErrors())
 
 
 class _LiveFeed:
@@ -170,13 +208,36 @@ def _command(cmd: Command) -> dict[str, Any]:
 
 
 class _Page:
-    """One connected page: its websocket, the newest frame not yet sent, other messages."""
+    """One connected page: its websocket, the newest frame not yet sent, other messages, and
+    what it may still send (a token bucket of ``MESSAGE_BURST`` at ``MESSAGE_RATE``)."""
 
-    def __init__(self, ws: web.WebSocketResponse) -> None:
+    def __init__(self, ws: web.WebSocketResponse, request: web.Request) -> None:
         self.ws = ws
+        self.transport = request.transport
         self.frame: str | None = None
         self.out: deque[str] = deque(maxlen=64)
         self.wake = asyncio.Event()
+        self.allowance = MESSAGE_BURST
+        self.checked = asyncio.get_running_loop().time()
+
+    def may_send(self, now: float) -> bool:
+        """Take one message from the page's allowance; False when it has none left."""
+        self.allowance = min(MESSAGE_BURST,
+                             self.allowance + (now - self.checked) * MESSAGE_RATE) - 1.0
+        self.checked = now
+        return self.allowance >= 0.0
+
+    async def close(self, code: int = WSCloseCode.GOING_AWAY, message: bytes = b"") -> None:
+        """Close the websocket; a page that does not take the close frame within
+        ``CLOSE_TIMEOUT`` seconds is cut off."""
+        try:
+            async with asyncio.timeout(CLOSE_TIMEOUT):
+                await self.ws.close(code=code, message=message)
+        except TimeoutError:
+            # (a transport closed with a full buffer would still wait for the page: abort)
+            log.debug("view: a page did not take its close frame; cut off")
+            if self.transport is not None:
+                self.transport.abort()
 
     def send(self, text: str) -> None:
         self.out.append(text)
@@ -241,7 +302,8 @@ class ViewServer:
         app.router.add_get("/", self._index)
         app.router.add_get("/static/{name}", self._static)
         app.router.add_get("/ws", self._websocket)
-        self._runner = web.AppRunner(app, access_log=None, handle_signals=False)
+        self._runner = web.AppRunner(app, access_log=None, handle_signals=False,
+                                     shutdown_timeout=CLOSE_TIMEOUT, logger=_http_log)
         await self._runner.setup()
         site = web.TCPSite(self._runner, self.host, self.port)
         try:
@@ -262,8 +324,8 @@ class ViewServer:
             await asyncio.wait([pump])
         if self._flush is not None:
             self._flush.cancel()
-        for page in list(self.pages):
-            await page.ws.close()
+        if self.pages:  # at once, each bounded: a stuck page does not hold up the others
+            await asyncio.gather(*(page.close() for page in list(self.pages)))
         if self._runner is not None:
             await self._runner.cleanup()
         failed = None if pump is None or pump.cancelled() else pump.exception()
@@ -326,12 +388,15 @@ class ViewServer:
     async def _check_host(self, request: web.Request,
                           handler: Callable[[web.Request], Awaitable[web.StreamResponse]]
                           ) -> web.StreamResponse:
+        host = request.headers.get("Host")
+        if not host:  # (HTTP/1.0 allows none; aiohttp would use our own address instead)
+            return web.Response(status=400, text="a request must name its Host\n")
         if self.loopback:
             # the name only: a tunnel (ssh -L 9000:127.0.0.1:8765) may change the port
-            name, sep, port = request.host.rpartition(":")
+            name, sep, port = host.rpartition(":")
             if not sep or not port.isdigit():
-                name = request.host
-            if name not in _LOOPBACK_NAMES:
+                name = host
+            if not is_loopback(name):
                 return web.Response(status=403, text="the view answers only to a loopback Host\n")
         return await handler(request)
 
@@ -362,9 +427,9 @@ class ViewServer:
             return web.Response(status=403, text="websocket refused: Origin is not this page's\n")
         if not self._token_ok(request):
             return web.Response(status=403, text="websocket refused: token missing or wrong\n")
-        ws = web.WebSocketResponse(heartbeat=None, max_msg_size=1 << 16)
+        ws = web.WebSocketResponse(heartbeat=None, max_msg_size=1 << 16, timeout=CLOSE_TIMEOUT)
         await ws.prepare(request)
-        page = _Page(ws)
+        page = _Page(ws, request)
         page.send(json.dumps(self.framer.hello(self.feed.mode, rate=self.rate,
                                                **self.feed.hello())))
         page.send(json.dumps(self.history.message()))
@@ -373,10 +438,21 @@ class ViewServer:
             page.frame = self._latest_text or self._encode_latest()
             page.wake.set()
         writer = asyncio.create_task(page.write(), name="view page writer")
+        loop = asyncio.get_running_loop()
+        read = 0
         try:
             async for msg in ws:
+                if not page.may_send(loop.time()):
+                    log.debug("view: a page sent too many messages; closed")
+                    await page.close(WSCloseCode.POLICY_VIOLATION, b"too many messages")
+                    break
                 if msg.type is WSMsgType.TEXT:
                     await self._on_message(page, msg.data)
+                read += 1
+                if read % MESSAGES_PER_TURN == 0:
+                    # queued messages are handed over without suspending: let the robot's
+                    # timers run between batches
+                    await asyncio.sleep(0)
         finally:
             self.pages.discard(page)
             writer.cancel()
