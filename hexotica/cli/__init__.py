@@ -9,7 +9,9 @@ Each subcommand lives in its own module, which exposes::
 Only the chosen subcommand's module is imported, so ``hexotica --help`` stays fast and one
 command's heavy imports (matplotlib, uvloop, pymodbus) never slow another. Exit status: 0 on
 success, 1 when a run fails (a :class:`~hexotica.errors.HexoticaError`, printed as one line),
-2 for bad command-line use (argparse's convention, and :class:`UsageError`), 130 on Ctrl-C.
+2 for bad command-line use (argparse's convention, and :class:`UsageError`), 130 on Ctrl-C
+(from the first line of :func:`main` on, imports included), 143 on SIGTERM in a command that
+drives legs (:mod:`hexotica.cli.ending`: it brakes first, as on Ctrl-C).
 """
 
 from __future__ import annotations
@@ -54,6 +56,11 @@ class UsageError(HexoticaError):
     """Bad command-line use that argparse cannot see (exit status 2)."""
 
 
+class Terminated(BaseException):
+    """The command was ended by SIGTERM, after braking (exit status 143); not an ``Exception``,
+    so that nothing on the way out mistakes it for a failure to handle."""
+
+
 def _load(module: str) -> ModuleType:
     return importlib.import_module(module)
 
@@ -87,18 +94,24 @@ def _build_parser(argv: Sequence[str]) -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``hexotica`` console script; returns the exit status."""
     args_list = list(sys.argv[1:] if argv is None else argv)
-    parser = _build_parser(args_list)
-    args = parser.parse_args(args_list)
     try:
-        status: int = args._run(args)
-    except UsageError as exc:
-        parser.exit(2, f"hexotica: error: {exc}\n")
+        # (the chosen command's module is imported here: the most of a command's start-up, so
+        # a Ctrl-C then is an interruption like any other, not a traceback)
+        parser = _build_parser(args_list)
+        args = parser.parse_args(args_list)
+        try:
+            status: int = args._run(args)
+        except UsageError as exc:
+            parser.exit(2, f"hexotica: error: {exc}\n")
     except HexoticaError as exc:
         print(f"hexotica: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("hexotica: interrupted", file=sys.stderr)
         return 130
+    except Terminated:
+        print("hexotica: terminated", file=sys.stderr)
+        return 143
     return status
 
 

@@ -22,10 +22,12 @@ on every exit; rich, already a dependency, renders the tables and redraws them i
 last panel stays in the scrollback after the command ends (prompt_toolkit's own renderer would
 take the whole screen and repaints only the cells that changed; curses does not run on asyncio).
 
-Endings: ``q`` (exit 0), Ctrl-C (the key, or SIGINT; exit 130), ``--seconds`` passed or the
-script played out (exit 0), a robot failure (one line, exit 1). Every one leaves the robot's
-context, which brakes every leg (a broadcast STOP) and QUITs the slaves it started. A standard
-input that is not a terminal is refused (exit 2) unless ``--script`` drives.
+Endings: ``q`` (exit 0), Ctrl-C (the key, or SIGINT; exit 130), SIGTERM (exit 143),
+``--seconds`` passed or the script played out (exit 0), a robot failure (one line, exit 1).
+Every one leaves the robot's context first (:func:`~hexotica.cli.ending.brake_first`), which
+brakes every leg (a broadcast STOP) and QUITs the slaves it started; only then are the live
+view and the recording closed (each bounded), and "every leg braked" printed. A standard input
+that is not a terminal is refused (exit 2) unless ``--script`` drives.
 """
 
 from __future__ import annotations
@@ -42,6 +44,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Protocol
 
 from hexotica.cli import UsageError
+from hexotica.cli.ending import brake_first, sigterm_cancels
 from hexotica.cli.options import integer, real
 from hexotica.cli.recording import add_record_option, check_record, recording
 from hexotica.cli.viewing import add_view_option, check_view, viewing
@@ -219,6 +222,11 @@ def _title(args: argparse.Namespace) -> str:
 
 
 async def _main(args: argparse.Namespace, script: list[Step] | None) -> Outcome:
+    async with sigterm_cancels():
+        return await _drive_main(args, script)
+
+
+async def _drive_main(args: argparse.Namespace, script: list[Step] | None) -> Outcome:
     from rich.console import Console
 
     from hexotica.cli.drive_panel import Screen, pose_text
@@ -226,8 +234,9 @@ async def _main(args: argparse.Namespace, script: list[Step] | None) -> Outcome:
     console = Console()
     robot_cm = open_robot(args)
     with Screen(console, _title(args)) as screen:
+        # (the robot brakes as the drive ends, before the view and the recording close)
         async with (robot_cm as robot, recording(robot, args.record),
-                    viewing(robot, args.view) as view):
+                    viewing(robot, args.view) as view, brake_first(robot)):
             if args.record is not None:
                 screen.info.append(f"recording {args.record}")
             if view is not None:  # its keys steer the same robot (from its own command)

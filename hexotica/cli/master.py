@@ -8,8 +8,10 @@ steps are done or ``--seconds`` have passed. Then it broadcasts QUIT (unless ``-
 and prints the walk's figures and the transaction statistics; exit 0 (exit 1 when no step
 completed: the robot did not walk).
 
-- Ctrl-C or SIGTERM: STOP_LEG is broadcast (the legs brake where they are), exit 130. The
-  slaves keep serving.
+- Ctrl-C or SIGTERM: STOP_LEG is broadcast (the legs brake where they are), exit 130 for
+  Ctrl-C, 143 for SIGTERM (:mod:`hexotica.cli.ending`). The slaves keep serving.
+- However the run ends, the legs brake (and QUIT goes out) before the live view and the
+  recording are closed, and the line that says so is printed after it has happened.
 - Two slaves answering to one address (both replies heard: more replies than copies of a
   request, :mod:`hexotica.node.duplicates`): a warning when first seen, a count in the
   statistics (``duplicate replies: ...``, JSON ``duplicate_replies``); the run goes on.
@@ -27,12 +29,12 @@ import asyncio
 import dataclasses
 import json
 import math
-import signal
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from hexotica.cli import UsageError
+from hexotica.cli.ending import brake_first, sigterm_cancels
 from hexotica.cli.options import (
     BAUD,
     MARGIN_S,
@@ -153,6 +155,11 @@ def run(args: argparse.Namespace) -> int:
 
 
 async def _main(args: argparse.Namespace, desc: RobotDescription) -> int:
+    async with sigterm_cancels():  # SIGTERM: braked as for Ctrl-C, then exit 143
+        return await _run_master(args, desc)
+
+
+async def _run_master(args: argparse.Namespace, desc: RobotDescription) -> int:
     from hexotica.node.robot import Robot
 
     baud = args.baud or desc.baud
@@ -161,16 +168,6 @@ async def _main(args: argparse.Namespace, desc: RobotDescription) -> int:
     print(f"hexotica master: {args.gait} for {how_long} at {args.speed} mm/s, alpha "
           f"{args.alpha:g} rad, turn {args.turn:g} rad/s, on {args.port} at {baud} baud",
           file=sys.stderr, flush=True)
-    loop = asyncio.get_running_loop()
-    main = asyncio.current_task()
-    assert main is not None
-    terminated = False
-
-    def on_sigterm() -> None:
-        nonlocal terminated
-        terminated = True
-        main.cancel()
-
     from hexotica.devices import open_serial
     from hexotica.node.bus_master import DEFAULT_MARGIN, BusMaster
     from hexotica.node.duplicates import DuplicateWatch
@@ -187,37 +184,24 @@ async def _main(args: argparse.Namespace, desc: RobotDescription) -> int:
                        turnaround=desc.turnaround_s(baud),
                        give_up=desc.give_up if args.give_up is None else args.give_up)
     robot = Robot(master, desc, rate=args.rate, quit_on_close=not args.keep_slaves)
-    with_signal = _add_signal(loop, on_sigterm)
     try:
         async with robot, recording(robot, args.record), viewing(robot, args.view):
-            print(f"hexotica master: {len(robot.remote.slaves)} slaves answer for "
-                  f"{len(robot.remote)} legs; walking", file=sys.stderr, flush=True)
-            await _walk(robot, args, steps)
-            print(f"hexotica master: {robot.steps} steps in {robot.now:.1f} s"
-                  + ("; slaves left running" if args.keep_slaves else "; QUIT sent"))
-            steps_done, took = robot.steps, robot.now
+            async with brake_first(robot):  # braked (and QUIT sent) before the view closes
+                print(f"hexotica master: {len(robot.remote.slaves)} slaves answer for "
+                      f"{len(robot.remote)} legs; walking", file=sys.stderr, flush=True)
+                await _walk(robot, args, steps)
+                steps_done, took = robot.steps, robot.now
+            print(f"hexotica master: {steps_done} steps in {took:.1f} s"
+                  + ("; slaves left running" if args.keep_slaves else "; QUIT sent"),
+                  flush=True)
         if steps_done == 0:  # nothing failed, yet the robot did not walk: not a success
             print(f"hexotica: no step completed in {took:.1f} s (--rate {args.rate:g} Hz)",
                   file=sys.stderr)
             return 1
-    except asyncio.CancelledError:
-        if terminated:
-            raise KeyboardInterrupt from None  # exit 130, as for Ctrl-C
-        raise
     finally:
-        if with_signal:
-            loop.remove_signal_handler(signal.SIGTERM)
         _report(robot, args, watch)
         await stream.close()
     return 0
-
-
-def _add_signal(loop: asyncio.AbstractEventLoop, handler: object) -> bool:
-    try:
-        loop.add_signal_handler(signal.SIGTERM, handler)  # type: ignore[arg-type]
-    except (NotImplementedError, RuntimeError):  # not the main thread, or no signals here
-        return False
-    return True
 
 
 async def _walk(robot: Robot, args: argparse.Namespace, steps: int | None) -> None:

@@ -4,7 +4,7 @@ It reads the recording (``hexotica walk --record``, :func:`hexotica.record.read_
 prints what it holds, and serves the view of it (``--view``, default 127.0.0.1:8765) with
 play, pause, seek and speed on the page instead of the driving keys. The robot description is
 the one recorded with the run, else ``--robot`` (else the packaged one). It serves until Ctrl-C
-(exit 0), or for ``--seconds`` of wall time.
+(exit 0), SIGTERM (the view closed, exit 143), or for ``--seconds`` of wall time.
 
 Exit status: 0; 1 when the file cannot be read as a recording, holds no snapshot, or the
 address cannot be served; 2 for bad options.
@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from hexotica.cli import UsageError
+from hexotica.cli.ending import sigterm_cancels
 from hexotica.cli.viewing import add_view_option, check_view, viewing
 
 if TYPE_CHECKING:
@@ -83,8 +84,9 @@ def run(args: argparse.Namespace) -> int:
 
 async def serve(replay: Replay, address: tuple[str, int], *, seconds: float | None = None
                 ) -> None:
-    """Serve the view of ``replay`` at ``address`` for ``seconds`` (None: until cancelled)."""
-    async with viewing(replay, address):
+    """Serve the view of ``replay`` at ``address`` for ``seconds`` (None: until cancelled;
+    SIGTERM ends it with :class:`~hexotica.cli.Terminated`)."""
+    async with sigterm_cancels(), viewing(replay, address):
         with contextlib.suppress(TimeoutError):
             async with asyncio.timeout(seconds):
                 await asyncio.Event().wait()

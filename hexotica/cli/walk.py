@@ -7,6 +7,10 @@ precise loop, in real time. A progress line shows simulated time, gait steps and
 end it prints a summary, writes the picture (``--plot``, default ``walk.png``) and, with
 ``--json``, the summary as JSON. Same ``--seed``, same walk.
 
+The robot brakes before the recording and the view close (:func:`~hexotica.cli.ending.
+brake_first`); SIGTERM ends the walk as Ctrl-C does (braked, the recording finished), exit 143
+(Ctrl-C: 130).
+
 Exit status: 0 when the walk completed; 1 when it failed (a phase timed out, a leg fault, a slave
 unreachable, also while setting up: the summary says which, and the picture is still written),
 when no step completed ("no step completed in S s"), or when a leg ends the walk with a STOP
@@ -26,6 +30,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from hexotica.cli import UsageError
+from hexotica.cli.ending import brake_first, sigterm_cancels
 from hexotica.cli.options import check_output, check_plot, real, write_output
 from hexotica.cli.recording import add_record_option, check_record, recording
 from hexotica.cli.viewing import add_view_option, check_view, viewing
@@ -186,8 +191,9 @@ def verdict(result: WalkResult) -> str | None:
 @asynccontextmanager
 async def _around(robot: Robot, record: Path | None,
                   view: tuple[str, int] | None) -> AsyncIterator[None]:
-    """What runs beside the walk: the recording and the live view (each only if asked for)."""
-    async with recording(robot, record), viewing(robot, view):
+    """What runs beside the walk: the recording and the live view (each only if asked for),
+    left after the robot has braked."""
+    async with recording(robot, record), viewing(robot, view), brake_first(robot):
         yield
 
 
@@ -213,9 +219,13 @@ def _walk(desc: RobotDescription, cfg: WalkConfig, *, realtime: bool,
     sim = RobotSim(desc, cfg)
     with progress:
         task = progress.add_task(f"walk {cfg.gait}", total=cfg.seconds, info="starting")
-        main = sim.run(lambda s: _tick(s, progress, task),
-                       around=lambda robot: _around(robot, record, view))
-        return run_precise(main) if realtime else run_virtual(main)
+
+        async def main() -> WalkResult:
+            async with sigterm_cancels():
+                return await sim.run(lambda s: _tick(s, progress, task),
+                                     around=lambda robot: _around(robot, record, view))
+
+        return run_precise(main()) if realtime else run_virtual(main())
 
 
 def _tick(sim: RobotSim, progress: Progress, task: TaskID) -> None:

@@ -64,6 +64,12 @@ class FakeRobot:
     async def wait(self, *, seconds: float | None = None) -> None:
         await asyncio.sleep(seconds or 0.0)
 
+    async def __aexit__(self, *exc_info: object) -> None:
+        """Leaving the robot's context, as ``brake_first`` does before the view closes."""
+        if not self.closed:
+            self.calls.append(("braked",))
+            self.walking = False
+
     def snapshot(self) -> Snapshot:
         self._advance()
         phase = LegPhase.STANCE if self.walking else LegPhase.IDLE

@@ -351,7 +351,7 @@ def test_master_walks_two_slave_processes_over_the_hub_then_quits_them(tmp_path:
         assert "walking" in readline(term.stderr, "hexotica master's survey line", TIMEOUT)
         term.send_signal(signal.SIGTERM)
         out, err = term.communicate(timeout=TIMEOUT)
-        assert term.returncode == 130, err
+        assert term.returncode == 143, err  # SIGTERM: braked, then 128 + 15
         assert "Traceback" not in err
         copies = re.search(r"(\d+) broadcasts", out)
         assert copies is not None, out
@@ -377,7 +377,11 @@ def test_master_walks_two_slave_processes_over_the_hub_then_quits_them(tmp_path:
 
         rec = read_recording(record)
         made = rec.summary["bus"]["requests"] - rec.run["bus_at_start"]["requests"]
-        assert len(rec.transactions) == made > 6
+        assert len([t for t in rec.transactions if t.addr != 0]) == made > 6
+        # the legs braked (and QUIT went out) while it still recorded: the brake is in the file
+        broadcasts = [t.request for t in rec.transactions if t.addr == 0]
+        assert broadcasts[-1] == Quit()
+        assert broadcasts.count(StopLeg(0xFF)) >= 2
         assert rec.snapshots
         assert all(s.sim is None for s in rec.snapshots)
         assert rec.summary["steps"] >= 3
