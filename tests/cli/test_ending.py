@@ -187,3 +187,35 @@ def test_sigterm_handler_does_not_outlive_the_block() -> None:
         assert not loop.remove_signal_handler(signal.SIGTERM)  # none left
 
     asyncio.run(t())
+
+
+# -- Ctrl-C while the command is still importing ----------------------------------------------
+
+_INTERRUPT_AT_IMPORT = '''
+import importlib.abc, os, signal, sys
+
+class _Interrupt(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name == {module!r}:
+            sys.meta_path.remove(self)
+            os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C, now, in the middle of the imports
+        return None
+
+sys.meta_path.insert(0, _Interrupt())
+'''
+
+
+@pytest.mark.parametrize("module", ["hexotica.cli.walk", "numpy", "hexotica.node.simulation"])
+def test_ctrl_c_during_the_imports_is_an_interruption_not_a_traceback(
+        tmp_path: Path, module: str) -> None:
+    import os
+
+    (tmp_path / "sitecustomize.py").write_text(_INTERRUPT_AT_IMPORT.format(module=module))
+    tree = str(Path(__file__).resolve().parents[2])
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), tree])}
+    proc = subprocess.run([sys.executable, "-m", "hexotica", "walk", "--seconds", "1", "--plot",
+                           str(tmp_path / "w.png")], env=env, capture_output=True, text=True,
+                          timeout=TIMEOUT, check=False)
+    assert proc.returncode == 130, proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert proc.stderr.strip().splitlines()[-1] == "hexotica: interrupted"
