@@ -64,6 +64,7 @@ from hexotica.control.stability import wave_order
 from hexotica.control.wave import Wave
 from hexotica.devices import BusFaults, SimBus
 from hexotica.errors import HexoticaError
+from hexotica.node import arguments as check
 from hexotica.node.bus_master import BusMaster, MasterStats
 from hexotica.node.telemetry import (
     BusFigures,
@@ -343,7 +344,11 @@ class Robot:
                    alpha: float = 0.0) -> None:
         """Walk ``gait`` at stance speed ``speed`` mm/s (default: the gait's) in direction
         ``alpha`` (rad, counter-clockwise from forward): the seed's terms. Starts walking, or
-        re-targets the walk (changing gaits as :meth:`change_gait` does). Returns at once."""
+        re-targets the walk (changing gaits as :meth:`change_gait` does). Returns at once.
+        Arguments as :mod:`hexotica.node.arguments` says (TypeError, ValueError)."""
+        check.text("walk", "gait", gait)
+        speed = None if speed is None else check.number("walk", "speed", speed)
+        alpha = check.number("walk", "alpha", alpha)
         spec = gait_spec(gait)
         mm_s = spec.default_speed if speed is None else speed
         if not (math.isfinite(mm_s) and 1 <= mm_s <= 255):
@@ -357,10 +362,9 @@ class Robot:
         """Walk with body velocity ``vx`` forward, ``vy`` left (m/s), ``wz`` counter-clockwise
         (rad/s), in the current gait; all zero stops the robot (:meth:`stop`). Returns at once;
         each leg takes the command at its next via point. ValueError if a foot would have to
-        push faster than the wire's 255 mm/s."""
-        twist = Twist(float(vx), float(vy), float(wz))
-        if not all(math.isfinite(x) for x in (twist.vx, twist.vy, twist.wz)):
-            raise ValueError(f"drive needs finite numbers, got {twist}")
+        push faster than the wire's 255 mm/s; numbers as :mod:`hexotica.node.arguments` says."""
+        twist = Twist(check.number("drive", "vx", vx), check.number("drive", "vy", vy),
+                      check.number("drive", "wz", wz))
         if twist.is_zero:
             await self.stop()
             return
@@ -369,6 +373,7 @@ class Robot:
     async def change_gait(self, name: str) -> None:
         """Walk in gait ``name`` from the next phase where every foot is on the ground; the
         robot does not stop. Standing, the next :meth:`walk` or :meth:`drive` uses it."""
+        check.text("change_gait", "name", name)
         spec = gait_spec(name)
         self._check_alive()
         if name == (self._next_gait or self._gait.name):
@@ -404,6 +409,7 @@ class Robot:
         (where its joints still allow it) and walk on in a wave over the others, in the order
         that keeps the body statically stable. ValueError if no such leg; the robot fails
         (:class:`RobotFailed`) if no stable gait is left without it."""
+        check.text("disable_leg", "name", name)
         if name not in self.names:
             raise ValueError(f"no leg {name!r}; one of {', '.join(self.names)}")
         self._check_alive()
@@ -465,9 +471,13 @@ class Robot:
     async def wait(self, *, steps: int | None = None, seconds: float | None = None) -> None:
         """Return after ``steps`` more gait steps (phases) or ``seconds`` of loop time,
         whichever comes first (at least one of them). Raises :class:`RobotFailed` (its
-        ``__cause__`` the error) if the robot fails meanwhile, or has already."""
+        ``__cause__`` the error) if the robot fails meanwhile, or has already. ``steps`` a
+        whole number >= 0, ``seconds`` a finite number >= 0 (:mod:`hexotica.node.arguments`)."""
         if steps is None and seconds is None:
             raise ValueError("wait for steps=, seconds= or both")
+        steps = None if steps is None else check.count("wait", "steps", steps)
+        seconds = None if seconds is None else check.number("wait", "seconds", seconds,
+                                                            least=0.0)
         loop = asyncio.get_running_loop()
         target = None if steps is None else self.steps + steps
         deadline = math.inf if seconds is None else loop.time() + seconds
