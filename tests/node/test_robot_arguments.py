@@ -62,10 +62,10 @@ def test_a_bad_argument_raises_at_once_and_leaves_the_robot_as_it_was(
 def test_numbers_of_every_real_kind_are_taken() -> None:
     async def t() -> None:
         async with simulated_robot(seed=1) as robot:
-            await robot.drive(np.float64(0.02), 0, np.int64(0))
-            await robot.walk("tripod", speed=np.int32(40), alpha=0)
-            await robot.wait(seconds=np.float32(0.5))
-            await robot.wait(steps=np.int64(1), seconds=0)
+            await robot.drive(np.float64(0.02), 0, np.int64(0))  # type: ignore[arg-type]
+            await robot.walk("tripod", speed=np.int32(40), alpha=0)  # type: ignore[arg-type]
+            await robot.wait(seconds=np.float32(0.5))  # type: ignore[arg-type]
+            await robot.wait(steps=np.int64(1), seconds=0)  # type: ignore[arg-type]
             assert robot.walking
 
     run_virtual(t())
