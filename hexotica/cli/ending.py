@@ -18,15 +18,19 @@ brakes, so a page that stopped reading or a slow disk kept the legs walking. Hen
   prints as ``hexotica: terminated`` and turns into exit status 143 (128 + SIGTERM, what a
   shell reports for a process SIGTERM ended). A second SIGTERM while it unwinds is ignored: the
   braking under way must not be cut short.
+- :func:`sigterm_raises` is the same for a command without an event loop (``hexotica soak``):
+  SIGTERM raises :class:`~hexotica.cli.Terminated` in the main thread, so that what the command
+  started (worker processes) is ended on the way out.
 """
 
 from __future__ import annotations
 
 import asyncio
 import signal
-from collections.abc import AsyncIterator
-from contextlib import asynccontextmanager
-from types import TracebackType
+import threading
+from collections.abc import AsyncIterator, Iterator
+from contextlib import asynccontextmanager, contextmanager
+from types import FrameType, TracebackType
 from typing import Protocol, TypeVar
 
 from hexotica.cli import Terminated
@@ -84,3 +88,25 @@ async def sigterm_cancels() -> AsyncIterator[None]:
     if hit:  # (the block may have ended otherwise meanwhile: it was SIGTERM all the same)
         task.uncancel()
         raise Terminated("terminated")
+
+
+@contextmanager
+def sigterm_raises() -> Iterator[None]:
+    """While inside, SIGTERM raises :class:`~hexotica.cli.Terminated` in the main thread (once;
+    a second SIGTERM on the way out is ignored). Off the main thread it does nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    hit = False
+
+    def on_sigterm(signum: int, frame: FrameType | None) -> None:
+        nonlocal hit
+        if not hit:
+            hit = True
+            raise Terminated("terminated")
+
+    previous = signal.signal(signal.SIGTERM, on_sigterm)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)

@@ -11,7 +11,10 @@ and not executed). ``--json FILE`` writes it all, ``--plot FILE`` draws the dist
 the fault rate.
 
 Exit status: 0 when the campaign ran (aborted walks are a result, not an error); 1 when the
-exactly-once check found a defect or a fault-free walk failed; 2 for bad options.
+exactly-once check found a defect or a fault-free walk failed, or the Dask scheduler did not
+answer within 5 s; 2 for bad options (a ``--dask`` address that is empty or of an unknown
+scheme among them); 130 on Ctrl-C, 143 on SIGTERM, either way with every worker process ended
+first (:func:`hexotica.node.soak.run_jobs`).
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from hexotica.cli import UsageError
+from hexotica.cli.ending import sigterm_raises
 from hexotica.cli.options import check_output, integer, real, write_output
 
 if TYPE_CHECKING:
@@ -56,7 +60,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=integer(0, 256), metavar="K",
                         help="worker processes (default: one per CPU; 0: in this process)")
     parser.add_argument("--dask", metavar="ADDRESS",
-                        help="run the walks on this Dask scheduler (tcp://HOST:PORT) instead")
+                        help="run the walks on this Dask scheduler (tcp://HOST:PORT) instead; "
+                        "it is given 5 s to answer")
     parser.add_argument("--json", type=Path, metavar="FILE", help="write the results as JSON")
     parser.add_argument("--plot", type=Path, metavar="FILE",
                         help="draw the distance against the fault rate (png, pdf, svg)")
@@ -82,13 +87,31 @@ def _check(args: argparse.Namespace) -> list[str]:
             raise UsageError(f"--plot {args.plot}: the name must end in one of "
                              + ", ".join(f".{k}" for k in sorted(kinds)))
         check_output(args.plot, "--plot")
-    if args.dask is not None and importlib.util.find_spec("distributed") is None:
-        raise UsageError(NO_DASK)
+    if args.dask is not None:
+        _check_dask(args.dask)
     if args.robot is not None:
         from hexotica.control import description
 
         description.load(args.robot)  # a bad file is one line now, not one per worker
     return settings
+
+
+def _check_dask(address: str) -> None:
+    """Refuse now an address no scheduler can have: empty, an unknown scheme, no host."""
+    if importlib.util.find_spec("distributed") is None:
+        raise UsageError(NO_DASK)
+    if not address.strip():
+        raise UsageError("--dask: give the scheduler's address, e.g. tcp://HOST:8786")
+    from distributed.comm import registry
+    from distributed.comm.addressing import parse_address
+
+    try:
+        scheme, location = parse_address(address)
+        registry.get_backend(scheme)
+    except ValueError as exc:
+        raise UsageError(f"--dask {address!r}: {exc}") from None
+    if not location.strip() or location.startswith(":"):
+        raise UsageError(f"--dask {address!r}: no host in the address, e.g. tcp://HOST:8786")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -117,7 +140,8 @@ def run(args: argparse.Namespace) -> int:
             progress.update(bar, advance=1,
                             info=f"{o.job.faults or 'none'} seed {o.job.seed}: {state}")
 
-        outcomes = run_jobs(jobs, workers=workers, dask=args.dask, progress=tick)
+        with sigterm_raises():  # (run_jobs ends its workers on the way out, as on Ctrl-C)
+            outcomes = run_jobs(jobs, workers=workers, dask=args.dask, progress=tick)
     reports = summarise(outcomes)
     console = Console()
     if not console.is_terminal:  # a file or a pipe: room for the whole table

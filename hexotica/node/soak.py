@@ -9,6 +9,15 @@ the same jobs run in this process (``workers=0``), in worker processes
 (:class:`concurrent.futures.ProcessPoolExecutor`) or on a Dask distributed cluster
 (``dask=ADDRESS``, the optional ``hexotica[dask]`` extra): :func:`run_jobs`.
 
+No worker outlives the campaign: the workers ignore SIGINT (a Ctrl-C at the terminal reaches the
+whole process group; the parent alone decides, so a second Ctrl-C cannot leave a worker dead
+with the pool's lock held), and on Linux each asks the kernel to kill it should its parent die
+(``PR_SET_PDEATHSIG``: SIGKILL of the parent included). Whatever ends :func:`run_jobs` early (an
+exception, Ctrl-C, the SIGTERM a command turns into an exception) terminates the workers, waits
+``WORKER_GRACE`` seconds for them, kills what is left, and only then lets the exception go on.
+A Dask scheduler that does not answer is given ``DASK_CONNECT_TIMEOUT`` seconds
+(:class:`CampaignError`).
+
 Every setting is compared with the fault-free walk of the same seed and the same master policy
 (gait, seconds, give-up silence, margin: every field of the job but the faults), whose distance
 from the simulated feet is the baseline. :func:`summarise` reports per setting the distance
@@ -35,8 +44,12 @@ one walk would cancel out. It takes two defects on one key, and any single one i
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import math
+import os
+import signal
+import sys
 import time
 from collections import Counter
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -44,10 +57,21 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
+from hexotica.errors import HexoticaError
 from hexotica.proto import Message
 
 #: examples of each kind of defect kept per walk
 EXAMPLES = 5
+#: seconds the workers of a campaign ended early get to exit after SIGTERM, before SIGKILL
+WORKER_GRACE = 5.0
+#: seconds :func:`run_jobs` tries to reach a Dask scheduler
+DASK_CONNECT_TIMEOUT = 5.0
+#: prctl(2) option: the signal a process gets when its parent dies (Linux)
+_PR_SET_PDEATHSIG = 1
+
+
+class CampaignError(HexoticaError):
+    """A campaign could not run (the Dask scheduler did not answer)."""
 
 Key = tuple[int, int, Message]
 
@@ -227,7 +251,12 @@ def run_jobs(
     if dask is not None:
         # the optional extra (hexotica[dask]); untyped, so held as Any
         dist: Any = importlib.import_module("distributed")
-        with dist.Client(dask) as client:
+        try:
+            client = dist.Client(dask, timeout=DASK_CONNECT_TIMEOUT)
+        except (OSError, TimeoutError) as exc:
+            raise CampaignError(f"cannot reach the Dask scheduler at {dask} (tried for "
+                                f"{DASK_CONNECT_TIMEOUT:g} s): {exc}") from None
+        with client:
             futures = client.map(run, list(jobs), pure=False)
             index = {f.key: i for i, f in enumerate(futures)}
             for fut in dist.as_completed(futures):
@@ -236,11 +265,59 @@ def run_jobs(
         for i, job in enumerate(jobs):
             done(i, run(job))
     else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        pool = ProcessPoolExecutor(max_workers=workers, initializer=_worker_start,
+                                   initargs=(os.getpid(),))
+        try:
             pending = {pool.submit(run, job): i for i, job in enumerate(jobs)}
             for fut in as_completed(pending):
                 done(pending[fut], fut.result())
+        except BaseException:
+            _end_workers(pool)
+            raise
+        pool.shutdown(wait=True)
     return [out[i] for i in range(len(jobs))]
+
+
+def _worker_start(parent: int) -> None:
+    """In each worker, first: the parent alone handles Ctrl-C, SIGTERM ends the worker at once
+    (not a handler inherited from a forking parent), and (on Linux) the worker dies with its
+    parent, however the parent dies."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if sys.platform == "linux":
+        import ctypes
+
+        with contextlib.suppress(OSError, AttributeError):
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    if os.getppid() != parent:  # it died before the prctl took hold
+        os._exit(1)
+
+
+def _end_workers(pool: ProcessPoolExecutor) -> None:
+    """Terminate ``pool``'s workers now, then kill those left after ``WORKER_GRACE`` seconds;
+    a second Ctrl-C meanwhile is ignored (the workers must not be left behind)."""
+    try:
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except ValueError:  # not the main thread: no second Ctrl-C reaches us here
+        previous = None
+    try:
+        procs = list(pool._processes.values())  # (no public handle on the workers)
+        pool.shutdown(wait=False, cancel_futures=True)
+        for proc in procs:
+            with contextlib.suppress(OSError):
+                proc.terminate()
+        deadline = time.monotonic() + WORKER_GRACE
+        for proc in procs:
+            proc.join(max(0.0, deadline - time.monotonic()))
+        for proc in procs:
+            if proc.is_alive():
+                with contextlib.suppress(OSError):
+                    proc.kill()
+                proc.join(1.0)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
 
 
 @dataclass
@@ -309,6 +386,7 @@ def summarise(outcomes: Sequence[Outcome]) -> list[SettingReport]:
 
 
 __all__ = [
+    "CampaignError",
     "ExactlyOnce",
     "Job",
     "Key",
