@@ -22,6 +22,12 @@ page), measured on the robot's own snapshots, and the frame's size.
 
 ``--screenshot FILE`` then opens the page for a last, unmeasured stretch of the walk and saves
 it as PNG (docs/view.png).
+
+Then the line's health in real time (``--realtime-seconds``, 20 by default; 0 skips it): the
+same walk on the precise loop, once without the view and once with it and the page drawing, and
+for each the bus master's timeouts and retries and the simulated line's collisions. That is
+what a page costs the robot in real time, where a starved loop answers late (virtual time
+cannot show it: there every reply is on time whatever the CPU does).
 """
 
 from __future__ import annotations
@@ -58,6 +64,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="where to write the results (default ./bench-view.json)")
     parser.add_argument("--screenshot", type=Path, metavar="FILE",
                         help="then show the page for a while and save it as PNG")
+    parser.add_argument("--realtime-seconds", type=float, default=20.0, metavar="S",
+                        help="then walk S s in real time without and with a page: timeouts, "
+                        "retries, collisions (default 20; 0: skip)")
 
 
 def _tree_cpu(root: int) -> float:
@@ -169,6 +178,39 @@ async def _slice(robot: Any, seconds: float, browser_pid: int) -> dict[str, floa
             "cpu_s": time.process_time() - cpu0, "browser_cpu_s": _tree_cpu(browser_pid) - b0}
 
 
+async def _realtime(seconds: float, with_page: bool) -> dict[str, Any]:
+    """The walk in real time for ``seconds`` (the simulated robot's real-clock margin), with or
+    without the view and a page drawing it: the line's figures."""
+    import contextlib
+
+    import hexotica
+    from hexotica.bench.chromium import Chromium
+    from hexotica.view import ViewServer
+
+    async with contextlib.AsyncExitStack() as stack:
+        browser = await stack.enter_async_context(Chromium()) if with_page else None
+        robot = await stack.enter_async_context(hexotica.simulated_robot(seed=0))
+        if browser is not None:
+            view = await stack.enter_async_context(ViewServer(robot, "127.0.0.1", 0))
+            tab = await browser.tab(view.url)
+            await tab.wait_for("window.hexoticaView && window.hexoticaView.frames > 0")
+        st, sim = robot.master_stats, robot.sim
+        assert sim is not None
+        before = (st.requests, st.timeouts, st.retries, sim.bus.stats.collisions)
+        failure = None
+        await robot.drive(*DRIVE)
+        try:
+            await robot.wait(seconds=seconds)
+        except hexotica.RobotFailed as exc:
+            failure = str(exc)
+        now = (st.requests, st.timeouts, st.retries, sim.bus.stats.collisions)
+        requests, timeouts, retries, collisions = (b - a for a, b in zip(before, now,
+                                                                         strict=True))
+        return {"page": with_page, "seconds": seconds, "requests": requests,
+                "timeouts": timeouts, "retries": retries, "collisions": collisions,
+                "failure": failure}
+
+
 def run(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
@@ -184,6 +226,8 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--slices must be at least 2, got {args.slices}")
     if not 0.5 <= args.slice_seconds <= 600:
         raise UsageError(f"--slice-seconds must be 0.5..600, got {args.slice_seconds}")
+    if not 0 <= args.realtime_seconds <= 600:
+        raise UsageError(f"--realtime-seconds must be 0..600, got {args.realtime_seconds}")
     if find_chromium() is None:
         raise HexoticaError("bench view needs chromium (apt-get install chromium)")
     res = run_virtual(_measure(args.slices, args.slice_seconds, args.screenshot))
@@ -209,6 +253,17 @@ def run(args: argparse.Namespace) -> int:
         f"load average {res['load_avg_1min']:.1f} on {res['cpus']} CPUs")
     if res["robot_failure"]:
         console.print(f"[red]the robot failed during the run: {res['robot_failure']}")
+    if args.realtime_seconds > 0:
+        from hexotica.runtime import run_precise
+
+        res["realtime"] = [run_precise(_realtime(args.realtime_seconds, page))
+                           for page in (False, True)]
+        for r in res["realtime"]:
+            what = "with the view and a page drawing" if r["page"] else "without a page"
+            console.print(
+                f"real time, {r['seconds']:g} s walk {what}: {r['requests']} requests, "
+                f"{r['timeouts']} timeouts, {r['retries']} retries, [bold]{r['collisions']} "
+                f"collisions[/bold]" + (f"; [red]failed: {r['failure']}" if r["failure"] else ""))
     write_output(args.json, json.dumps(res, indent=2) + "\n")
     console.print(f"wrote {args.json}")
     return 0 if res["robot_failure"] is None else 1

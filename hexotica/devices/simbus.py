@@ -122,6 +122,14 @@ class Drop:
         """Put ``data`` on the line now, from plain code (``write`` without the yield)."""
         self.bus._transmit(self, bytes(data))
 
+    def line_busy_until(self) -> float:
+        """Carrier sense: when the burst another drop (or noise) has on the line now ends, in
+        line time; -inf when the line is quiet. A UART sees a start bit as it comes, before the
+        burst's bytes are delivered (at its end): a master listens with this before a retry."""
+        now = self.bus.time()
+        return max((b.end for b in self.bus._active
+                    if b.source is not self and b.start <= now < b.end), default=-math.inf)
+
     def set_receiver(self, on_data: Callable[[bytes], None] | None,
                      on_close: Callable[[], None] | None = None) -> None:
         """Hand every delivery to ``on_data(bytes)`` as it arrives (``rx_time`` already set),

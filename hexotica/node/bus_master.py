@@ -25,6 +25,11 @@ On a missed deadline the same frame (same seq) is sent again, after a quiet gap:
 ``wire(SND_STATUS)`` after the deadline (a late reply that had started by the deadline has
 finished), and at least ``turnaround`` after the last byte heard, but never more than
 ``2 * (wire(SND_STATUS) + turnaround)`` after the deadline (a babbling line must not stall us).
+Before the retry the master listens, where the stream can tell (``line_busy_until``: a
+simulated drop's carrier sense): while a burst is on the line (a reply later than the margin
+that began during the gap) it waits for its end and a turnaround, so the late reply is received,
+not talked over; for at most ``wire(SND_STATUS) + turnaround`` from the moment the retry was
+due (a line that babbles longer than a reply lasts is noise, and the retry goes out).
 A slave that missed the first copy executes the retry; one whose reply was lost answers it from
 its seq cache without executing again. A late reply to an earlier attempt of the same
 transaction has the same seq and is accepted: it is the same answer.
@@ -580,10 +585,20 @@ class BusMaster:
         loop = asyncio.get_running_loop()
         earliest = deadline + self.quiet_gap
         latest = deadline + 2 * (self.quiet_gap + self.turnaround)
+        # listen before talking: a reply on the line when the retry is due (it began during
+        # the gap, or while a loop that woke late was not looking) is waited for to its end;
+        # for one reply's time and a turnaround at most from the first look
+        sense: Callable[[], float] | None = getattr(self.stream, "line_busy_until", None)
+        hold = math.nan
         while True:
             at = min(latest, max(earliest, self.last_rx + self.turnaround))
-            if at <= loop.time():
-                return future.done()
+            if at <= (now := loop.time()):
+                if math.isnan(hold):
+                    hold = now + self.quiet_gap + self.turnaround
+                busy = -math.inf if sense is None or now >= hold else sense()
+                if busy <= now:
+                    return future.done()
+                at = min(hold, busy + self.turnaround)
             try:
                 async with asyncio.timeout_at(at):
                     await asyncio.shield(future)

@@ -13,9 +13,17 @@ def test_bench_view_measures_slices_without_and_with_a_page_drawing(
 ) -> None:
     out = tmp_path / "view.json"
     assert cli.main(["bench", "view", "--slices", "2", "--slice-seconds", "0.5",
-                     "--json", str(out)]) == 0
-    assert "CPU per simulated second" in capsys.readouterr().out
+                     "--realtime-seconds", "1", "--json", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "CPU per simulated second" in printed
+    assert "real time, 1 s walk without a page:" in printed
+    assert "real time, 1 s walk with the view and a page drawing:" in printed
     res = json.loads(out.read_text())
+    alone, paged = res["realtime"]
+    assert (alone["page"], paged["page"]) == (False, True)
+    for r in (alone, paged):
+        assert r["requests"] > 0
+        assert {"timeouts", "retries", "collisions"} <= set(r)
     without, with_ = res["slices"]
     assert (without["view"], with_["view"]) == (False, True)
     assert without["frames"] == 0
