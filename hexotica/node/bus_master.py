@@ -29,7 +29,9 @@ Before the retry the master listens, where the stream can tell (``line_busy_unti
 simulated drop's carrier sense): while a burst is on the line (a reply later than the margin
 that began during the gap) it waits for its end and a turnaround, so the late reply is received,
 not talked over; for at most ``wire(SND_STATUS) + turnaround`` from the moment the retry was
-due (a line that babbles longer than a reply lasts is noise, and the retry goes out).
+due (a line that babbles longer than a reply lasts is noise, and the retry goes out). It also
+lets ``LISTEN_TURNS`` turns of the loop pass first: a slave on the same loop (the simulation),
+woken as late as we were, sends its reply in them.
 A slave that missed the first copy executes the retry; one whose reply was lost answers it from
 its seq cache without executing again. A late reply to an earlier attempt of the same
 transaction has the same seq and is accepted: it is the same answer.
@@ -112,6 +114,8 @@ RTT_WINDOW = 4096
 #: copies of STOP_LEG that :meth:`BusMaster.emergency_stop` broadcasts (nothing acknowledges it,
 #: and one frame of 11 bytes is lost to a bit error rate of 3e-3 about one time in four)
 EMERGENCY_COPIES = 5
+#: loop turns a master lets pass before a retry on a line it can listen to (see _quiet_gap)
+LISTEN_TURNS = 3
 #: what :meth:`BusMaster.emergency_stop` allows, beyond the copies' own line time, for the
 #: stream's writes (a serial port's drain) before it returns anyway
 EMERGENCY_WRITE_ALLOWANCE = 0.050
@@ -590,6 +594,7 @@ class BusMaster:
         # for one reply's time and a turnaround at most from the first look
         sense: Callable[[], float] | None = getattr(self.stream, "line_busy_until", None)
         hold = math.nan
+        listened = False
         while True:
             at = min(latest, max(earliest, self.last_rx + self.turnaround))
             if at <= (now := loop.time()):
@@ -597,7 +602,16 @@ class BusMaster:
                     hold = now + self.quiet_gap + self.turnaround
                 busy = -math.inf if sense is None or now >= hold else sense()
                 if busy <= now:
-                    return future.done()
+                    if future.done() or listened or sense is None:
+                        return future.done()
+                    # What is already due on this loop goes first: a slave that shares a
+                    # starved loop with us (the simulation) sends its late reply in the turns
+                    # after our wake-up, and would otherwise start it just after our retry.
+                    for _ in range(LISTEN_TURNS):
+                        await asyncio.sleep(0)
+                    listened = True
+                    continue
+                listened = False
                 at = min(hold, busy + self.turnaround)
             try:
                 async with asyncio.timeout_at(at):
