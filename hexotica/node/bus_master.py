@@ -28,10 +28,11 @@ finished), and at least ``turnaround`` after the last byte heard, but never more
 Before the retry the master listens, where the stream can tell (``line_busy_until``: a
 simulated drop's carrier sense): while a burst is on the line (a reply later than the margin
 that began during the gap) it waits for its end and a turnaround, so the late reply is received,
-not talked over; for at most ``wire(SND_STATUS) + turnaround`` from the moment the retry was
-due (a line that babbles longer than a reply lasts is noise, and the retry goes out). It also
-lets ``LISTEN_TURNS`` turns of the loop pass first: a slave on the same loop (the simulation),
-woken as late as we were, sends its reply in them.
+not talked over. The first burst heard is waited for whatever the loop's lateness, later ones
+only within ``wire(SND_STATUS) + turnaround`` of the moment the retry was due (a line that
+keeps babbling is noise, and the retry goes out). It also lets ``LISTEN_TURNS`` turns of the
+loop pass first: a slave on the same loop (the simulation), woken as late as we were, sends its
+reply in them.
 A slave that missed the first copy executes the retry; one whose reply was lost answers it from
 its seq cache without executing again. A late reply to an earlier attempt of the same
 transaction has the same seq and is accepted: it is the same answer.
@@ -594,16 +595,20 @@ class BusMaster:
         # for one reply's time and a turnaround at most from the first look
         sense: Callable[[], float] | None = getattr(self.stream, "line_busy_until", None)
         hold = math.nan
-        listened = False
+        listened = waited = False
         while True:
             at = min(latest, max(earliest, self.last_rx + self.turnaround))
             if at <= (now := loop.time()):
+                if future.done() or sense is None:
+                    return future.done()
                 if math.isnan(hold):
                     hold = now + self.quiet_gap + self.turnaround
-                busy = -math.inf if sense is None or now >= hold else sense()
+                # the first burst heard is waited for to its end, however late the loop runs;
+                # more only until ``hold`` (a line that keeps babbling is noise)
+                busy = sense() if not waited or now < hold else -math.inf
                 if busy <= now:
-                    if future.done() or listened or sense is None:
-                        return future.done()
+                    if listened:
+                        return False
                     # What is already due on this loop goes first: a slave that shares a
                     # starved loop with us (the simulation) sends its late reply in the turns
                     # after our wake-up, and would otherwise start it just after our retry.
@@ -611,8 +616,8 @@ class BusMaster:
                         await asyncio.sleep(0)
                     listened = True
                     continue
-                listened = False
-                at = min(hold, busy + self.turnaround)
+                listened, waited = False, True
+                at = busy + self.turnaround
             try:
                 async with asyncio.timeout_at(at):
                     await asyncio.shield(future)

@@ -204,9 +204,12 @@ def test_garbage_on_the_line_does_not_extend_the_deadline() -> None:
                 await m.request(1, ReqStatus(0))
             window = m.reply_window(wire)
             # the line never goes quiet, so each gap runs to its cap, and the listening before
-            # the retry to its own (a reply's time and a turnaround); deadlines stay put
-            gap = 2 * (m.quiet_gap + m.turnaround) + (m.quiet_gap + m.turnaround)
-            assert loop.time() - t0 == pytest.approx(4 * window + 3 * gap, abs=EPS)
+            # the retry to its own: bursts begun within a reply's time and a turnaround, each
+            # waited to its end and a turnaround; deadlines stay put
+            gap = 2 * (m.quiet_gap + m.turnaround)
+            listening = m.quiet_gap + m.turnaround + m.wire_time(3) + m.turnaround
+            took = loop.time() - t0
+            assert 4 * window + 3 * gap - EPS <= took <= 4 * window + 3 * (gap + listening)
             assert m.decoder.stats.total_dropped > 0  # the master did hear the garbage
         finally:
             task.cancel()
