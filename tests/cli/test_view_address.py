@@ -8,7 +8,6 @@ import socket
 import pytest
 
 from hexotica import cli
-from hexotica.node import simulation
 
 
 @pytest.fixture
@@ -16,7 +15,7 @@ def no_robot(monkeypatch: pytest.MonkeyPatch) -> None:
     def refuse(*args: object, **kw: object) -> None:
         raise AssertionError("the robot was set up before --view was checked")
 
-    monkeypatch.setattr(simulation.RobotSim, "run", refuse)
+    monkeypatch.setattr("hexotica.cli.walk._walk", refuse)  # (RobotSim may be compiled)
     monkeypatch.setattr("hexotica.devices.open_serial", refuse)
     monkeypatch.setattr("hexotica.cli.drive.open_robot", refuse)
 
