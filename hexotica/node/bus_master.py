@@ -522,9 +522,6 @@ class BusMaster:
                                 self._unreachable.add(addr)
                                 raise SlaveUnreachable(addr, attempt + 1, message,
                                                        silent) from None
-                            if await self._quiet_gap(deadline, future):
-                                return self._accept(addr, seq, message, future.result(),
-                                                    loop.time() - first)
                         else:
                             if attempt and loop.time() < (
                                 sent + self.wire_time(len(wire)) + self.turnaround
@@ -536,6 +533,12 @@ class BusMaster:
                                 keep = True
                                 self._expect_duplicate(addr, seq, deadline)
                             return self._accept(addr, seq, message, reply, loop.time() - first)
+                        # missed: the quiet gap is waited out here, not inside the handler
+                        # above (compiled by mypyc, a coroutine suspended in an except block
+                        # leaves that exception as the thread's current one for other tasks)
+                        if await self._quiet_gap(deadline, future):
+                            return self._accept(addr, seq, message, future.result(),
+                                                loop.time() - first)
                     except asyncio.CancelledError:
                         # Abandoned with a reply possibly on its way: the next request or
                         # broadcast must not drive the line into it, so it waits for it first
