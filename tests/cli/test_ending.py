@@ -219,3 +219,30 @@ def test_ctrl_c_during_the_imports_is_an_interruption_not_a_traceback(
     assert proc.returncode == 130, proc.stderr
     assert "Traceback" not in proc.stderr
     assert proc.stderr.strip().splitlines()[-1] == "hexotica: interrupted"
+
+
+def test_sigterm_brakes_drive_on_a_line_of_slave_processes(tmp_path: Path) -> None:
+    # the case: hub + three slave processes, drive --port, SIGTERM
+    path = tmp_path / "drive.mcap"
+    procs: list[subprocess.Popen[str]] = []
+    try:
+        hub = hexotica("bus", "--listen", "127.0.0.1:0")
+        procs.append(hub)
+        url = readline(hub.stdout, "hexotica bus's banner", TIMEOUT).rsplit("--port ", 1)[1]
+        url = url.strip()
+        slaves = [hexotica("slave", "--port", url, "--address", str(a)) for a in (1, 2, 3)]
+        procs += slaves
+        for s in slaves:
+            assert "serving until QUIT" in readline(s.stderr, "a slave's banner", TIMEOUT)
+        drive = hexotica("drive", "--port", url, "--margin", "0.05", "--script",
+                         "up,up,wait 60", "--record", str(path))
+        procs.append(drive)
+        line = readline(drive.stdout, "drive's first key", TIMEOUT)
+        while "up: drive" not in line:
+            line = readline(drive.stdout, "drive's first key", TIMEOUT)
+        _terminated(drive)
+        _braked_and_finished(path)
+        assert all(s.poll() is None for s in slaves)  # braked, left serving (not ours)
+    finally:
+        for p in procs:
+            end(p, TIMEOUT)
