@@ -29,6 +29,14 @@ On a missed deadline the same frame (same seq) is sent again, after a quiet gap:
 ``wire(SND_STATUS)`` after the deadline (a late reply that had started by the deadline has
 finished), and at least ``turnaround`` after the last byte heard, but never more than
 ``2 * (wire(SND_STATUS) + turnaround)`` after the deadline (a babbling line must not stall us).
+Before the retry the master listens, where the stream can tell (``line_busy_until``: a
+simulated drop's carrier sense): while a burst is on the line (a reply later than the margin
+that began during the gap) it waits for its end and a turnaround, so the late reply is received,
+not talked over. The first burst heard is waited for whatever the loop's lateness, later ones
+only within ``wire(SND_STATUS) + turnaround`` of the moment the retry was due (a line that
+keeps babbling is noise, and the retry goes out). It also lets ``LISTEN_TURNS`` turns of the
+loop pass first: a slave on the same loop (the simulation), woken as late as we were, sends its
+reply in them.
 A slave that missed the first copy executes the retry; one whose reply was lost answers it from
 its seq cache without executing again. A late reply to an earlier attempt of the same
 transaction has the same seq and is accepted: it is the same answer.
@@ -113,6 +121,8 @@ RTT_WINDOW = 4096
 #: copies of STOP_LEG that :meth:`BusMaster.emergency_stop` broadcasts (nothing acknowledges it,
 #: and one frame of 11 bytes is lost to a bit error rate of 3e-3 about one time in four)
 EMERGENCY_COPIES = 5
+#: loop turns a master lets pass before a retry on a line it can listen to (see _quiet_gap)
+LISTEN_TURNS = 3
 #: what :meth:`BusMaster.emergency_stop` allows, beyond the copies' own line time, for the
 #: stream's writes (a serial port's drain) before it returns anyway
 EMERGENCY_WRITE_ALLOWANCE = 0.050
@@ -612,9 +622,6 @@ class BusMaster:
                                 self._unreachable.add(addr)
                                 raise SlaveUnreachable(addr, attempt + 1, message,
                                                        silent) from None
-                            if await self._quiet_gap(deadline, future):
-                                return self._accept(addr, seq, message, future.result(),
-                                                    record)
                         else:
                             if attempt and loop.time() < (
                                 sent + self.wire_time(len(wire)) + self.turnaround
@@ -626,6 +633,11 @@ class BusMaster:
                                 keep = True
                                 self._expect_duplicate(addr, seq, deadline)
                             return self._accept(addr, seq, message, reply, record)
+                        # missed: the quiet gap is waited out here, not inside the handler
+                        # above (compiled by mypyc, a coroutine suspended in an except block
+                        # leaves that exception as the thread's current one for other tasks)
+                        if await self._quiet_gap(deadline, future):
+                            return self._accept(addr, seq, message, future.result(), record)
                     except asyncio.CancelledError:
                         # Abandoned with a reply possibly on its way: the next request or
                         # broadcast must not drive the line into it, so it waits for it first
@@ -680,10 +692,34 @@ class BusMaster:
         loop = asyncio.get_running_loop()
         earliest = deadline + self.quiet_gap
         latest = deadline + 2 * (self.quiet_gap + self.turnaround)
+        # listen before talking: a reply on the line when the retry is due (it began during
+        # the gap, or while a loop that woke late was not looking) is waited for to its end;
+        # for one reply's time and a turnaround at most from the first look
+        sense: Callable[[], float] | None = getattr(self.stream, "line_busy_until", None)
+        hold = math.nan
+        listened = waited = False
         while True:
             at = min(latest, max(earliest, self.last_rx + self.turnaround))
-            if at <= loop.time():
-                return future.done()
+            if at <= (now := loop.time()):
+                if future.done() or sense is None:
+                    return future.done()
+                if math.isnan(hold):
+                    hold = now + self.quiet_gap + self.turnaround
+                # the first burst heard is waited for to its end, however late the loop runs;
+                # more only until ``hold`` (a line that keeps babbling is noise)
+                busy = sense() if not waited or now < hold else -math.inf
+                if busy <= now:
+                    if listened:
+                        return False
+                    # What is already due on this loop goes first: a slave that shares a
+                    # starved loop with us (the simulation) sends its late reply in the turns
+                    # after our wake-up, and would otherwise start it just after our retry.
+                    for _ in range(LISTEN_TURNS):
+                        await asyncio.sleep(0)
+                    listened = True
+                    continue
+                listened, waited = False, True
+                at = busy + self.turnaround
             try:
                 async with asyncio.timeout_at(at):
                     await asyncio.shield(future)

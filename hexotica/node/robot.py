@@ -53,6 +53,7 @@ from hexotica.control.leg_info import LegFault, RemoteLegs, survey
 from hexotica.control.odometry import Odometer
 from hexotica.control.steer import Limits, Steering
 from hexotica.errors import HexoticaError
+from hexotica.node import arguments as check
 from hexotica.node.bus_master import BusMaster, BusPolicy, MasterStats
 from hexotica.node.driver import MIN_MARGIN, GaitDriver
 from hexotica.node.feeds import Feed
@@ -231,8 +232,12 @@ class Robot:
         """Walk ``gait`` at stance speed ``speed`` mm/s (default: the gait's) in direction
         ``alpha`` (rad, counter-clockwise from forward): the seed's terms. Starts walking, or
         re-targets the walk (changing gaits as :meth:`change_gait` does); overrides a stop
-        under way (:class:`StopOverridden` in its waiters). Returns at once."""
+        under way (:class:`StopOverridden` in its waiters). Returns at once. Arguments as
+        :mod:`hexotica.node.arguments` says (TypeError, ValueError)."""
         self._check_alive()
+        check.text("walk", "gait", gait)
+        speed = None if speed is None else check.number("walk", "speed", speed)
+        alpha = check.number("walk", "alpha", alpha)
         spec = gait_spec(gait)
         mm_s = spec.default_speed if speed is None else speed
         if not (math.isfinite(mm_s) and 1 <= mm_s <= MAX_SPEED):
@@ -246,11 +251,11 @@ class Robot:
         """Walk with body velocity ``vx`` forward, ``vy`` left (m/s), ``wz`` counter-clockwise
         (rad/s), in the selected gait; all zero is :meth:`stop` (and waits as it does).
         Otherwise returns at once; the steering re-aims every foot at the next tick.
-        ValueError outside :attr:`limits` (naming the limit)."""
+        ValueError outside :attr:`limits` (naming the limit); numbers as
+        :mod:`hexotica.node.arguments` says."""
         self._check_alive()
-        twist = Twist(float(vx), float(vy), float(wz))
-        if not all(math.isfinite(x) for x in (twist.vx, twist.vy, twist.wz)):
-            raise ValueError(f"drive needs finite numbers, got {twist}")
+        twist = Twist(check.number("drive", "vx", vx), check.number("drive", "vy", vy),
+                      check.number("drive", "wz", wz))
         if twist.is_zero:
             await self.stop()
             return
@@ -260,6 +265,8 @@ class Robot:
         """Walk in gait ``name`` from the next moment every foot is on the ground; the robot
         does not stop. Standing (or stopping), the next :meth:`walk` or :meth:`drive` uses it.
         Returns at once."""
+        self._check_alive()
+        check.text("change_gait", "name", name)
         self.driver.change_gait(name)
 
     async def stop(self) -> None:
@@ -276,6 +283,7 @@ class Robot:
         at the next tick. Returns at once. ValueError if no such leg; :class:`RobotFailed` if no
         stable gait is left without it (the robot fails)."""
         self._check_alive()
+        check.text("disable_leg", "name", name)
         if name not in self.names:
             raise ValueError(f"no leg {name!r}; one of {', '.join(self.names)}")
         await self.driver.take_out([self.names.index(name)], "taken out of service")
@@ -296,10 +304,14 @@ class Robot:
         whichever comes first (at least one of them); a wait for steps also returns when the
         robot stands (no step will come). Raises :class:`RobotFailed` (its ``__cause__`` the
         error) if the robot fails meanwhile, or has already; :class:`RobotClosed` if it
-        closes."""
+        closes. ``steps`` a whole number >= 0, ``seconds`` a finite number >= 0
+        (:mod:`hexotica.node.arguments`)."""
         self._check_alive()
         if steps is None and seconds is None:
             raise ValueError("wait for steps=, seconds= or both")
+        steps = None if steps is None else check.count("wait", "steps", steps)
+        seconds = None if seconds is None else check.number("wait", "seconds", seconds,
+                                                            least=0.0)
         loop = asyncio.get_running_loop()
         target = None if steps is None else self.steps + steps
         deadline = math.inf if seconds is None else loop.time() + seconds

@@ -36,7 +36,7 @@ def test_bench_faults_runs_end_to_end_and_writes_json(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "faults.json"
-    argv = ["bench", "faults", "--seconds", "3", "--seeds", "1", "--settings", "garbage=500",
+    argv = ["bench", "faults", "--seconds", "5", "--seeds", "1", "--settings", "garbage=500",
             "--workers", "0", "--json", str(out)]
     assert cli.main(argv) == 0
     assert "garbage=500" in capsys.readouterr().out

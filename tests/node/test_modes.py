@@ -235,8 +235,9 @@ def test_a_wait_for_steps_returns_when_the_robot_stands() -> None:
 
 # -- random sequences ------------------------------------------------------------------------
 
-TWISTS = st.sampled_from([Twist(), Twist(0.03, 0, 0), Twist(0, 0.02, 0), Twist(0, 0, 0.2),
-                          Twist(-0.02, 0.01, 0.1)])
+#: inside every gait's envelope (Robot.limits), but the last: refused (ValueError) in the wave
+TWISTS = st.sampled_from([Twist(), Twist(0.012, 0, 0), Twist(0, 0.01, 0), Twist(0, 0, 0.05),
+                          Twist(-0.008, 0.004, 0.03), Twist(0.03, 0, 0)])
 LEGS = st.sampled_from(["FRONT LEFT", "MID LEFT", "REAR RIGHT", "MID RIGHT"])
 CALLS = st.sampled_from(["walk", "drive", "stop", "change_gait", "disable_leg"])
 
@@ -285,7 +286,9 @@ class RobotModes(RuleBasedStateMachine):
             assert isinstance(outcome, RobotClosed), outcome
             return
         if self.robot.mode is Mode.FAILED:
-            assert outcome is None or isinstance(outcome, RobotFailed | StopOverridden), outcome
+            # refused on its arguments, or overridden, before the robot failed (two calls at
+            # once), or refused after
+            assert outcome is None or isinstance(outcome, OUTCOMES), outcome
             return
         if outcome is not None:
             assert isinstance(outcome, ValueError | StopOverridden | RobotFailed), outcome

@@ -4,9 +4,13 @@ from hexotica.node.batch_walk import RobotSim, WalkConfig, WalkResult
 from hexotica.node.simulated import SIM_MARGIN
 from hexotica.runtime import run_virtual
 
+#: long enough for a few phases on the noisy line (at 3 s the walk was one step, and whether it
+#: counted depended on where a retry's listening put the end of that phase)
+SECONDS = 5.0
+
 
 def _walk(give_up: float | None = None) -> WalkResult:
-    cfg = WalkConfig(seconds=3.0, faults=BusFaults(garbage=500), give_up=give_up)
+    cfg = WalkConfig(seconds=SECONDS, faults=BusFaults(garbage=500), give_up=give_up)
     return run_virtual(RobotSim(description.load(), cfg).run())
 
 
@@ -31,7 +35,7 @@ def test_a_walk_on_a_noisy_line_goes_on_where_the_old_give_up_rule_ended_it() ->
 
 
 def _fault_free() -> float:
-    cfg = WalkConfig(seconds=3.0)
+    cfg = WalkConfig(seconds=SECONDS)
     return run_virtual(RobotSim(description.load(), cfg).run()).plant_distance()
 
 
