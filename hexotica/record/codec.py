@@ -32,6 +32,7 @@ from typing import Any
 
 from hexotica.control.body import Pose, Twist
 from hexotica.node.telemetry import (
+    BodyTruth,
     BusFigures,
     JointSample,
     LegPhase,
@@ -183,9 +184,19 @@ def snapshot_messages(s: Snapshot, previous: Snapshot | None = None,
             ("/hexotica/pose/truth", {"header": odom, "pose": _pose(sim.pose)}),
             ("/hexotica/feet/true", {"header": body, "poses": _points(sim.feet)}),
             ("/hexotica/sim", {"header": body, "on_ground": list(sim.on_ground),
-                               "stability_margin": sim.stability_margin}),
+                               "stability_margin": sim.stability_margin,
+                               **_body_truth(sim.body)}),
         ]
     return out
+
+
+def _body_truth(b: BodyTruth | None) -> dict[str, Any]:
+    """The physics fields of /hexotica/sim (SimTruth.msg)."""
+    if b is None:
+        return {"physics": False, "height": math.nan, "roll": math.nan, "pitch": math.nan,
+                "slip": [], "body_on_floor": False}
+    return {"physics": True, "height": b.height, "roll": b.roll, "pitch": b.pitch,
+            "slip": list(b.slip), "body_on_floor": b.body_on_floor}
 
 
 def _frame(addr: int, message: Message | None, reply: bool) -> bytes:
@@ -269,10 +280,16 @@ def snapshot(group: Mapping[str, Any], hips: tuple[Vec3, ...]) -> Snapshot:
                         words[i])
             for i, name in enumerate(js.name))
         extra = group["/hexotica/sim"]
-        sim = SimTruth(pose=_pose_of(group["/hexotica/pose/truth"].pose),
-                       feet=_vecs(group["/hexotica/feet/true"].poses),
-                       on_ground=tuple(bool(g) for g in extra.on_ground), joints=joints,
-                       stability_margin=extra.stability_margin)
+        pose = _pose_of(group["/hexotica/pose/truth"].pose)
+        on_ground = tuple(bool(g) for g in extra.on_ground)
+        body_truth = None
+        if getattr(extra, "physics", False):  # a recording before the physics fields has none
+            body_truth = BodyTruth(pose, extra.height, extra.roll, extra.pitch, on_ground,
+                                   tuple(float(v) for v in extra.slip),
+                                   bool(extra.body_on_floor))
+        sim = SimTruth(pose=pose, feet=_vecs(group["/hexotica/feet/true"].poses),
+                       on_ground=on_ground, joints=joints,
+                       stability_margin=extra.stability_margin, body=body_truth)
     return Snapshot(
         t=state.t, gait=state.gait, walking=state.walking,
         command=Twist(cmd.linear.x, cmd.linear.y, cmd.angular.z), speed=state.speed,

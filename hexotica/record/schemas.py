@@ -179,7 +179,8 @@ TOPICS = (
     Topic("/hexotica/errors", f"{OURS}/msg/LegError", "a leg's latched error, when it changes"),
     Topic("/hexotica/bus", f"{OURS}/msg/BusFigures", "the master's transaction counters"),
     Topic("/hexotica/sim", f"{OURS}/msg/SimTruth",
-          "feet on the ground, stability margin", sim_only=True),
+          "feet on the ground, stability margin; with --physics the body's height, roll, pitch,"
+          " each stance foot's slip, the body on the floor", sim_only=True),
     Topic("/hexotica/transactions", f"{OURS}/msg/BusTransaction",
           "every bus transaction: request, reply or timeout, attempts, NAK, round trip"),
 )

@@ -34,7 +34,7 @@ from hexotica.control import kinematics
 from hexotica.control.body import Pose, hip, to_leg
 from hexotica.control.description import LegId, Module, RobotDescription, Side
 from hexotica.control.stability import hull_indices
-from hexotica.node.telemetry import LegPhase, LegSnapshot, Snapshot, as_dict
+from hexotica.node.telemetry import BodyTruth, LegPhase, LegSnapshot, Snapshot, as_dict
 from hexotica.node.teleop import BROWSER_KEYS, KEYS
 from hexotica.proto import ErrorCode
 
@@ -138,7 +138,8 @@ class Framer:
             "bus": as_dict(snap.bus),
             "lateness_p99_ms": _r(snap.lateness_p99_ms),
             "sim": None if sim is None else {"pose": _pose(sim.pose),
-                                             "stability_margin": _r(sim.stability_margin)},
+                                             "stability_margin": _r(sim.stability_margin),
+                                             "body": _body(sim.body)},
             "feet": [_vec(p) for p in feet],
             "ground": ground,
             "support": [standing[k] for k in hull],
@@ -155,6 +156,16 @@ class Framer:
         foot = (knee[0] + g.length_2 * math.cos(q1 + q2), knee[1] + g.length_2 * math.sin(q1 + q2))
         return {"femur": [_r(g.coxa), 0.0], "knee": _vec(knee), "foot": _vec(foot),
                 "target": _vec(_plane(target))}
+
+
+def _body(b: BodyTruth | None) -> dict[str, Any] | None:
+    """The physical body (``--physics``): height (m), roll and pitch (rad), the fastest stance
+    foot's slip (m/s), whether the body touches the floor; None without physics."""
+    if b is None:
+        return None
+    slips = [v for v in b.slip if math.isfinite(v)]
+    return {"height": _r(b.height), "roll": _r(b.roll), "pitch": _r(b.pitch),
+            "slip": _r(max(slips)) if slips else None, "on_floor": b.body_on_floor}
 
 
 def _r(v: float | None) -> float | None:

@@ -158,6 +158,13 @@
       pose += `; simulated feet x ${signed(f.sim.pose.x, 3)} m, y ${signed(f.sim.pose.y, 3)} m, `
         + `heading ${signed(degrees(f.sim.pose.heading), 1)} deg; stability margin `
         + `${fmt(f.sim.stability_margin, 3)} m`;
+      const b = f.sim.body;  // with --physics: the physical body
+      if (b) {
+        pose += `; body height ${fmt(b.height, 3)} m, roll ${signed(degrees(b.roll), 1)} deg, `
+          + `pitch ${signed(degrees(b.pitch), 1)} deg, fastest slip `
+          + `${b.slip === null ? "-" : fmt(b.slip * 1000, 0)} mm/s`
+          + (b.on_floor ? "; THE BODY IS ON THE FLOOR" : "");
+      }
     }
     $("pose").textContent = pose;
     const rows = $("legs").rows;
