@@ -54,6 +54,7 @@ def test_a_physical_walk_records_its_body_and_reads_it_back(tmp_path: Path) -> N
     assert all(0.07 < b.height < 0.1 and abs(b.roll) < 0.1 and abs(b.pitch) < 0.1 for b in read)
     assert any(not math.isnan(v) for b in read for v in b.slip)
 
+    assert back.desc is not None
     frame = Framer(back.desc).frame(back.snapshots[-1])
     body = frame["sim"]["body"]
     assert body["height"] == round(read[-1].height, 5)
@@ -72,4 +73,5 @@ def test_a_kinematic_walk_records_no_physical_body(tmp_path: Path) -> None:
     back = read_recording(path)
     assert back.snapshots
     assert all(s.sim is not None and s.sim.body is None for s in back.snapshots)
+    assert back.desc is not None
     assert Framer(back.desc).frame(back.snapshots[-1])["sim"]["body"] is None
