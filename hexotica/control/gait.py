@@ -206,6 +206,9 @@ class GaitBase:
 
     #: the default ``step_timeout``: this many nominal phases (at least 2 s)
     timeout_phases = 4.0
+    #: whether the master's steering aims the gait's moves (a gait that moves its stance feet
+    #: itself, :class:`hexotica.control.shift.ShiftWave`, says no)
+    steered = True
 
     def __init__(self, legs: Sequence[LegProxy], speed: float, *, paths: Paths | None = None,
                  step_timeout: float | None = None) -> None:

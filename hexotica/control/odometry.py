@@ -128,7 +128,9 @@ class Odometer:
             if ev.via == LIFT_OFF:
                 self._push[i] = None
             return
-        if ev.via == LIFT_OFF and self._reported[i] == TOUCH_DOWN and ev.speed > 0:
+        # a push: to lift-off from a foot on the ground (touch-down; or lift-off, where a
+        # stroke stopped short: the shifting wave's next segment starts there)
+        if ev.via == LIFT_OFF and self._reported[i] in (TOUCH_DOWN, LIFT_OFF) and ev.speed > 0:
             v = ev.speed / 1000.0
             self._push[i] = ((-v * math.cos(ev.alpha), -v * math.sin(ev.alpha)),
                              ev.t + self.stroke / v)

@@ -241,7 +241,7 @@ class Steering:
         """Steer ``gait`` (a walking gait; a bring-up routine is left as it is)."""
         from hexotica.control.exercise import Exercise
 
-        gait.steer = None if isinstance(gait, Exercise) else self
+        gait.steer = None if isinstance(gait, Exercise) or not gait.steered else self
 
     def command(self, vx: float, vy: float, wz: float) -> None:
         """The twist to steer to from the next tick on (ramped: :attr:`current`)."""

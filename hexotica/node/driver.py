@@ -35,6 +35,7 @@ from hexotica.control.description import RobotDescription
 from hexotica.control.gait import RAISED_AHEAD, GaitBase, Paths, StepTimeout
 from hexotica.control.gaits import gait_spec, make_gait
 from hexotica.control.leg_info import LegErrorLatched, LegFault, RemoteLegs
+from hexotica.control.shift import ShiftWave, shift_order
 from hexotica.control.stability import wave_order
 from hexotica.control.steer import Limits, Steering
 from hexotica.control.wave import Wave
@@ -55,6 +56,9 @@ from hexotica.proto import Severity
 #: the least static stability margin (m, in the nominal model of
 #: :func:`~hexotica.control.stability.wave_order`) a gait without some legs must keep
 MIN_MARGIN = 0.003
+#: below this nominal margin (m) of the plain wave, the legs left walk the shifting wave
+#: (:mod:`hexotica.control.shift`) if it keeps more
+SHIFT_ABOVE = 0.015
 
 
 class GaitDriver:
@@ -85,6 +89,11 @@ class GaitDriver:
         #: legs taken out of service: (time since start, leg name, why)
         self.legs_lost: list[tuple[float, str, str]] = []
         self._order: list[int] | None = None  # the wave order while legs are out
+        #: while legs are out: whether the shifting wave walks them (the plain wave keeps less
+        #: margin: :func:`~hexotica.control.shift.shift_order`)
+        self._shift = False
+        self._desc = desc
+        self._rate = rate
         self._to_lift: list[int] = []  # legs taken out, to lift once the others stand
         self._stops = StopWaiters()
         self._brake = brake
@@ -131,6 +140,10 @@ class GaitDriver:
         refusal of a failed or closed robot)."""
         self.modes.check(Event.WALK)
         self._check_gait(gait, walking=self.moving)
+        if self._shift and (twist.vx < 0 or twist.vy != 0 or twist.wz != 0):
+            lost = ", ".join(name for _, name, _ in self.legs_lost)
+            raise ValueError(f"with {lost} out of service the shifting wave walks straight "
+                             f"forward only, not {twist}")
         if envelope:
             self.steering.check(self.steering.limits(gait), twist.vx, twist.vy, twist.wz)
         cmd = body.leg_commands(twist, self.centres)
@@ -178,12 +191,19 @@ class GaitDriver:
         out = {t.index for t in tracks if not t.enabled} | set(legs)
         keep = [i for i in range(len(tracks)) if i not in out]
         order, margin = wave_order(self.centres, keep, self.stroke)
+        shift = False
+        if margin < SHIFT_ABOVE:  # the body shift before each lift does better
+            planned = shift_order(self.centres, keep, self.stroke / 2)
+            if planned is not None and planned[1] > margin:
+                order, margin, _ = planned
+                shift = True
         if margin < MIN_MARGIN:
             lost = ", ".join(self.names[i] for i in sorted(out))
             text = (f"{why}; no statically stable gait is left without {lost} "
                     f"(best margin {margin * 100:.1f} cm): stopped")
             await self.fail(error or RobotFailed(text), text)
             return
+        self._shift = shift
         for i in sorted(set(legs)):
             if tracks[i].enabled:
                 tracks[i].enabled = False
@@ -211,7 +231,7 @@ class GaitDriver:
         """One gait tick (the module docstring); an error fails the robot."""
         try:
             try:
-                if self.modes.mode in MOVING:
+                if self.modes.mode in MOVING and self.gait.steered:
                     steering = self.steering.tick(self.gait)  # None: nothing to do
                     if steering is not None:
                         await steering
@@ -270,8 +290,13 @@ class GaitDriver:
 
     def _replace_gait(self, name: str) -> None:
         old = self.gait
-        if self._order is not None:
-            new: GaitBase = Wave(list(self.legs), paths=self.paths,
+        if self._order is not None and self._shift:
+            new: GaitBase = ShiftWave(
+                list(self.legs), paths=self.paths,
+                order=[(self.ids[i].module, self.ids[i].side) for i in self._order],
+                desc=self._desc, ids=self.ids, rate=self._rate)
+        elif self._order is not None:
+            new = Wave(list(self.legs), paths=self.paths,
                                  order=[(self.ids[i].module, self.ids[i].side)
                                         for i in self._order])
         else:

@@ -254,7 +254,10 @@ def test_a_failed_robot_raises_from_wait_and_from_every_command() -> None:
         await robot.walk("tripod")
         await robot.wait(seconds=1)
         assert robot.sim is not None
-        robot.sim.nodes[0].legs[0].errors.notify(ErrorCode.ANG_NO_CHG, 0, 1, Severity.FATAL)
+        # every leg: one lost leg, even a corner one, the shifting wave walks on without
+        for node in robot.sim.nodes:
+            for leg in node.legs:
+                leg.errors.notify(ErrorCode.ANG_NO_CHG, 0, 1, Severity.FATAL)
         with pytest.raises(RobotFailed, match="FATAL"):
             await robot.wait(seconds=30)
         with pytest.raises(RobotFailed):
@@ -278,7 +281,7 @@ def test_a_leg_taken_out_is_lifted_and_the_robot_walks_on_five_legs_stably() -> 
         x = robot.sim.pose.x if robot.sim else 0.0
         await robot.disable_leg("MID LEFT")
         await robot.wait(seconds=15)
-        assert robot.gait == "wave (5 legs)"
+        assert robot.gait == "wave (5 legs, shifting)"
         assert [name for _, name, _ in robot.legs_lost] == ["MID LEFT"]
         assert robot.sim is not None
         assert robot.sim.pose.x > x + 0.1  # it walked on

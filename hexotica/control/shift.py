@@ -1,0 +1,439 @@
+r"""The body shift: a wave over the legs left that moves the body before each lift.
+
+Theory of operation
+-------------------
+Without a corner leg the plain wave has no stable order (``stability.wave_order``: the centre
+of mass lies on a diagonal of the support whichever leg swings next to the gap). The shifting
+wave moves the body before each lift so that the centre of mass stays inside the support
+polygon of the legs that stay down, by :data:`MARGIN` in the master's model.
+
+Each phase, one leg ``j`` (in the order :func:`shift_order` picked) swings; before and while it
+does, every stance foot moves along one straight segment, all by the same vector (a rigid move
+of the body over the feet, in the body frame), through the steering's stance mechanism only
+(``../shared/REAIM.md``): DIRN turns the lift-off point onto the foot's line, MOVE_LEG to it at
+the segment's speed, STOP_LEG when the segment is covered:
+
+    shift   every foot down, ``j`` included, moves by ``s``          (the body moves by -s)
+    swing   ``j`` lifts, is carried and put down; the others move by ``w``
+
+``s`` and ``w`` are chosen (:func:`plan_phase`) so that every foot stays inside its stroke
+circle (radius ``R`` about its via-point centre, less :data:`EDGE`: the only points the via
+points reach) at both ends of both segments, and the support of the legs other than ``j`` keeps
+the centre of mass (the body's centre) :data:`MARGIN` inside it at both ends of the swing (the
+margin of a point translating along a line inside a convex polygon is concave: the ends are the
+worst). Of those, the pair whose total ``s + w`` is nearest the walk's nominal share of a phase
+(:data:`PER_PHASE` against the direction of travel), ``w`` as long as it can be: the body walks
+while the leg is in the air, and sways where it must. ``j`` lands on its stroke circle, ahead in
+the direction of travel, sideways where the others stand (their mean offset from their centres).
+
+The master's model of the feet is open loop (the segments at their speeds, for the time they
+ran); every landing is a via point, so the error does not outlast a cycle. The body walks in the
+direction of the command's translation (``vx``, ``vy``); a turn (``wz``) is not followed while
+the body shifts.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from hexotica.control import body
+from hexotica.control.description import LegId, RobotDescription
+from hexotica.control.gait import (
+    LIFT_OFF,
+    RAISED_AHEAD,
+    RAISED_BEHIND,
+    TOUCH_DOWN,
+    GaitBase,
+    LegProxy,
+    LegTrack,
+    Paths,
+    foot_speed,
+)
+from hexotica.control.stability import hull_indices
+from hexotica.control.steer import ray_exit
+from hexotica.errors import HexoticaError
+
+Vec2 = tuple[float, float]
+
+#: the static margin (m) every plan keeps in the master's model (the ground truth measured
+#: above 1.5 cm: docs/faults.md)
+MARGIN = 0.017
+#: how far inside its stroke circle (m) a planned foot stays (a via point is on it)
+EDGE = -1e-9
+#: the grid of shifts tried (m)
+GRID = 0.002
+#: the walk's nominal share of a phase (m of foot travel against the direction of travel)
+PER_PHASE = 0.015
+#: the segment the stance feet travel during a swing (m), longest first
+SWING_TRAVEL = (0.015, 0.010, 0.006, 0.003, 0.0)
+#: the shift's foot speed (mm/s)
+SHIFT_SPEED = 150.0
+
+
+def _grid(radius: float) -> tuple[np.ndarray, np.ndarray]:
+    n = round(2 * radius / GRID)
+    ax = np.arange(-n, n + 1) * GRID
+    gx, gy = np.meshgrid(ax, ax)
+    return gx.ravel(), gy.ravel()
+
+
+def _inside(feet: dict[int, Vec2], centres: Sequence[Vec2], legs: Sequence[int],
+            dx: np.ndarray, dy: np.ndarray, radius: float) -> np.ndarray:
+    """Which moves (dx, dy) keep every foot of ``legs`` inside its stroke circle."""
+    ok = np.ones(dx.shape, dtype=bool)
+    r2 = (radius - EDGE) ** 2
+    for i in legs:
+        ox, oy = feet[i][0] - centres[i][0], feet[i][1] - centres[i][1]
+        ok &= (ox + dx) ** 2 + (oy + dy) ** 2 <= r2
+    return ok
+
+
+def _margins(feet: dict[int, Vec2], legs: Sequence[int], dx: np.ndarray,
+             dy: np.ndarray) -> np.ndarray:
+    """The margin of the body's centre over the feet of ``legs`` moved by each (dx, dy): the
+    least signed distance to the support's edge lines (exact inside; negative outside)."""
+    pts = [feet[i] for i in legs]
+    hull = [pts[k] for k in hull_indices(pts)]
+    if len(hull) < 3:
+        return np.full(dx.shape, -np.inf)
+    out = np.full(dx.shape, np.inf)
+    for (ax, ay), (bx, by) in zip(hull, hull[1:] + hull[:1], strict=True):
+        ex, ey = bx - ax, by - ay
+        length = math.hypot(ex, ey)
+        # the centre, relative to the moved edge: (0 - (a + d)); counter-clockwise: inside left
+        dist = (ex * (-(ay + dy)) - ey * (-(ax + dx))) / length
+        out = np.minimum(out, dist)
+    return out
+
+
+def plan_phase(centres: Sequence[Vec2], feet: dict[int, Vec2], legs: Sequence[int], swing: int,
+               radius: float, heading: Vec2 = (1.0, 0.0),
+               margin: float | None = None) -> tuple[Vec2, Vec2, float] | None:
+    """The shift ``s`` and the swing's travel ``w`` (m, body frame, the feet's motion) before
+    and during the swing of leg ``swing`` (module docstring), and the least margin they keep;
+    None if no shift keeps ``margin``. ``feet`` maps each leg of ``legs`` (those walking) to
+    where its foot stands; ``heading`` is the unit direction of travel."""
+    margin = MARGIN if margin is None else margin
+    stay = [i for i in legs if i != swing]
+    want = (-PER_PHASE * heading[0], -PER_PHASE * heading[1])
+    sx, sy = _grid(radius)
+    ok_s = _inside(feet, centres, legs, sx, sy, radius)
+    m_s = _margins(feet, stay, sx, sy)
+    for travel in SWING_TRAVEL:
+        w = (-travel * heading[0], -travel * heading[1])
+        ex, ey = sx + w[0], sy + w[1]
+        m = np.minimum(m_s, _margins(feet, stay, ex, ey))
+        ok = ok_s & _inside(feet, centres, stay, ex, ey, radius) & (m >= margin)
+        if not ok.any():
+            continue
+        miss = np.where(ok, np.hypot(ex - want[0], ey - want[1]), np.inf)
+        k = int(np.argmin(miss))
+        return (float(sx[k]), float(sy[k])), w, float(m[k])
+    return None
+
+
+def landing(centres: Sequence[Vec2], feet: dict[int, Vec2], legs: Sequence[int], swing: int,
+            radius: float, heading: Vec2 = (1.0, 0.0)) -> Vec2:
+    """Where leg ``swing`` lands: on its stroke circle, ahead along ``heading``, offset across
+    it as the other feet stand (their mean, at most 0.8 of the radius)."""
+    nx, ny = -heading[1], heading[0]
+    offs = [(feet[i][0] - centres[i][0]) * nx + (feet[i][1] - centres[i][1]) * ny
+            for i in legs if i != swing]
+    side = max(-0.8 * radius, min(0.8 * radius, sum(offs) / max(1, len(offs))))
+    ahead = math.sqrt(radius * radius - side * side)
+    c = centres[swing]
+    return (c[0] + ahead * heading[0] + side * nx, c[1] + ahead * heading[1] + side * ny)
+
+
+def next_plan(centres: Sequence[Vec2], feet: dict[int, Vec2], order: Sequence[int], k: int,
+              radius: float, heading: Vec2 = (1.0, 0.0)
+              ) -> tuple[int, Vec2, Vec2, float] | None:
+    """The next phase from phase ``k`` of ``order`` on: the first leg, in the order's turn,
+    whose swing has a plan (:func:`plan_phase`), as (its index into ``order``, s, w, margin);
+    None if none has."""
+    for step in range(len(order)):
+        kk = (k + step) % len(order)
+        plan = plan_phase(centres, feet, order, order[kk], radius, heading)
+        if plan is not None:
+            return (kk, *plan)
+    return None
+
+
+def _round(p: Vec2) -> Vec2:
+    """A model position to the micrometre: the gait's model and :func:`simulate` agree on it
+    exactly, so the gait walks the plan that was checked."""
+    return (round(p[0], 6), round(p[1], 6))
+
+
+def simulate(centres: Sequence[Vec2], order: Sequence[int], radius: float,
+             start: dict[int, Vec2], cycles: int = 10) -> tuple[float, float] | None:
+    """The nominal walk of the shifting wave in ``order`` from the feet at ``start``: the least
+    margin and the travel per cycle (m) after the first cycle; None if no leg can swing."""
+    feet = {i: _round(p) for i, p in start.items()}
+    worst, travel = math.inf, 0.0
+    k = 0
+    n = len(order)
+    for phase in range(cycles * n):
+        plan = next_plan(centres, feet, order, k, radius)
+        if plan is None:
+            return None
+        k, s, w, m = plan
+        j = order[k]
+        for i in order:
+            d = s if i == j else (s[0] + w[0], s[1] + w[1])
+            feet[i] = _round((feet[i][0] + d[0], feet[i][1] + d[1]))
+        feet[j] = _round(landing(centres, feet, order, j, radius))
+        k = (k + 1) % n
+        if phase >= n:
+            worst = min(worst, m)
+            travel -= s[0] + w[0]
+    return worst, travel / (cycles - 1)
+
+
+def shift_order(centres: Sequence[Vec2], legs: Sequence[int],
+                radius: float) -> tuple[list[int], float, float] | None:
+    """The order of swings whose nominal shifting walk (:func:`simulate`, from every foot at
+    LIFT_OFF, the back of its circle: where the start-up puts them, on the ground) travels
+    furthest per cycle, with its least margin and that travel (m); None if none walks."""
+    legs = list(legs)
+    if len(legs) < 4:
+        return None
+    best: tuple[list[int], float, float] | None = None
+    start = {i: (centres[i][0] - radius, centres[i][1]) for i in legs}
+    for rest in itertools.permutations(legs[1:]):
+        order = [legs[0], *rest]
+        got = simulate(centres, order, radius, start)
+        if got is not None and got[1] > 0 and (best is None or got[1] > best[2] + 1e-9):
+            best = (order, got[0], got[1])
+    return best
+
+
+class NoShift(HexoticaError):
+    """No shift keeps the body stable for any leg's swing (the master's model)."""
+
+
+#: the stance feet move this fast while a leg swings, at most (mm/s)
+SWING_TRAVEL_SPEED = 60.0
+
+
+class _Segment:
+    """A stance foot's straight move: from ``p0`` at ``t0`` along unit ``u`` at ``speed`` (m/s)
+    for ``dist`` (m)."""
+
+    __slots__ = ("dist", "p0", "speed", "t0", "u")
+
+    def __init__(self, p0: Vec2, u: Vec2, speed: float, t0: float, dist: float) -> None:
+        self.p0, self.u, self.speed, self.t0, self.dist = p0, u, speed, t0, dist
+
+    @property
+    def t_end(self) -> float:
+        return self.t0 + self.dist / self.speed
+
+    def at(self, t: float) -> Vec2:
+        s = max(0.0, min(self.dist, (t - self.t0) * self.speed))
+        return (self.p0[0] + s * self.u[0], self.p0[1] + s * self.u[1])
+
+
+class ShiftWave(GaitBase):
+    """The shifting wave over the legs of ``order`` (the others are out of service); see the
+    module docstring. ``desc`` and ``ids`` (in track order) give the feet's geometry, ``rate``
+    the gait ticks per second. It walks forward at its own pace (the shift at
+    :data:`SHIFT_SPEED`, the swing as fast as the wire allows): ``speed`` sets nothing."""
+
+    name = "wave"
+    #: the master's steering leaves it alone: it moves the stance feet itself
+    steered = False
+    timeout_phases = 6.0
+
+    def __init__(self, legs: Sequence[LegProxy], speed: float = 15.0, *,
+                 paths: Paths | None = None, order: Sequence[tuple[object, object]],
+                 desc: RobotDescription, ids: Sequence[LegId],
+                 rate: float = 50.0) -> None:
+        self._legs_walking = len(order)
+        super().__init__(legs, speed, paths=paths)
+        self.order = [self.track(m, s) for m, s in order]  # type: ignore[arg-type]
+        for t in self.tracks:
+            t.enabled = t in self.order
+        self.phases_per_cycle = len(self.order)
+        self.name = f"wave ({len(self.order)} legs, shifting)"
+        self.desc, self.ids = desc, list(ids)
+        self.centres: list[Vec2] = [body.stance_centre(desc, i)[:2] for i in self.ids]
+        p = desc.leg.via_points
+        self.radius = 0.5 * math.dist(p[TOUCH_DOWN][:2], p[LIFT_OFF][:2])
+        self.tick_s = 1.0 / rate
+        self.phase: int | None = None
+        self._stage = "plan"
+        self._k = 0
+        self._ndx = -1
+        self.feet: dict[int, Vec2] = {}
+        self._moving: dict[int, _Segment] = {}
+        self._w: Vec2 = (0.0, 0.0)
+        self._land: Vec2 = (0.0, 0.0)
+        #: the least planned margin so far (m), and the shifts sent
+        self.least_margin = math.inf
+        self.shifts = 0
+
+    def tune(self, speed: float) -> None:
+        p = self.paths
+        self.stance_speed = foot_speed(SHIFT_SPEED)
+        self.swing_speed = self.air_speed = foot_speed(255.0)
+        self.nominal_phase = p.swing / (self.air_speed / 1000.0) + \
+            PER_PHASE / (SHIFT_SPEED / 1000.0)
+        self.speed_ratio = self.air_speed / max(speed, 1.0)
+
+    @property
+    def max_speed(self) -> float:
+        return 255.0
+
+    def start_positions(self) -> dict[int, int]:
+        """Every foot at lift-off: from where a drain leaves the feet (touch-down or lift-off)
+        the start-up gets there on the ground (a stance push), no leg is lifted unshifted."""
+        return {t.index: LIFT_OFF for t in self.order}
+
+    def adopt(self, tracks: Sequence[LegTrack]) -> None:
+        """As every gait, but every foot is pushed to its lift-off point (DIRN 0 first), even
+        one the steering stopped short there: the model starts where :func:`shift_order`
+        planned from."""
+        super().adopt(tracks)
+        assert self._reposition is not None
+        for t in self.order:
+            if t.reported == LIFT_OFF and not self._reposition[t.index]:
+                self._reposition[t.index] = [LIFT_OFF]
+            t.alpha = 0.0
+
+    async def send(self, track: LegTrack, via: int, speed: float) -> None:
+        if track.alpha_sent != 0.0 and via == LIFT_OFF:
+            await track.leg.dirn(0.0)
+            track.alpha_sent = 0.0
+        await super().send(track, via, speed)
+
+    def started(self) -> None:
+        self.phase = 0
+        self._stage = "plan"
+        self._k = 0
+        for t in self.order:
+            via = t.reported if t.reported in (TOUCH_DOWN, LIFT_OFF) else LIFT_OFF
+            self.feet[t.index] = _round(self._via(t, via))
+        self.begin_phase()
+
+    def _via(self, t: LegTrack, via: int) -> Vec2:
+        x, y, _ = body.via_point(self.desc, self.ids[t.index], via, t.alpha_sent)
+        return (x, y)
+
+    async def _move(self, t: LegTrack, via: int, speed: float,
+                    heading: float | None = None) -> None:
+        """MOVE_LEG, logged with the body's direction of travel over the foot (``heading``,
+        for a stance segment: the odometer's; else the direction last sent)."""
+        wire = foot_speed(speed)
+        await t.leg.move(via, wire)
+        t.via, t.speed, t.reached = via, wire, False
+        t.sent_at = self.now()
+        self.log.add(t.sent_at, t.index, "move", via, wire,
+                     t.alpha_sent if heading is None else heading)
+
+    async def _dirn(self, t: LegTrack, alpha: float) -> None:
+        if abs(body.wrap(alpha - t.alpha_sent)) > 2e-4:
+            await t.leg.dirn(alpha)
+            t.alpha_sent = alpha
+
+    async def _push(self, tracks: Sequence[LegTrack], d: Vec2, speed: float) -> None:
+        """Every foot of ``tracks`` along ``d`` (m, body frame) at ``speed`` (m/s): DIRN puts the
+        lift-off point on its line, MOVE_LEG starts it; :meth:`_halt` ends it."""
+        dist = math.hypot(*d)
+        if dist < 1e-4:
+            return
+        u = (d[0] / dist, d[1] / dist)
+        for t in tracks:
+            p, c = self.feet[t.index], self.centres[t.index]
+            q = (p[0] - c[0], p[1] - c[1])
+            lam = max(ray_exit(q, u, self.radius), 1e-4)
+            ex, ey = q[0] + lam * u[0], q[1] + lam * u[1]
+            await self._dirn(t, math.atan2(-ey, -ex))
+            await self._move(t, LIFT_OFF, speed * 1000.0, math.atan2(-u[1], -u[0]))
+            self._moving[t.index] = _Segment(p, u, foot_speed(speed * 1000.0) / 1000.0,
+                                             self.now(), min(dist, lam))
+
+    async def _halt(self, due: float) -> None:
+        """STOP_LEG to every foot whose segment ends before ``due``; the model moves it."""
+        for i, seg in list(self._moving.items()):
+            if seg.t_end > due:
+                continue
+            t = self.tracks[i]
+            await t.leg.stop()
+            now = self.now()
+            # the plan's end (the foot is within half a tick's travel of it): the model stays
+            # the plan's, which simulate() checked
+            self.feet[i] = _round(seg.at(math.inf))
+            t.reached, t.reported, t.reported_at = True, LIFT_OFF, now
+            self.log.add(now, i, "reached", LIFT_OFF)
+            del self._moving[i]
+
+    async def handler(self) -> None:
+        """One step of the gait (the module docstring); raises :class:`NoShift` when no leg's
+        swing has a stable plan, :class:`~hexotica.control.gait.StepTimeout` on an overrun."""
+        self.calls += 1
+        if self.phase is None:
+            for t in self.order:
+                await self._move(t, LIFT_OFF, self.air_speed)
+            self.phase = -1
+            return
+        if self.phase == -1:
+            if await self.group_in_position(self.order):
+                self.started()
+            return
+        now = self.now()
+        if self._stage == "plan":
+            idx = [t.index for t in self.order]
+            plan = next_plan(self.centres, self.feet, idx, self._k, self.radius)
+            if plan is None:
+                raise NoShift(f"{self.name}: no shift keeps the body {MARGIN * 100:.1f} cm "
+                              "inside the support for any leg's swing")
+            self._k, s, self._w, m = plan
+            self.least_margin = min(self.least_margin, m)
+            self.phase = self._k
+            self.begin_phase()
+            self.shifts += 1
+            await self._push(self.order, s, SHIFT_SPEED / 1000.0)
+            self._stage = "shift"
+        if self._stage == "shift":
+            await self._halt(now + 0.5 * self.tick_s)
+            if self._moving:
+                return
+            swing = self.order[self._k]
+            self._ndx = 0
+            await self._move(swing, RAISED_BEHIND, self.air_speed)
+            stay = [t for t in self.order if t is not swing]
+            span = self.paths.swing / (self.air_speed / 1000.0)
+            speed = min(SWING_TRAVEL_SPEED / 1000.0, math.hypot(*self._w) / span)
+            if speed > 0:
+                await self._push(stay, self._w, speed)
+            self._stage = "swing"
+            return
+        swing = self.order[self._k]
+        await self._halt(now + 0.5 * self.tick_s)
+        if await self.poll(swing):
+            if self._ndx == 0:
+                idx = [t.index for t in self.order]
+                land = landing(self.centres, self.feet, idx, swing.index, self.radius)
+                c = self.centres[swing.index]
+                await self._dirn(swing, math.atan2(land[1] - c[1], land[0] - c[0]))
+                self._land = _round(land)
+                self._ndx = 1
+                await self._move(swing, RAISED_AHEAD, self.air_speed)
+            elif self._ndx == 1:
+                self._ndx = 2
+                await self._move(swing, TOUCH_DOWN, self.air_speed)
+            elif self._ndx == 2:
+                self._ndx = 3
+                self.feet[swing.index] = self._land
+        if self._ndx == 3 and not self._moving:
+            # down, and the others' travel done (as planned: the next plan starts from it)
+            self.steps += 1
+            self._k = (self._k + 1) % len(self.order)
+            self._stage = "plan"
+            return
+        await self.check_timeout([swing], self._k)

@@ -1,0 +1,80 @@
+"""The body shift (issue 16 item 3) on virtual time against the simulated ground truth: a lost
+leg walks on in the shifting wave, the centre of mass kept inside the support of the legs down
+(``robot.sim.observation.margins``), at a share of the healthy tripod's speed."""
+
+from __future__ import annotations
+
+import math
+from functools import cache
+
+import pytest
+
+import hexotica
+from hexotica.runtime import run_virtual
+
+#: the walk before the leg is lost, the settling after it, the window measured (s)
+BEFORE, SETTLE, WINDOW = 3.0, 10.0, 20.0
+#: the issue's goals for one lost leg
+MARGIN, SHARE = 0.015, 0.30
+
+#: legs whose loss the shifting wave does not walk yet (docs/faults.md)
+NOT_YET = {"MID RIGHT": "no order of the greedy shift plan walks ten cycles from the start",
+           "REAR LEFT": "no order of the greedy shift plan walks from the start",
+           "REAR RIGHT": "no order of the greedy shift plan walks from the start"}
+LEGS = [pytest.param(name, marks=[pytest.mark.xfail(strict=True, reason=NOT_YET[name])]
+                     if name in NOT_YET else [])
+        for name in ("FRONT LEFT", "FRONT RIGHT", "MID LEFT", "MID RIGHT", "REAR LEFT",
+                     "REAR RIGHT")]
+
+
+def _walk(lost: tuple[str, ...]) -> tuple[float, float, str]:
+    """The body speed over the window (m/s), the least true margin from the loss on (m), and
+    the gait walking at the end."""
+
+    async def main() -> tuple[float, float, str]:
+        async with hexotica.simulated_robot(seed=0) as robot:
+            await robot.walk("tripod")
+            await robot.wait(seconds=BEFORE)
+            for name in lost:
+                await robot.disable_leg(name)
+            await robot.wait(seconds=SETTLE)
+            assert robot.sim is not None
+            p0 = robot.sim.pose
+            await robot.wait(seconds=WINDOW)
+            p1 = robot.sim.pose
+            obs = robot.sim.observation
+            margins = [m for t, m in zip(obs.t, obs.margins, strict=True)
+                       if t >= BEFORE and not math.isnan(m)]
+            return (math.hypot(p1.x - p0.x, p1.y - p0.y) / WINDOW, min(margins),
+                    robot.driver.gait.name)
+
+    return run_virtual(main())
+
+
+@cache
+def _healthy() -> float:
+    return _walk(())[0]
+
+
+@pytest.mark.parametrize("lost", LEGS)
+def test_one_lost_leg_walks_on_with_margin_and_speed(lost: str) -> None:
+    speed, margin, gait = _walk((lost,))
+    assert margin >= MARGIN, f"{gait}: least margin {margin * 100:.2f} cm"
+    assert speed >= SHARE * _healthy(), (
+        f"{gait}: {speed * 1000:.1f} mm/s, {speed / _healthy():.0%} of the tripod's")
+
+
+def test_the_shifting_wave_refuses_a_twist_it_would_not_follow() -> None:
+    async def main() -> None:
+        async with hexotica.simulated_robot(seed=0) as robot:
+            await robot.walk("tripod")
+            await robot.wait(seconds=BEFORE)
+            await robot.disable_leg("FRONT LEFT")
+            await robot.wait(seconds=2.0)
+            assert robot.gait == "wave (5 legs, shifting)"
+            with pytest.raises(ValueError, match="FRONT LEFT out of service the shifting wave"):
+                await robot.drive(0.0, 0.01, 0.0)
+            await robot.drive(0.01, 0.0, 0.0)  # forward: walks on
+            assert robot.walking
+
+    run_virtual(main())
