@@ -114,7 +114,7 @@ def test_five_legs_stay_up_after_a_leg_is_lost() -> None:
     result = walk("tripod", "mujoco", 14.0, "MID LEFT:tibia:dead_motor@1")
     assert result.failure is None, result.failure
     assert [name for _, name, _ in result.legs_lost] == ["MID LEFT"]
-    assert result.gait.name == "wave (5 legs)"
+    assert result.gait.name == "wave (5 legs, shifting)"  # the body shift (issue 16)
     lost_at = result.legs_lost[0][0]
     after = [b for b in result.observation.bodies if b[0] > lost_at]
     assert len(after) > 200  # several seconds on five legs
