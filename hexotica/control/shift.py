@@ -112,11 +112,17 @@ def _margins(feet: dict[int, Vec2], legs: Sequence[int], dx: np.ndarray,
 
 def plan_phase(centres: Sequence[Vec2], feet: dict[int, Vec2], legs: Sequence[int], swing: int,
                radius: float, heading: Vec2 = (1.0, 0.0),
-               margin: float | None = None) -> tuple[Vec2, Vec2, float] | None:
+               margin: float | None = None, mirror: bool = False
+               ) -> tuple[Vec2, Vec2, float] | None:
     """The shift ``s`` and the swing's travel ``w`` (m, body frame, the feet's motion) before
     and during the swing of leg ``swing`` (module docstring), and the least margin they keep;
     None if no shift keeps ``margin``. ``feet`` maps each leg of ``legs`` (those walking) to
     where its foot stands; ``heading`` is the unit direction of travel."""
+    if mirror:  # plan the mirror image (left for right), and mirror the plan back
+        got = plan_phase([(x, -y) for x, y in centres], {i: (x, -y) for i, (x, y) in feet.items()},
+                         legs, swing, radius, (heading[0], -heading[1]), margin)
+        return None if got is None else ((got[0][0], -got[0][1]), (got[1][0], -got[1][1]),
+                                         got[2])
     margin = MARGIN if margin is None else margin
     stay = [i for i in legs if i != swing]
     want = (-PER_PHASE * heading[0], -PER_PHASE * heading[1])
@@ -150,14 +156,14 @@ def landing(centres: Sequence[Vec2], feet: dict[int, Vec2], legs: Sequence[int],
 
 
 def next_plan(centres: Sequence[Vec2], feet: dict[int, Vec2], order: Sequence[int], k: int,
-              radius: float, heading: Vec2 = (1.0, 0.0)
+              radius: float, heading: Vec2 = (1.0, 0.0), mirror: bool = False
               ) -> tuple[int, Vec2, Vec2, float] | None:
     """The next phase from phase ``k`` of ``order`` on: the first leg, in the order's turn,
     whose swing has a plan (:func:`plan_phase`), as (its index into ``order``, s, w, margin);
     None if none has."""
     for step in range(len(order)):
         kk = (k + step) % len(order)
-        plan = plan_phase(centres, feet, order, order[kk], radius, heading)
+        plan = plan_phase(centres, feet, order, order[kk], radius, heading, mirror=mirror)
         if plan is not None:
             return (kk, *plan)
     return None
@@ -170,7 +176,8 @@ def _round(p: Vec2) -> Vec2:
 
 
 def simulate(centres: Sequence[Vec2], order: Sequence[int], radius: float,
-             start: dict[int, Vec2], cycles: int = 10) -> tuple[float, float] | None:
+             start: dict[int, Vec2], cycles: int = 10,
+             mirror: bool = False) -> tuple[float, float] | None:
     """The nominal walk of the shifting wave in ``order`` from the feet at ``start``: the least
     margin and the travel per cycle (m) after the first cycle; None if no leg can swing."""
     feet = {i: _round(p) for i, p in start.items()}
@@ -178,7 +185,7 @@ def simulate(centres: Sequence[Vec2], order: Sequence[int], radius: float,
     k = 0
     n = len(order)
     for phase in range(cycles * n):
-        plan = next_plan(centres, feet, order, k, radius)
+        plan = next_plan(centres, feet, order, k, radius, mirror=mirror)
         if plan is None:
             return None
         k, s, w, m = plan
@@ -195,20 +202,30 @@ def simulate(centres: Sequence[Vec2], order: Sequence[int], radius: float,
 
 
 def shift_order(centres: Sequence[Vec2], legs: Sequence[int],
-                radius: float) -> tuple[list[int], float, float] | None:
+                radius: float) -> tuple[list[int], float, float, bool] | None:
     """The order of swings whose nominal shifting walk (:func:`simulate`, from every foot at
     LIFT_OFF, the back of its circle: where the start-up puts them, on the ground) travels
-    furthest per cycle, with its least margin and that travel (m); None if none walks."""
+    furthest per cycle, with its least margin, that travel (m) and whether it plans the mirror
+    image (the greedy plan's choices are not mirror-symmetric: a leg lost on the right may walk
+    as its mirror on the left does); None if none walks."""
     legs = list(legs)
     if len(legs) < 4:
         return None
-    best: tuple[list[int], float, float] | None = None
+    best: tuple[list[int], float, float, bool] | None = None
     start = {i: (centres[i][0] - radius, centres[i][1]) for i in legs}
-    for rest in itertools.permutations(legs[1:]):
-        order = [legs[0], *rest]
-        got = simulate(centres, order, radius, start)
-        if got is not None and got[1] > 0 and (best is None or got[1] > best[2] + 1e-9):
-            best = (order, got[0], got[1])
+    def image(i: int) -> int:  # the leg on the other side
+        x, y = centres[i]
+        return min(range(len(centres)), key=lambda j: math.dist(centres[j], (x, -y)))
+
+    for mirror in (False, True):
+        # the mirror's orders start with the leg whose image starts the plain ones: the walk
+        # of a leg lost on one side is then exactly the image of the other side's
+        first = sorted(legs, key=image) if mirror else legs
+        for rest in itertools.permutations(first[1:]):
+            order = [first[0], *rest]
+            got = simulate(centres, order, radius, start, mirror=mirror)
+            if got is not None and got[1] > 0 and (best is None or got[1] > best[2] + 1e-9):
+                best = (order, got[0], got[1], mirror)
     return best
 
 
@@ -252,7 +269,7 @@ class ShiftWave(GaitBase):
     def __init__(self, legs: Sequence[LegProxy], speed: float = 15.0, *,
                  paths: Paths | None = None, order: Sequence[tuple[object, object]],
                  desc: RobotDescription, ids: Sequence[LegId],
-                 rate: float = 50.0) -> None:
+                 rate: float = 50.0, mirror: bool = False) -> None:
         self._legs_walking = len(order)
         super().__init__(legs, speed, paths=paths)
         self.order = [self.track(m, s) for m, s in order]  # type: ignore[arg-type]
@@ -265,6 +282,7 @@ class ShiftWave(GaitBase):
         p = desc.leg.via_points
         self.radius = 0.5 * math.dist(p[TOUCH_DOWN][:2], p[LIFT_OFF][:2])
         self.tick_s = 1.0 / rate
+        self.mirror = mirror  # plan the mirror image (shift_order's choice)
         self.phase: int | None = None
         self._stage = "plan"
         self._k = 0
@@ -388,7 +406,8 @@ class ShiftWave(GaitBase):
         now = self.now()
         if self._stage == "plan":
             idx = [t.index for t in self.order]
-            plan = next_plan(self.centres, self.feet, idx, self._k, self.radius)
+            plan = next_plan(self.centres, self.feet, idx, self._k, self.radius,
+                             mirror=self.mirror)
             if plan is None:
                 raise NoShift(f"{self.name}: no shift keeps the body {MARGIN * 100:.1f} cm "
                               "inside the support for any leg's swing")

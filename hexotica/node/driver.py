@@ -92,6 +92,7 @@ class GaitDriver:
         #: while legs are out: whether the shifting wave walks them (the plain wave keeps less
         #: margin: :func:`~hexotica.control.shift.shift_order`)
         self._shift = False
+        self._mirror = False  # ... planned as its mirror image
         self._desc = desc
         self._rate = rate
         self._to_lift: list[int] = []  # legs taken out, to lift once the others stand
@@ -195,7 +196,7 @@ class GaitDriver:
         if margin < SHIFT_ABOVE:  # the body shift before each lift does better
             planned = shift_order(self.centres, keep, self.stroke / 2)
             if planned is not None and planned[1] > margin:
-                order, margin, _ = planned
+                order, margin, _, self._mirror = planned
                 shift = True
         if margin < MIN_MARGIN:
             lost = ", ".join(self.names[i] for i in sorted(out))
@@ -294,7 +295,7 @@ class GaitDriver:
             new: GaitBase = ShiftWave(
                 list(self.legs), paths=self.paths,
                 order=[(self.ids[i].module, self.ids[i].side) for i in self._order],
-                desc=self._desc, ids=self.ids, rate=self._rate)
+                desc=self._desc, ids=self.ids, rate=self._rate, mirror=self._mirror)
         elif self._order is not None:
             new = Wave(list(self.legs), paths=self.paths,
                                  order=[(self.ids[i].module, self.ids[i].side)

@@ -18,8 +18,7 @@ BEFORE, SETTLE, WINDOW = 3.0, 10.0, 20.0
 MARGIN, SHARE = 0.015, 0.30
 
 #: legs whose loss the shifting wave does not walk yet (docs/faults.md)
-NOT_YET = {"MID RIGHT": "no order of the greedy shift plan walks ten cycles from the start",
-           "REAR LEFT": "no order of the greedy shift plan walks from the start",
+NOT_YET = {"REAR LEFT": "no order of the greedy shift plan walks from the start",
            "REAR RIGHT": "no order of the greedy shift plan walks from the start"}
 LEGS = [pytest.param(name, marks=[pytest.mark.xfail(strict=True, reason=NOT_YET[name])]
                      if name in NOT_YET else [])
