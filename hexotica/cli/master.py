@@ -42,6 +42,7 @@ from hexotica.cli.options import (
     RETRIES,
     add_loop_option,
     check_output,
+    check_turn,
     real,
     run_on_loop,
     write_output,
@@ -150,15 +151,7 @@ def run(args: argparse.Namespace) -> int:
     from hexotica.control import description
 
     desc = description.load(args.robot)
-    if args.turn:  # drive()'s envelope (issue 16): refused here, in the options' terms
-        from hexotica.control.steer import check_command
-
-        v = args.speed / 1000.0
-        try:
-            check_command(desc, args.gait, v * math.cos(args.alpha), v * math.sin(args.alpha),
-                          args.turn)
-        except ValueError as exc:
-            raise UsageError(f"--speed/--turn: {exc}") from None
+    check_turn(desc, args.gait, args.speed, args.alpha, args.turn)  # drive()'s envelope
     return run_on_loop(args.loop, _main(args, desc))
 
 

@@ -23,7 +23,10 @@ Bad command-line use exits 2 with a message that says what is allowed, before an
   commands that talk to a real line (precise by default: the stock epoll loop rounds timers up
   to whole milliseconds, which makes a 1 kHz task skip about one tick in eight).
 - :func:`write_output` writes at the end; an ``OSError`` then (disk full, permissions changed
-  meanwhile) becomes one :class:`OutputError` line, exit 1.
+  meanwhile) becomes one :class:`OutputError` line, exit 1. :func:`write_text` is the
+  ``--output FILE`` (or standard output) of the commands that print a model (urdf, mjcf).
+- :func:`check_turn`: a walk with ``--turn`` must lie inside ``Robot.drive``'s envelope
+  (:attr:`hexotica.Robot.limits`), refused before the walk in the options' terms.
 """
 
 from __future__ import annotations
@@ -32,12 +35,16 @@ import argparse
 import asyncio
 import math
 import os
+import sys
 from collections.abc import Callable, Coroutine
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from hexotica.errors import HexoticaError
+
+if TYPE_CHECKING:
+    from hexotica.control.description import RobotDescription
 
 T = TypeVar("T")
 
@@ -248,3 +255,32 @@ def write_output(path: Path, write: str | Callable[[Path], object]) -> None:
             write(path)
     except OSError as exc:
         raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from exc
+
+
+def write_text(output: Path | None, text_of: Callable[[], str], option: str = "--output") -> None:
+    """Write ``text_of()`` to ``output`` (standard output for None or ``-``), the path checked
+    first (:func:`check_output`) and the write as :func:`write_output`."""
+    path = None if output is None or str(output) == "-" else output
+    check_output(path, option)
+    text = text_of()
+    if path is None:
+        sys.stdout.write(text)
+    else:
+        write_output(path, text)
+
+
+def check_turn(desc: RobotDescription, gait: str, speed: float, alpha: float,
+               turn: float) -> None:
+    """A walk at stance ``speed`` mm/s in direction ``alpha`` (rad) turning at ``turn`` rad/s
+    must be inside ``drive()``'s envelope in ``gait`` (issue 16); UsageError naming the limit
+    otherwise. Nothing to check for a walk that does not turn."""
+    if not turn:
+        return
+    from hexotica.cli import UsageError
+    from hexotica.control.steer import check_command
+
+    v = speed / 1000.0
+    try:
+        check_command(desc, gait, v * math.cos(alpha), v * math.sin(alpha), turn)
+    except ValueError as exc:
+        raise UsageError(f"--speed/--turn: {exc}") from None

@@ -9,10 +9,9 @@ written; 2 bad options.
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
-from hexotica.cli.options import check_output, write_output
+from hexotica.cli.options import write_text
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -28,11 +27,5 @@ def run(args: argparse.Namespace) -> int:
     from hexotica.control import description
     from hexotica.record.urdf import urdf
 
-    output: Path | None = None if args.output is None or str(args.output) == "-" else args.output
-    check_output(output, "--output")
-    text = urdf(description.load(args.robot), args.name)
-    if output is None:
-        sys.stdout.write(text)
-    else:
-        write_output(output, text)
+    write_text(args.output, lambda: urdf(description.load(args.robot), args.name))
     return 0

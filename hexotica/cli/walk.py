@@ -36,6 +36,7 @@ from hexotica.cli.options import (
     check_output,
     check_physics,
     check_plot,
+    check_turn,
     real,
     write_output,
 )
@@ -153,15 +154,7 @@ def run(args: argparse.Namespace) -> int:
     from hexotica.control import description
 
     desc = description.load(args.robot)
-    if cfg.turn:  # drive()'s envelope (issue 16): refused here, in the options' terms
-        from hexotica.control.steer import check_command
-
-        v = cfg.stance_speed / 1000.0
-        try:
-            check_command(desc, cfg.gait, v * math.cos(cfg.alpha), v * math.sin(cfg.alpha),
-                          cfg.turn)
-        except ValueError as exc:
-            raise UsageError(f"--speed/--turn: {exc}") from None
+    check_turn(desc, cfg.gait, cfg.stance_speed, cfg.alpha, cfg.turn)  # drive()'s envelope
     result = _walk(desc, cfg, realtime=args.realtime, record=args.record, view=args.view)
     from rich.console import Console
 
