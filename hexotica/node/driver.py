@@ -20,8 +20,11 @@ hand-over drains (at once: every foot is down) at the next tick.
 A leg that holds a phase up past its timeout or latches a FATAL error is taken out, as
 :meth:`GaitDriver.take_out` does for ``disable_leg``: the wave walks on over the others in the
 order that keeps the body stable by the widest margin, or, if none keeps
-:data:`MIN_MARGIN`, the robot fails. A failure brakes every leg (the ``brake`` callback) and
-keeps the first error: what failed the robot is what it reports.
+:data:`MIN_MARGIN`, the robot fails standing: FAILING drains as a stop does (the legs lost left
+out: a dead leg cannot be waited for), brakes once every other foot is down, and then it has
+FAILED; a drain that has not ended within :data:`FAIL_DRAIN_S` brakes where the feet are. Any
+other failure brakes every leg at once (the ``brake`` callback). The first error is kept: what
+failed the robot is what it reports.
 """
 
 from __future__ import annotations
@@ -59,6 +62,9 @@ MIN_MARGIN = 0.003
 #: below this nominal margin (m) of the plain wave, the legs left walk the shifting wave
 #: (:mod:`hexotica.control.shift`) if it keeps more
 SHIFT_ABOVE = 0.015
+#: the longest a failing robot's feet take to come down before it brakes where they are (s;
+#: a stop's stance strokes end short, a swing lands in well under a second)
+FAIL_DRAIN_S = 5.0
 
 
 class GaitDriver:
@@ -96,6 +102,8 @@ class GaitDriver:
         self._desc = desc
         self._rate = rate
         self._to_lift: list[int] = []  # legs taken out, to lift once the others stand
+        #: while FAILING: why (without how it ended), and the time by which it brakes
+        self._failing: tuple[str, float] = ("", 0.0)
         self._stops = StopWaiters()
         self._brake = brake
         self._now = now
@@ -201,8 +209,8 @@ class GaitDriver:
         if margin < MIN_MARGIN:
             lost = ", ".join(self.names[i] for i in sorted(out))
             text = (f"{why}; no statically stable gait is left without {lost} "
-                    f"(best margin {margin * 100:.1f} cm): stopped")
-            await self.fail(error or RobotFailed(text), text)
+                    f"(best margin {margin * 100:.1f} cm)")
+            await self._fail_standing(error or RobotFailed(text), text, legs)
             return
         self._shift = shift
         for i in sorted(set(legs)):
@@ -217,9 +225,39 @@ class GaitDriver:
     async def fail(self, exc: HexoticaError, text: str | None = None) -> None:
         """Fail the robot with ``exc`` (the first error is the one kept), brake every leg, and
         release whoever waits for a stop."""
+        failing = self.modes.mode is Mode.FAILING
         if self.modes.fail(exc, text):
+            if failing:  # the drain ends here: the text says so
+                self.modes.failure_text = f"{self._failing[0]}: braked at once on {exc}"
             self._stops.release(self.modes.refusal())
             await self._brake()
+
+    async def _fail_standing(self, exc: HexoticaError, text: str, legs: Sequence[int]) -> None:
+        """Fail the robot once every foot but those of ``legs`` is down (the module
+        docstring); standing, at once."""
+        if self.modes.mode not in MOVING:
+            await self.fail(exc, f"{text}: stopped")
+            return
+        if self.modes.fail(exc, f"{text}: stopping, the feet to the ground first",
+                           event=Event.LOST):
+            for i in legs:  # not waited for: a dead leg does not come down
+                self.gait.tracks[i].enabled = False
+            self.command, self.speed = Twist(), 0.0
+            self.steering.command(0.0, 0.0, 0.0)
+            self._failing = (text, self._now() + FAIL_DRAIN_S)
+
+    async def _failed(self, how: str) -> None:
+        """A failing robot has braked: it has failed; whoever waits for it is released."""
+        self.modes.failed(f"{self._failing[0]}: {how}")
+        self._stops.release(self.modes.refusal())
+
+    async def until_failed(self) -> None:
+        """Wait while the robot is failing (its feet coming down); raises RobotFailed once it
+        has failed (at most :data:`FAIL_DRAIN_S` and a brake later)."""
+        if self.modes.mode is Mode.FAILING:
+            await self._stops.wait()
+        if self.modes.mode is Mode.FAILED:
+            raise self.modes.refusal()
 
     def close(self, why: str) -> None:
         """No more commands (RobotClosed), whoever waits for a stop is released."""
@@ -236,7 +274,11 @@ class GaitDriver:
                     steering = self.steering.tick(self.gait)  # None: nothing to do
                     if steering is not None:
                         await steering
-                if self.modes.mode is Mode.WALKING:
+                if self.modes.mode is Mode.FAILING and self._now() > self._failing[1]:
+                    await self._brake()
+                    await self._failed(f"braked after {FAIL_DRAIN_S:.0f} s with a foot still "
+                                       "in the air")
+                elif self.modes.mode is Mode.WALKING:
                     await self.gait.step()
                 elif self.modes.mode in DRAINING and await self.gait.drain_step():
                     await self._drained()
@@ -253,6 +295,10 @@ class GaitDriver:
             await self.fail(exc)
 
     async def _drained(self) -> None:
+        if self.modes.mode is Mode.FAILING:
+            await self._brake()
+            await self._failed("stopped standing, every other foot down")
+            return
         await self._lift()
         if self.modes.mode is Mode.STOPPING:
             await self.legs.stop_all()

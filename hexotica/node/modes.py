@@ -8,9 +8,10 @@ refusal (:data:`REFUSED`: the call raises at once, the mode is left as it was). 
 changes a robot's mode (:meth:`Modes.on`), so no event can leave it half-moved, and a test
 checks that the table is total.
 
-Draining (:attr:`Mode.STOPPING`, :attr:`Mode.CHANGING`, :attr:`Mode.TAKING_OUT`) is the only
-mode that waits for the legs: each gait tick brings the feet toward the ground, and the
-:attr:`Event.DRAINED` of the tick that finds every foot down ends it. Every waiter of a stop
+Draining (:attr:`Mode.STOPPING`, :attr:`Mode.CHANGING`, :attr:`Mode.TAKING_OUT`,
+:attr:`Mode.FAILING`) is the only mode that waits for the legs: each gait tick brings the feet
+toward the ground, and the :attr:`Event.DRAINED` of the tick that finds every foot down ends
+it. Every waiter of a stop
 waits on a tick, and is released by whatever ends the stop (:class:`StopWaiters`): the robot
 standing (they return), a command that walks on instead (:class:`StopOverridden`), a failure
 (:class:`RobotFailed`), a halt or the context's exit (:class:`RobotClosed`).
@@ -49,6 +50,9 @@ class Mode(enum.Enum):
     CHANGING = "changing gait"
     #: draining, then the legs out of service are lifted and the wave walks on without them
     TAKING_OUT = "taking a leg out"
+    #: draining, then STOP_LEG and FAILED: a lost leg left no stable gait, so the robot stops
+    #: standing before it fails (every command raises RobotFailed)
+    FAILING = "failing"
     #: braked after an error; every command raises RobotFailed
     FAILED = "failed"
     #: braked by :meth:`~hexotica.node.robot.Robot.halt`, or the context has exited: every
@@ -57,7 +61,7 @@ class Mode(enum.Enum):
 
 
 #: the modes in which ticks drain the gait
-DRAINING = frozenset({Mode.STOPPING, Mode.CHANGING, Mode.TAKING_OUT})
+DRAINING = frozenset({Mode.STOPPING, Mode.CHANGING, Mode.TAKING_OUT, Mode.FAILING})
 #: the modes whose legs may still be moving (``Robot.walking``)
 MOVING = DRAINING | {Mode.WALKING}
 
@@ -73,6 +77,8 @@ class Event(enum.Enum):
     TAKE_OUT = "take_out"
     #: a tick found every foot on the ground
     DRAINED = "drained"
+    #: a leg lost leaves no statically stable gait: the feet come down, then the robot fails
+    LOST = "lost"
     #: an error failed the robot
     FAIL = "fail"
     #: ``halt()``, or the ``async with`` block exited
@@ -87,35 +93,41 @@ class _Refused:
 #: the call raises at once (RobotFailed in FAILED, RobotClosed in CLOSED)
 REFUSED = _Refused()
 
-S, W, P, C, T, F, X = (Mode.STANDING, Mode.WALKING, Mode.STOPPING, Mode.CHANGING,
-                       Mode.TAKING_OUT, Mode.FAILED, Mode.CLOSED)
+S, W, P, C, T, L, F, X = (Mode.STANDING, Mode.WALKING, Mode.STOPPING, Mode.CHANGING,
+                          Mode.TAKING_OUT, Mode.FAILING, Mode.FAILED, Mode.CLOSED)
 E = Event
 
 #: (mode, event) -> the next mode, or REFUSED. A drain overridden by a walk drains on (the feet
 #: must be down before a gait takes the legs over) and then walks; a leg taken out while
-#: standing is lifted at the next tick and the robot stands (STOPPING). DRAINED outside a drain
-#: cannot happen (only a draining tick sends it) and is ignored.
+#: standing is lifted at the next tick and the robot stands (STOPPING); a leg lost that leaves no
+#: stable gait fails a standing robot at once, a moving one once its feet are down (FAILING).
+#: DRAINED outside a drain cannot happen (only a draining tick sends it) and is ignored.
 TABLE: dict[tuple[Mode, Event], Mode | _Refused] = {
     (S, E.WALK): W, (S, E.STOP): S, (S, E.CHANGE_GAIT): S, (S, E.TAKE_OUT): P,
-    (S, E.DRAINED): S, (S, E.FAIL): F, (S, E.CLOSE): X,
+    (S, E.DRAINED): S, (S, E.LOST): F, (S, E.FAIL): F, (S, E.CLOSE): X,
 
     (W, E.WALK): W, (W, E.STOP): P, (W, E.CHANGE_GAIT): C, (W, E.TAKE_OUT): T,
-    (W, E.DRAINED): W, (W, E.FAIL): F, (W, E.CLOSE): X,
+    (W, E.DRAINED): W, (W, E.LOST): L, (W, E.FAIL): F, (W, E.CLOSE): X,
 
     (P, E.WALK): C, (P, E.STOP): P, (P, E.CHANGE_GAIT): P, (P, E.TAKE_OUT): P,
-    (P, E.DRAINED): S, (P, E.FAIL): F, (P, E.CLOSE): X,
+    (P, E.DRAINED): S, (P, E.LOST): L, (P, E.FAIL): F, (P, E.CLOSE): X,
 
     (C, E.WALK): C, (C, E.STOP): P, (C, E.CHANGE_GAIT): C, (C, E.TAKE_OUT): T,
-    (C, E.DRAINED): W, (C, E.FAIL): F, (C, E.CLOSE): X,
+    (C, E.DRAINED): W, (C, E.LOST): L, (C, E.FAIL): F, (C, E.CLOSE): X,
 
     (T, E.WALK): T, (T, E.STOP): P, (T, E.CHANGE_GAIT): T, (T, E.TAKE_OUT): T,
-    (T, E.DRAINED): W, (T, E.FAIL): F, (T, E.CLOSE): X,
+    (T, E.DRAINED): W, (T, E.LOST): L, (T, E.FAIL): F, (T, E.CLOSE): X,
+
+    (L, E.WALK): REFUSED, (L, E.STOP): REFUSED, (L, E.CHANGE_GAIT): REFUSED,
+    (L, E.TAKE_OUT): REFUSED, (L, E.DRAINED): F, (L, E.LOST): L, (L, E.FAIL): F, (L, E.CLOSE): X,
 
     (F, E.WALK): REFUSED, (F, E.STOP): REFUSED, (F, E.CHANGE_GAIT): REFUSED,
-    (F, E.TAKE_OUT): REFUSED, (F, E.DRAINED): F, (F, E.FAIL): F, (F, E.CLOSE): X,
+    (F, E.TAKE_OUT): REFUSED, (F, E.DRAINED): F, (F, E.LOST): F, (F, E.FAIL): F,
+    (F, E.CLOSE): X,
 
     (X, E.WALK): REFUSED, (X, E.STOP): REFUSED, (X, E.CHANGE_GAIT): REFUSED,
-    (X, E.TAKE_OUT): REFUSED, (X, E.DRAINED): X, (X, E.FAIL): X, (X, E.CLOSE): X,
+    (X, E.TAKE_OUT): REFUSED, (X, E.DRAINED): X, (X, E.LOST): X, (X, E.FAIL): X,
+    (X, E.CLOSE): X,
 }
 
 
@@ -179,15 +191,29 @@ class Modes:
         err.__cause__ = self.failure
         return err
 
-    def fail(self, exc: HexoticaError, text: str | None = None) -> bool:
-        """Fail the robot with ``exc`` unless it has failed or closed already (the first error
-        is the one kept). True if this call failed it."""
+    def fail(self, exc: HexoticaError, text: str | None = None, *,
+             event: Event = Event.FAIL) -> bool:
+        """Fail the robot with ``exc`` (``event`` FAIL, or LOST: failing once the feet are
+        down) unless it has failed or closed already (the first error is the one kept: an
+        error while failing ends the drain, its text the first's). True if this call moved
+        the mode."""
         if self.mode is Mode.FAILED or self.mode is Mode.CLOSED:
             return False
+        if self.mode is Mode.FAILING:
+            if event is Event.LOST:
+                return False
+            self.on(event)
+            return True
         self.failure = exc
         self.failure_text = str(exc) if text is None else text
-        self.on(Event.FAIL)
+        self.on(event)
         return True
+
+    def failed(self, text: str) -> None:
+        """A failing robot's feet are down and braked: it has failed (``text`` says how)."""
+        if self.mode is Mode.FAILING:
+            self.failure_text = text
+            self.on(Event.DRAINED)
 
     def close(self, why: str) -> None:
         if self.mode is not Mode.CLOSED:

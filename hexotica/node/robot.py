@@ -281,14 +281,15 @@ class Robot:
         down it is lifted clear (where its joints still allow it), and the wave walks on over
         the others in the order that keeps the body statically stable; standing, it is lifted
         at the next tick. Returns at once. ValueError if no such leg; :class:`RobotFailed` if no
-        stable gait is left without it (the robot fails)."""
+        stable gait is left without it: the robot fails standing, and this returns once every
+        other foot is down and braked (at most
+        :data:`~hexotica.node.driver.FAIL_DRAIN_S` later)."""
         self._check_alive()
         check.text("disable_leg", "name", name)
         if name not in self.names:
             raise ValueError(f"no leg {name!r}; one of {', '.join(self.names)}")
         await self.driver.take_out([self.names.index(name)], "taken out of service")
-        if self.driver.mode is Mode.FAILED:
-            raise self.driver.modes.refusal()
+        await self.driver.until_failed()
 
     async def halt(self) -> None:
         """Stop driving the gait at once, without bringing the feet down first, and brake
