@@ -209,7 +209,7 @@ class GaitDriver:
         if margin < MIN_MARGIN:
             lost = ", ".join(self.names[i] for i in sorted(out))
             text = (f"{why}; no statically stable gait is left without {lost} "
-                    f"(best margin {margin * 100:.1f} cm)")
+                    f"(best margin {round(margin * 100, 1) + 0.0:.1f} cm)")  # never "-0.0"
             await self._fail_standing(error or RobotFailed(text), text, legs)
             return
         self._shift = shift
