@@ -23,15 +23,15 @@ from rich.console import Console
 from rich.text import Text
 
 from hexotica.control.body import Pose, Twist
-from hexotica.control.odometry import TwistMeter
+from hexotica.control.odometry import TWIST_WINDOW, TwistMeter
 from hexotica.node.telemetry import LegPhase, LegSnapshot, Snapshot
 from hexotica.node.teleop import KEYS, Action
 from hexotica.proto import ErrorCode, Severity
 
 #: how many of the latest notes (keys and what they did) the panel shows
 NOTES = 4
-#: seconds of poses the panel's measured twist is taken over
-MEASURE_WINDOW = 0.5
+#: seconds of poses the panel's measured twist is taken over (the page's and the recording's)
+MEASURE_WINDOW = TWIST_WINDOW
 
 _PHASE_STYLE = {LegPhase.STANCE: "green", LegPhase.SWING: "cyan", LegPhase.LIFTED: "yellow",
                 LegPhase.IDLE: "dim"}

@@ -30,9 +30,12 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from hexotica.control.body import Pose, Twist
 from hexotica.control.gait_log import LIFT_OFF, TOUCH_DOWN, GaitEvent
 
 Vec2 = tuple[float, float]
+#: seconds of poses a measured body twist is taken over (the live page's, the recording's)
+TWIST_WINDOW = 0.5
 #: a pose (x, y, heading) at a time: (t, x, y, heading)
 PoseSample = tuple[float, float, float, float]
 
@@ -208,7 +211,7 @@ class TwistMeter:
     ``(x, y, heading)`` (start frame) at each time, ask :meth:`twist` (body frame, REP 103:
     ``vx, vy`` m/s, ``wz`` rad/s; None until two poses ``window / 2`` apart or more)."""
 
-    def __init__(self, window: float = 0.5) -> None:
+    def __init__(self, window: float = TWIST_WINDOW) -> None:
         if not window > 0:
             raise ValueError(f"window must be positive, got {window}")
         self.window = window
@@ -222,6 +225,10 @@ class TwistMeter:
         while len(s) > 2 and s[1][0] <= t - self.window:
             s.pop(0)
 
+    def clear(self) -> None:
+        """Forget every pose (a replay that jumped)."""
+        self._samples.clear()
+
     def twist(self) -> tuple[float, float, float] | None:
         s = self._samples
         if len(s) < 2 or s[-1][0] - s[0][0] < self.window / 2:
@@ -234,3 +241,33 @@ class TwistMeter:
         dx, dy = x1 - x0, y1 - y0
         return ((c * dx + sn * dy) / dt, (-sn * dx + c * dy) / dt, dh / dt)
 
+
+
+class BodyTwists:
+    """The body twist measured two ways over the last ``window`` seconds (:class:`TwistMeter`):
+    from the odometry's pose and, in a simulation, from the true pose. Feed it each snapshot's
+    poses in time order; :attr:`measured` and :attr:`truth` are None until there is one (and
+    :attr:`truth` stays None without a simulation)."""
+
+    def __init__(self, window: float = TWIST_WINDOW) -> None:
+        self.window = window
+        self._odometry = TwistMeter(window)
+        self._truth = TwistMeter(window)
+        self.measured: Twist | None = None
+        self.truth: Twist | None = None
+
+    def feed(self, t: float, odometry: Pose, truth: Pose | None = None) -> None:
+        self._odometry.feed(t, odometry.x, odometry.y, odometry.heading)
+        self.measured = _twist(self._odometry.twist())
+        if truth is not None:
+            self._truth.feed(t, truth.x, truth.y, truth.heading)
+            self.truth = _twist(self._truth.twist())
+
+    def clear(self) -> None:
+        self._odometry.clear()
+        self._truth.clear()
+        self.measured = self.truth = None
+
+
+def _twist(tw: tuple[float, float, float] | None) -> Twist | None:
+    return None if tw is None else Twist(*tw)

@@ -16,11 +16,15 @@ the page, all JSON objects with a ``type``:
   body frame), ``ground`` (which of them stand), ``support`` (indices of the standing feet
   around their convex hull: the support polygon), ``side`` (per leg, the knee and foot in the
   leg's vertical plane: ``r`` outward from the hip axis, ``z`` up; from the measured joints in
-  a simulation, else inverse kinematics of the commanded foot) and ``errors`` (the latched
-  error's name per leg). Built by hand, not by ``as_dict``: a third of the time, half the
-  bytes (``hexotica bench view`` measures it).
+  a simulation, else inverse kinematics of the commanded foot), ``errors`` (the latched
+  error's name per leg), and ``twist``: the commanded twist beside the body's measured one
+  (:class:`~hexotica.control.odometry.BodyTwists`, from the odometry and, in a simulation,
+  the true pose, over the last ``window`` seconds; None until measured). Built by hand, not
+  by ``as_dict``: a third of the time, half the bytes (``hexotica bench view`` measures it).
 - ``history`` (:class:`History`): the body's track so far and the last ``window`` seconds of
-  leg phases, so a page that connects late still draws the track and the gait diagram.
+  leg phases, so a page that connects late still draws the track and the gait diagram. The
+  History also measures the body's twist from every snapshot it is given (the frame's
+  ``twist``).
 """
 
 from __future__ import annotations
@@ -31,8 +35,9 @@ from collections.abc import Sequence
 from typing import Any
 
 from hexotica.control import kinematics
-from hexotica.control.body import Pose, hip, to_leg
+from hexotica.control.body import Pose, Twist, hip, to_leg
 from hexotica.control.description import LegId, Module, RobotDescription, Side
+from hexotica.control.odometry import BodyTwists
 from hexotica.control.stability import hull_indices
 from hexotica.node.telemetry import BodyTruth, LegPhase, LegSnapshot, Snapshot, as_dict
 from hexotica.node.teleop import BROWSER_KEYS, KEYS
@@ -102,8 +107,10 @@ class Framer:
             **extra,
         }
 
-    def frame(self, snap: Snapshot, **extra: Any) -> dict[str, Any]:
-        """The page's frame for ``snap`` (lengths rounded to 10 um, angles to 10 urad)."""
+    def frame(self, snap: Snapshot, twists: BodyTwists | None = None,
+              **extra: Any) -> dict[str, Any]:
+        """The page's frame for ``snap`` (lengths rounded to 10 um, angles to 10 urad);
+        ``twists``: the body's twist measured up to ``snap`` (None: not measured)."""
         sim = snap.sim
         if sim is not None:
             feet = list(sim.feet)
@@ -128,7 +135,7 @@ class Framer:
             "t": _r(snap.t),
             "gait": snap.gait,
             "walking": snap.walking,
-            "command": {"vx": _r(c.vx), "vy": _r(c.vy), "wz": _r(c.wz)},
+            "command": _twist(c),
             "speed": _r(snap.speed),
             "steps": snap.steps,
             "cycles": snap.cycles,
@@ -146,6 +153,7 @@ class Framer:
             "side": side,
             "errors": [None if leg.error.num == 0 else _error_name(leg.error.num)
                        for leg in snap.legs],
+            "twist": _twists(c, twists),
             **as_dict(extra),
         }
 
@@ -166,6 +174,18 @@ def _body(b: BodyTruth | None) -> dict[str, Any] | None:
     slips = [v for v in b.slip if math.isfinite(v)]
     return {"height": _r(b.height), "roll": _r(b.roll), "pitch": _r(b.pitch),
             "slip": _r(max(slips)) if slips else None, "on_floor": b.body_on_floor}
+
+
+def _twist(t: Twist | None) -> dict[str, float | None] | None:
+    return None if t is None else {"vx": _r(t.vx), "vy": _r(t.vy), "wz": _r(t.wz)}
+
+
+def _twists(command: Twist, twists: BodyTwists | None) -> dict[str, Any]:
+    """The commanded twist and the measured ones (m/s, rad/s; body frame), side by side."""
+    return {"command": _twist(command),
+            "measured": None if twists is None else _twist(twists.measured),
+            "truth": None if twists is None else _twist(twists.truth),
+            "window": None if twists is None else twists.window}
 
 
 def _r(v: float | None) -> float | None:
@@ -197,13 +217,17 @@ class History:
         self.track: deque[tuple[float, float, float]] = deque(maxlen=TRACK_POINTS)
         self.truth: deque[tuple[float, float, float]] = deque(maxlen=TRACK_POINTS)
         self.phases: deque[tuple[float, list[str]]] = deque()
+        #: the body's twist measured from the snapshots added
+        self.twists = BodyTwists()
 
     def clear(self) -> None:
+        self.twists.clear()
         self.track.clear()
         self.truth.clear()
         self.phases.clear()
 
     def add(self, snap: Snapshot) -> None:
+        self.twists.feed(snap.t, snap.pose, None if snap.sim is None else snap.sim.pose)
         _extend(self.track, snap.t, snap.pose.x, snap.pose.y)
         if snap.sim is not None:
             _extend(self.truth, snap.t, snap.sim.pose.x, snap.sim.pose.y)

@@ -361,7 +361,8 @@ class ViewServer:
             return None
         status = self.feed.status()
         extra = {} if status is None else {"replay": status}
-        return json.dumps(self.framer.frame(self.latest, **extra), separators=(",", ":"))
+        return json.dumps(self.framer.frame(self.latest, self.history.twists, **extra),
+                          separators=(",", ":"))
 
     def _send_latest(self) -> None:
         if self._flush is not None:  # sent now: the pending flush would send it twice

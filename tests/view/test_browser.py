@@ -29,6 +29,14 @@ COUNT_PIXELS = """(() => {
   }
   return [body, legs];
 })()"""
+#: the twist table's numbers as the page shows them (commanded, measured, true), its header
+TWIST = """(() => {
+  const row = (p) => ["vx", "vy", "wz"].map((k) => Number(
+    document.getElementById(`${p}-${k}`).textContent));
+  return {cmd: row("cmd"), meas: row("meas"), true: row("true"),
+          truthShown: !document.getElementById("truth-row").hidden,
+          head: [...document.querySelectorAll("#twist th")].map((th) => th.textContent)};
+})()"""
 SIM_TIME = "Number(document.getElementById('sim-time').textContent)"
 #: reply allowance of the simulated master: the simulation runs in real time on a machine that
 #: may be busy with other work, and a late reply must not fail the walk under the test
@@ -72,6 +80,13 @@ async def test_the_page_draws_the_robot_and_its_keys_turn_it(browser: Chromium) 
             await tab.press("a")  # turn counter-clockwise: starts walking
         assert await _heading(robot, +1) > 0
         assert robot.command.wz == pytest.approx(0.3)
+        # the twist table: commanded beside measured (odometry) and true (simulation)
+        measured = await tab.wait_for(
+            f"({TWIST}).meas[2] > 0.1 && ({TWIST}).true[2] > 0.1 && {TWIST}")
+        assert measured["cmd"] == [0.0, 0.0, 0.3]
+        assert all(abs(v) < 0.02 for v in (*measured["meas"][:2], *measured["true"][:2]))
+        assert measured["truthShown"]
+        assert measured["head"] == ["twist", "vx (m/s)", "vy (m/s)", "wz (rad/s)"]
         for _ in range(6):
             await tab.press("d")  # clockwise, until the heading crosses zero
         assert await _heading(robot, -1) < 0

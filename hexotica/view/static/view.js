@@ -142,15 +142,25 @@
     : `${v >= 0 ? "+" : ""}${Number(v).toFixed(n)}`);
   const degrees = (rad) => (rad === null || rad === undefined ? null : (rad * 180) / Math.PI);
 
+  // one row of the twist table: vx, vy (m/s) and wz (rad/s), "-" while not measured
+  function twistRow(prefix, t) {
+    $(`${prefix}-vx`).textContent = t ? fmt(t.vx) : "-";
+    $(`${prefix}-vy`).textContent = t ? fmt(t.vy) : "-";
+    $(`${prefix}-wz`).textContent = t ? fmt(t.wz) : "-";
+  }
+
   function updateText(f) {
     $("sim-time").textContent = f.t.toFixed(2);
     $("gait").textContent = f.gait;
     $("walking").textContent = f.walking ? "walking" : "standing";
     $("steps").textContent = String(f.steps);
     $("cycles").textContent = String(f.cycles);
-    $("cmd-vx").textContent = fmt(f.command.vx);
-    $("cmd-vy").textContent = fmt(f.command.vy);
-    $("cmd-wz").textContent = fmt(f.command.wz);
+    twistRow("cmd", f.command);
+    const tw = f.twist;  // measured by the server (odometry, and the simulation's truth)
+    $("twist-window").textContent = tw.window === null ? "-" : String(tw.window);
+    twistRow("meas", tw.measured);
+    $("truth-row").hidden = !f.sim;
+    twistRow("true", tw.truth);
     $("stance-speed").textContent = fmt(f.speed, 0);
     let pose = `odometry x ${signed(f.pose.x, 3)} m, y ${signed(f.pose.y, 3)} m, heading `
       + `${signed(degrees(f.pose.heading), 1)} deg`;
