@@ -31,6 +31,7 @@ from functools import lru_cache
 from typing import Any
 
 from hexotica.control.body import Pose, Twist
+from hexotica.control.odometry import BodyTwists
 from hexotica.node.telemetry import (
     BodyTruth,
     BusFigures,
@@ -119,14 +120,24 @@ def static_transforms(chain: Sequence[Joint], t: float, origin: int = 0) -> Msg:
                            for j in chain if j.axis is None]}
 
 
+def _twist_message(header: Msg, t: Twist | None) -> Msg:
+    """A ``geometry_msgs/TwistStamped`` of body twist ``t`` (NaN for None)."""
+    vx, vy, wz = (_NAN, _NAN, _NAN) if t is None else (t.vx, t.vy, t.wz)
+    return {"header": header, "twist": {"linear": {"x": vx, "y": vy, "z": 0.0},
+                                        "angular": {"x": 0.0, "y": 0.0, "z": wz}}}
+
+
 def snapshot_messages(s: Snapshot, previous: Snapshot | None = None,
                       joints: Mapping[str, Joint] | None = None,
-                      origin: int = 0) -> list[tuple[str, Msg]]:
+                      origin: int = 0, twists: BodyTwists | None = None
+                      ) -> list[tuple[str, Msg]]:
     """The (topic, message) pairs of snapshot ``s``; ``previous`` (the last snapshot
     recorded) decides which legs' errors changed (``/hexotica/errors``). With ``joints`` (the
     URDF's, by name) and a simulation, ``/tf`` also places every leg link at the measured
-    joint angles, so a viewer draws the legs without a ``robot_state_publisher``. Headers
-    are stamped ``origin`` + ``s.t`` (:func:`time_ns`)."""
+    joint angles, so a viewer draws the legs without a ``robot_state_publisher``. With
+    ``twists`` (fed up to ``s``) the measured body twist (and in a simulation the true one)
+    is on ``/hexotica/twist/*``. Headers are stamped ``origin`` + ``s.t``
+    (:func:`time_ns`)."""
     t = s.t
     body = _header(t, BASE_FRAME, origin)
     odom = {"stamp": body["stamp"], "frame_id": ODOM_FRAME}
@@ -150,9 +161,7 @@ def snapshot_messages(s: Snapshot, previous: Snapshot | None = None,
         ("/tf", {"transforms": transforms}),
         ("/hexotica/pose/odometry", {"header": odom, "pose": _pose(s.pose)}),
         ("/hexotica/feet/commanded", {"header": body, "poses": _points(s.feet_commanded)}),
-        ("/cmd_vel", {"header": body, "twist": {
-            "linear": {"x": s.command.vx, "y": s.command.vy, "z": 0.0},
-            "angular": {"x": 0.0, "y": 0.0, "z": s.command.wz}}}),
+        ("/cmd_vel", _twist_message(body, s.command)),
         ("/hexotica/state", {"header": body, "t": t, "gait": s.gait, "walking": s.walking,
                              "speed": s.speed, "steps": s.steps, "cycles": s.cycles,
                              "lateness_p99_ms": _none(s.lateness_p99_ms)}),
@@ -164,6 +173,10 @@ def snapshot_messages(s: Snapshot, previous: Snapshot | None = None,
                            "rtt_p50_ms": _none(s.bus.rtt_p50_ms),
                            "rtt_p99_ms": _none(s.bus.rtt_p99_ms)}),
     ]
+    if twists is not None:
+        out.append(("/hexotica/twist/measured", _twist_message(body, twists.measured)))
+        if s.sim is not None:
+            out.append(("/hexotica/twist/truth", _twist_message(body, twists.truth)))
     before = {leg.name: leg.error for leg in previous.legs} if previous is not None else {}
     for leg in s.legs:
         if leg.error != before.get(leg.name, ErrorRecord.NONE):
@@ -301,6 +314,25 @@ def snapshot(group: Mapping[str, Any], hips: tuple[Vec3, ...]) -> Snapshot:
                        bus.unreachable, bus.broadcasts, _opt(bus.rtt_p50_ms),
                        _opt(bus.rtt_p99_ms)),
         lateness_p99_ms=_opt(state.lateness_p99_ms), sim=sim)
+
+
+def _twist_of(m: Any) -> Twist | None:
+    """The body twist of a decoded ``/hexotica/twist/*`` message; None if not measured."""
+    tw = m.twist
+    if math.isnan(tw.linear.x):
+        return None
+    return Twist(tw.linear.x, tw.linear.y, tw.angular.z)
+
+
+def twists(group: Mapping[str, Any]) -> tuple[Twist | None, Twist | None] | None:
+    """The measured and the true body twist in a snapshot's messages ``group`` (either None
+    while not measured, the truth without a simulation); None for a recording made before
+    ``/hexotica/twist/measured`` was."""
+    measured = group.get("/hexotica/twist/measured")
+    if measured is None:
+        return None
+    truth = group.get("/hexotica/twist/truth")
+    return _twist_of(measured), None if truth is None else _twist_of(truth)
 
 
 def _message_of(kind: str, fields: str, frame: bytes) -> Message | None:

@@ -56,7 +56,9 @@ from mcap.writer import CompressionType, Writer
 
 import hexotica
 from hexotica.control import description
+from hexotica.control.body import Twist
 from hexotica.control.description import RobotDescription
+from hexotica.control.odometry import BodyTwists
 from hexotica.errors import HexoticaError
 from hexotica.node.telemetry import BusFigures, Snapshot, Transaction, as_dict
 from hexotica.record import codec
@@ -107,6 +109,10 @@ def _description_text(desc: RobotDescription) -> str | None:
     return text if same else None
 
 
+def _plain(twist: Twist | None) -> dict[str, Any] | None:
+    return None if twist is None else as_dict(twist)
+
+
 class Recorder:
     """Records ``robot`` to the MCAP file ``path`` while the ``async with`` block runs."""
 
@@ -127,6 +133,8 @@ class Recorder:
         self._joints = {j.name: j for j in self._chain}
         self._tasks: list[asyncio.Task[None]] = []
         self._last: Snapshot | None = None
+        #: the body's twist measured from the snapshots recorded (/hexotica/twist/*)
+        self._twists = BodyTwists()
         self._requests_at_start = 0
         self._failure: BaseException | None = None
         self._notes: dict[str, Any] = {}
@@ -260,8 +268,9 @@ class Recorder:
     def _write_snapshot(self, s: Snapshot) -> None:
         ns = codec.time_ns(s.t, self.origin_ns)
         sequence = self.snapshots + 1
+        self._twists.feed(s.t, s.pose, None if s.sim is None else s.sim.pose)
         for topic, message in codec.snapshot_messages(s, self._last, self._joints,
-                                                      self.origin_ns):
+                                                      self.origin_ns, self._twists):
             self._write(topic, message, ns, sequence)
         self._last = s
         self.snapshots += 1
@@ -305,6 +314,9 @@ class Recorder:
                         "cycles": last.cycles, "odometry": as_dict(last.pose)}
             if last.sim is not None:
                 summary["truth"] = as_dict(last.sim.pose)
+            summary["twist"] = {"command": as_dict(last.command),
+                                "measured": _plain(self._twists.measured),
+                                "truth": _plain(self._twists.truth)}
         summary["bus"] = as_dict(now.bus)  # the figures the transactions recorded add up to
         summary |= self._notes
         self._writer.add_metadata("hexotica.summary",

@@ -46,6 +46,7 @@ from mcap_ros2.decoder import DecoderFactory
 from zstandard import ZstdError
 
 from hexotica.control import description
+from hexotica.control.body import Twist
 from hexotica.control.description import RobotDescription
 from hexotica.errors import HexoticaError
 from hexotica.node.telemetry import Snapshot, Transaction, Vec3
@@ -57,7 +58,10 @@ _NOT_PER_SNAPSHOT = frozenset({"/robot_description", "/tf_static",
                                "/hexotica/transactions", "/hexotica/errors"})
 _REQUIRED = frozenset({"/hexotica/state", "/hexotica/bus", "/hexotica/legs", "/cmd_vel",
                        "/hexotica/pose/odometry", "/hexotica/feet/commanded"})
-_SIM = frozenset(t.name for t in TOPICS if t.sim_only and t.name != "/hexotica/errors")
+#: per-snapshot topics a recording made before them does not have (not required of a snapshot)
+_LATER = frozenset({"/hexotica/twist/measured", "/hexotica/twist/truth"})
+_SIM = frozenset(t.name for t in TOPICS
+                 if t.sim_only and t.name != "/hexotica/errors" and t.name not in _LATER)
 #: what the record stream raises on bytes that are not what they should be
 _DAMAGE = (McapError, EndOfFile, struct.error, ZstdError, RuntimeError, ValueError, KeyError,
            IndexError, OverflowError)
@@ -65,6 +69,17 @@ _DAMAGE = (McapError, EndOfFile, struct.error, ZstdError, RuntimeError, ValueErr
 
 class RecordingReadError(HexoticaError):
     """A file is not a recording this package can read."""
+
+
+@dataclass(frozen=True, slots=True)
+class TwistSample:
+    """The body twist recorded with the snapshot of time ``t`` (s): ``measured`` from the
+    odometry, ``truth`` from the simulation (``/hexotica/twist/*``; body frame, m/s and
+    rad/s); each None while not measured, ``truth`` None without a simulation."""
+
+    t: float
+    measured: Twist | None
+    truth: Twist | None
 
 
 @dataclass(frozen=True)
@@ -86,6 +101,9 @@ class Recording:
     desc: RobotDescription | None = None
     #: where the file is damaged and why ("" if it is whole); what came before was read
     damage: str = ""
+    #: the measured body twist of each snapshot, in time order (none in a recording made
+    #: before ``/hexotica/twist/measured`` was recorded)
+    twists: list[TwistSample] = field(default_factory=list)
     _times: list[float] = field(default_factory=list, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -206,17 +224,21 @@ def read_recording(path: str | Path) -> Recording:
                                  f"points ({_reason(exc)})") from None
     # a snapshot cut in two by the damage (or the end of a truncated file) is left out
     simulated = any(g.keys() & _SIM for g in groups.values())
+    whole = [g for _, g in sorted(groups.items())
+             if g.keys() >= _REQUIRED and (not simulated or g.keys() >= _SIM)]
     try:
-        snapshots = [codec.snapshot(g, hips) for _, g in sorted(groups.items())
-                     if g.keys() >= _REQUIRED and (not simulated or g.keys() >= _SIM)]
+        snapshots = [codec.snapshot(g, hips) for g in whole]
+        measured = [codec.twists(g) for g in whole]
     except (ValueError, KeyError, IndexError, AttributeError, TypeError) as exc:
         raise RecordingReadError(f"{path}: not a hexotica recording (a snapshot does not "
                                  f"read back: {_reason(exc)})") from None
+    twists = sorted((TwistSample(s.t, *tw) for s, tw in zip(snapshots, measured, strict=True)
+                     if tw is not None), key=lambda tw: tw.t)
     snapshots.sort(key=lambda s: s.t)
     transactions.sort(key=lambda tx: tx.t)
     return Recording(path=path, snapshots=snapshots, transactions=transactions,
                      summary=summary, run=run, urdf=urdf, messages=dict(counts),
-                     desc=_description(run, path), damage=damage)
+                     desc=_description(run, path), damage=damage, twists=twists)
 
 
 def _reason(exc: BaseException) -> str:

@@ -172,6 +172,12 @@ TOPICS = (
           "the true feet, leg order (frame base_link)", sim_only=True),
     Topic("/cmd_vel", "geometry_msgs/msg/TwistStamped",
           "the velocity command vx, vy (m/s), wz (rad/s) (frame base_link)"),
+    Topic("/hexotica/twist/measured", "geometry_msgs/msg/TwistStamped",
+          "the body's twist measured from the odometry over the last 0.5 s, as /cmd_vel; NaN"
+          " until measured"),
+    Topic("/hexotica/twist/truth", "geometry_msgs/msg/TwistStamped",
+          "the true body twist, from the true pose over the last 0.5 s, as /cmd_vel",
+          sim_only=True),
     Topic("/hexotica/state", f"{OURS}/msg/GaitState",
           "gait, walking, speed, steps, cycles, task lateness"),
     Topic("/hexotica/legs", f"{OURS}/msg/LegStates",

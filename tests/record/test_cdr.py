@@ -4,6 +4,7 @@ import pytest
 from mcap_ros2._dynamic import serialize_dynamic
 
 from hexotica.control import description
+from hexotica.control.odometry import BodyTwists
 from hexotica.record import codec
 from hexotica.record.cdr import encoder
 from hexotica.record.schemas import TOPIC, TOPICS, definition
@@ -19,9 +20,12 @@ def _messages() -> dict[str, list[dict[str, object]]]:
     prev = None
     joints = {j.name: j for j in chain(desc)}
     out["/tf_static"] = [codec.static_transforms(chain(desc), 0.5)]
+    twists = BodyTwists()
     for i in range(40):
         s = make_snapshot(rng, i * 0.02 + rng.random(), desc, error_leg=i % 7 or None)
-        for topic, m in codec.snapshot_messages(s, prev, joints if i % 2 else None):
+        twists.feed(s.t, s.pose, None if s.sim is None else s.sim.pose)
+        for topic, m in codec.snapshot_messages(s, prev, joints if i % 2 else None,
+                                                twists=twists):
             out[topic].append(m)
         prev = s
         out["/hexotica/transactions"].append(codec.transaction_message(
