@@ -123,6 +123,45 @@ def test_five_legs_stay_up_after_a_leg_is_lost() -> None:
     assert result.plant_pose.x > 0.10
 
 
+#: the healthy kinematic tripod's speed (m/s; docs/faults.md) and the share of it a walk on
+#: five legs must keep (issue 16 item 3)
+TRIPOD_SPEED, LOST_LEG_SHARE = 0.0461, 0.30
+#: the legs whose loss the kinematic simulation walks on (the rear corners stop there, so far)
+WALKING_WITHOUT = ["FRONT LEFT", "FRONT RIGHT", "MID LEFT", "MID RIGHT"]
+
+
+@pytest.mark.parametrize("leg", WALKING_WITHOUT)
+def test_a_physical_body_walks_on_without_a_leg_in_the_shifting_wave(leg: str) -> None:
+    # The tripod's phase times out at 12.6-14.4 s; 5 s to settle into the shifting wave, then
+    # the body's travel over 20 s
+    result = walk("tripod", "mujoco", 40.0, f"{leg}:tibia:dead_motor@8")
+    assert result.failure is None, result.failure
+    assert [name for _, name, _ in result.legs_lost] == [leg]
+    assert result.gait.name == "wave (5 legs, shifting)"
+    lost_at = result.legs_lost[0][0]
+    start, end = lost_at + 5.0, lost_at + 25.0
+    assert end <= result.observation.poses[-1][0]
+
+    def pose(t: float) -> tuple[float, float, float, float]:
+        return max((p for p in result.observation.poses if p[0] <= t), key=lambda p: p[0])
+
+    (_, x0, y0, _), (_, x1, y1, h1) = pose(start), pose(end)
+    # forward, at least 30% of the healthy tripod's speed; hardly sideways or turned
+    assert x1 - x0 >= LOST_LEG_SHARE * TRIPOD_SPEED * (end - start)
+    assert abs(y1 - y0) < 0.05
+    assert abs(h1) < math.radians(10)
+    # the body stays up from the loss on: never on the floor, within 1 cm of its nominal
+    # height, roll and pitch under 3 degrees
+    after = [b for b in result.observation.bodies if b[0] > lost_at]
+    assert len(after) > 50 * 25
+    nominal = nominal_height(DESC)
+    for t, height, roll, pitch, _, _, on_floor in after:
+        assert not on_floor, t
+        assert nominal - 0.01 <= height <= nominal + 0.01, t
+        assert abs(roll) < math.radians(3), t
+        assert abs(pitch) < math.radians(3), t
+
+
 def test_a_walk_that_tips_over_fails() -> None:
     import asyncio
     import contextlib
