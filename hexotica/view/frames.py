@@ -51,6 +51,8 @@ TRACK_STEP = 0.003
 TRACK_POINTS = 20_000
 
 Point = tuple[float, float]
+#: a twist for the page: [vx, vy, wz] (m/s, rad/s), or None where not measured
+Components = list[float | None] | None
 
 
 def leg_id(name: str) -> LegId:
@@ -180,6 +182,10 @@ def _twist(t: Twist | None) -> dict[str, float | None] | None:
     return None if t is None else {"vx": _r(t.vx), "vy": _r(t.vy), "wz": _r(t.wz)}
 
 
+def _components(t: Twist | None) -> Components:
+    return None if t is None else [_r(t.vx), _r(t.vy), _r(t.wz)]
+
+
 def _twists(command: Twist, twists: BodyTwists | None) -> dict[str, Any]:
     """The commanded twist and the measured ones (m/s, rad/s; body frame), side by side."""
     return {"command": _twist(command),
@@ -217,17 +223,26 @@ class History:
         self.track: deque[tuple[float, float, float]] = deque(maxlen=TRACK_POINTS)
         self.truth: deque[tuple[float, float, float]] = deque(maxlen=TRACK_POINTS)
         self.phases: deque[tuple[float, list[str]]] = deque()
-        #: the body's twist measured from the snapshots added
+        #: the body's twist measured from the snapshots added, and the last ``window``
+        #: seconds of it beside the command: (t, command, measured, truth), each (vx, vy, wz)
         self.twists = BodyTwists()
+        self.twist_log: deque[tuple[float, Components, Components, Components]] = deque()
 
     def clear(self) -> None:
         self.twists.clear()
+        self.twist_log.clear()
         self.track.clear()
         self.truth.clear()
         self.phases.clear()
 
     def add(self, snap: Snapshot) -> None:
-        self.twists.feed(snap.t, snap.pose, None if snap.sim is None else snap.sim.pose)
+        tw = self.twists
+        tw.feed(snap.t, snap.pose, None if snap.sim is None else snap.sim.pose)
+        log = self.twist_log
+        log.append((snap.t, _components(snap.command), _components(tw.measured),
+                    _components(tw.truth)))
+        while log and log[0][0] < snap.t - self.window:
+            log.popleft()
         _extend(self.track, snap.t, snap.pose.x, snap.pose.y)
         if snap.sim is not None:
             _extend(self.truth, snap.t, snap.sim.pose.x, snap.sim.pose.y)
@@ -240,7 +255,8 @@ class History:
 
     def message(self) -> dict[str, Any]:
         return {"type": "history", "track": list(self.track), "truth": list(self.truth),
-                "phases": [[t, p] for t, p in self.phases], "window": self.window}
+                "phases": [[t, p] for t, p in self.phases], "window": self.window,
+                "twists": [list(entry) for entry in self.twist_log]}
 
 
 def _extend(track: deque[tuple[float, float, float]], t: float, x: float, y: float) -> None:

@@ -37,6 +37,17 @@ TWIST = """(() => {
           truthShown: !document.getElementById("truth-row").hidden,
           head: [...document.querySelectorAll("#twist th")].map((th) => th.textContent)};
 })()"""
+#: pixels of the twist plot's command line (orange) and measured line (red)
+TWIST_PIXELS = """(() => {
+  const c = document.getElementById("twist-plot");
+  const d = c.getContext("2d").getImageData(0, 0, c.width, c.height).data;
+  let command = 0, measured = 0;
+  for (let i = 0; i < d.length; i += 4) {
+    if (d[i] === 0xe0 && d[i + 1] === 0x8a && d[i + 2] === 0x00) command++;
+    if (d[i] === 0xc0 && d[i + 1] === 0x39 && d[i + 2] === 0x2b) measured++;
+  }
+  return [command, measured];
+})()"""
 SIM_TIME = "Number(document.getElementById('sim-time').textContent)"
 #: reply allowance of the simulated master: the simulation runs in real time on a machine that
 #: may be busy with other work, and a late reply must not fail the walk under the test
@@ -87,6 +98,14 @@ async def test_the_page_draws_the_robot_and_its_keys_turn_it(browser: Chromium) 
         assert all(abs(v) < 0.02 for v in (*measured["meas"][:2], *measured["true"][:2]))
         assert measured["truthShown"]
         assert measured["head"] == ["twist", "vx (m/s)", "vy (m/s)", "wz (rad/s)"]
+        # and the plot over time: the command's line (orange) and the measured one (red)
+        command, measured_line = await tab.evaluate(TWIST_PIXELS)
+        assert command > 20  # (where the command is 0, the measured line is drawn over it)
+        assert measured_line > 20
+        log = await tab.evaluate("window.hexoticaView.twists")
+        assert len(log) > 25
+        assert log[-1][1] == [0.0, 0.0, 0.3]
+        assert log[-1][2][2] > 0.1
         for _ in range(6):
             await tab.press("d")  # clockwise, until the heading crosses zero
         assert await _heading(robot, -1) < 0

@@ -134,9 +134,21 @@ def test_a_frame_shows_the_commanded_twist_beside_the_measured_and_the_true_one(
     assert plain.twists.measured is not None
     assert plain.twists.measured.wz == pytest.approx(odometry.wz, abs=1e-6)
     assert Framer(DESC).frame(robot.snapshot(), plain.twists)["twist"]["truth"] is None
+    # the history sends the last window of them, for the plot over time
+    logged = history.message()["twists"]
+    assert len(logged) == 100  # 2 s of a 12 s window
+    assert logged[0] == [0.0, [0.05, 0.0, 0.2], None, None]
+    assert logged[-1] == [frames[-1]["t"], [0.05, 0.0, 0.2],
+                          [last["measured"][k] for k in ("vx", "vy", "wz")],
+                          [last["truth"][k] for k in ("vx", "vy", "wz")]]
+    short = History(window=1.0)
+    for k in range(100):
+        short.add(base.at(k * 0.02, _arc(odometry, k * 0.02), _arc(truth, k * 0.02)))
+    assert [e[0] for e in short.message()["twists"]] == [k * 0.02 for k in range(49, 100)]
     # a replay that jumps forgets what it measured
     history.clear()
     assert (history.twists.measured, history.twists.truth) == (None, None)
+    assert history.message()["twists"] == []
 
 
 class FakeSim:

@@ -19,6 +19,7 @@
   const $ = (id) => document.getElementById(id);
   const state = {
     hello: null, frame: null, track: [], truth: [], phases: [], window: 12, chosen: 0,
+    twists: [],  // [t, command, measured, truth], each [vx, vy, wz] or null: the last window
     frames: 0, replay: null, pending: false,
     labels: [],  // the side view's via-point labels as drawn: {text, x, y} (for tests)
   };
@@ -54,6 +55,7 @@
         state.truth = msg.truth.map(([t, x, y]) => [x, y]);
         state.phases = msg.phases;
         state.window = msg.window;
+        state.twists = msg.twists || [];
         break;
       case "frame": onFrame(msg); break;
       case "status": onStatus(msg); break;
@@ -123,6 +125,9 @@
     const lp = state.phases[state.phases.length - 1];
     if (!lp || lp[1].join() !== phases.join()) state.phases.push([f.t, phases]);
     while (state.phases.length > 1 && state.phases[1][0] < f.t - state.window) state.phases.shift();
+    const tw = f.twist;
+    state.twists.push([f.t, components(f.command), components(tw.measured), components(tw.truth)]);
+    while (state.twists.length && state.twists[0][0] < f.t - state.window) state.twists.shift();
     if (f.replay) onStatus(f.replay);
     updateText(f);
     if (!state.pending) {
@@ -130,6 +135,8 @@
       requestAnimationFrame(() => { state.pending = false; draw(); });
     }
   }
+
+  const components = (t) => (t ? [t.vx, t.vy, t.wz] : null);
 
   function onStatus(s) {
     state.replay = s;
@@ -207,10 +214,11 @@
     drawTop(f);
     drawSide(f);
     drawGait(f);
+    drawTwist(f);
   }
 
   function drawWaiting() {
-    ["top", "side", "gait-diagram"].forEach((id) => {
+    ["top", "side", "gait-diagram", "twist-plot"].forEach((id) => {
       const cv = $(id);
       const g = cv.getContext("2d");
       g.fillStyle = COLORS.bg; g.fillRect(0, 0, cv.width, cv.height);
@@ -471,6 +479,58 @@
       });
     }
     // whole seconds of run time
+    g.fillStyle = COLORS.hip;
+    for (let s = Math.ceil(t0); s <= t1; s++) {
+      const x = tx(s);
+      g.fillRect(x, H - 16, 1, 4);
+      if (s % 2 === 0) g.fillText(`${s}`, x - 4, H - 2);
+    }
+    g.fillText("t (s)", 4, H - 2);
+  }
+
+  // the last window of the twist: one strip each for vx, vy (m/s) and wz (rad/s); the command
+  // (orange), the odometry's measurement (red) and, in a simulation, the true one (grey, dashed)
+  function drawTwist(f) {
+    const cv = $("twist-plot");
+    const g = cv.getContext("2d");
+    const W = cv.width, H = cv.height;
+    g.fillStyle = COLORS.bg; g.fillRect(0, 0, W, H);
+    const left = 92, top = 16, bottom = 18, stripH = (H - top - bottom) / 3;
+    const t1 = f.t, t0 = t1 - state.window;
+    const tx = (t) => left + ((t - t0) / state.window) * (W - left - 6);
+    const log = state.twists;
+    const series = [[1, COLORS.command, 2, []], [2, COLORS.track, 2, []], [3, COLORS.truth, 1.5, [5, 4]]];
+    g.font = "11px sans-serif";
+    ["vx (m/s)", "vy (m/s)", "wz (rad/s)"].forEach((label, k) => {
+      let big = k < 2 ? 0.02 : 0.2;  // the scale: at least 2 cm/s, 0.2 rad/s
+      for (const e of log) {
+        for (const [j] of series) if (e[j] && e[j][k] !== null) big = Math.max(big, Math.abs(e[j][k]));
+      }
+      big *= 1.1;
+      const mid = top + stripH * (k + 0.5);
+      const ty = (v) => mid - (v / big) * (stripH / 2 - 2);
+      g.fillStyle = COLORS.grid; g.fillRect(left, Math.round(mid), W - left - 6, 1);
+      g.fillStyle = COLORS.hip;
+      g.fillText(label, 4, mid + 4);
+      g.fillStyle = COLORS.muted;
+      g.fillText(`\u00b1${big.toFixed(k < 2 ? 3 : 2)}`, 4, mid + 16);
+      for (const [j, color, width, dash] of series) {
+        g.strokeStyle = color; g.lineWidth = width; g.setLineDash(dash);
+        g.beginPath();
+        let drawing = false;
+        for (const e of log) {
+          const v = e[j] ? e[j][k] : null;
+          if (v === null || e[0] < t0) { drawing = false; continue; }
+          if (drawing) g.lineTo(tx(e[0]), ty(v)); else g.moveTo(tx(e[0]), ty(v));
+          drawing = true;
+        }
+        g.stroke();
+      }
+      g.setLineDash([]);
+    });
+    g.fillStyle = COLORS.command; g.fillText("commanded", left, 11);
+    g.fillStyle = COLORS.track; g.fillText("measured (odometry)", left + 75, 11);
+    if (f.sim) { g.fillStyle = COLORS.truth; g.fillText("true (simulation)", left + 200, 11); }
     g.fillStyle = COLORS.hip;
     for (let s = Math.ceil(t0); s <= t1; s++) {
       const x = tx(s);
