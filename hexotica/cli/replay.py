@@ -51,14 +51,15 @@ def _check(args: argparse.Namespace) -> None:
         raise UsageError(f"--seconds must be a finite number > 0, got {args.seconds}")
 
 
-def read(path: Path) -> tuple[list[Snapshot], RobotDescription | None]:
-    """The snapshots of the recording at ``path`` and the description recorded with it."""
+def read(path: Path) -> tuple[list[Snapshot], RobotDescription | None, bool]:
+    """The snapshots of the recording at ``path``, the description recorded with it, and
+    whether it holds the measured twist (``/hexotica/twist/measured``)."""
     from hexotica.record import read_recording
 
     rec = read_recording(path)
     if rec.damage:  # what came before the damage is replayed
         print(f"hexotica replay: warning: {path}: {rec.damage}", file=sys.stderr)
-    return list(rec.snapshots), rec.desc
+    return list(rec.snapshots), rec.desc, bool(rec.twists)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -66,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
     from hexotica.errors import HexoticaError
     from hexotica.view import Replay
 
-    snapshots, desc = read(args.file)
+    snapshots, desc, measured = read(args.file)
     if not snapshots:
         raise HexoticaError(f"{args.file}: the recording holds no snapshots to replay")
     if desc is None:
@@ -74,8 +75,11 @@ def run(args: argparse.Namespace) -> int:
 
         desc = description.load(args.robot)
     replay = Replay(snapshots, desc, playing=not args.paused, speed=args.speed)
+    twist = ("the measured twist recorded" if measured else
+             "no measured twist recorded (the page measures it from the recorded poses)")
     print(f"hexotica replay: {args.file}: {len(snapshots)} snapshots, "
-          f"{replay.start:.2f}..{replay.end:.2f} s, gait {snapshots[0].gait}", file=sys.stderr)
+          f"{replay.start:.2f}..{replay.end:.2f} s, gait {snapshots[0].gait}; {twist}",
+          file=sys.stderr)
     try:
         asyncio.run(serve(replay, args.view, seconds=args.seconds))
     except KeyboardInterrupt:

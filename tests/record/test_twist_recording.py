@@ -161,8 +161,11 @@ def test_a_recording_made_before_the_twist_topics_reads_and_replays(
     assert len(again.snapshots) == len(robot.produced)
     assert again.twists == []
     assert len(back.twists) == len(back.snapshots)
-    assert cli.main(["replay", str(old), "--view", "127.0.0.1:0", "--seconds", "0.01"]) == 0
-    assert "30 snapshots" in capsys.readouterr().err
+    for path, said in ((old, "no measured twist recorded"), (new, "the measured twist recorded")):
+        assert cli.main(["replay", str(path), "--view", "127.0.0.1:0", "--seconds", "0.01"]) == 0
+        err = capsys.readouterr().err
+        assert "30 snapshots" in err
+        assert said in err
 
 
 def test_a_simulated_walk_records_a_measured_twist_that_follows_the_command(
