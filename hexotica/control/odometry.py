@@ -242,7 +242,6 @@ class TwistMeter:
         return ((c * dx + sn * dy) / dt, (-sn * dx + c * dy) / dt, dh / dt)
 
 
-
 class BodyTwists:
     """The body twist measured two ways over the last ``window`` seconds (:class:`TwistMeter`):
     from the odometry's pose and, in a simulation, from the true pose. Feed it each snapshot's

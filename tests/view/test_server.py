@@ -192,11 +192,16 @@ async def test_a_replay_is_served_with_play_pause_and_seek_instead_of_keys() -> 
         frame = (await _messages(ws, "frame"))[-1]
         assert frame["t"] == pytest.approx(1.0)
         assert frame["replay"]["playing"] is False
+        assert frame["twist"]["measured"] is None  # one snapshot: nothing measured yet
         await ws.send_json({"type": "seek", "t": 7.0})
         history = (await _messages(ws, "history"))[-1]
         assert history["track"][-1][0] <= 7.0
         frame = (await _messages(ws, "frame"))[-1]
         assert frame["t"] == pytest.approx(7.0)
+        # measured again from the snapshots before the new position: 1 cm a tick, 0.5 m/s
+        assert frame["twist"]["measured"] == {"vx": 0.5, "vy": 0.0, "wz": 0.0}
+        assert history["twists"][-1][2] == [0.5, 0.0, 0.0]
+        assert history["twists"][0][0] >= 7.0 - history["window"] - 1e-9
         await ws.send_json({"type": "play"})
         assert (await _messages(ws, "status"))[-1]["playing"] is True
         later = (await _messages(ws, "frame"))[-1]
