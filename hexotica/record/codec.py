@@ -173,10 +173,6 @@ def snapshot_messages(s: Snapshot, previous: Snapshot | None = None,
                            "rtt_p50_ms": _none(s.bus.rtt_p50_ms),
                            "rtt_p99_ms": _none(s.bus.rtt_p99_ms)}),
     ]
-    if twists is not None:
-        out.append(("/hexotica/twist/measured", _twist_message(body, twists.measured)))
-        if s.sim is not None:
-            out.append(("/hexotica/twist/truth", _twist_message(body, twists.truth)))
     before = {leg.name: leg.error for leg in previous.legs} if previous is not None else {}
     for leg in s.legs:
         if leg.error != before.get(leg.name, ErrorRecord.NONE):
@@ -200,6 +196,10 @@ def snapshot_messages(s: Snapshot, previous: Snapshot | None = None,
                                "stability_margin": sim.stability_margin,
                                **_body_truth(sim.body)}),
         ]
+    if twists is not None:  # what the body did, beside /cmd_vel
+        out.append(("/hexotica/twist/measured", _twist_message(body, twists.measured)))
+        if sim is not None:
+            out.append(("/hexotica/twist/truth", _twist_message(body, twists.truth)))
     return out
 
 

@@ -138,6 +138,7 @@ class Framer:
             "gait": snap.gait,
             "walking": snap.walking,
             "command": _twist(c),
+            "twist": _twists(c, twists),
             "speed": _r(snap.speed),
             "steps": snap.steps,
             "cycles": snap.cycles,
@@ -155,7 +156,6 @@ class Framer:
             "side": side,
             "errors": [None if leg.error.num == 0 else _error_name(leg.error.num)
                        for leg in snap.legs],
-            "twist": _twists(c, twists),
             **as_dict(extra),
         }
 
