@@ -31,7 +31,6 @@ from functools import lru_cache
 from typing import Any
 
 from hexotica.control.body import Pose, Twist
-from hexotica.control.odometry import BodyTwists
 from hexotica.node.telemetry import (
     BodyTruth,
     BusFigures,
@@ -129,14 +128,16 @@ def _twist_message(header: Msg, t: Twist | None) -> Msg:
 
 def snapshot_messages(s: Snapshot, previous: Snapshot | None = None,
                       joints: Mapping[str, Joint] | None = None,
-                      origin: int = 0, twists: BodyTwists | None = None
+                      origin: int = 0,
+                      twists: tuple[Twist | None, Twist | None] | None = None
                       ) -> list[tuple[str, Msg]]:
     """The (topic, message) pairs of snapshot ``s``; ``previous`` (the last snapshot
     recorded) decides which legs' errors changed (``/hexotica/errors``). With ``joints`` (the
     URDF's, by name) and a simulation, ``/tf`` also places every leg link at the measured
     joint angles, so a viewer draws the legs without a ``robot_state_publisher``. With
-    ``twists`` (fed up to ``s``) the measured body twist (and in a simulation the true one)
-    is on ``/hexotica/twist/*``. Headers are stamped ``origin`` + ``s.t``
+    ``twists``, the body twist measured up to ``s`` and the true one (None: not measured;
+    :class:`~hexotica.control.odometry.BodyTwists`), they are on ``/hexotica/twist/*`` (the
+    true one in a simulation). Headers are stamped ``origin`` + ``s.t``
     (:func:`time_ns`)."""
     t = s.t
     body = _header(t, BASE_FRAME, origin)
@@ -197,9 +198,10 @@ def snapshot_messages(s: Snapshot, previous: Snapshot | None = None,
                                **_body_truth(sim.body)}),
         ]
     if twists is not None:  # what the body did, beside /cmd_vel
-        out.append(("/hexotica/twist/measured", _twist_message(body, twists.measured)))
+        measured, truth = twists
+        out.append(("/hexotica/twist/measured", _twist_message(body, measured)))
         if sim is not None:
-            out.append(("/hexotica/twist/truth", _twist_message(body, twists.truth)))
+            out.append(("/hexotica/twist/truth", _twist_message(body, truth)))
     return out
 
 

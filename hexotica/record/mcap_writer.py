@@ -268,9 +268,10 @@ class Recorder:
     def _write_snapshot(self, s: Snapshot) -> None:
         ns = codec.time_ns(s.t, self.origin_ns)
         sequence = self.snapshots + 1
-        self._twists.feed(s.t, s.pose, None if s.sim is None else s.sim.pose)
+        tw = self._twists
+        tw.feed(s.t, s.pose, None if s.sim is None else s.sim.pose)
         for topic, message in codec.snapshot_messages(s, self._last, self._joints,
-                                                      self.origin_ns, self._twists):
+                                                      self.origin_ns, (tw.measured, tw.truth)):
             self._write(topic, message, ns, sequence)
         self._last = s
         self.snapshots += 1

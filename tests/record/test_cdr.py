@@ -25,7 +25,7 @@ def _messages() -> dict[str, list[dict[str, object]]]:
         s = make_snapshot(rng, i * 0.02 + rng.random(), desc, error_leg=i % 7 or None)
         twists.feed(s.t, s.pose, None if s.sim is None else s.sim.pose)
         for topic, m in codec.snapshot_messages(s, prev, joints if i % 2 else None,
-                                                twists=twists):
+                                                twists=(twists.measured, twists.truth)):
             out[topic].append(m)
         prev = s
         out["/hexotica/transactions"].append(codec.transaction_message(
