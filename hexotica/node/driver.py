@@ -35,6 +35,7 @@ from hexotica.control.description import RobotDescription
 from hexotica.control.gait import RAISED_AHEAD, GaitBase, Paths, StepTimeout
 from hexotica.control.gaits import gait_spec, make_gait
 from hexotica.control.leg_info import LegErrorLatched, LegFault, RemoteLegs
+from hexotica.control.posing import BodyPose, PoseLimits, Posing
 from hexotica.control.shift import ShiftWave, shift_order
 from hexotica.control.stability import wave_order
 from hexotica.control.steer import Limits, Steering
@@ -46,6 +47,7 @@ from hexotica.node.modes import (
     Event,
     Mode,
     Modes,
+    PoseOverridden,
     RobotClosed,
     RobotFailed,
     StopOverridden,
@@ -97,6 +99,11 @@ class GaitDriver:
         self._rate = rate
         self._to_lift: list[int] = []  # legs taken out, to lift once the others stand
         self._stops = StopWaiters()
+        #: the body's posing (``pose_body``), whoever awaits it, and whether the feet stand
+        #: where a pose left them (off the gait's model: the next walk re-adopts them)
+        self.posing = Posing(desc, self.ids, rate=rate)
+        self._poses = StopWaiters()
+        self._posed = False
         self._brake = brake
         self._now = now
         #: handler calls, steps and cycles of the gaits walked before this one
@@ -119,6 +126,19 @@ class GaitDriver:
         a change hands over to; :class:`~hexotica.control.steer.Limits`)."""
         return self.steering.limits(self.gait if self._made[0] == self.selected
                                     else self.selected)
+
+    @property
+    def pose_limits(self) -> PoseLimits:
+        """The envelope :meth:`pose` accepts (:class:`~hexotica.control.posing.PoseLimits`)."""
+        return self.posing.limits
+
+    def body_pose(self) -> BodyPose | None:
+        """Where the body stands over the nominal stance while a pose holds (posing, or
+        standing after one), else None."""
+        if self.modes.mode is not Mode.POSING and not (
+                self._posed and self.modes.mode is Mode.STANDING):
+            return None
+        return self.posing.current(self._loop_now())
 
     @property
     def steps(self) -> int:
@@ -151,6 +171,8 @@ class GaitDriver:
         if gait != self.selected:
             self.change_gait(gait)
         before = self.modes.on(Event.WALK)
+        if before is Mode.STANDING and self._posed:
+            self._readopt()
         if before is Mode.STOPPING:
             self._stops.release(StopOverridden(
                 f"stop overridden: walking on at {twist} before the robot stood"))
@@ -177,14 +199,39 @@ class GaitDriver:
         self.modes.on(Event.STOP)
         self.command, self.speed = Twist(), 0.0
         self.steering.command(0.0, 0.0, 0.0)
-        if self.modes.mode is Mode.STOPPING:
+        if self.modes.mode is Mode.POSING:  # the pose ends where the feet are
+            self.posing.halt()
+            self._poses.release(PoseOverridden(
+                "pose_body overridden: stop() ended the pose where the feet were"))
+        if self.modes.mode is Mode.STOPPING or self.modes.mode is Mode.POSING:
             await self._stops.wait()
+
+    async def pose(self, target: BodyPose, roll: float = 0.0, pitch: float = 0.0) -> None:
+        """Move the standing body to ``target`` (:mod:`hexotica.control.posing`); returns once
+        it is there, every foot down. ValueError naming the bound outside the workspace (or
+        with legs out of service), :class:`~hexotica.node.modes.RobotBusy` unless standing or
+        posing; a pose under way is re-aimed (its waiters raise
+        :class:`~hexotica.node.modes.PoseOverridden`)."""
+        self.modes.check(Event.POSE)
+        self.posing.check(target.x, target.y, target.z, target.yaw, roll, pitch)
+        if self._order is not None:
+            lost = ", ".join(name for _, name, _ in self.legs_lost)
+            raise ValueError(f"pose_body refused: with {lost} out of service the body is not "
+                             "posed")
+        if self.modes.on(Event.POSE) is Mode.POSING:
+            self._poses.release(PoseOverridden(f"pose_body overridden: re-aimed at {target}"))
+        self.posing.aim(target, self.gait.tracks, self.steering.rest)
+        await self._poses.wait()
 
     async def take_out(self, legs: Sequence[int], why: str,
                        error: HexoticaError | None = None) -> None:
         """Take ``legs`` out of service (the module docstring); the robot fails if no stable
         gait is left without them."""
+        if self.modes.mode is Mode.POSING and error is not None:
+            await self.fail(error)  # a leg lost while the body moves over its feet
+            return
         self.modes.check(Event.TAKE_OUT)
+        self.posing.forget()
         tracks = self.gait.tracks
         if not gait_spec(self.selected).walks or not gait_spec(self._made[0]).walks:
             await self.fail(error or RobotFailed(f"{why} (in {self.gait.name}, not a walk)"))
@@ -219,12 +266,14 @@ class GaitDriver:
         release whoever waits for a stop."""
         if self.modes.fail(exc, text):
             self._stops.release(self.modes.refusal())
+            self._poses.release(self.modes.refusal())
             await self._brake()
 
     def close(self, why: str) -> None:
         """No more commands (RobotClosed), whoever waits for a stop is released."""
         self.modes.close(why)
         self._stops.release(RobotClosed(why))
+        self._poses.release(RobotClosed(why))
 
     # -- the tick ----------------------------------------------------------------------------
 
@@ -236,7 +285,10 @@ class GaitDriver:
                     steering = self.steering.tick(self.gait)  # None: nothing to do
                     if steering is not None:
                         await steering
-                if self.modes.mode is Mode.WALKING:
+                if self.modes.mode is Mode.POSING:
+                    if await self.posing.step(self.gait):
+                        self._posed_done()
+                elif self.modes.mode is Mode.WALKING:
                     await self.gait.step()
                 elif self.modes.mode in DRAINING and await self.gait.drain_step():
                     await self._drained()
@@ -268,6 +320,26 @@ class GaitDriver:
             self.gait.adopt(old.tracks)
             self.modes.on(Event.DRAINED)
         # else: a stop came while the legs were handed over: the next tick drains and brakes
+
+    def _posed_done(self) -> None:
+        """The pose is done, every foot down: the steering learns where they stand."""
+        for i, at in enumerate(self.posing.rest):
+            self.steering.rest[i] = at
+            self.steering.strokes[i] = None
+        self._posed = True
+        self.modes.on(Event.POSED)
+        self._poses.release()
+        self._stops.release()
+
+    def _readopt(self) -> None:
+        """A walk after a pose: the selected gait takes the legs over where they stand, as after
+        a gait change (:meth:`~hexotica.control.gait.GaitBase.adopt`: through the air, a leg at
+        a time, to its start-up positions)."""
+        old = self.gait
+        self._replace_gait(self.selected)
+        self.gait.adopt(old.tracks)
+        self._posed = False
+        self.posing.forget()
 
     async def _lift(self) -> None:
         """Send the legs taken out clear of the ground (a dead leg may refuse: it is left)."""
@@ -319,6 +391,12 @@ class GaitDriver:
         swing would pass 255 mm/s walks at the fastest speed it can)."""
         speed = self.speed or gait_spec(self.selected).default_speed
         self.gait.set_speed(min(speed, self.gait.max_speed))
+
+    @staticmethod
+    def _loop_now() -> float:
+        import asyncio
+
+        return asyncio.get_running_loop().time()
 
     def _index_of(self, slave: int, leg: int) -> int:
         for i, info in enumerate(self.legs):

@@ -38,6 +38,16 @@ class StopOverridden(HexoticaError):
     walks on (``walk``, a non-zero ``drive``): the robot did not come to stand."""
 
 
+class RobotBusy(HexoticaError):
+    """A call refused in the mode the robot is in (:data:`BUSY` in the table): a walk while the
+    body is being posed, a pose while the robot walks. Nothing changed."""
+
+
+class PoseOverridden(HexoticaError):
+    """A :meth:`~hexotica.node.robot.Robot.pose_body` under way was overridden by another pose
+    or a stop before the body reached it."""
+
+
 class Mode(enum.Enum):
     #: every foot on the ground, nothing moving (at the start, and after a stop)
     STANDING = "standing"
@@ -49,6 +59,8 @@ class Mode(enum.Enum):
     CHANGING = "changing gait"
     #: draining, then the legs out of service are lifted and the wave walks on without them
     TAKING_OUT = "taking a leg out"
+    #: every foot on the ground, the body moving over them to a pose (``pose_body``)
+    POSING = "posing"
     #: braked after an error; every command raises RobotFailed
     FAILED = "failed"
     #: braked by :meth:`~hexotica.node.robot.Robot.halt`, or the context has exited: every
@@ -77,6 +89,10 @@ class Event(enum.Enum):
     FAIL = "fail"
     #: ``halt()``, or the ``async with`` block exited
     CLOSE = "close"
+    #: ``pose_body()``
+    POSE = "pose"
+    #: a posing tick found the body at its pose (or where a stop left it), every foot down
+    POSED = "posed"
 
 
 class _Refused:
@@ -87,35 +103,62 @@ class _Refused:
 #: the call raises at once (RobotFailed in FAILED, RobotClosed in CLOSED)
 REFUSED = _Refused()
 
-S, W, P, C, T, F, X = (Mode.STANDING, Mode.WALKING, Mode.STOPPING, Mode.CHANGING,
-                       Mode.TAKING_OUT, Mode.FAILED, Mode.CLOSED)
+
+class _Busy:
+    def __repr__(self) -> str:
+        return "BUSY"
+
+
+#: the call raises :class:`RobotBusy` at once: the robot is doing something it must finish
+BUSY = _Busy()
+
+S, W, P, C, T, F, X, Q = (Mode.STANDING, Mode.WALKING, Mode.STOPPING, Mode.CHANGING,
+                          Mode.TAKING_OUT, Mode.FAILED, Mode.CLOSED, Mode.POSING)
 E = Event
 
 #: (mode, event) -> the next mode, or REFUSED. A drain overridden by a walk drains on (the feet
 #: must be down before a gait takes the legs over) and then walks; a leg taken out while
 #: standing is lifted at the next tick and the robot stands (STOPPING). DRAINED outside a drain
-#: cannot happen (only a draining tick sends it) and is ignored.
-TABLE: dict[tuple[Mode, Event], Mode | _Refused] = {
+#: cannot happen (only a draining tick sends it) and is ignored, as POSED outside a pose. A pose
+#: is taken only standing (or posing: it re-aims); while posing, a stop ends the pose where the
+#: feet are (then the robot stands), a gait change selects the gait for the next walk, and a walk
+#: or a leg taken out is refused (BUSY; a leg lost in a posing tick fails the robot).
+TABLE: dict[tuple[Mode, Event], Mode | _Refused | _Busy] = {
     (S, E.WALK): W, (S, E.STOP): S, (S, E.CHANGE_GAIT): S, (S, E.TAKE_OUT): P,
-    (S, E.DRAINED): S, (S, E.FAIL): F, (S, E.CLOSE): X,
+    (S, E.DRAINED): S, (S, E.FAIL): F, (S, E.CLOSE): X, (S, E.POSE): Q, (S, E.POSED): S,
 
     (W, E.WALK): W, (W, E.STOP): P, (W, E.CHANGE_GAIT): C, (W, E.TAKE_OUT): T,
-    (W, E.DRAINED): W, (W, E.FAIL): F, (W, E.CLOSE): X,
+    (W, E.DRAINED): W, (W, E.FAIL): F, (W, E.CLOSE): X, (W, E.POSE): BUSY, (W, E.POSED): W,
 
     (P, E.WALK): C, (P, E.STOP): P, (P, E.CHANGE_GAIT): P, (P, E.TAKE_OUT): P,
-    (P, E.DRAINED): S, (P, E.FAIL): F, (P, E.CLOSE): X,
+    (P, E.DRAINED): S, (P, E.FAIL): F, (P, E.CLOSE): X, (P, E.POSE): BUSY, (P, E.POSED): P,
 
     (C, E.WALK): C, (C, E.STOP): P, (C, E.CHANGE_GAIT): C, (C, E.TAKE_OUT): T,
-    (C, E.DRAINED): W, (C, E.FAIL): F, (C, E.CLOSE): X,
+    (C, E.DRAINED): W, (C, E.FAIL): F, (C, E.CLOSE): X, (C, E.POSE): BUSY, (C, E.POSED): C,
 
     (T, E.WALK): T, (T, E.STOP): P, (T, E.CHANGE_GAIT): T, (T, E.TAKE_OUT): T,
-    (T, E.DRAINED): W, (T, E.FAIL): F, (T, E.CLOSE): X,
+    (T, E.DRAINED): W, (T, E.FAIL): F, (T, E.CLOSE): X, (T, E.POSE): BUSY, (T, E.POSED): T,
+
+    (Q, E.WALK): BUSY, (Q, E.STOP): Q, (Q, E.CHANGE_GAIT): Q, (Q, E.TAKE_OUT): BUSY,
+    (Q, E.DRAINED): Q, (Q, E.FAIL): F, (Q, E.CLOSE): X, (Q, E.POSE): Q, (Q, E.POSED): S,
 
     (F, E.WALK): REFUSED, (F, E.STOP): REFUSED, (F, E.CHANGE_GAIT): REFUSED,
     (F, E.TAKE_OUT): REFUSED, (F, E.DRAINED): F, (F, E.FAIL): F, (F, E.CLOSE): X,
+    (F, E.POSE): REFUSED, (F, E.POSED): F,
 
     (X, E.WALK): REFUSED, (X, E.STOP): REFUSED, (X, E.CHANGE_GAIT): REFUSED,
     (X, E.TAKE_OUT): REFUSED, (X, E.DRAINED): X, (X, E.FAIL): X, (X, E.CLOSE): X,
+    (X, E.POSE): REFUSED, (X, E.POSED): X,
+}
+
+
+_BUSY_TEXT = {
+    Event.WALK: "walk refused: the body is being posed (pose_body under way); await it, or "
+                "stop() first",
+    Event.TAKE_OUT: "disable_leg refused: the body is being posed (pose_body under way); "
+                    "await it first",
+    Event.POSE: "pose_body refused: the robot is {mode}; stop() first (the body is posed "
+                "only while it stands)",
 }
 
 
@@ -160,10 +203,13 @@ class Modes:
         self.closed_text = ""
 
     def check(self, event: Event) -> Mode:
-        """The mode ``event`` would move to; raises RobotFailed or RobotClosed if refused."""
+        """The mode ``event`` would move to; raises RobotFailed or RobotClosed if refused,
+        RobotBusy if busy."""
         nxt = TABLE[(self.mode, event)]
         if isinstance(nxt, _Refused):
             raise self.refusal()
+        if isinstance(nxt, _Busy):
+            raise RobotBusy(_BUSY_TEXT[event].format(mode=self.mode.value))
         return nxt
 
     def on(self, event: Event) -> Mode:

@@ -76,6 +76,7 @@ class Reporter:
             legs=self.legs(), hips=self.hips, feet_commanded=feet, bus=self.bus(),
             lateness_p99_ms=ms(cached[1]),
             sim=self._truth() if self._truth is not None else None,
+            body_pose=d.body_pose(),
         )
 
 

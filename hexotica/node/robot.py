@@ -51,13 +51,21 @@ from hexotica.control.gait import GaitBase
 from hexotica.control.gaits import WALKING_GAITS, gait_spec
 from hexotica.control.leg_info import LegFault, RemoteLegs, survey
 from hexotica.control.odometry import Odometer
+from hexotica.control.posing import BodyPose, PoseLimits
 from hexotica.control.steer import Limits, Steering
 from hexotica.errors import HexoticaError
 from hexotica.node import arguments as check
 from hexotica.node.bus_master import BusMaster, BusPolicy, MasterStats
 from hexotica.node.driver import MIN_MARGIN, GaitDriver
 from hexotica.node.feeds import Feed
-from hexotica.node.modes import Mode, RobotClosed, RobotFailed, StopOverridden
+from hexotica.node.modes import (
+    Mode,
+    PoseOverridden,
+    RobotBusy,
+    RobotClosed,
+    RobotFailed,
+    StopOverridden,
+)
 from hexotica.node.reporting import Reporter
 from hexotica.node.telemetry import BusFigures, LegSnapshot, SimTruth, Snapshot, Transaction
 from hexotica.proto import MAX_SPEED, ErrorRecord, Severity
@@ -276,6 +284,26 @@ class Robot:
         fails meanwhile, :class:`RobotClosed` if it closes."""
         await self.driver.stop()
 
+    async def pose_body(self, x: float = 0.0, y: float = 0.0, z: float = 0.0, yaw: float = 0.0,
+                        *, roll: float = 0.0, pitch: float = 0.0) -> None:
+        """Move the standing body over its feet to ``x`` forward, ``y`` left (m), ``yaw``
+        counter-clockwise (rad) relative to the nominal stance (every foot at its stroke
+        centre; REP 103), every foot on the ground moved together
+        (:mod:`hexotica.control.posing`: DIRN, MOVE_LEG, STOP_LEG). The first pose after a walk
+        steps the feet, a tripod at a time, to their lift-off points first. Returns once the
+        body is there, every foot down, within :attr:`pose_bound` seconds (or the robot fails:
+        :class:`RobotFailed`).
+
+        ValueError naming the bound outside :attr:`pose_limits`; ``z``, ``roll`` and ``pitch``
+        other than 0 are refused (ValueError: the via points cannot raise, lower or tilt the
+        body). :class:`RobotBusy` unless the robot stands or poses; a later pose re-aims it
+        (this call then raises :class:`PoseOverridden`), as does :meth:`stop` (the body stays
+        where it got to). A walk after a pose re-adopts the feet (as a gait change does)."""
+        self._check_alive()
+        args = [check.number("pose_body", name, v) for name, v in (
+            ("x", x), ("y", y), ("z", z), ("yaw", yaw), ("roll", roll), ("pitch", pitch))]
+        await self.driver.pose(BodyPose(args[0], args[1], args[2], args[3]), args[4], args[5])
+
     async def disable_leg(self, name: str) -> None:
         """Take leg ``name`` (e.g. ``"MID LEFT"``) out of service: once every other foot is
         down it is lifted clear (where its joints still allow it), and the wave walks on over
@@ -354,6 +382,23 @@ class Robot:
         :class:`~hexotica.control.steer.Limits`); outside it :meth:`drive` raises ValueError
         naming the limit."""
         return self.driver.limits
+
+    @property
+    def pose_limits(self) -> PoseLimits:
+        """The envelope :meth:`pose_body` accepts (:class:`~hexotica.control.posing.PoseLimits`:
+        x, y, yaw alone and every foot's reach; z, roll, pitch 0: refused)."""
+        return self.driver.pose_limits
+
+    @property
+    def pose_bound(self) -> float:
+        """The longest :meth:`pose_body` takes before the robot fails (s)."""
+        return self.driver.posing.bound
+
+    @property
+    def body_pose(self) -> BodyPose | None:
+        """Where the body stands over the nominal stance while a pose holds (posing, or
+        standing after :meth:`pose_body`), else None (walking, or never posed)."""
+        return self.driver.body_pose()
 
     @property
     def steering(self) -> Steering:
@@ -528,4 +573,5 @@ def gait_names() -> list[str]:
     return list(WALKING_GAITS)
 
 
-__all__ = ["MIN_MARGIN", "Robot", "RobotClosed", "RobotFailed", "StopOverridden", "gait_names"]
+__all__ = ["MIN_MARGIN", "PoseOverridden", "Robot", "RobotBusy", "RobotClosed", "RobotFailed",
+           "StopOverridden", "gait_names"]

@@ -17,6 +17,7 @@ from typing import Any
 
 from hexotica.control.body import Pose as Pose  # re-exported: the body frame is their home
 from hexotica.control.body import Twist as Twist
+from hexotica.control.posing import BodyPose as BodyPose
 from hexotica.proto import ErrorRecord, Message
 
 Vec3 = tuple[float, float, float]
@@ -125,6 +126,8 @@ class Snapshot:
     bus: BusFigures
     lateness_p99_ms: float | None = None  # the gait handler's wake-up lateness
     sim: SimTruth | None = None
+    #: the body over the nominal stance while a pose holds (``Robot.body_pose``), else None
+    body_pose: BodyPose | None = None
 
 
 @dataclass(frozen=True, slots=True)
