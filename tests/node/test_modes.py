@@ -18,6 +18,7 @@ import hexotica
 from hexotica.control.body import Twist
 from hexotica.control.gait import LIFT_OFF, TOUCH_DOWN
 from hexotica.node.modes import (
+    BUSY,
     MOVING,
     REFUSED,
     TABLE,
@@ -73,8 +74,11 @@ def test_the_table_defines_every_mode_and_event() -> None:
     assert set(TABLE) == {(m, e) for m in Mode for e in Event}
     for (mode, event), nxt in TABLE.items():
         if mode in (Mode.FAILED, Mode.CLOSED) and event in (
-                Event.WALK, Event.STOP, Event.CHANGE_GAIT, Event.TAKE_OUT):
+                Event.WALK, Event.STOP, Event.CHANGE_GAIT, Event.TAKE_OUT, Event.POSE):
             assert nxt is REFUSED
+        elif nxt is BUSY:  # a pose only standing; while posing no walk, no leg taken out
+            assert (event is Event.POSE and mode in MOVING) or (
+                mode is Mode.POSING and event in (Event.WALK, Event.TAKE_OUT))
         else:
             assert isinstance(nxt, Mode)
 
@@ -423,5 +427,6 @@ def test_docs_robot_md_shows_the_table_of_the_code() -> None:
     text = (Path(__file__).parents[2] / "docs" / "robot.md").read_text()
     for mode in Mode:
         nexts = [TABLE[(mode, e)] for e in Event]
-        cells = [n.value if isinstance(n, Mode) else "refused" for n in nexts]
+        cells = [n.value if isinstance(n, Mode) else "busy" if n is BUSY else "refused"
+                 for n in nexts]
         assert f"| {mode.value} | " + " | ".join(cells) + " |" in text
