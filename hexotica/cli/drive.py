@@ -48,12 +48,13 @@ from hexotica.cli.ending import brake_first, sigterm_cancels
 from hexotica.cli.options import add_physics_option, check_physics, integer, real
 from hexotica.cli.recording import add_record_option, check_record, recording
 from hexotica.cli.viewing import add_view_option, check_view, viewing
-from hexotica.node.modes import StopOverridden
+from hexotica.node.modes import PoseOverridden, RobotBusy, StopOverridden
 from hexotica.node.teleop import KEYS, Action, Command, Teleop
 
 if TYPE_CHECKING:
     from hexotica.cli.drive_panel import Screen
     from hexotica.control.body import Twist
+    from hexotica.control.posing import BodyPose
     from hexotica.devices import BusFaults
     from hexotica.node.robot import Robot
     from hexotica.node.telemetry import Snapshot
@@ -81,6 +82,10 @@ class Drivable(Protocol):
     async def drive(self, vx: float, vy: float, wz: float) -> None: ...
     async def change_gait(self, name: str) -> None: ...
     async def stop(self) -> None: ...
+    @property
+    def body_pose(self) -> BodyPose | None: ...
+    async def pose_body(self, x: float = 0.0, y: float = 0.0, z: float = 0.0,
+                        yaw: float = 0.0) -> None: ...
     async def wait(self, *, seconds: float | None = None) -> None: ...
     def snapshot(self) -> Snapshot: ...
 
@@ -315,7 +320,8 @@ async def _sender(robot: Drivable, screen: Screen, todo: asyncio.Queue[str]) -> 
         try:
             # from the robot's own command and gait: another operator (the web view) may have
             # steered it since the last key
-            command = Teleop(twist=robot.command, gait=robot.gait).key(name)
+            command = Teleop(twist=robot.command, gait=robot.gait,
+                             pose=robot.body_pose).key(name)
             if command is None:
                 continue
             # noted before it is sent: a stop takes until every foot is down
@@ -324,8 +330,10 @@ async def _sender(robot: Drivable, screen: Screen, todo: asyncio.Queue[str]) -> 
                 await _send(robot, command)
             except ValueError as exc:  # a command the robot cannot follow: say so, go on
                 screen.note(f"{robot.now:7.2f} s  {_label(name)}: refused: {exc}")
-            except StopOverridden as exc:  # another operator (the page) walked on meanwhile
+            except (StopOverridden, PoseOverridden) as exc:  # another operator (the page)
                 screen.note(f"{robot.now:7.2f} s  {_label(name)}: {exc}")
+            except RobotBusy as exc:  # a pose while walking, a walk while posing
+                screen.note(f"{robot.now:7.2f} s  {_label(name)}: refused: {exc}")
         finally:
             todo.task_done()
 
@@ -338,6 +346,9 @@ async def _send(robot: Drivable, command: Command) -> None:
         await robot.change_gait(command.gait)
     elif command.kind == "stop":
         await robot.stop()
+    elif command.kind == "pose":
+        p = command.pose
+        await robot.pose_body(p.x, p.y, p.z, p.yaw)
 
 
 async def _watch(robot: Drivable) -> None:
@@ -357,6 +368,8 @@ def _describe(command: Command) -> str:
         return "drive " + twist_text(command.twist)
     if command.kind == "gait":
         return f"gait {command.gait}"
+    if command.kind == "pose":
+        return f"pose {command.pose}"
     return command.kind
 
 

@@ -109,6 +109,8 @@ def render(snap: Snapshot, *, title: str, notes: Sequence[str] = (),
         margin = snap.sim.stability_margin
         _row(text, "sim", pose_text(snap.sim.pose) + "  (simulated feet)"
              + ("" if math.isnan(margin) else f"  margin {margin:.3f} m"))
+    if snap.body_pose is not None:  # the standing body, posed over its feet (pose_body)
+        _row(text, "body", f"{snap.body_pose}  (posed over the nominal stance)")
     walking = Text("walking", "green") if snap.walking else Text("standing", "dim")
     _row(text, "command", Text.assemble(twist_text(snap.command), "  ", walking))
     if measured is not None:  # beside the command: what the body did (issue 16)

@@ -8,6 +8,11 @@ a gait) and turns one named action into the call to make on the robot. The termi
 Velocities step by ``STEP_V`` (m/s) and ``STEP_W`` (rad/s) per key press, clamped to
 ``MAX_V`` / ``MAX_W`` (what the packaged robot's joints can follow: the stance speed of the
 fastest foot stays under 255 mm/s); "faster" and "slower" scale the whole twist.
+
+The pose keys (i/k forward/back, j/l left/right, u/o turn left/right, h home) step the standing
+body's pose (``Robot.pose_body``, REP 103) by ``POSE_STEP`` (m) or ``POSE_STEP_YAW`` (rad) from
+where it stands (``Robot.body_pose``); the robot refuses a pose outside its reach, or while it
+walks, and says why.
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ import enum
 from dataclasses import dataclass, field, replace
 
 from hexotica.control.body import Twist
+from hexotica.control.posing import BodyPose
 
 #: per key press
 STEP_V = 0.01  # m/s
@@ -25,6 +31,9 @@ MAX_V = 0.08  # m/s
 MAX_W = 0.6  # rad/s
 #: what "faster" multiplies the twist by ("slower" divides)
 SPEED_FACTOR = 1.25
+#: per pose key press
+POSE_STEP = 0.005  # m
+POSE_STEP_YAW = 0.02  # rad
 #: the gaits the number keys choose, in order
 GAIT_KEYS = ("tripod", "ripple", "wave")
 
@@ -44,6 +53,13 @@ class Action(enum.Enum):
     TRIPOD = "tripod"
     RIPPLE = "ripple"
     WAVE = "wave"
+    POSE_FORWARD = "pose_forward"  # the standing body, +x
+    POSE_BACKWARD = "pose_backward"
+    POSE_LEFT = "pose_left"  # +y
+    POSE_RIGHT = "pose_right"
+    POSE_TURN_LEFT = "pose_turn_left"  # +yaw
+    POSE_TURN_RIGHT = "pose_turn_right"
+    POSE_HOME = "pose_home"  # back to the nominal stance
     QUIT = "quit"
 
 
@@ -61,6 +77,13 @@ KEYS: dict[str, Action] = {
     "1": Action.TRIPOD,
     "2": Action.RIPPLE,
     "3": Action.WAVE,
+    "i": Action.POSE_FORWARD,
+    "k": Action.POSE_BACKWARD,
+    "j": Action.POSE_LEFT,
+    "l": Action.POSE_RIGHT,
+    "u": Action.POSE_TURN_LEFT,
+    "o": Action.POSE_TURN_RIGHT,
+    "h": Action.POSE_HOME,
     "q": Action.QUIT,
 }
 #: the browser's names for the arrow keys
@@ -70,11 +93,12 @@ BROWSER_KEYS = {"ArrowUp": "up", "ArrowDown": "down", "ArrowLeft": "left", "Arro
 @dataclass(frozen=True, slots=True)
 class Command:
     """What to do on the robot: ``kind`` is "drive" (with ``twist``), "gait" (with ``gait``),
-    "stop" or "quit"."""
+    "pose" (with ``pose``: ``Robot.pose_body``), "stop" or "quit"."""
 
     kind: str
     twist: Twist = field(default_factory=Twist)
     gait: str = ""
+    pose: BodyPose = field(default_factory=BodyPose)
 
 
 def _clamp(x: float, limit: float) -> float:
@@ -87,6 +111,8 @@ class Teleop:
 
     twist: Twist = field(default_factory=Twist)
     gait: str = "tripod"
+    #: where the standing body is posed (``Robot.body_pose``; the nominal stance if None)
+    pose: BodyPose | None = None
 
     def act(self, action: Action) -> Command:
         """Apply ``action``; the command to send to the robot."""
@@ -99,6 +125,13 @@ class Teleop:
         if action.value in GAIT_KEYS:
             self.gait = action.value
             return Command("gait", gait=self.gait)
+        if action in _POSE_DELTAS:
+            p = self.pose or BodyPose()
+            dx, dy, dyaw = _POSE_DELTAS[action]
+            p = BodyPose() if action is Action.POSE_HOME else BodyPose(
+                round(p.x + dx, 6), round(p.y + dy, 6), 0.0, round(p.yaw + dyaw, 6))
+            self.pose = p
+            return Command("pose", pose=p)
         if action is Action.FASTER or action is Action.SLOWER:
             k = SPEED_FACTOR if action is Action.FASTER else 1.0 / SPEED_FACTOR
             t = Twist(_clamp(t.vx * k, MAX_V), _clamp(t.vy * k, MAX_V), _clamp(t.wz * k, MAX_W))
@@ -122,4 +155,14 @@ _DELTAS = {
     Action.RIGHT: (0.0, -STEP_V, 0.0),
     Action.TURN_LEFT: (0.0, 0.0, STEP_W),
     Action.TURN_RIGHT: (0.0, 0.0, -STEP_W),
+}
+
+_POSE_DELTAS = {
+    Action.POSE_FORWARD: (POSE_STEP, 0.0, 0.0),
+    Action.POSE_BACKWARD: (-POSE_STEP, 0.0, 0.0),
+    Action.POSE_LEFT: (0.0, POSE_STEP, 0.0),
+    Action.POSE_RIGHT: (0.0, -POSE_STEP, 0.0),
+    Action.POSE_TURN_LEFT: (0.0, 0.0, POSE_STEP_YAW),
+    Action.POSE_TURN_RIGHT: (0.0, 0.0, -POSE_STEP_YAW),
+    Action.POSE_HOME: (0.0, 0.0, 0.0),
 }

@@ -31,6 +31,7 @@ from functools import lru_cache
 from typing import Any
 
 from hexotica.control.body import Pose, Twist
+from hexotica.control.posing import BodyPose
 from hexotica.node.telemetry import (
     BodyTruth,
     BusFigures,
@@ -164,6 +165,12 @@ def snapshot_messages(s: Snapshot, previous: Snapshot | None = None,
                            "rtt_p50_ms": _none(s.bus.rtt_p50_ms),
                            "rtt_p99_ms": _none(s.bus.rtt_p99_ms)}),
     ]
+    if s.body_pose is not None:  # the standing body posed over the nominal stance
+        bp = s.body_pose
+        out.append(("/hexotica/pose/body", {"header": body, "pose": {
+            "position": {"x": bp.x, "y": bp.y, "z": bp.z},
+            "orientation": {"x": 0.0, "y": 0.0, "z": math.sin(0.5 * bp.yaw),
+                            "w": math.cos(0.5 * bp.yaw)}}}))
     before = {leg.name: leg.error for leg in previous.legs} if previous is not None else {}
     for leg in s.legs:
         if leg.error != before.get(leg.name, ErrorRecord.NONE):
@@ -251,6 +258,10 @@ def _pose_of(p: Any) -> Pose:
     return Pose(p.position.x, p.position.y, _heading(p.orientation))
 
 
+def _body_pose_of(p: Any) -> BodyPose:
+    return BodyPose(p.position.x, p.position.y, p.position.z, _heading(p.orientation))
+
+
 def _vecs(poses: Any) -> tuple[Vec3, ...]:
     return tuple((p.position.x, p.position.y, p.position.z) for p in poses)
 
@@ -300,7 +311,9 @@ def snapshot(group: Mapping[str, Any], hips: tuple[Vec3, ...]) -> Snapshot:
         bus=BusFigures(bus.requests, bus.replies, bus.retries, bus.timeouts, bus.naks,
                        bus.unreachable, bus.broadcasts, _opt(bus.rtt_p50_ms),
                        _opt(bus.rtt_p99_ms)),
-        lateness_p99_ms=_opt(state.lateness_p99_ms), sim=sim)
+        lateness_p99_ms=_opt(state.lateness_p99_ms), sim=sim,
+        body_pose=_body_pose_of(group["/hexotica/pose/body"].pose)
+        if "/hexotica/pose/body" in group else None)
 
 
 def _message_of(kind: str, fields: str, frame: bytes) -> Message | None:

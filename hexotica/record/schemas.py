@@ -166,6 +166,9 @@ TOPICS = (
           "the body pose from the stance strokes commanded (frame odom)"),
     Topic("/hexotica/pose/truth", "geometry_msgs/msg/PoseStamped",
           "the true body pose (frame odom)", sim_only=True),
+    Topic("/hexotica/pose/body", "geometry_msgs/msg/PoseStamped",
+          "the standing body posed over the nominal stance (Robot.pose_body: x, y, yaw), while"
+          " a pose holds (frame base_link)"),
     Topic("/hexotica/feet/commanded", "geometry_msgs/msg/PoseArray",
           "the via point each leg was last sent, leg order (frame base_link)"),
     Topic("/hexotica/feet/true", "geometry_msgs/msg/PoseArray",

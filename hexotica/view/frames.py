@@ -146,6 +146,9 @@ class Framer:
             "side": side,
             "errors": [None if leg.error.num == 0 else _error_name(leg.error.num)
                        for leg in snap.legs],
+            # the standing body over the nominal stance while a pose holds (pose_body)
+            "body_pose": None if (bp := snap.body_pose) is None else {
+                "x": _r(bp.x), "y": _r(bp.y), "z": _r(bp.z), "yaw": _r(bp.yaw)},
             **as_dict(extra),
         }
 

@@ -58,6 +58,7 @@ from aiohttp.http_exceptions import HttpProcessingError
 
 from hexotica.control.body import Twist
 from hexotica.control.description import RobotDescription
+from hexotica.control.posing import BodyPose
 from hexotica.errors import HexoticaError
 from hexotica.node.telemetry import Snapshot, as_dict
 from hexotica.node.teleop import Action, Command, Teleop
@@ -106,6 +107,10 @@ class LiveRobot(Protocol):
     async def drive(self, vx: float, vy: float, wz: float) -> None: ...
     async def change_gait(self, name: str) -> None: ...
     async def stop(self) -> None: ...
+    @property
+    def body_pose(self) -> BodyPose | None: ...
+    async def pose_body(self, x: float = 0.0, y: float = 0.0, z: float = 0.0,
+                        yaw: float = 0.0) -> None: ...
 
 
 def parse_address(text: str, *, default_host: str = DEFAULT_HOST) -> tuple[str, int]:
@@ -178,7 +183,7 @@ class _LiveFeed:
 
     async def command(self, msg: dict[str, Any]) -> dict[str, Any]:
         robot, teleop = self.robot, self.teleop
-        teleop.twist, teleop.gait = robot.command, robot.gait
+        teleop.twist, teleop.gait, teleop.pose = robot.command, robot.gait, robot.body_pose
         kind = msg.get("type")
         if kind == "key":
             cmd = teleop.key(str(msg.get("key")))
@@ -194,6 +199,8 @@ class _LiveFeed:
             await robot.change_gait(cmd.gait)
         elif cmd.kind == "stop":
             await robot.stop()
+        elif cmd.kind == "pose":
+            await robot.pose_body(cmd.pose.x, cmd.pose.y, cmd.pose.z, cmd.pose.yaw)
         else:
             raise ValueError("quit is the terminal's: the page cannot end the run")
         return {"type": "ack", "command": _command(cmd)}
@@ -205,6 +212,8 @@ def _command(cmd: Command) -> dict[str, Any]:
         out["twist"] = as_dict(cmd.twist)
     if cmd.kind == "gait":
         out["gait"] = cmd.gait
+    if cmd.kind == "pose":
+        out["pose"] = as_dict(cmd.pose)
     return out
 
 

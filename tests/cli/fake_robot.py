@@ -9,6 +9,7 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
 from hexotica.control.body import Pose, Twist
+from hexotica.control.posing import BodyPose
 from hexotica.node.telemetry import BusFigures, LegPhase, LegSnapshot, Snapshot
 from hexotica.proto import ErrorRecord
 
@@ -25,6 +26,7 @@ class FakeRobot:
         self.command = Twist()
         self.walking = False
         self.pose = Pose()
+        self.body_pose: BodyPose | None = None
         self.closed = False
         self.fail_on: str | None = None
 
@@ -62,6 +64,17 @@ class FakeRobot:
         self.command = Twist()
         self.walking = False
 
+    async def pose_body(self, x: float = 0.0, y: float = 0.0, z: float = 0.0,
+                        yaw: float = 0.0) -> None:
+        self.calls.append(("pose", x, y, z, yaw))
+        if self.walking:
+            from hexotica.node.modes import RobotBusy
+
+            raise RobotBusy("pose_body refused: the robot is walking; stop() first")
+        if abs(x) > 0.025:
+            raise ValueError(f"x {x:g} m is outside the body's reach (-0.025..0.025 m)")
+        self.body_pose = BodyPose(x, y, z, yaw)
+
     async def wait(self, *, seconds: float | None = None) -> None:
         await asyncio.sleep(seconds or 0.0)
 
@@ -79,7 +92,7 @@ class FakeRobot:
         return Snapshot(t=self.now, gait=self.gait, walking=self.walking, command=self.command,
                         speed=60.0, steps=int(self.now), cycles=int(self.now) // 2,
                         pose=self.pose, legs=legs, hips=(), feet_commanded=(),
-                        bus=BusFigures(requests=10, replies=10))
+                        bus=BusFigures(requests=10, replies=10), body_pose=self.body_pose)
 
 
 @asynccontextmanager

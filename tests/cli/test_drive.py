@@ -19,10 +19,11 @@ from hexotica.cli import drive as drive_cli
 from hexotica.cli import main
 from hexotica.cli.drive import Outcome, Wait, parse_script
 from hexotica.cli.drive_panel import FrameWriter, Screen, keys_help, render
+from hexotica.control.posing import BodyPose
 from hexotica.errors import HexoticaError
 from hexotica.node.robot import Robot, RobotFailed
 from hexotica.node.simulated import simulated_robot
-from hexotica.node.teleop import KEYS, STEP_V, STEP_W
+from hexotica.node.teleop import KEYS, POSE_STEP, POSE_STEP_YAW, STEP_V, STEP_W
 from hexotica.runtime import run_virtual
 from tests.cli.fake_robot import LEGS, FakeRobot, fake_robot
 
@@ -77,6 +78,23 @@ def test_keys_become_robot_calls_in_order() -> None:
         ("drive", 0.0, 0.0, -STEP_W),  # after a stop the command starts from zero
         ("closed",),
     ]
+
+
+def test_the_pose_keys_step_the_standing_body_and_say_what_is_refused() -> None:
+    _, robot, screen = _drive("i,i,j,u,l,k,h,o,i,i,i,i,i,i,up,i,space,q")
+    p, y = POSE_STEP, POSE_STEP_YAW
+    poses = [c[1:] for c in robot.calls if c[0] == "pose"]
+    assert poses[:8] == [(p, 0.0, 0.0, 0.0), (2 * p, 0.0, 0.0, 0.0), (2 * p, p, 0.0, 0.0),
+                         (2 * p, p, 0.0, y), (2 * p, 0.0, 0.0, y), (p, 0.0, 0.0, y),
+                         (0.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, -y)]
+    # x past the reach is refused (the fake's 25 mm), the next key steps from the last pose
+    assert poses[8:14] == [(k * p, 0.0, 0.0, -y) for k in (1, 2, 3, 4, 5, 6)]
+    assert robot.body_pose == BodyPose(5 * p, 0.0, 0.0, -y)
+    notes = "\n".join(screen.notes)
+    assert "i: refused: pose_body refused: the robot is walking" in notes
+    panel = render(robot.snapshot(), title="t").plain
+    assert "body     x +0.025 m  y +0.000 m  z +0.000 m  yaw -1.1 deg  (posed over the nominal " \
+        "stance)" in panel
 
 
 def test_a_key_builds_on_the_robots_command_which_another_operator_may_have_changed() -> None:

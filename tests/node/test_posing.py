@@ -118,7 +118,7 @@ POSES = [BodyPose(0.02, 0.0, 0.0, 0.0), BodyPose(0.0, -0.02, 0.0, 0.0),
 def test_the_body_moves_where_asked_every_foot_on_the_ground() -> None:
     async def test(robot: Robot) -> None:
         assert robot.sim is not None
-        assert robot.body_pose is None  # never posed
+        assert robot.snapshot().body_pose is None  # never posed
         took = await timed(robot.pose_body())  # from the feet hanging at the start
         assert took <= robot.pose_bound
         assert robot.mode is Mode.STANDING
@@ -180,7 +180,8 @@ def test_a_pose_is_refused_while_walking_and_a_walk_while_posing() -> None:
         await robot.change_gait("ripple")  # for the next walk
         assert robot.mode is Mode.POSING
         await posing
-        assert robot.mode is Mode.STANDING
+        assert robot.snapshot().walking is False
+        assert robot.driver.mode is Mode.STANDING
         assert robot.selected_gait == "ripple"
 
     on_robot(test)

@@ -12,6 +12,7 @@ from typing import Generic, TypeVar
 from hexotica.control import description
 from hexotica.control.body import Pose, Twist, hip
 from hexotica.control.description import RobotDescription
+from hexotica.control.posing import BodyPose
 from hexotica.node.telemetry import (
     BusFigures,
     JointSample,
@@ -79,7 +80,10 @@ def make_snapshot(rng: random.Random, t: float, desc: RobotDescription, *, sim: 
                        rng.randint(0, 10**6), rng.randint(0, 10**6), rng.randint(0, 10**6),
                        rng.randint(0, 10**6), rng.choice([None, rng.uniform(0, 5)]),
                        rng.choice([None, rng.uniform(0, 5)])),
-        lateness_p99_ms=rng.choice([None, rng.uniform(0, 2)]), sim=truth)
+        lateness_p99_ms=rng.choice([None, rng.uniform(0, 2)]), sim=truth,
+        # posed in every other snapshot (drawn from what is drawn already: the rest is as was)
+        body_pose=None if legs[0].speed % 2 else BodyPose(
+            legs[1].alpha / 300, legs[2].alpha / 300, 0.0, legs[3].alpha / 100))
 
 
 def make_transaction(rng: random.Random, t: float) -> Transaction:

@@ -60,7 +60,8 @@ def test_a_recorded_walk_matches_the_robots_own_figures(
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
             if channel.topic == "/hexotica/pose/odometry":
                 last_odometry = decoded.pose.position
-    assert set(counts) >= {t.name for t in TOPICS} - {"/hexotica/errors"}
+    # no error latched, no pose_body in this walk
+    assert set(counts) >= {t.name for t in TOPICS} - {"/hexotica/errors", "/hexotica/pose/body"}
     rec = run["rec"]
     assert counts == dict(rec.counts)
     # one snapshot per gait tick (50 Hz), every per-snapshot topic once per snapshot

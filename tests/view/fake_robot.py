@@ -15,6 +15,7 @@ from collections.abc import AsyncIterator
 from hexotica.control import description
 from hexotica.control.body import Pose, Twist, hip, stance_centre
 from hexotica.control.description import RobotDescription
+from hexotica.control.posing import BodyPose
 from hexotica.node.telemetry import BusFigures, LegPhase, LegSnapshot, Snapshot
 from hexotica.proto import ErrorRecord
 
@@ -65,6 +66,14 @@ class FakeRobot:
         self.calls.append(("stop", ()))
         self.command = Twist()
         self.walking = False
+
+    #: where pose_body put the body (None: never posed)
+    body_pose: BodyPose | None = None
+
+    async def pose_body(self, x: float = 0.0, y: float = 0.0, z: float = 0.0,
+                        yaw: float = 0.0) -> None:
+        self.calls.append(("pose_body", (x, y, z, yaw)))
+        self.body_pose = BodyPose(x, y, z, yaw)
 
     async def telemetry(self) -> AsyncIterator[Snapshot]:
         q: asyncio.Queue[Snapshot | None] = asyncio.Queue(maxsize=8)

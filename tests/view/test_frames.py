@@ -86,3 +86,15 @@ def test_leg_names_parse_and_others_do_not() -> None:
     assert leg_id("MID LEFT").module.value == "MID"
     with pytest.raises(ValueError, match="not a leg"):
         leg_id("TAIL")
+
+
+def test_a_posed_body_is_in_the_frame_and_none_otherwise() -> None:
+    import dataclasses
+
+    from hexotica.control.posing import BodyPose
+
+    snap = FakeRobot().snapshot()
+    assert Framer(DESC).frame(snap)["body_pose"] is None
+    posed = dataclasses.replace(snap, body_pose=BodyPose(0.012, -0.004, 0.0, 0.05))
+    assert Framer(DESC).frame(posed)["body_pose"] == {"x": 0.012, "y": -0.004, "z": 0.0,
+                                                       "yaw": 0.05}

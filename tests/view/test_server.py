@@ -93,6 +93,23 @@ async def test_keys_from_the_page_drive_the_robot_as_hexotica_drive_does(view: A
         assert robot.calls[-1] == ("stop", ())
 
 
+async def test_the_pose_keys_from_the_page_pose_the_body(view: Any) -> None:
+    robot, server = view
+    async with aiohttp.ClientSession() as http, \
+            http.ws_connect(f"{_origin(server)}/ws", origin=_origin(server)) as ws:
+        await ws.send_json({"type": "key", "key": "i"})
+        ack = (await _messages(ws, "ack"))[-1]
+        assert ack["command"] == {"kind": "pose",
+                                  "pose": {"x": 0.005, "y": 0.0, "z": 0.0, "yaw": 0.0}}
+        assert robot.calls[-1] == ("pose_body", (0.005, 0.0, 0.0, 0.0))
+        await ws.send_json({"type": "key", "key": "u"})  # from where the body is posed
+        await _messages(ws, "ack")
+        assert robot.calls[-1] == ("pose_body", (0.005, 0.0, 0.0, 0.02))
+        await ws.send_json({"type": "key", "key": "h"})
+        await _messages(ws, "ack")
+        assert robot.calls[-1] == ("pose_body", (0.0, 0.0, 0.0, 0.0))
+
+
 @pytest.mark.parametrize("msg", [
     {"type": "key", "key": "q"},
     {"type": "key", "key": "3"},  # the fake has no wave gait: the robot's refusal is shown

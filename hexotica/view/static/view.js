@@ -166,6 +166,11 @@
           + (b.on_floor ? "; THE BODY IS ON THE FLOOR" : "");
       }
     }
+    const bp = f.body_pose;  // the standing body, posed over its feet (pose_body)
+    if (bp) {
+      pose += `; body posed x ${signed(bp.x, 3)} m, y ${signed(bp.y, 3)} m, `
+        + `yaw ${signed(degrees(bp.yaw), 1)} deg over the nominal stance`;
+    }
     $("pose").textContent = pose;
     const rows = $("legs").rows;
     f.legs.forEach((leg, i) => {
@@ -286,6 +291,21 @@
     g.closePath();
     g.fillStyle = COLORS.body;
     g.fill();
+    // a posed body: the nominal stance's body outline (where pose 0 puts it), dashed
+    const bp = f.body_pose;
+    if (bp && (bp.x || bp.y || bp.yaw)) {
+      const c0 = Math.cos(bp.yaw), s0 = Math.sin(bp.yaw);
+      const home = (p) => [c0 * (p[0] - bp.x) + s0 * (p[1] - bp.y),
+                           -s0 * (p[0] - bp.x) + c0 * (p[1] - bp.y)];
+      g.beginPath();
+      [[L, Wd], [L, -Wd], [-L, -Wd], [-L, Wd]].forEach((p, k) => {
+        const [x, y] = screen(home(p));
+        if (k === 0) g.moveTo(x, y); else g.lineTo(x, y);
+      });
+      g.closePath();
+      g.setLineDash([5, 4]); g.strokeStyle = COLORS.hip; g.lineWidth = 1.5; g.stroke();
+      g.setLineDash([]);
+    }
     // heading mark
     const [nx, ny] = screen([L * 0.9, 0]);
     const [mx, my] = screen([L * 0.4, 0]);
