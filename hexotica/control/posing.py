@@ -59,8 +59,10 @@ from hexotica.control.gait import (
     LegTrack,
     foot_speed,
 )
+from hexotica.control.latch import display
 from hexotica.control.steer import ray_exit
 from hexotica.errors import HexoticaError
+from hexotica.proto import Severity
 
 Vec2 = tuple[float, float]
 
@@ -108,6 +110,11 @@ class PoseLimits:
 
 class PoseTimeout(HexoticaError):
     """A posing stage did not finish in time (a foot never reported its via point)."""
+
+
+class PoseFailed(HexoticaError):
+    """A leg latched a STOP or FATAL error while the body moved over it: every foot was
+    stopped where it was, and the body is not where it was asked."""
 
 
 def feet_for(centres: Sequence[Vec2], x: float, y: float, yaw: float) -> list[Vec2]:
@@ -225,6 +232,8 @@ class Posing:
         self._moving: dict[int, _Segment] = {}
         self._replan = False
         self._halting = False
+        self._watched = 0  # the moving legs' status, one a tick, round robin
+        self._moved: set[int] = set()  # the legs the move under way moves
         #: counters: feet stepped to the posing stance, body moves sent
         self.stepped = 0
         self.moves = 0
@@ -351,7 +360,13 @@ class Posing:
                 if now > self._deadline:
                     raise PoseTimeout(f"the body's move to {self.target} overran its "
                                       f"{self._deadline - self._started:.1f} s")
+                moving = sorted(self._moving)
+                self._watched += 1
+                await self._check(gait, [moving[self._watched % len(moving)]], now)
                 return False
+            # every foot stopped: each leg moved says it has no error (else the body is not
+            # where the model puts it)
+            await self._check(gait, sorted(self._moved), now)
             return self._done()
         return True
 
@@ -391,6 +406,7 @@ class Posing:
             return
         self.moves += 1
         self._started = gait.now()
+        self._moved = {k for k, d in enumerate(dists) if d >= STILL}
         for k, (f, g, dist) in enumerate(zip(self.feet, goal, dists, strict=True)):
             if dist < STILL:
                 continue
@@ -430,6 +446,19 @@ class Posing:
         t.reached, t.reported, t.reported_at = True, LIFT_OFF, now
         gait.log.add(now, t.index, "reached", LIFT_OFF)
         del self._moving[t.index]
+
+    async def _check(self, gait: GaitBase, legs: Sequence[int], now: float) -> None:
+        """SND_STATUS to ``legs``: one stopped by a STOP or FATAL error ends the pose (every
+        foot still moving is stopped where it is) and raises :class:`PoseFailed`."""
+        for k in legs:
+            st = await gait.tracks[k].leg.status()
+            if st.error.severity in (Severity.STOP, Severity.FATAL):
+                for j in list(self._moving):
+                    await self._stop(gait, gait.tracks[j], self._moving[j].at(now))
+                self._stage = "idle"
+                self._halting = self._replan = False
+                raise PoseFailed(f"posing: {self.names[k]} latched {display(st.error)} while "
+                                 "the body moved over it; every foot stopped where it was")
 
     def _step_time(self, path: float) -> float:
         return path / (STEP_SPEED / 1000.0)

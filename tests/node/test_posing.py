@@ -292,3 +292,21 @@ def test_a_walk_after_a_pose_starts_as_a_walk_from_the_start() -> None:
     assert got["posed odometry"] == pytest.approx(got["posed"], rel=0.1)
     assert abs(got["posed sideways"]) < 0.005
     assert abs(got["posed turn"]) < 0.02
+
+
+def test_a_leg_stopped_by_an_error_mid_move_fails_the_robot_within_the_bound() -> None:
+    async def test(robot: Robot) -> None:
+        from hexotica.devices import JointFault
+
+        assert robot.sim is not None
+        await robot.pose_body()
+        robot.sim.joints[robot.names.index("MID RIGHT")][0].inject(JointFault.BLOCKED)
+        loop = asyncio.get_running_loop()
+        t0 = loop.time()
+        with pytest.raises(RobotFailed, match="posing: MID RIGHT latched STOP: ERR_ANG_NO_CHG"):
+            await robot.pose_body(x=0.02)  # the coxa is what moves a mid foot forward
+        assert loop.time() - t0 <= robot.pose_bound
+        assert robot.mode is Mode.FAILED
+        assert not any(leg.moving for node in robot.sim.nodes for leg in node.legs)
+
+    on_robot(test)
