@@ -8,6 +8,7 @@ import asyncio
 import math
 import re
 from collections.abc import Awaitable, Callable
+from pathlib import Path
 
 import pytest
 
@@ -310,3 +311,39 @@ def test_a_leg_stopped_by_an_error_mid_move_fails_the_robot_within_the_bound() -
         assert not any(leg.moving for node in robot.sim.nodes for leg in node.legs)
 
     on_robot(test)
+
+
+def test_the_recording_has_the_posed_body_for_outside_tools(tmp_path: Path) -> None:
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    from hexotica.record import Recorder, read_recording
+
+    path = tmp_path / "posed.mcap"
+
+    async def main() -> None:
+        async with hexotica.simulated_robot() as robot, Recorder(robot, path):
+            await robot.pose_body(x=0.01, y=-0.005, yaw=0.04)
+            await robot.wait(seconds=0.2)
+
+    run_virtual(main())
+    posed = []
+    with path.open("rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for schema, channel, _m, decoded in reader.iter_decoded_messages(log_time_order=True):
+            if channel.topic == "/hexotica/pose/body":
+                assert schema is not None
+                assert schema.name == "geometry_msgs/msg/PoseStamped"
+                assert decoded.header.frame_id == "base_link"
+                posed.append(decoded.pose)
+    assert posed  # while the pose holds: during the move, and standing after it
+    last = posed[-1]
+    assert (last.position.x, last.position.y, last.position.z) == pytest.approx(
+        (0.01, -0.005, 0.0), abs=1e-9)
+    assert 2 * math.atan2(last.orientation.z, last.orientation.w) == pytest.approx(0.04)
+    back = read_recording(path)
+    held = [s.body_pose for s in back.snapshots if s.body_pose is not None]
+    assert len(held) == len(posed)
+    assert (held[-1].x, held[-1].y, held[-1].yaw) == pytest.approx((0.01, -0.005, 0.04),
+                                                                     abs=1e-9)
+    assert back.snapshots[0].body_pose is None  # before the feet were adopted
