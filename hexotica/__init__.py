@@ -16,7 +16,15 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from hexotica.control.body import Pose, Twist
-    from hexotica.node.modes import Mode, RobotClosed, RobotFailed, StopOverridden
+    from hexotica.control.posing import BodyPose
+    from hexotica.node.modes import (
+        Mode,
+        PoseOverridden,
+        RobotBusy,
+        RobotClosed,
+        RobotFailed,
+        StopOverridden,
+    )
     from hexotica.node.robot import Robot
     from hexotica.node.simulated import simulated_robot
     from hexotica.node.telemetry import Snapshot
@@ -28,6 +36,9 @@ _EXPORTS = {
     "RobotFailed": "hexotica.node.modes",
     "RobotClosed": "hexotica.node.modes",
     "StopOverridden": "hexotica.node.modes",
+    "RobotBusy": "hexotica.node.modes",
+    "PoseOverridden": "hexotica.node.modes",
+    "BodyPose": "hexotica.control.posing",
     "Mode": "hexotica.node.modes",
     "simulated_robot": "hexotica.node.simulated",
     "Pose": "hexotica.control.body",
@@ -35,8 +46,9 @@ _EXPORTS = {
     "Snapshot": "hexotica.node.telemetry",
 }
 
-__all__ = ["Mode", "Pose", "Robot", "RobotClosed", "RobotFailed", "Snapshot", "StopOverridden",
-           "Twist", "__version__", "simulated_robot"]
+__all__ = ["BodyPose", "Mode", "Pose", "PoseOverridden", "Robot", "RobotBusy", "RobotClosed",
+           "RobotFailed", "Snapshot", "StopOverridden", "Twist", "__version__",
+           "simulated_robot"]
 
 
 def __getattr__(name: str) -> Any:

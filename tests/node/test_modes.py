@@ -24,6 +24,8 @@ from hexotica.node.modes import (
     TABLE,
     Event,
     Mode,
+    PoseOverridden,
+    RobotBusy,
     RobotClosed,
     RobotFailed,
     StopOverridden,
@@ -37,7 +39,7 @@ STOP_BOUND = 30.0
 AT_ONCE = 1.0
 GAITS = ("tripod", "ripple", "wave")
 #: what a call may raise in the course of things
-OUTCOMES = (ValueError, RobotFailed, RobotClosed, StopOverridden)
+OUTCOMES = (ValueError, RobotFailed, RobotClosed, StopOverridden, RobotBusy, PoseOverridden)
 
 
 def on_robot(body: Callable[[Robot], Awaitable[None]]) -> None:
@@ -243,7 +245,9 @@ def test_a_wait_for_steps_returns_when_the_robot_stands() -> None:
 TWISTS = st.sampled_from([Twist(), Twist(0.012, 0, 0), Twist(0, 0.01, 0), Twist(0, 0, 0.05),
                           Twist(-0.008, 0.004, 0.03), Twist(0.03, 0, 0)])
 LEGS = st.sampled_from(["FRONT LEFT", "MID LEFT", "REAR RIGHT", "MID RIGHT"])
-CALLS = st.sampled_from(["walk", "drive", "stop", "change_gait", "disable_leg"])
+CALLS = st.sampled_from(["walk", "drive", "stop", "change_gait", "disable_leg", "pose_body"])
+#: poses of the body (x, yaw), inside the reach
+POSES = st.sampled_from([(0.0, 0.0), (0.01, 0.0), (-0.012, 0.04)])
 
 
 class RobotModes(RuleBasedStateMachine):
@@ -281,6 +285,9 @@ class RobotModes(RuleBasedStateMachine):
         if name == "change_gait":
             assert isinstance(arg, str)
             return r.change_gait(arg)
+        if name == "pose_body":
+            assert isinstance(arg, tuple)
+            return r.pose_body(x=arg[0], yaw=arg[1])
         assert isinstance(arg, str)
         return r.disable_leg(arg)
 
@@ -295,7 +302,14 @@ class RobotModes(RuleBasedStateMachine):
             assert outcome is None or isinstance(outcome, OUTCOMES), outcome
             return
         if outcome is not None:
-            assert isinstance(outcome, ValueError | StopOverridden | RobotFailed), outcome
+            assert isinstance(outcome, ValueError | StopOverridden | RobotFailed | RobotBusy
+                              | PoseOverridden), outcome
+            assert not isinstance(outcome, RobotBusy) or name in (
+                "pose_body", "walk", "drive", "disable_leg"), outcome
+            return
+        if name == "pose_body":  # it returned: the body is there, the robot stands
+            assert self.robot.mode is Mode.STANDING or not self.moving
+            self.moving = False
             return
         if name == "walk":
             assert isinstance(arg, str)
@@ -318,12 +332,14 @@ class RobotModes(RuleBasedStateMachine):
             return data.draw(TWISTS)
         if name == "disable_leg":
             return data.draw(LEGS)
+        if name == "pose_body":
+            return data.draw(POSES)
         return None
 
     @rule(name=CALLS, data=st.data())
     def one_call(self, name: str, data: st.DataObject) -> None:
         arg = self.arg_for(name, data)
-        bound = STOP_BOUND if name in ("stop", "drive") else AT_ONCE
+        bound = STOP_BOUND if name in ("stop", "drive", "pose_body") else AT_ONCE
         outcome: BaseException | None = None
         try:
             self.run(bounded(self.call(name, arg), bound))
@@ -405,7 +421,7 @@ class RobotModes(RuleBasedStateMachine):
         if r.mode is Mode.STANDING:
             assert feet_down(r)
         if not self.moving:
-            assert r.mode in (Mode.STANDING, Mode.STOPPING)
+            assert r.mode in (Mode.STANDING, Mode.STOPPING, Mode.POSING)
             assert r.command == Twist()
 
     def teardown(self) -> None:
