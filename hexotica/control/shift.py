@@ -5,31 +5,35 @@ Theory of operation
 Without a corner leg the plain wave has no stable order (``stability.wave_order``: the centre
 of mass lies on a diagonal of the support whichever leg swings next to the gap). The shifting
 wave moves the body before each lift so that the centre of mass stays inside the support
-polygon of the legs that stay down, by :data:`MARGIN` in the master's model.
+polygon of the legs that stay down, by a margin in the master's model.
 
-Each phase, one leg ``j`` (in the order :func:`shift_order` picked) swings; before and while it
-does, every stance foot moves along one straight segment, all by the same vector (a rigid move
-of the body over the feet, in the body frame), through the steering's stance mechanism only
-(``../shared/REAIM.md``): DIRN turns the lift-off point onto the foot's line, MOVE_LEG to it at
-the segment's speed, STOP_LEG when the segment is covered:
+Each phase, one leg ``j`` swings; before and while it does, every stance foot moves along one
+straight segment, all by the same vector (a rigid move of the body over the feet, in the body
+frame), through the steering's stance mechanism only (``../shared/REAIM.md``): DIRN turns the
+lift-off point onto the foot's line, MOVE_LEG to it at the segment's speed, STOP_LEG when the
+segment is covered:
 
     shift   every foot down, ``j`` included, moves by ``s``          (the body moves by -s)
     swing   ``j`` lifts, is carried and put down; the others move by ``w``
 
-``s`` and ``w`` are chosen (:func:`plan_phase`) so that every foot stays inside its stroke
-circle (radius ``R`` about its via-point centre, less :data:`EDGE`: the only points the via
-points reach) at both ends of both segments, and the support of the legs other than ``j`` keeps
-the centre of mass (the body's centre) :data:`MARGIN` inside it at both ends of the swing (the
-margin of a point translating along a line inside a convex polygon is concave: the ends are the
-worst). Of those, the pair whose total ``s + w`` is nearest the walk's nominal share of a phase
-(:data:`PER_PHASE` against the direction of travel), ``w`` as long as it can be: the body walks
-while the leg is in the air, and sways where it must. ``j`` lands on its stroke circle, ahead in
-the direction of travel, sideways where the others stand (their mean offset from their centres).
+The gait walks a plan (:class:`~hexotica.control.shift_plan.ShiftPlan`: which leg, ``s``,
+``w`` and where it lands, phase by phase: a start-up, then a cycle over and over), worked out
+before the walk and checked on the master's model: every foot inside its stroke circle (radius
+``R`` about its via-point centre: the only points the via points reach) at both ends of both
+segments, and the centre of mass (the body's centre) inside the support of the legs other than
+``j`` by a margin at both ends of the swing (the margin of a point translating along a line
+inside a convex polygon is concave: the ends are the worst). :func:`plan_for` finds it with no
+search for the packaged robot description (a table of the plans the linear programs of
+:mod:`~hexotica.control.shift_plan` found offline: :func:`~hexotica.control.shift_plan.
+tabulated`), and with the greedy search :func:`greedy_plan` for any other geometry. The greedy
+plan takes, each phase, the shift of :func:`plan_phase` (on a grid, :data:`MARGIN` kept, the
+total ``s + w`` nearest the walk's nominal share of a phase, :data:`PER_PHASE`, ``w`` as long
+as it can be) and lands ``j`` by :func:`landing` (on its circle, ahead, sideways where the
+others stand); it walks a lost front or mid leg, not a lost rear one (docs/faults.md).
 
 The master's model of the feet is open loop (the segments at their speeds, for the time they
-ran); every landing is a via point, so the error does not outlast a cycle. The body walks in the
-direction of the command's translation (``vx``, ``vy``); a turn (``wz``) is not followed while
-the body shifts.
+ran); every landing is a via point, so the error does not outlast a cycle. The body walks
+straight forward; a sideways or turning command is not followed while the body shifts.
 """
 
 from __future__ import annotations
@@ -53,9 +57,17 @@ from hexotica.control.gait import (
     Paths,
     foot_speed,
 )
+from hexotica.control.shift_plan import (
+    Phase,
+    ShiftPlan,
+    replay,
+    rounded,
+    start_feet,
+    step,
+    tabulated,
+)
 from hexotica.control.stability import hull_indices
 from hexotica.control.steer import ray_exit
-from hexotica.errors import HexoticaError
 
 Vec2 = tuple[float, float]
 
@@ -161,76 +173,95 @@ def next_plan(centres: Sequence[Vec2], feet: dict[int, Vec2], order: Sequence[in
     """The next phase from phase ``k`` of ``order`` on: the first leg, in the order's turn,
     whose swing has a plan (:func:`plan_phase`), as (its index into ``order``, s, w, margin);
     None if none has."""
-    for step in range(len(order)):
-        kk = (k + step) % len(order)
+    for d in range(len(order)):
+        kk = (k + d) % len(order)
         plan = plan_phase(centres, feet, order, order[kk], radius, heading, mirror=mirror)
         if plan is not None:
             return (kk, *plan)
     return None
 
 
-def _round(p: Vec2) -> Vec2:
-    """A model position to the micrometre: the gait's model and :func:`simulate` agree on it
-    exactly, so the gait walks the plan that was checked."""
-    return (round(p[0], 6), round(p[1], 6))
-
-
 def simulate(centres: Sequence[Vec2], order: Sequence[int], radius: float,
              start: dict[int, Vec2], cycles: int = 10,
-             mirror: bool = False) -> tuple[float, float] | None:
-    """The nominal walk of the shifting wave in ``order`` from the feet at ``start``: the least
-    margin and the travel per cycle (m) after the first cycle; None if no leg can swing."""
-    feet = {i: _round(p) for i, p in start.items()}
-    worst, travel = math.inf, 0.0
+             mirror: bool = False) -> ShiftPlan | None:
+    """The greedy walk of the shifting wave in ``order`` from the feet at ``start`` (each phase
+    :func:`next_plan`, each landing :func:`landing`), as a plan: stopped as soon as the model's
+    state (the feet, rounded to the micrometre, and the next leg) repeats, the phases from the
+    first visit of that state on being the cycle; None if no leg can swing, if no state repeats
+    within ``cycles`` cycles or if the cycle does not walk forward."""
+    feet = {i: rounded(p) for i, p in start.items()}
     k = 0
     n = len(order)
-    for phase in range(cycles * n):
+    phases: list[Phase] = []
+    seen: dict[tuple[object, ...], int] = {}
+    for _ in range(cycles * n):
+        state = (k, *sorted(feet.items()))
+        if state in seen:
+            first = seen[state]
+            cycle = phases[first:]
+            travel = -sum(p.s[0] + p.w[0] for p in cycle)
+            if travel <= 0:
+                return None
+            return ShiftPlan(tuple(order), tuple(phases[:first]), tuple(cycle),
+                             min(p.margin for p in phases), travel, "greedy")
+        seen[state] = len(phases)
         plan = next_plan(centres, feet, order, k, radius, mirror=mirror)
         if plan is None:
             return None
         k, s, w, m = plan
         j = order[k]
-        for i in order:
-            d = s if i == j else (s[0] + w[0], s[1] + w[1])
-            feet[i] = _round((feet[i][0] + d[0], feet[i][1] + d[1]))
-        feet[j] = _round(landing(centres, feet, order, j, radius))
+        land = rounded(landing(centres, step(feet, Phase(j, s, w, (0.0, 0.0)))[1], order, j,
+                               radius))
+        p = Phase(j, s, w, land, m)
+        feet = step(feet, p)[1]
+        phases.append(p)
         k = (k + 1) % n
-        if phase >= n:
-            worst = min(worst, m)
-            travel -= s[0] + w[0]
-    return worst, travel / (cycles - 1)
+    return None
 
 
-def shift_order(centres: Sequence[Vec2], legs: Sequence[int],
-                radius: float) -> tuple[list[int], float, float, bool] | None:
-    """The order of swings whose nominal shifting walk (:func:`simulate`, from every foot at
-    LIFT_OFF, the back of its circle: where the start-up puts them, on the ground) travels
-    furthest per cycle, with its least margin, that travel (m) and whether it plans the mirror
-    image (the greedy plan's choices are not mirror-symmetric: a leg lost on the right may walk
-    as its mirror on the left does); None if none walks."""
+_GREEDY: dict[tuple[object, ...], ShiftPlan | None] = {}
+
+
+def greedy_plan(centres: Sequence[Vec2], legs: Sequence[int],
+                radius: float) -> ShiftPlan | None:
+    """The order of swings whose greedy walk (:func:`simulate`, from every foot at its lift-off
+    point: where the start-up puts them, on the ground) travels furthest per cycle, as a plan
+    (its margins :func:`~hexotica.control.shift_plan.replay`'s); every order is also tried as
+    the mirror image of the other side's (the greedy choices are not mirror-symmetric); None if
+    none walks. Cached per geometry and legs."""
+    key = (tuple(map(tuple, centres)), tuple(legs), radius)
+    if key in _GREEDY:
+        return _GREEDY[key]
     legs = list(legs)
-    if len(legs) < 4:
-        return None
-    best: tuple[list[int], float, float, bool] | None = None
-    start = {i: (centres[i][0] - radius, centres[i][1]) for i in legs}
-    def image(i: int) -> int:  # the leg on the other side
-        x, y = centres[i]
-        return min(range(len(centres)), key=lambda j: math.dist(centres[j], (x, -y)))
+    best: ShiftPlan | None = None
+    if len(legs) >= 4:
+        start = start_feet(centres, legs, radius)
 
-    for mirror in (False, True):
-        # the mirror's orders start with the leg whose image starts the plain ones: the walk
-        # of a leg lost on one side is then exactly the image of the other side's
-        first = sorted(legs, key=image) if mirror else legs
-        for rest in itertools.permutations(first[1:]):
-            order = [first[0], *rest]
-            got = simulate(centres, order, radius, start, mirror=mirror)
-            if got is not None and got[1] > 0 and (best is None or got[1] > best[2] + 1e-9):
-                best = (order, got[0], got[1], mirror)
+        def image(i: int) -> int:  # the leg on the other side
+            x, y = centres[i]
+            return min(range(len(centres)), key=lambda j: math.dist(centres[j], (x, -y)))
+
+        for mirror in (False, True):
+            # the mirror's orders start with the leg whose image starts the plain ones: the
+            # walk of a leg lost on one side is then exactly the image of the other side's
+            first = sorted(legs, key=image) if mirror else legs
+            for rest in itertools.permutations(first[1:]):
+                got = simulate(centres, [first[0], *rest], radius, start, mirror=mirror)
+                if got is not None and (best is None or got.travel > best.travel + 1e-9):
+                    best = got
+    if best is not None:
+        best = replay(best, centres, radius)[0]
+    _GREEDY[key] = best
     return best
 
 
-class NoShift(HexoticaError):
-    """No shift keeps the body stable for any leg's swing (the master's model)."""
+def plan_for(centres: Sequence[Vec2], legs: Sequence[int], radius: float) -> ShiftPlan | None:
+    """The shifting wave's plan over ``legs``: the packaged table's for the packaged robot
+    description (:func:`~hexotica.control.shift_plan.tabulated`), else :func:`greedy_plan`."""
+    found, plan = tabulated(centres, legs, radius)
+    if found:
+        return plan
+    return greedy_plan(centres, legs, radius)
 
 
 #: the stance feet move this fast while a leg swings, at most (mm/s)
@@ -256,9 +287,10 @@ class _Segment:
 
 
 class ShiftWave(GaitBase):
-    """The shifting wave over the legs of ``order`` (the others are out of service); see the
-    module docstring. ``desc`` and ``ids`` (in track order) give the feet's geometry, ``rate``
-    the gait ticks per second. It walks forward at its own pace (the shift at
+    """The shifting wave over the legs of ``order`` (the others are out of service), walking
+    ``plan`` phase by phase (:class:`~hexotica.control.shift_plan.ShiftPlan`, in track indices;
+    the module docstring). ``desc`` and ``ids`` (in track order) give the feet's geometry,
+    ``rate`` the gait ticks per second. It walks forward at its own pace (the shift at
     :data:`SHIFT_SPEED`, the swing as fast as the wire allows): ``speed`` sets nothing."""
 
     name = "wave"
@@ -269,7 +301,7 @@ class ShiftWave(GaitBase):
     def __init__(self, legs: Sequence[LegProxy], speed: float = 15.0, *,
                  paths: Paths | None = None, order: Sequence[tuple[object, object]],
                  desc: RobotDescription, ids: Sequence[LegId],
-                 rate: float = 50.0, mirror: bool = False) -> None:
+                 plan: ShiftPlan, rate: float = 50.0) -> None:
         self._legs_walking = len(order)
         super().__init__(legs, speed, paths=paths)
         self.order = [self.track(m, s) for m, s in order]  # type: ignore[arg-type]
@@ -282,7 +314,9 @@ class ShiftWave(GaitBase):
         p = desc.leg.via_points
         self.radius = 0.5 * math.dist(p[TOUCH_DOWN][:2], p[LIFT_OFF][:2])
         self.tick_s = 1.0 / rate
-        self.mirror = mirror  # plan the mirror image (shift_order's choice)
+        self.plan = plan
+        self._n = 0  # the phase of the plan walking (or next)
+        self._land: Vec2 = (0.0, 0.0)
         self.phase: int | None = None
         self._stage = "plan"
         self._k = 0
@@ -290,7 +324,6 @@ class ShiftWave(GaitBase):
         self.feet: dict[int, Vec2] = {}
         self._moving: dict[int, _Segment] = {}
         self._w: Vec2 = (0.0, 0.0)
-        self._land: Vec2 = (0.0, 0.0)
         #: the least planned margin so far (m), and the shifts sent
         self.least_margin = math.inf
         self.shifts = 0
@@ -332,10 +365,10 @@ class ShiftWave(GaitBase):
     def started(self) -> None:
         self.phase = 0
         self._stage = "plan"
-        self._k = 0
+        self._k = self._n = 0
         for t in self.order:
             via = t.reported if t.reported in (TOUCH_DOWN, LIFT_OFF) else LIFT_OFF
-            self.feet[t.index] = _round(self._via(t, via))
+            self.feet[t.index] = rounded(self._via(t, via))
         self.begin_phase()
 
     def _via(self, t: LegTrack, via: int) -> Vec2:
@@ -385,14 +418,14 @@ class ShiftWave(GaitBase):
             now = self.now()
             # the plan's end (the foot is within half a tick's travel of it): the model stays
             # the plan's, which simulate() checked
-            self.feet[i] = _round(seg.at(math.inf))
+            self.feet[i] = rounded(seg.at(math.inf))
             t.reached, t.reported, t.reported_at = True, LIFT_OFF, now
             self.log.add(now, i, "reached", LIFT_OFF)
             del self._moving[i]
 
     async def handler(self) -> None:
-        """One step of the gait (the module docstring); raises :class:`NoShift` when no leg's
-        swing has a stable plan, :class:`~hexotica.control.gait.StepTimeout` on an overrun."""
+        """One step of the gait (the module docstring): the plan's phases in turn; raises
+        :class:`~hexotica.control.gait.StepTimeout` on an overrun."""
         self.calls += 1
         if self.phase is None:
             for t in self.order:
@@ -405,14 +438,10 @@ class ShiftWave(GaitBase):
             return
         now = self.now()
         if self._stage == "plan":
-            idx = [t.index for t in self.order]
-            plan = next_plan(self.centres, self.feet, idx, self._k, self.radius,
-                             mirror=self.mirror)
-            if plan is None:
-                raise NoShift(f"{self.name}: no shift keeps the body {MARGIN * 100:.1f} cm "
-                              "inside the support for any leg's swing")
-            self._k, s, self._w, m = plan
-            self.least_margin = min(self.least_margin, m)
+            ph = self.plan.phase(self._n)
+            self._k = next(k for k, t in enumerate(self.order) if t.index == ph.leg)
+            s, self._w, self._land = ph.s, ph.w, ph.land
+            self.least_margin = min(self.least_margin, ph.margin)
             self.phase = self._k
             self.begin_phase()
             self.shifts += 1
@@ -436,11 +465,8 @@ class ShiftWave(GaitBase):
         await self._halt(now + 0.5 * self.tick_s)
         if await self.poll(swing):
             if self._ndx == 0:
-                idx = [t.index for t in self.order]
-                land = landing(self.centres, self.feet, idx, swing.index, self.radius)
-                c = self.centres[swing.index]
+                land, c = self._land, self.centres[swing.index]
                 await self._dirn(swing, math.atan2(land[1] - c[1], land[0] - c[0]))
-                self._land = _round(land)
                 self._ndx = 1
                 await self._move(swing, RAISED_AHEAD, self.air_speed)
             elif self._ndx == 1:
@@ -452,7 +478,7 @@ class ShiftWave(GaitBase):
         if self._ndx == 3 and not self._moving:
             # down, and the others' travel done (as planned: the next plan starts from it)
             self.steps += 1
-            self._k = (self._k + 1) % len(self.order)
+            self._n += 1
             self._stage = "plan"
             return
         await self.check_timeout([swing], self._k)

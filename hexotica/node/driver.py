@@ -35,7 +35,8 @@ from hexotica.control.description import RobotDescription
 from hexotica.control.gait import RAISED_AHEAD, GaitBase, Paths, StepTimeout
 from hexotica.control.gaits import gait_spec, make_gait
 from hexotica.control.leg_info import LegErrorLatched, LegFault, RemoteLegs
-from hexotica.control.shift import ShiftWave, shift_order
+from hexotica.control.shift import ShiftWave, plan_for
+from hexotica.control.shift_plan import ShiftPlan
 from hexotica.control.stability import wave_order
 from hexotica.control.steer import Limits, Steering
 from hexotica.control.wave import Wave
@@ -90,9 +91,9 @@ class GaitDriver:
         self.legs_lost: list[tuple[float, str, str]] = []
         self._order: list[int] | None = None  # the wave order while legs are out
         #: while legs are out: whether the shifting wave walks them (the plain wave keeps less
-        #: margin: :func:`~hexotica.control.shift.shift_order`)
+        #: margin: :func:`~hexotica.control.shift.plan_for`), and the plan it walks
         self._shift = False
-        self._mirror = False  # ... planned as its mirror image
+        self._plan: ShiftPlan | None = None
         self._desc = desc
         self._rate = rate
         self._to_lift: list[int] = []  # legs taken out, to lift once the others stand
@@ -194,9 +195,9 @@ class GaitDriver:
         order, margin = wave_order(self.centres, keep, self.stroke)
         shift = False
         if margin < SHIFT_ABOVE:  # the body shift before each lift does better
-            planned = shift_order(self.centres, keep, self.stroke / 2)
-            if planned is not None and planned[1] > margin:
-                order, margin, _, self._mirror = planned
+            planned = plan_for(self.centres, keep, self.stroke / 2)
+            if planned is not None and planned.margin > margin:
+                order, margin, self._plan = planned.order, planned.margin, planned
                 shift = True
         if margin < MIN_MARGIN:
             lost = ", ".join(self.names[i] for i in sorted(out))
@@ -291,11 +292,11 @@ class GaitDriver:
 
     def _replace_gait(self, name: str) -> None:
         old = self.gait
-        if self._order is not None and self._shift:
+        if self._order is not None and self._shift and self._plan is not None:
             new: GaitBase = ShiftWave(
                 list(self.legs), paths=self.paths,
                 order=[(self.ids[i].module, self.ids[i].side) for i in self._order],
-                desc=self._desc, ids=self.ids, rate=self._rate, mirror=self._mirror)
+                desc=self._desc, ids=self.ids, plan=self._plan, rate=self._rate)
         elif self._order is not None:
             new = Wave(list(self.legs), paths=self.paths,
                                  order=[(self.ids[i].module, self.ids[i].side)

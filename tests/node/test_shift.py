@@ -17,13 +17,7 @@ BEFORE, SETTLE, WINDOW = 3.0, 10.0, 20.0
 #: the issue's goals for one lost leg
 MARGIN, SHARE = 0.015, 0.30
 
-#: legs whose loss the shifting wave does not walk yet (docs/faults.md)
-NOT_YET = {"REAR LEFT": "no order of the greedy shift plan walks from the start",
-           "REAR RIGHT": "no order of the greedy shift plan walks from the start"}
-LEGS = [pytest.param(name, marks=[pytest.mark.xfail(strict=True, reason=NOT_YET[name])]
-                     if name in NOT_YET else [])
-        for name in ("FRONT LEFT", "FRONT RIGHT", "MID LEFT", "MID RIGHT", "REAR LEFT",
-                     "REAR RIGHT")]
+LEGS = ("FRONT LEFT", "FRONT RIGHT", "MID LEFT", "MID RIGHT", "REAR LEFT", "REAR RIGHT")
 
 
 def _walk(lost: tuple[str, ...]) -> tuple[float, float, str]:
@@ -58,6 +52,8 @@ def _healthy() -> float:
 @pytest.mark.parametrize("lost", LEGS)
 def test_one_lost_leg_walks_on_with_margin_and_speed(lost: str) -> None:
     speed, margin, gait = _walk((lost,))
+    print(f"{lost}: {gait}, {speed * 1000:.1f} mm/s ({speed / _healthy():.0%}), least margin "
+          f"{margin * 100:.2f} cm")
     assert margin >= MARGIN, f"{gait}: least margin {margin * 100:.2f} cm"
     assert speed >= SHARE * _healthy(), (
         f"{gait}: {speed * 1000:.1f} mm/s, {speed / _healthy():.0%} of the tripod's")

@@ -18,14 +18,10 @@ NAMES = ("FRONT RIGHT", "FRONT LEFT", "MID RIGHT", "MID LEFT", "REAR RIGHT", "RE
 TRIPOD = 0.0461
 BEFORE, SETTLE, WINDOW = 3.0, 10.0, 20.0
 
-#: pairs the shifting wave walks, but slower than 15% (docs/faults.md)
-SLOW = {("FRONT RIGHT", "REAR RIGHT"), ("FRONT LEFT", "REAR LEFT")}
-#: pairs whose first leg alone already stops the robot: the line names that leg only
-FIRST_STOPS = {p for p in itertools.combinations(NAMES, 2) if p[0].startswith("REAR")}
-PAIRS = [pytest.param(a, b, marks=[pytest.mark.xfail(strict=True, reason=(
-    "walks, below 15%" if (a, b) in SLOW else "the first leg alone stops the robot"))]
-    if (a, b) in SLOW | FIRST_STOPS else [])
-    for a, b in itertools.combinations(NAMES, 2)]
+#: the pairs that leave a walkable set (the shifting wave's plan: docs/faults.md): the
+#: diagonals and the two mid legs; every other pair stops
+WALKS = {("FRONT RIGHT", "REAR LEFT"), ("FRONT LEFT", "REAR RIGHT"), ("MID RIGHT", "MID LEFT")}
+PAIRS = list(itertools.combinations(NAMES, 2))
 
 
 @pytest.mark.parametrize(("a", "b"), PAIRS)
@@ -50,6 +46,9 @@ def test_two_lost_legs_walk_on_or_stop_naming_both_and_the_best_margin(a: str, b
             return math.hypot(p1.x - p0.x, p1.y - p0.y) / WINDOW, least
 
     got = run_virtual(main())
+    print(f"{a} + {b}:", got if isinstance(got, str) else
+          f"{got[0] * 1000:.1f} mm/s ({got[0] / TRIPOD:.0%}), least margin {got[1] * 100:.2f} cm")
+    assert isinstance(got, str) != ((a, b) in WALKS), got
     if isinstance(got, str):
         assert "\n" not in got
         assert "no statically stable gait is left without" in got
