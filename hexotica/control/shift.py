@@ -82,8 +82,10 @@ GRID = 0.002
 PER_PHASE = 0.015
 #: the segment the stance feet travel during a swing (m), longest first
 SWING_TRAVEL = (0.015, 0.010, 0.006, 0.003, 0.0)
-#: the shift's foot speed (mm/s)
-SHIFT_SPEED = 150.0
+#: the shift's foot speed (mm/s): a STOP_LEG goes out at the gait tick nearest a segment's
+#: end, so a foot may stop up to half a tick off (0.6 mm at this speed, 1.5 mm at 150 mm/s,
+#: which cost the true margin up to 0.4 cm against the model's: docs/faults.md)
+SHIFT_SPEED = 60.0
 
 
 def _grid(radius: float) -> tuple[np.ndarray, np.ndarray]:

@@ -15,11 +15,12 @@ a convex polygon is concave: the ends are the worst), and the furthest any foot 
 circle's centre. The gait walks the same model, so it walks the plan that was checked.
 
 :func:`optimal_plan` finds the plan that walks furthest per cycle (less the time its shifts
-cost) for each order of swings, as a sequence of linear programs: the feet's offsets from their
-centres are affine in the phases' ``s``, ``w`` and landing angles, the circles are polygons
-inside them, and the margin over each edge of the support (the hull of the centres of the legs
-down) is linearised about the last solution (``a x b / |b - a|``, bilinear in the two feet's
-offsets), solved again until it settles; :func:`replay` then checks the exact margin. It needs
+cost), straight ahead (a cycle carries the body no distance sideways), for each order of
+swings, as a sequence of linear programs: the feet's offsets from their centres are affine in
+the phases' ``s``, ``w`` and landing angles, the circles are polygons inside them, and the
+margin over each edge of the support (the hull of the centres of the legs down) is linearised
+about the last solution (``a x b / |b - a|``, bilinear in the two feet's offsets), solved again
+until it settles; :func:`replay` then checks the exact margin. It needs
 SciPy (``linprog``) and takes seconds, so it runs offline: the plans for the packaged robot
 description are tabulated in ``data/shift_plans.json`` (``python -m hexotica.control.
 shift_plan`` writes it; a test recomputes it), and :func:`tabulated` looks them up.
@@ -43,7 +44,7 @@ Vec2 = tuple[float, float]
 
 #: the static margin (m) a plan keeps in the master's model, with one leg lost and with two
 #: (the ground truth measured above 1.5 cm and 1 cm: docs/faults.md)
-MARGIN_ONE, MARGIN_TWO = 0.018, 0.012
+MARGIN_ONE, MARGIN_TWO = 0.019, 0.0135
 #: the longest travel of the stance feet while a leg swings (m): 60 mm/s over the swing
 WMAX = 0.025
 #: the circle's polygon (sides) and how far inside the circle it keeps the feet (m)
@@ -53,8 +54,8 @@ ROUNDS = 8
 #: how far a landing angle may move per round (rad)
 TRUST = 0.25
 #: the time the shifts cost, as travel (m of walk per m of shift): the walk's speed over the
-#: shift's (about 22 mm/s over 150 mm/s)
-SHIFT_COST = 0.15
+#: shift's (about 21 mm/s over 60 mm/s: shift.SHIFT_SPEED)
+SHIFT_COST = 0.35
 #: the table of plans for the packaged robot description
 TABLE = "data/shift_plans.json"
 
@@ -128,6 +129,11 @@ def step(feet: dict[int, Vec2], p: Phase) -> tuple[dict[int, Vec2], dict[int, Ve
     after = {i: rounded((x + p.w[0], y + p.w[1])) for i, (x, y) in shifted.items()}
     after[p.leg] = rounded(p.land)
     return shifted, after
+
+
+def drift(plan: ShiftPlan) -> float:
+    """How far (m) a cycle of ``plan`` carries the body sideways (to the left)."""
+    return -sum(p.s[1] + p.w[1] for p in plan.cycle)
 
 
 def replay(plan: ShiftPlan, centres: Sequence[Vec2], radius: float,
@@ -277,6 +283,12 @@ def _solve(seq: Sequence[int], legs: Sequence[int], centres: Sequence[Vec2], rad
             for ax in (0, 1):
                 eq_rows.append(diff.m[ax] - per.m[ax])
                 eq_rhs.append(float(per.c[ax] - diff.c[ax]))
+        # the cycle walks straight ahead: no sideways travel over it
+        row = np.zeros(nv)
+        for k in range(p_n, n_ph):
+            row[7 * k + 1] = row[7 * k + 3] = 1.0
+        eq_rows.append(row)
+        eq_rhs.append(0.0)
         cost = np.zeros(nv)
         for k in range(n_ph):
             w = 1.0 if k >= p_n else 0.1
@@ -351,17 +363,49 @@ def _key(legs: Sequence[int]) -> str:
     return ",".join(str(i) for i in sorted(legs))
 
 
+def image(centres: Sequence[Vec2], i: int) -> int:
+    """The leg whose centre is nearest leg ``i``'s mirrored left for right."""
+    x, y = centres[i]
+    return min(range(len(centres)), key=lambda j: math.dist(centres[j], (x, -y)))
+
+
+def mirrored(plan: ShiftPlan, centres: Sequence[Vec2], radius: float) -> ShiftPlan:
+    """``plan``'s mirror image, left for right (measured again: :func:`replay`)."""
+    def ph(p: Phase) -> Phase:
+        return Phase(image(centres, p.leg), (p.s[0], -p.s[1]), (p.w[0], -p.w[1]),
+                     (p.land[0], -p.land[1]))
+    legs = tuple(sorted(image(centres, i) for i in plan.legs))
+    out = ShiftPlan(legs, tuple(map(ph, plan.prefix)), tuple(map(ph, plan.cycle)), 0.0, 0.0,
+                    f"{plan.how} mirrored")
+    return replay(out, centres, radius)[0]
+
+
+def recompute(centres: Sequence[Vec2], radius: float, how: str, margin: float) -> ShiftPlan | None:
+    """The plan a table's entry says how it was found (``lp ORDER THETA0 [mirrored]``)."""
+    _, seq, theta0, *mirror = how.split()
+    order = [int(i) for i in seq.split(",")]
+    plan = optimal_plan(centres, sorted(order), radius, margin, only=(order, float(theta0)))
+    return plan if plan is None or not mirror else mirrored(plan, centres, radius)
+
+
 def build_table(centres: Sequence[Vec2], radius: float) -> dict[str, Any]:
     """Every plan for one and two lost legs of six, for the geometry ``centres``, ``radius``
-    (None where none walks): the table :func:`tabulated` reads."""
+    (None where none walks): the table :func:`tabulated` reads. A set of legs walks the better
+    of its own plan and the mirror image of its image's (the programs' choices are not
+    mirror-symmetric: one side may find a plan the other does not)."""
     n = len(centres)
-    plans: dict[str, Any] = {}
+    found: dict[str, ShiftPlan | None] = {}
     for lost in [*itertools.combinations(range(n), 1), *itertools.combinations(range(n), 2)]:
         legs = [i for i in range(n) if i not in lost]
         margin = MARGIN_ONE if len(lost) == 1 else MARGIN_TWO
-        plan = optimal_plan(centres, legs, radius, margin)
-        plans[_key(legs)] = None if plan is None else plan.to_json()
+        plan = found[_key(legs)] = optimal_plan(centres, legs, radius, margin)
         print(f"lost {lost}: {'none' if plan is None else plan.how}", flush=True)
+    plans: dict[str, Any] = {}
+    for key, plan in found.items():
+        other = found[_key([image(centres, int(i)) for i in key.split(",")])]
+        if other is not None and (plan is None or other.travel > plan.travel + 1e-9):
+            plan = mirrored(other, centres, radius)
+        plans[key] = None if plan is None else plan.to_json()
     return {"centres": [list(c) for c in centres], "radius": radius, "plans": plans}
 
 

@@ -41,9 +41,7 @@ def test_the_table_is_what_the_linear_programs_find(lost: tuple[int, ...]) -> No
     if doc is None:  # no order walks: all of them are tried again
         assert shift_plan.optimal_plan(CENTRES, keep, RADIUS, margin) is None
         return
-    _, seq, theta0 = doc["how"].split()
-    again = shift_plan.optimal_plan(CENTRES, keep, RADIUS, margin,
-                                    only=([int(i) for i in seq.split(",")], float(theta0)))
+    again = shift_plan.recompute(CENTRES, RADIUS, doc["how"], margin)
     assert again is not None
     assert again.to_json() == doc
 
@@ -60,6 +58,7 @@ def test_every_tabulated_plan_keeps_its_margin_with_every_foot_in_its_circle(
     assert reach <= RADIUS + 2e-6
     assert checked.margin >= (MARGIN_ONE if len(lost) == 1 else MARGIN_TWO)
     assert checked.travel > 0.02  # m per cycle
+    assert abs(shift_plan.drift(checked)) < 0.001  # straight ahead
     assert sorted(p.leg for p in plan.cycle) == keep  # every leg swings once a cycle
 
 

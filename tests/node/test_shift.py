@@ -20,11 +20,12 @@ MARGIN, SHARE = 0.015, 0.30
 LEGS = ("FRONT LEFT", "FRONT RIGHT", "MID LEFT", "MID RIGHT", "REAR LEFT", "REAR RIGHT")
 
 
-def _walk(lost: tuple[str, ...]) -> tuple[float, float, str]:
-    """The body speed over the window (m/s), the least true margin from the loss on (m), and
-    the gait walking at the end."""
+def _walk(lost: tuple[str, ...]) -> tuple[float, float, str, float]:
+    """The body speed over the window (m/s), the least true margin from the loss on (m), the
+    gait walking at the end, and the share of the window's travel that was straight ahead (x,
+    the start frame)."""
 
-    async def main() -> tuple[float, float, str]:
+    async def main() -> tuple[float, float, str, float]:
         async with hexotica.simulated_robot(seed=0) as robot:
             await robot.walk("tripod")
             await robot.wait(seconds=BEFORE)
@@ -38,8 +39,8 @@ def _walk(lost: tuple[str, ...]) -> tuple[float, float, str]:
             obs = robot.sim.observation
             margins = [m for t, m in zip(obs.t, obs.margins, strict=True)
                        if t >= BEFORE and not math.isnan(m)]
-            return (math.hypot(p1.x - p0.x, p1.y - p0.y) / WINDOW, min(margins),
-                    robot.driver.gait.name)
+            dist = math.hypot(p1.x - p0.x, p1.y - p0.y)
+            return dist / WINDOW, min(margins), robot.driver.gait.name, (p1.x - p0.x) / dist
 
     return run_virtual(main())
 
@@ -51,12 +52,13 @@ def _healthy() -> float:
 
 @pytest.mark.parametrize("lost", LEGS)
 def test_one_lost_leg_walks_on_with_margin_and_speed(lost: str) -> None:
-    speed, margin, gait = _walk((lost,))
+    speed, margin, gait, ahead = _walk((lost,))
     print(f"{lost}: {gait}, {speed * 1000:.1f} mm/s ({speed / _healthy():.0%}), least margin "
           f"{margin * 100:.2f} cm")
     assert margin >= MARGIN, f"{gait}: least margin {margin * 100:.2f} cm"
     assert speed >= SHARE * _healthy(), (
         f"{gait}: {speed * 1000:.1f} mm/s, {speed / _healthy():.0%} of the tripod's")
+    assert ahead > 0.99, f"{gait}: {ahead:.3f} of the travel straight ahead"  # no drift
 
 
 def test_the_shifting_wave_refuses_a_twist_it_would_not_follow() -> None:
