@@ -108,13 +108,15 @@ def test_bus_faults_cost_retries_not_the_walk() -> None:
     assert r.gait.cycles >= 1
 
 
-def test_a_blocked_joint_stops_the_walk_and_names_the_leg() -> None:
+def test_a_blocked_joint_takes_its_leg_out_naming_it_and_the_others_walk_on() -> None:
     # REAR LEFT's femur jams at 2 s: its slave latches a STOP, the gait resumes it (the STOP
-    # comes back), and the phase times out naming the leg
+    # comes back), and the phase times out naming the leg; it is taken out, and the five left
+    # walk on in the shifting wave (issue 16: before, a lost rear corner stopped the robot)
     r = walk(WalkConfig(gait="tripod", seconds=15.0), inject=(2.0, 5, 1, JointFault.BLOCKED))
-    assert r.failure is not None
-    assert "REAR LEFT" in r.failure
-    assert r.sim_seconds < 15.0
+    assert r.failure is None, r.failure
+    assert [(name, "timed out" in why) for _, name, why in r.legs_lost] == [("REAR LEFT", True)]
+    assert r.gait.name == "wave (5 legs, shifting)"
+    assert r.sim_seconds == pytest.approx(15.0, abs=0.05)
     assert any(name == "REAR LEFT" and rec.num == 0 for _, name, rec in r.observation.errors)
     assert len(r.gait.faults) >= 1
 

@@ -207,8 +207,8 @@ def test_the_first_error_is_the_one_reported_when_a_second_leg_is_lost() -> None
         await robot.wait(steps=3)
         await robot.disable_leg("MID LEFT")
         await robot.wait(steps=4)
-        with pytest.raises(RobotFailed):
-            await robot.disable_leg("MID RIGHT")
+        with pytest.raises(RobotFailed):  # MID LEFT and FRONT LEFT: no walk is left (the two
+            await robot.disable_leg("FRONT LEFT")  # mid legs walk on: tests/node/test_shift_pairs)
         assert robot.mode is Mode.FAILED
         assert "no statically stable gait is left without" in robot.failure_text
         await asyncio.sleep(1.0)  # the brake's abort of the request in flight comes later
