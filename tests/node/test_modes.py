@@ -229,22 +229,23 @@ def test_the_first_error_is_the_one_reported_when_a_second_leg_is_lost() -> None
 
 @pytest.mark.parametrize("at", [3.0, 3.15, 3.3, 3.45])
 def test_a_pair_of_lost_legs_that_leaves_no_gait_fails_the_robot_standing(at: float) -> None:
-    """Every other foot is down and braked before disable_leg raises (the tripod mid-stride:
-    before, the failure braked at once, up to three feet in the air)."""
+    """Both front legs lost (no gait walks on without them): every other foot is down and braked
+    before disable_leg raises (the tripod mid-stride: before, the failure braked at once, up
+    to three feet in the air)."""
     async def body(robot: Robot) -> None:
         await robot.walk("tripod")
         await robot.wait(seconds=at)
         await robot.disable_leg("FRONT RIGHT")
         with pytest.raises(RobotFailed) as info:
-            await bounded(robot.disable_leg("REAR LEFT"), 10.0)
+            await bounded(robot.disable_leg("FRONT LEFT"), 10.0)
         assert robot.mode is Mode.FAILED
         text = str(info.value)
-        assert "no statically stable gait is left without FRONT RIGHT, REAR LEFT" in text
+        assert "no statically stable gait is left without FRONT RIGHT, FRONT LEFT" in text
         assert text.endswith("stopped standing, every other foot down"), text
         assert robot.failure_text in text
         assert feet_down(robot)
         assert robot.sim is not None
-        lost = {robot.names.index("FRONT RIGHT"), robot.names.index("REAR LEFT")}
+        lost = {robot.names.index("FRONT RIGHT"), robot.names.index("FRONT LEFT")}
         on = robot.sim.truth().on_ground
         assert all(on[i] for i in range(len(on)) if i not in lost), on
         with pytest.raises(RobotFailed, match="stopped standing"):
@@ -260,7 +261,7 @@ def test_a_failing_robot_refuses_calls_and_a_waiting_stop_learns_it_failed() -> 
         stopping = asyncio.ensure_future(robot.stop())
         await asyncio.sleep(0)
         await robot.disable_leg("FRONT RIGHT")
-        lost = asyncio.ensure_future(robot.disable_leg("REAR LEFT"))
+        lost = asyncio.ensure_future(robot.disable_leg("FRONT LEFT"))
         await asyncio.sleep(0)
         assert robot.mode is Mode.FAILING
         assert robot.walking
