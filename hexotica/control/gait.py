@@ -426,6 +426,13 @@ class GaitBase:
         }
         self.begin_phase()
 
+    @property
+    def reposition_plan(self) -> dict[int, list[int]] | None:
+        """While taking over legs (:meth:`adopt`): each leg's via points still to go to this
+        gait's start-up positions (by track index; a caller may route a leg otherwise), else
+        None."""
+        return self._reposition
+
     async def _reposition_step(self) -> bool:
         plan = self._reposition
         assert plan is not None

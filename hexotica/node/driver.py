@@ -32,7 +32,14 @@ from collections.abc import Awaitable, Callable, Sequence
 from hexotica.control import body
 from hexotica.control.body import Twist
 from hexotica.control.description import RobotDescription
-from hexotica.control.gait import RAISED_AHEAD, GaitBase, Paths, StepTimeout
+from hexotica.control.gait import (
+    LIFT_OFF,
+    RAISED_AHEAD,
+    RAISED_BEHIND,
+    GaitBase,
+    Paths,
+    StepTimeout,
+)
 from hexotica.control.gaits import gait_spec, make_gait
 from hexotica.control.leg_info import LegErrorLatched, LegFault, RemoteLegs
 from hexotica.control.posing import BodyPose, PoseLimits, Posing
@@ -338,6 +345,15 @@ class GaitDriver:
         old = self.gait
         self._replace_gait(self.selected)
         self.gait.adopt(old.tracks)
+        plan = self.gait.reposition_plan
+        if not self.gait.steered and plan is not None:
+            # the shifting wave starts from every foot at its lift-off point and pushes a foot
+            # there on the ground: a posed foot steps there through the air instead (lifted to
+            # raised behind, put down at lift-off, direction 0), a leg at a time
+            for i, at in enumerate(self.steering.rest):
+                if at is not None and i in plan:
+                    plan[i] = [RAISED_BEHIND, LIFT_OFF]
+                    self.steering.rest[i] = None
         self._posed = False
         self.posing.forget()
 

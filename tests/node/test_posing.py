@@ -347,3 +347,24 @@ def test_the_recording_has_the_posed_body_for_outside_tools(tmp_path: Path) -> N
     assert (held[-1].x, held[-1].y, held[-1].yaw) == pytest.approx((0.01, -0.005, 0.04),
                                                                      abs=1e-9)
     assert back.snapshots[0].body_pose is None  # before the feet were adopted
+
+
+def test_a_leg_lost_after_a_pose_the_shifting_wave_steps_the_posed_feet_through_the_air() -> None:
+    """The shifting wave starts from every foot at its lift-off point; from a posed stance the
+    feet step there (a ground push from where a pose left them would slip the body)."""
+    async def test(robot: Robot) -> None:
+        assert robot.sim is not None
+        await robot.pose_body(x=0.015, y=-0.01, yaw=0.03)
+        await robot.disable_leg("MID LEFT")
+        await robot.stop()
+        start = robot.sim.pose
+        await robot.walk("wave")
+        await robot.wait(seconds=1.0)  # the five feet stepped, nothing shifted yet
+        x, y, yaw = relative(start, robot.sim.pose)
+        assert math.hypot(x, y) < 0.002
+        assert abs(yaw) < 0.003
+        await robot.wait(seconds=9.0)
+        assert robot.failure is None
+        assert relative(start, robot.sim.pose)[0] > 0.08
+
+    on_robot(test)
