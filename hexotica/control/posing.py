@@ -251,8 +251,8 @@ class Posing:
         before the posing stance holds."""
         if self.feet is None:
             return None
-        if not self._moving:
-            return self.pose
+        # from the feet (those moving on their segments): between the last STOP_LEG and the
+        # end of the move (the legs' status asked) the pose is already the new one
         feet = [s.at(now) if (s := self._moving.get(k)) is not None else f
                 for k, f in enumerate(self.feet)]
         x, y, yaw = pose_of(self.centres, feet)

@@ -133,3 +133,29 @@ async def test_the_page_waits_for_the_robot_then_labels_what_it_draws(browser: C
     assert len(alphas) == 6
     assert all(re.fullmatch(r"[+-]\d+ deg", text) for text in alphas), alphas
     assert all(re.fullmatch(r"\d+ mm/s", text) for text in speeds), speeds
+
+
+async def _posed(robot: Any, x: float, yaw: float) -> None:
+    """Once the robot stands with its body posed at ``x``, ``yaw``."""
+    async with asyncio.timeout(20):
+        while True:
+            p = robot.body_pose
+            if robot.mode is hexotica.Mode.STANDING and p is not None and abs(p.x - x) < 1e-9 \
+                    and abs(p.yaw - yaw) < 1e-9:
+                return
+            await asyncio.sleep(0.05)
+
+
+async def test_the_pose_buttons_pose_the_body_and_the_page_shows_it(browser: Chromium) -> None:
+    async with hexotica.simulated_robot(seed=0, margin=MARGIN) as robot, \
+            ViewServer(robot, "127.0.0.1", 0) as view:
+        tab = await browser.tab(view.url)
+        await _sim_time_advances(tab)
+        await tab.evaluate("document.getElementById('btn-pose_forward').click()")
+        await _posed(robot, 0.005, 0.0)
+        await tab.wait_for("document.getElementById('pose').textContent"
+                           ".includes('body posed x +0.005 m')")
+        await tab.press("u")  # the key does what the button does
+        await _posed(robot, 0.005, 0.02)
+        await tab.wait_for("document.getElementById('pose').textContent.includes('yaw +1.1 deg')")
+        assert robot.failure is None
