@@ -20,7 +20,9 @@ Every command returns at once and takes effect at the next tick, except :meth:`R
 which returns once the robot stands. :meth:`Robot.walk` and :meth:`Robot.drive` set the
 command (a body velocity ``(vx, vy, wz)``, REP 103, becomes each leg's direction and stance
 speed by :func:`~hexotica.control.body.leg_commands`); :meth:`Robot.change_gait` drains the
-gait and hands the legs to the new one; :meth:`Robot.stop` drains, then broadcasts STOP_LEG.
+gait and hands the legs to the new one; :meth:`Robot.stop` drains, then broadcasts STOP_LEG;
+:meth:`Robot.pose_body` moves the standing body over its feet (:mod:`hexotica.control.posing`)
+and returns once it is there.
 In every mode each call acts, is a no-op, or raises at once (docs/robot.md has the table).
 
 A tick that raises (a phase that timed out, a leg fault, a slave given up) fails the robot:
