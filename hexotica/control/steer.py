@@ -28,6 +28,12 @@ For a body twist ``(vx, vy, wz)`` the foot at ``r`` must move at ``u = -(v + wz 
   than ``SLIP`` short of the phase, the strokes of its group end with it (a rigid body, not two
   feet pushing against one) and the gait may bring its legs in the air down at once
   (:meth:`~hexotica.control.gait.GaitBase.hurry`); if less, the others go on and it slips.
+  A re-aimed group whose new lines leave the circles more than ``WAIT`` before the legs in the
+  air would land on their normal swing (a change just after the stance touched down at the
+  front of its circles) hurries them too, straight down from their lift if they land, for the
+  twist the ramp heads to, within ``NEAR`` of where they lifted off. A foot more than ``LOW``
+  of its way down from raised ahead is not turned any more (it would sweep along the ground and
+  drag the body): it lands where it was aimed, and its stroke starts from there.
 - **A swing** lands where the next stroke needs the foot: the chord of length ``L = |u| T``
   along ``u``, ``h = sqrt(R^2 - L^2/4)`` from the centre (outward), starts on the circle at
   ``T0 = c + h n - (L/2) u``; DIRN to the angle of ``T0 - c`` is sent before the carry forward
@@ -83,6 +89,12 @@ SHORT = 0.001
 SLIP = 0.006
 #: a leg on its way up may come straight down when it lands this close (m) to where it lifted
 NEAR = 0.015
+#: a re-aimed stance group that ends this long (s) before the legs in the air would land on their
+#: normal swing hurries them down (the body would stand waiting for them)
+WAIT = 0.2
+#: a foot this far (share of the path) down from raised ahead lands where it was aimed: a new
+#: DIRN would carry it along the ground to its new touch-down point (dragging the body)
+LOW = 0.5
 #: DIRN's wire unit is 1e-4 rad: a smaller change is not sent
 ALPHA_EPS = 2e-4
 #: a re-aim is skipped for a stroke due to end within this share of a gait tick
@@ -283,13 +295,16 @@ class Steering:
         key: tuple[Twist3, float] = (self.current, float(gait.stance_speed))
         if key == self._force_key:
             return self._force
-        tw = self.current
+        tw = self._capped(gait, self.current)
+        self._force_key, self._force = key, tw
+        return tw
+
+    def _capped(self, gait: GaitBase, tw: Twist3) -> Twist3:
         fastest = self.fastest(tw)
         cap = gait.stance_speed / 1000.0
         if fastest > cap > 0:
             k = cap / fastest
             tw = (tw[0] * k, tw[1] * k, tw[2] * k)
-        self._force_key, self._force = key, tw
         return tw
 
     # -- the gait's moves --------------------------------------------------------------------
@@ -480,7 +495,13 @@ class Steering:
                     continue  # about to end: let it
                 groups.setdefault(s.group, []).append((t, s, s.t_end))
             elif t.via in (RAISED_AHEAD, TOUCH_DOWN) and (
-                    t.via == RAISED_AHEAD or t.reported in (RAISED_BEHIND, RAISED_AHEAD)):
+                    t.via == RAISED_AHEAD or t.reported in (LIFT_OFF, RAISED_BEHIND,
+                                                            RAISED_AHEAD)):
+                # (a foot sent to touch-down from lift-off comes straight down from its lift:
+                # a hurried tripod's; on the ground a gait never moves it that way)
+                if t.via == TOUCH_DOWN and t.reported == RAISED_AHEAD and (
+                        (now - t.sent_at) * t.speed / 1000.0 > LOW * gait.paths.lower):
+                    continue  # nearly down: turned now, it would sweep along the ground
                 land = self.landing(gait, t.index, tw, self._at(t, t.via))
                 if land is not None and abs(body.wrap(land - t.alpha_sent)) > ALPHA_EPS:
                     await t.leg.dirn(land)
@@ -510,9 +531,12 @@ class Steering:
                 new.append((t, alpha, fresh))
             ends = [ns.binding() for _, _, ns in new if ns is not None]
             end = min(ends, default=now)
-            if end <= now + 0.5 * self.tick_s and any(ns is not None for _, _, ns in new):
-                # a stuck foot ended its group: let the legs in the air come down
-                gait.hurry(self._lands_near(gait, tw))
+            if any(ns is not None for _, _, ns in new) and (
+                    end <= now + 0.5 * self.tick_s or end + WAIT < self._swing_lands(gait, now)):
+                # a stuck foot ended its group, or the new lines leave the circles long before
+                # the legs in the air would land: let them come down sooner (straight down if
+                # they land, for the twist the ramp heads to, about where they lifted off)
+                gait.hurry(self._lands_near(gait, self._capped(gait, self.target)))
             collapsed = end <= now + 0.5 * self.tick_s
             for t, alpha, planned in new:
                 if planned is None or collapsed or math.isnan(alpha) or \
@@ -563,10 +587,13 @@ class Steering:
 
     def _lands_near(self, gait: GaitBase, tw: Twist3) -> bool:
         """Whether every leg on its way up lands, for ``tw``, within NEAR of where it lifted off
-        (then it may come straight down)."""
+        (then it may come straight down); False if none is on its way up (a leg about to lift
+        finishes its lift first, or it would drag along the ground)."""
+        rising = False
         for t in gait.tracks:
             if not t.enabled or t.reached or t.via != RAISED_BEHIND:
                 continue
+            rising = True
             land = self.landing(gait, t.index, tw, self._at(t, LIFT_OFF))
             if land is None:
                 return False
@@ -574,7 +601,30 @@ class Steering:
             b = body.via_point(self.desc, self.ids[t.index], LIFT_OFF, t.alpha_sent)
             if math.dist(a[:2], b[:2]) > NEAR:
                 return False
-        return True
+        return rising
+
+    def _swing_lands(self, gait: GaitBase, now: float) -> float:
+        """When the last leg in the air would land on its normal path (loop time; ``now`` if
+        none is in the air): what is left of its move at its speed, then the rest of the swing
+        (lift, carry forward, lower) at the gait's air speed."""
+        paths = gait.paths
+        after = {RAISED_BEHIND: paths.forward + paths.lower, RAISED_AHEAD: paths.lower,
+                 TOUCH_DOWN: 0.0}
+        length = {RAISED_BEHIND: paths.lift, RAISED_AHEAD: paths.forward,
+                  TOUCH_DOWN: paths.lower}
+        air = max(gait.air_speed, 1) / 1000.0
+        last = now
+        for t in gait.tracks:
+            if not t.enabled or t.via not in after:
+                continue
+            if t.via == TOUCH_DOWN and t.reported not in (RAISED_BEHIND, RAISED_AHEAD):
+                continue  # on the ground, or a first move
+            if t.reached and t.via == TOUCH_DOWN:
+                continue
+            left = 0.0 if t.reached else max(
+                0.0, length[t.via] - (now - t.sent_at) * max(t.speed, 1) / 1000.0)
+            last = max(last, now + left / (max(t.speed, 1) / 1000.0) + after[t.via] / air)
+        return last
 
     @staticmethod
     def _group(gait: GaitBase) -> tuple[int, int]:

@@ -35,7 +35,6 @@ from hexotica.control.gait import (
     LIFT_OFF,
     RAISED_AHEAD,
     RAISED_BEHIND,
-    REPOSITION_SPEED,
     TOUCH_DOWN,
     GaitBase,
     LegProxy,
@@ -58,6 +57,10 @@ TRIPOD_START = (TOUCH_DOWN, LIFT_OFF)
 def _other(side: Side) -> Side:
     return Side.LEFT if side is Side.RIGHT else Side.RIGHT
 
+
+#: the least speed (mm/s) of a hurried swing (:meth:`Tripod.hurry`): the wave's own swing at its
+#: default speed runs at 214 mm/s, so the legs and the wire carry it
+HURRY_SPEED = 200
 
 #: the stance foot speed (= the body's nominal speed), mm/s, unless told otherwise: the
 #: swing at twice that stays under the joints' speed limit
@@ -173,7 +176,7 @@ class Tripod(GaitBase):
                 tripod.ndx += 1
                 if self._hurry and tripod.seq == SWING and tripod.seq[tripod.ndx] == RAISED_AHEAD:
                     tripod.ndx += 1
-                    tripod.speed = max(tripod.speed, REPOSITION_SPEED)
+                    tripod.speed = max(tripod.speed, HURRY_SPEED)
                 await self.move(tripod, tripod.seq[tripod.ndx], tripod.speed)
                 done = False
         if not done:
@@ -195,11 +198,11 @@ class Tripod(GaitBase):
             self._direct = direct
 
     async def _hurry_swing(self, tripod: TripodLegs) -> None:
-        """Bring the swinging tripod down as soon as it can: at least REPOSITION_SPEED, and from
+        """Bring the swinging tripod down as soon as it can: at least HURRY_SPEED, and from
         on its way up ahead straight down; on its way up, the lift is finished, faster, first,
         unless the steering said it may come straight down (``direct``)."""
         self._hurried = True
-        tripod.speed = max(tripod.speed, REPOSITION_SPEED)
+        tripod.speed = max(tripod.speed, HURRY_SPEED)
         if tripod.position == RAISED_AHEAD or (
                 self._direct and tripod.position == RAISED_BEHIND
                 and not all(t.reached for t in tripod.legs)):

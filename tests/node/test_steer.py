@@ -36,20 +36,11 @@ def _along(a: Pose, b: Pose, heading: float) -> tuple[float, float]:
     return dx * c + dy * s, -dx * s + dy * c
 
 
-#: the cases where the body does not yet move half the new twist's distance (or angle) within
-#: 1 s (the 1 cm residual holds in all): the change comes just as the stance tripod touched down
-#: at the front of its stroke circles, where a foot's new line leaves its circle at once; the
-#: tripod's strokes end (no rigid motion is left to them) and the body waits for the swinging
-#: tripod, which has just lifted, to come down (docs/robot.md, "Steering"). With every joint's
-#: pot noise a stream of its own (devices.seeds) the tripod reaches that moment at 5.37 s for
-#: the sideways and backwards changes too (1.35 of 1.5 cm, 2.02 of 2.5 cm)
-SLOW_CASES = {(5.37, "turn", "tripod"), (5.37, "sideways", "tripod"),
-              (5.37, "backwards", "tripod")}
-CASES = [pytest.param(at, change, gait, marks=[pytest.mark.xfail(
-    strict=True, reason="stance feet at the front of the stroke: see SLOW_CASES")]
-    if (at, change, gait) in SLOW_CASES else [])
-    for at in (5.0, 5.37, 5.71) for change in ("sideways", "turn", "backwards")
-    for gait in ("tripod", "ripple", "wave")]
+#: at 5.37 s the tripod's stance feet have just touched down at the front of their stroke
+#: circles, where each one's new line leaves its circle within a few mm: the swinging tripod is
+#: hurried down to take the stance over (control/steer.py, "A stuck foot")
+CASES = [(at, change, gait) for at in (5.0, 5.37, 5.71)
+         for change in ("sideways", "turn", "backwards") for gait in ("tripod", "ripple", "wave")]
 
 
 @pytest.mark.parametrize(("at", "change", "gait"), CASES)
