@@ -290,6 +290,11 @@ class GaitBase:
         ``direct``: a leg still on its way up may come straight down (it lands about where it
         lifted off)."""
 
+    def restep(self) -> None:
+        """The legs on their way down from raised ahead would land where the new twist leaves
+        them no stroke: a gait that can, sends them back up to raised ahead (the steering aims
+        it anew) and down again, at a hurried swing's speed."""
+
     @property
     def cycles(self) -> int:
         """Full gait cycles completed."""

@@ -33,11 +33,16 @@ For a body twist ``(vx, vy, wz)`` the foot at ``r`` must move at ``u = -(v + wz 
   front of its circles) hurries them too, straight down from their lift if they land, for the
   twist the ramp heads to, within ``NEAR`` of where they lifted off. A foot more than ``LOW``
   of its way down from raised ahead is not turned any more (it would sweep along the ground and
-  drag the body): it lands where it was aimed, and its stroke starts from there.
+  drag the body); if it would land more than ``NEAR`` from where the new twist wants it, the
+  gait sends it back up to raised ahead, aimed anew, and down again
+  (:meth:`~hexotica.control.gait.GaitBase.restep`). A hurried move through the air is no
+  faster than its joints follow along its line (``JOINT_SHARE`` of ``max_joint_speed``: the
+  slave would scale it down and latch ERR_MTR_SPD_LTD).
 - **A swing** lands where the next stroke needs the foot: the chord of length ``L = |u| T``
   along ``u``, ``h = sqrt(R^2 - L^2/4)`` from the centre (outward), starts on the circle at
   ``T0 = c + h n - (L/2) u``; DIRN to the angle of ``T0 - c`` is sent before the carry forward
-  (2 -> 3), and again to a foot in the air whenever the twist changes. The lift (1 -> 2) keeps
+  (2 -> 3), and again to a foot in the air whenever the twist changes; a swing lands for the
+  twist the ramp heads to (the ramp is over by then). The lift (1 -> 2) keeps
   the stroke's direction, so it goes straight up. In straight walking ``L`` is the whole stroke,
   ``h = 0``, and every DIRN is the one the seed would send: the seed's walk is unchanged.
 - **The command** is ramped toward the target at ``control.max_accel`` (m/s^2) and
@@ -71,11 +76,13 @@ from hexotica.control.gait import (
     Paths,
     foot_speed,
 )
+from hexotica.control.kinematics import LegKinematics, inverse
 
 if TYPE_CHECKING:
     from hexotica.control.gait import GaitBase
 
 Vec2 = tuple[float, float]
+Vec3 = tuple[float, float, float]
 Twist3 = tuple[float, float, float]
 
 #: a foot slower than this (m/s) does not push: it stands (the centre of a turn)
@@ -95,6 +102,13 @@ WAIT = 0.2
 #: a foot this far (share of the path) down from raised ahead lands where it was aimed: a new
 #: DIRN would carry it along the ground to its new touch-down point (dragging the body)
 LOW = 0.5
+#: a hurried move through the air asks no joint for more than this share of its
+#: ``max_joint_speed`` (the slave's course correction adds a little), checked at this many
+#: points along its line
+JOINT_SHARE = 0.85
+JOINT_SAMPLES = 8
+#: :meth:`Steering.clamp` looks for the envelope's edge at this many points of its line first
+CLAMP_SCAN = 64
 #: DIRN's wire unit is 1e-4 rad: a smaller change is not sent
 ALPHA_EPS = 2e-4
 #: a re-aim is skipped for a stroke due to end within this share of a gait tick
@@ -186,6 +200,7 @@ class Steering:
         p = desc.leg.via_points
         self.radius = 0.5 * math.dist(p[TOUCH_DOWN][:2], p[LIFT_OFF][:2])
         self.tolerance = desc.leg.in_position_tolerance
+        self._kin = LegKinematics(desc.leg.geometry)
         self.accel = desc.control.max_accel
         self.angular_accel = desc.control.max_angular_accel
         self.tick_s = 1.0 / rate
@@ -199,6 +214,8 @@ class Steering:
         self.strokes: list[Stroke | None] = [None] * n
         #: where a foot stopped short stands (body frame), until it leaves the ground
         self.rest: list[Vec2 | None] = [None] * n
+        #: each foot's last move off the stance stroke: from, to (via point, alpha)
+        self._lines: list[tuple[tuple[int, float], tuple[int, float]] | None] = [None] * n
         self._shorts = False  # whether a stroke is waiting for its STOP_LEG
         #: counters: re-aims sent (DIRN or MOVE to a pushing foot), strokes stopped short
         self.reaims = 0
@@ -242,6 +259,44 @@ class Steering:
                              f"{fastest * 1000:.0f} mm/s, outside Robot.limits.foot_speed = "
                              f"{lim.foot_speed * 1000:.0f} mm/s ({lim.gait})")
         return fastest
+
+    def clamp(self, lim: Limits, old: Twist3, new: Twist3) -> tuple[Twist3, str | None]:
+        """``new`` and None if it is inside ``lim``; else the twist nearest ``new`` inside it
+        on the straight way from ``old`` (from standing still if ``old`` is outside too), and
+        :meth:`check`'s message for ``new`` (the limit it passes). For a key of ``hexotica
+        drive``, which steps one component: that component stops at the limit, the others stay."""
+        try:
+            self.check(lim, *new)
+            return new, None
+        except ValueError as exc:
+            why = str(exc)
+        start = old if self._inside(lim, old) else (0.0, 0.0, 0.0)
+
+        def at(f: float) -> Twist3:
+            return (start[0] + f * (new[0] - start[0]), start[1] + f * (new[1] - start[1]),
+                    start[2] + f * (new[2] - start[2]))
+
+        # the first way out along the line (the pivot rule makes the envelope non-convex):
+        # a scan, then halving
+        lo, hi = 0.0, 1.0
+        for k in range(1, CLAMP_SCAN + 1):
+            if not self._inside(lim, at(k / CLAMP_SCAN)):
+                hi = k / CLAMP_SCAN
+                break
+            lo = k / CLAMP_SCAN
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if self._inside(lim, at(mid)) else (lo, mid)
+        best = at(lo)
+        tidy = (round(best[0], 6), round(best[1], 6), round(best[2], 6))
+        return (tidy if self._inside(lim, tidy) else best), why
+
+    def _inside(self, lim: Limits, tw: Twist3) -> bool:
+        try:
+            self.check(lim, *tw)
+        except ValueError:
+            return False
+        return True
 
     def fastest(self, tw: Twist3) -> float:
         """The fastest body-point speed over the feet's centres for twist ``tw`` (m/s)."""
@@ -346,12 +401,23 @@ class Steering:
         elif via == RAISED_AHEAD or (via == TOUCH_DOWN and (
                 track.reported in (RAISED_BEHIND, RAISED_AHEAD)
                 or track.via in (RAISED_BEHIND, RAISED_AHEAD))):
-            # nearest to where the foot is (raised behind) or heading (a point in the air)
-            ref = self._at(track, RAISED_BEHIND if via == RAISED_AHEAD else (
+            # nearest to where the foot is (raised behind; touch-down for one sent back up)
+            # or heading (a point in the air)
+            ref = self._at(track, (TOUCH_DOWN if track.via == TOUCH_DOWN else RAISED_BEHIND)
+                           if via == RAISED_AHEAD else (
                 track.via if track.via in (RAISED_BEHIND, RAISED_AHEAD) else RAISED_AHEAD))
-            land = self.landing(gait, i, tw, ref)
+            land = self.landing(gait, i, self._capped(gait, self.target), ref)
             if land is not None:
                 alpha = land
+        if stroke is None and track.via is not None:
+            # from where the foot is heading (the line of a move sent again: where it began)
+            line = self._lines[i] if track.via == via and not track.reached else None
+            start = line[0] if line is not None else (track.via, track.alpha_sent)
+            self._lines[i] = (start, (via, alpha))
+            if speed > gait.air_speed:
+                # a hurried move through the air: no faster than the joints follow on its line
+                speed = max(float(gait.air_speed), min(speed, self._joint_bound(
+                    i, self._at3(i, *start), self._at3(i, via, alpha))))
         if abs(body.wrap(alpha - track.alpha_sent)) > ALPHA_EPS:
             await track.leg.dirn(alpha)
             track.alpha_sent = alpha
@@ -464,6 +530,33 @@ class Steering:
             start = (r[0] - half * u[0], r[1] - half * u[1])
         return start
 
+    def _at3(self, i: int, via: int, alpha: float) -> Vec3:
+        """Via point ``via`` of leg ``i`` turned for ``alpha``, in the leg's own frame."""
+        ident = self.ids[i]
+        return body.to_leg(self.desc, ident, body.via_point(self.desc, ident, via, alpha))
+
+    def _joint_bound(self, i: int, a: Vec3, b: Vec3) -> float:
+        """The fastest foot speed (mm/s) on the straight line ``a`` -> ``b`` (leg frame) at
+        which no joint of leg ``i`` needs more than JOINT_SHARE of its ``max_joint_speed`` (the
+        slave would scale the move down and latch ERR_MTR_SPD_LTD)."""
+        d = math.dist(a, b)
+        if d < 1e-6:
+            return float(WIRE_SPEED * 1000.0)
+        u = tuple((b[k] - a[k]) / d for k in range(3))
+        geom = self.desc.leg.geometry
+        peak = 0.0
+        for n in range(JOINT_SAMPLES + 1):
+            f = n / JOINT_SAMPLES
+            q = inverse(geom, [a[k] + f * (b[k] - a[k]) for k in range(3)]).q
+            if not all(math.isfinite(x) for x in q):
+                continue
+            jv = self._kin.joint_velocities(float(q[0]), float(q[1]), float(q[2]),
+                                            (u[0], u[1], u[2]))
+            peak = max(peak, *(abs(x) for x in jv))
+        if peak <= 0.0:
+            return float(WIRE_SPEED * 1000.0)
+        return JOINT_SHARE * self.desc.leg.max_joint_speed / peak * 1000.0
+
     def _at(self, t: LegTrack, via: int) -> Vec2:
         """Where via point ``via`` of ``t``'s leg is, turned as last sent (body frame)."""
         x, y, _ = body.via_point(self.desc, self.ids[t.index], via, t.alpha_sent)
@@ -486,6 +579,7 @@ class Steering:
         """Every pushing foot along the twist ``tw`` from where it is, for what is left of its
         stroke's time; every foot in the air to land where the next stroke starts."""
         groups: dict[tuple[int, int], list[tuple[LegTrack, Stroke | None, float]]] = {}
+        goal = self._capped(gait, self.target)  # a foot in the air lands after the ramp
         for t in gait.tracks:
             s = self.strokes[t.index]
             if not t.enabled or t.reached:
@@ -501,8 +595,12 @@ class Steering:
                 # a hurried tripod's; on the ground a gait never moves it that way)
                 if t.via == TOUCH_DOWN and t.reported == RAISED_AHEAD and (
                         (now - t.sent_at) * t.speed / 1000.0 > LOW * gait.paths.lower):
-                    continue  # nearly down: turned now, it would sweep along the ground
-                land = self.landing(gait, t.index, tw, self._at(t, t.via))
+                    # nearly down: turned now, it would sweep along the ground; if it lands far
+                    # from where the twist the ramp heads to wants it, it goes back up
+                    if self._lands_far(gait, t, goal):
+                        gait.restep()
+                    continue
+                land = self.landing(gait, t.index, goal, self._at(t, t.via))
                 if land is not None and abs(body.wrap(land - t.alpha_sent)) > ALPHA_EPS:
                     await t.leg.dirn(land)
                     t.alpha_sent = land
@@ -536,7 +634,7 @@ class Steering:
                 # a stuck foot ended its group, or the new lines leave the circles long before
                 # the legs in the air would land: let them come down sooner (straight down if
                 # they land, for the twist the ramp heads to, about where they lifted off)
-                gait.hurry(self._lands_near(gait, self._capped(gait, self.target)))
+                gait.hurry(self._lands_near(gait, goal))
             collapsed = end <= now + 0.5 * self.tick_s
             for t, alpha, planned in new:
                 if planned is None or collapsed or math.isnan(alpha) or \
@@ -602,6 +700,15 @@ class Steering:
             if math.dist(a[:2], b[:2]) > NEAR:
                 return False
         return rising
+
+    def _lands_far(self, gait: GaitBase, t: LegTrack, tw: Twist3) -> bool:
+        """Whether ``t``'s foot, on its way down, lands more than NEAR from where the next
+        stroke for ``tw`` starts."""
+        land = self.landing(gait, t.index, tw, self._at(t, TOUCH_DOWN))
+        if land is None:
+            return False
+        a = body.via_point(self.desc, self.ids[t.index], TOUCH_DOWN, land)
+        return math.dist(a[:2], self._at(t, TOUCH_DOWN)) > NEAR
 
     def _swing_lands(self, gait: GaitBase, now: float) -> float:
         """When the last leg in the air would land on its normal path (loop time; ``now`` if

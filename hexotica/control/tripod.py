@@ -112,6 +112,9 @@ class Tripod(GaitBase):
         self._hurry = False
         self._hurried = False
         self._direct = False
+        #: the swinging tripod, on its way down, goes back up to land again (:meth:`restep`)
+        self._restep = False
+        self._restepped = False  # ... and did this phase: a hurry does not cut its way up short
 
     def tune(self, speed: float) -> None:
         """Stance at ``speed`` mm/s, swing at the path ratio times that."""
@@ -170,6 +173,11 @@ class Tripod(GaitBase):
         for tripod in self.tripods:
             if self._hurry and not self._hurried and tripod.seq == SWING:
                 await self._hurry_swing(tripod)
+            if self._restep and tripod.seq == SWING and tripod.position == TOUCH_DOWN:
+                # back up to raised ahead (aimed for the new twist), then down again
+                self._restep, self._restepped = False, True
+                tripod.ndx = SWING.index(RAISED_AHEAD)
+                await self.move(tripod, RAISED_AHEAD, max(tripod.speed, HURRY_SPEED))
             if not await self.chk_pos(tripod):
                 done = False
             elif tripod.ndx + 1 < len(tripod.seq):
@@ -185,7 +193,7 @@ class Tripod(GaitBase):
         if self.phase >= 0:
             self.steps += 1
         self.phase = (self.phase + 1) % len(TRIPOD_TABLE)
-        self._hurry = self._hurried = False
+        self._hurry = self._hurried = self._restep = self._restepped = False
         self.begin_phase()
         for tripod, seq in zip(self.tripods, TRIPOD_TABLE[self.phase], strict=True):
             tripod.seq, tripod.ndx = seq, 0
@@ -197,13 +205,18 @@ class Tripod(GaitBase):
             self._hurry = True
             self._direct = direct
 
+    def restep(self) -> None:
+        if self.phase is not None and self.phase >= 0:
+            self._restep = True
+
     async def _hurry_swing(self, tripod: TripodLegs) -> None:
         """Bring the swinging tripod down as soon as it can: at least HURRY_SPEED, and from
-        on its way up ahead straight down; on its way up, the lift is finished, faster, first,
+        on its way up ahead straight down (unless it is going back up from low, :meth:`restep`:
+        that rise is finished first); on its way up, the lift is finished, faster, first,
         unless the steering said it may come straight down (``direct``)."""
         self._hurried = True
         tripod.speed = max(tripod.speed, HURRY_SPEED)
-        if tripod.position == RAISED_AHEAD or (
+        if (tripod.position == RAISED_AHEAD and not self._restepped) or (
                 self._direct and tripod.position == RAISED_BEHIND
                 and not all(t.reached for t in tripod.legs)):
             tripod.ndx = len(SWING) - 1

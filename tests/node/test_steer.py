@@ -4,6 +4,7 @@ turns inside the published envelope are followed within 15% in steady state."""
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any
 
@@ -42,14 +43,18 @@ def _along(a: Pose, b: Pose, heading: float) -> tuple[float, float]:
 CASES = [(at, change, gait) for at in (5.0, 5.37, 5.71)
          for change in ("sideways", "turn", "backwards") for gait in ("tripod", "ripple", "wave")]
 
+NEW = {"sideways": (0.0, 0.6, 0.0), "turn": (0.0, 0.0, 2.5), "backwards": (-1.0, 0.0, 0.0)}
 
-@pytest.mark.parametrize(("at", "change", "gait"), CASES)
-def test_a_new_twist_reaches_the_body_at_the_next_tick(at: float, change: str, gait: str) -> None:
+
+@functools.cache
+def _change(at: float, change: str, gait: str) -> tuple[float, float, float, int]:
+    """After ``at`` s of walking forward, the change to ``change``, watched for 1 s: the most
+    travel in the old direction, the travel (or turn) in the new one, and the WARNING errors
+    the legs reported over the whole run."""
     v = WALK[gait]
-    new = {"sideways": (0.0, 0.6 * v, 0.0), "turn": (0.0, 0.0, 2.5 * v),
-           "backwards": (-v, 0.0, 0.0)}[change]
+    new = tuple(k * v for k in NEW[change])
 
-    async def body(robot: Robot) -> tuple[float, float, float]:
+    async def body(robot: Robot) -> tuple[float, float, float, int]:
         await robot.drive(v, 0.0, 0.0)
         await robot.wait(seconds=at)
         assert robot.sim is not None
@@ -62,16 +67,44 @@ def test_a_new_twist_reaches_the_body_at_the_next_tick(at: float, change: str, g
             worst = max(worst, fwd)
         p1 = robot.sim.pose
         fwd, side = _along(p0, p1, p0.heading)
-        turned = body_turn(p0, p1)
-        return worst, side if change == "sideways" else -fwd, turned
+        moved = body_turn(p0, p1) if change == "turn" else side if change == "sideways" else -fwd
+        return worst, moved, math.hypot(*new[:2]) or new[2], robot.warnings_heard
 
-    worst, moved, turned = _run(gait, body)
+    return _run(gait, body)  # type: ignore[no-any-return]
+
+
+@pytest.mark.parametrize(("at", "change", "gait"), CASES)
+def test_a_new_twist_reaches_the_body_at_the_next_tick(at: float, change: str, gait: str) -> None:
+    worst, moved, want, _ = _change(at, change, gait)
     assert worst <= 0.01, f"went on {worst * 100:.2f} cm in the old direction"
-    if change == "turn":
-        assert turned >= 0.5 * new[2], f"turned {turned:.3f} rad in 1 s of {new[2]} rad/s"
-    else:
-        want = math.hypot(new[0], new[1])
-        assert moved >= 0.5 * want, f"moved {moved * 100:.2f} cm in 1 s at {want * 100} cm/s"
+    assert moved >= 0.5 * want, f"moved {moved:.4f} (m or rad) in 1 s of {want} per s"
+
+
+#: a change as the swinging tripod comes down (its stance starts at about 5.30 s)
+LANDING = (5.12, 5.15, 5.18, 5.21, 5.24, 5.27, 5.30)
+#: the changes in the last 0.1 s before the swinging tripod lands, where it lands where the old
+#: twist wanted it and the new one leaves the landed feet no stroke: the body waits for the
+#: other tripod's swing, and moves 34-44% of the new twist's distance within 1 s (not met yet)
+LATE = {(at, change) for at in (5.24, 5.27, 5.30) for change in NEW} | {(5.21, "backwards")}
+
+
+@pytest.mark.parametrize("change", list(NEW))
+@pytest.mark.parametrize("at", LANDING)
+def test_a_foot_about_to_land_is_not_swept_along_the_ground(at: float, change: str) -> None:
+    worst, _, _, warnings = _change(at, change, "tripod")
+    assert worst <= 0.01, f"went on {worst * 100:.2f} cm in the old direction"
+    # a hurried swing is no faster than its joints follow (no ERR_MTR_SPD_LTD)
+    assert warnings == 0
+
+
+@pytest.mark.parametrize(("at", "change"), [
+    pytest.param(at, change, marks=[pytest.mark.xfail(
+        strict=True, reason="the landed tripod has no stroke for the new twist: see LATE")]
+        if (at, change) in LATE else []) for at in LANDING for change in NEW])
+def test_a_change_as_the_swinging_tripod_lands_reaches_the_body_within_a_second(
+        at: float, change: str) -> None:
+    _, moved, want, _ = _change(at, change, "tripod")
+    assert moved >= 0.5 * want, f"moved {moved:.4f} (m or rad) in 1 s of {want} per s"
 
 
 def body_turn(a: Pose, b: Pose) -> float:
