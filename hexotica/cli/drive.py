@@ -54,6 +54,7 @@ from hexotica.node.teleop import KEYS, Action, Command, Teleop
 if TYPE_CHECKING:
     from hexotica.cli.drive_panel import Screen
     from hexotica.control.body import Twist
+    from hexotica.control.steer import Limits, Steering
     from hexotica.devices import BusFaults
     from hexotica.node.robot import Robot
     from hexotica.node.telemetry import Snapshot
@@ -78,6 +79,10 @@ class Drivable(Protocol):
     def gait(self) -> str: ...
     @property
     def command(self) -> Twist: ...
+    @property
+    def limits(self) -> Limits: ...
+    @property
+    def steering(self) -> Steering: ...
     async def drive(self, vx: float, vy: float, wz: float) -> None: ...
     async def change_gait(self, name: str) -> None: ...
     async def stop(self) -> None: ...
@@ -318,8 +323,10 @@ async def _sender(robot: Drivable, screen: Screen, todo: asyncio.Queue[str]) -> 
             command = Teleop(twist=robot.command, gait=robot.gait).key(name)
             if command is None:
                 continue
+            command, limit = _within(robot, command)
             # noted before it is sent: a stop takes until every foot is down
-            screen.note(f"{robot.now:7.2f} s  {_label(name)}: {_describe(command)}")
+            screen.note(f"{robot.now:7.2f} s  {_label(name)}: {_describe(command)}"
+                        + ("" if limit is None else f"  at the limit: {limit}"))
             try:
                 await _send(robot, command)
             except ValueError as exc:  # a command the robot cannot follow: say so, go on
@@ -328,6 +335,20 @@ async def _sender(robot: Drivable, screen: Screen, todo: asyncio.Queue[str]) -> 
                 screen.note(f"{robot.now:7.2f} s  {_label(name)}: {exc}")
         finally:
             todo.task_done()
+
+
+def _within(robot: Drivable, command: Command) -> tuple[Command, str | None]:
+    """A drive command past ``robot.limits`` cut back to the envelope's edge along the key's
+    step (:meth:`~hexotica.control.steer.Steering.clamp`), and the limit it met; any other
+    command as it is."""
+    from hexotica.control.body import Twist
+
+    if command.kind != "drive":
+        return command, None
+    old, new = robot.command, command.twist
+    tw, limit = robot.steering.clamp(robot.limits, (old.vx, old.vy, old.wz),
+                                     (new.vx, new.vy, new.wz))
+    return (command if limit is None else Command("drive", twist=Twist(*tw))), limit
 
 
 async def _send(robot: Drivable, command: Command) -> None:

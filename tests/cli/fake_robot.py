@@ -4,11 +4,14 @@ and moves its pose by the commanded twist on the loop's clock, so a test sees th
 from __future__ import annotations
 
 import asyncio
+import functools
 import math
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
 from hexotica.control.body import Pose, Twist
+from hexotica.control.description import load
+from hexotica.control.steer import Limits, Steering
 from hexotica.node.telemetry import BusFigures, LegPhase, LegSnapshot, Snapshot
 from hexotica.proto import ErrorRecord
 
@@ -31,6 +34,16 @@ class FakeRobot:
     @property
     def now(self) -> float:
         return self._loop.time() - self._t0
+
+    @functools.cached_property
+    def steering(self) -> Steering:
+        """The packaged robot's (for its envelope: the fake itself follows any twist)."""
+        desc = load()
+        return Steering(desc, [leg for spec in desc.slaves for leg in spec.legs], rate=50.0)
+
+    @property
+    def limits(self) -> Limits:
+        return self.steering.limits(self.gait)
 
     def _advance(self) -> None:
         now = self.now

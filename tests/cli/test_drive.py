@@ -82,10 +82,10 @@ def test_keys_become_robot_calls_in_order() -> None:
 def test_a_key_builds_on_the_robots_command_which_another_operator_may_have_changed() -> None:
     def web_view(robot: FakeRobot) -> None:  # steers at 0.5 s, between the two keys
         loop = asyncio.get_running_loop()
-        loop.call_later(0.5, lambda: loop.create_task(robot.drive(0.05, 0.0, 0.2)))
+        loop.call_later(0.5, lambda: loop.create_task(robot.drive(0.03, 0.0, 0.1)))
 
     _, robot, _ = _drive("up,wait 1,up,q", setup=web_view)
-    assert robot.calls[-2] == ("drive", pytest.approx(0.05 + STEP_V), 0.0, 0.2)
+    assert robot.calls[-2] == ("drive", pytest.approx(0.03 + STEP_V), 0.0, 0.1)
 
 
 def test_the_pose_moves_while_driven() -> None:
