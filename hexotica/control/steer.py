@@ -102,6 +102,9 @@ WAIT = 0.2
 #: a foot this far (share of the path) down from raised ahead lands where it was aimed: a new
 #: DIRN would carry it along the ground to its new touch-down point (dragging the body)
 LOW = 0.5
+#: a foot about to land is not sent back up if the legs that lift next end their strokes within
+#: this long (s) and come straight back down (:meth:`Steering._next_lands_near`)
+RESTEP_SLACK = 0.2
 #: a hurried move through the air asks no joint for more than this share of its
 #: ``max_joint_speed`` (the slave's course correction adds a little), checked at this many
 #: points along its line
@@ -597,7 +600,8 @@ class Steering:
                         (now - t.sent_at) * t.speed / 1000.0 > LOW * gait.paths.lower):
                     # nearly down: turned now, it would sweep along the ground; if it lands far
                     # from where the twist the ramp heads to wants it, it goes back up
-                    if self._lands_far(gait, t, goal):
+                    if self._lands_far(gait, t, goal) and not self._next_lands_near(
+                            gait, goal, now):
                         gait.restep()
                     continue
                 land = self.landing(gait, t.index, goal, self._at(t, t.via))
@@ -700,6 +704,24 @@ class Steering:
             if math.dist(a[:2], b[:2]) > NEAR:
                 return False
         return rising
+
+    def _next_lands_near(self, gait: GaitBase, tw: Twist3, now: float) -> bool:
+        """Whether the legs that lift next (every one at or on its way to lift-off) are about
+        to (their strokes end within RESTEP_SLACK) and land, for ``tw``, within NEAR of where
+        they lift off: then they come straight back down, sooner than a foot about to land
+        goes back up and down again (a change to backwards as the stance ends)."""
+        legs = [t for t in gait.tracks if t.enabled and t.via == LIFT_OFF]
+        for t in legs:
+            s = self.strokes[t.index]
+            if not t.reached and (s is None or s.t_end - now > RESTEP_SLACK):
+                return False
+            land = self.landing(gait, t.index, tw, self._at(t, LIFT_OFF))
+            if land is None:
+                return False
+            a = body.via_point(self.desc, self.ids[t.index], TOUCH_DOWN, land)
+            if math.dist(a[:2], self._at(t, LIFT_OFF)) > NEAR:
+                return False
+        return bool(legs)
 
     def _lands_far(self, gait: GaitBase, t: LegTrack, tw: Twist3) -> bool:
         """Whether ``t``'s foot, on its way down, lands more than NEAR from where the next

@@ -84,8 +84,9 @@ def test_a_new_twist_reaches_the_body_at_the_next_tick(at: float, change: str, g
 LANDING = (5.12, 5.15, 5.18, 5.21, 5.24, 5.27, 5.30)
 #: the changes in the last 0.1 s before the swinging tripod lands, where it lands where the old
 #: twist wanted it and the new one leaves the landed feet no stroke: the body waits for the
-#: other tripod's swing, and moves 34-44% of the new twist's distance within 1 s (not met yet)
-LATE = {(at, change) for at in (5.24, 5.27, 5.30) for change in NEW} | {(5.21, "backwards")}
+#: other tripod's swing, and moves 34-46% of the new twist's distance within 1 s (not met yet)
+LATE = {(at, change) for at in (5.24, 5.27, 5.30) for change in NEW} - {
+    (5.27, "backwards"), (5.30, "backwards")} | {(5.21, "backwards")}
 
 
 @pytest.mark.parametrize("change", list(NEW))
