@@ -58,8 +58,9 @@ def _other(side: Side) -> Side:
     return Side.LEFT if side is Side.RIGHT else Side.RIGHT
 
 
-#: the least speed (mm/s) of a hurried swing (:meth:`Tripod.hurry`): the wave's own swing at its
-#: default speed runs at 214 mm/s, so the legs and the wire carry it
+#: the speed (mm/s) of a hurried swing (:meth:`Tripod.hurry`, :meth:`Tripod.restep`), or the
+#: gait's own swing speed if faster: the wave's own swing at its default speed runs at 214 mm/s;
+#: the steering slows a move whose joints would not follow (ERR_MTR_SPD_LTD)
 HURRY_SPEED = 200
 
 #: the stance foot speed (= the body's nominal speed), mm/s, unless told otherwise: the

@@ -82,9 +82,10 @@ def test_a_new_twist_reaches_the_body_at_the_next_tick(at: float, change: str, g
 
 #: a change as the swinging tripod comes down (its stance starts at about 5.30 s)
 LANDING = (5.12, 5.15, 5.18, 5.21, 5.24, 5.27, 5.30)
-#: the changes in the last 0.1 s before the swinging tripod lands, where it lands where the old
-#: twist wanted it and the new one leaves the landed feet no stroke: the body waits for the
-#: other tripod's swing, and moves 34-46% of the new twist's distance within 1 s (not met yet)
+#: the changes in the last 0.1 s before the swinging tripod lands: nearly down, it goes back up
+#: to land where the new twist wants it (or lands where the old one did, with no stroke for the
+#: new one), and the body stands meanwhile: it moves 34-46% of the new twist's distance within
+#: 1 s (not met yet; benchmarks/steer_sweep.py sweeps the whole phase)
 LATE = {(at, change) for at in (5.24, 5.27, 5.30) for change in NEW} - {
     (5.27, "backwards"), (5.30, "backwards")} | {(5.21, "backwards")}
 
