@@ -28,10 +28,21 @@ For a body twist ``(vx, vy, wz)`` the foot at ``r`` must move at ``u = -(v + wz 
   than ``SLIP`` short of the phase, the strokes of its group end with it (a rigid body, not two
   feet pushing against one) and the gait may bring its legs in the air down at once
   (:meth:`~hexotica.control.gait.GaitBase.hurry`); if less, the others go on and it slips.
+  A re-aimed group whose new lines leave the circles more than ``WAIT`` before the legs in the
+  air would land on their normal swing (a change just after the stance touched down at the
+  front of its circles) hurries them too, straight down from their lift if they land, for the
+  twist the ramp heads to, within ``NEAR`` of where they lifted off. A foot more than ``LOW``
+  of its way down from raised ahead is not turned any more (it would sweep along the ground and
+  drag the body); if it would land more than ``NEAR`` from where the new twist wants it, the
+  gait sends it back up to raised ahead, aimed anew, and down again
+  (:meth:`~hexotica.control.gait.GaitBase.restep`). A hurried move through the air is no
+  faster than its joints follow along its line (``JOINT_SHARE`` of ``max_joint_speed``: the
+  slave would scale it down and latch ERR_MTR_SPD_LTD).
 - **A swing** lands where the next stroke needs the foot: the chord of length ``L = |u| T``
   along ``u``, ``h = sqrt(R^2 - L^2/4)`` from the centre (outward), starts on the circle at
   ``T0 = c + h n - (L/2) u``; DIRN to the angle of ``T0 - c`` is sent before the carry forward
-  (2 -> 3), and again to a foot in the air whenever the twist changes. The lift (1 -> 2) keeps
+  (2 -> 3), and again to a foot in the air whenever the twist changes; a swing lands for the
+  twist the ramp heads to (the ramp is over by then). The lift (1 -> 2) keeps
   the stroke's direction, so it goes straight up. In straight walking ``L`` is the whole stroke,
   ``h = 0``, and every DIRN is the one the seed would send: the seed's walk is unchanged.
 - **The command** is ramped toward the target at ``control.max_accel`` (m/s^2) and
@@ -65,11 +76,13 @@ from hexotica.control.gait import (
     Paths,
     foot_speed,
 )
+from hexotica.control.kinematics import LegKinematics, inverse
 
 if TYPE_CHECKING:
     from hexotica.control.gait import GaitBase
 
 Vec2 = tuple[float, float]
+Vec3 = tuple[float, float, float]
 Twist3 = tuple[float, float, float]
 
 #: a foot slower than this (m/s) does not push: it stands (the centre of a turn)
@@ -83,6 +96,22 @@ SHORT = 0.001
 SLIP = 0.006
 #: a leg on its way up may come straight down when it lands this close (m) to where it lifted
 NEAR = 0.015
+#: a re-aimed stance group that ends this long (s) before the legs in the air would land on their
+#: normal swing hurries them down (the body would stand waiting for them)
+WAIT = 0.2
+#: a foot this far (share of the path) down from raised ahead lands where it was aimed: a new
+#: DIRN would carry it along the ground to its new touch-down point (dragging the body)
+LOW = 0.5
+#: a foot about to land is not sent back up if the legs that lift next end their strokes within
+#: this long (s) and come straight back down (:meth:`Steering._next_lands_near`)
+RESTEP_SLACK = 0.2
+#: a hurried move through the air asks no joint for more than this share of its
+#: ``max_joint_speed`` (the slave's course correction adds a little), checked at this many
+#: points along its line
+JOINT_SHARE = 0.85
+JOINT_SAMPLES = 8
+#: :meth:`Steering.clamp` looks for the envelope's edge at this many points of its line first
+CLAMP_SCAN = 64
 #: DIRN's wire unit is 1e-4 rad: a smaller change is not sent
 ALPHA_EPS = 2e-4
 #: a re-aim is skipped for a stroke due to end within this share of a gait tick
@@ -174,6 +203,7 @@ class Steering:
         p = desc.leg.via_points
         self.radius = 0.5 * math.dist(p[TOUCH_DOWN][:2], p[LIFT_OFF][:2])
         self.tolerance = desc.leg.in_position_tolerance
+        self._kin = LegKinematics(desc.leg.geometry)
         self.accel = desc.control.max_accel
         self.angular_accel = desc.control.max_angular_accel
         self.tick_s = 1.0 / rate
@@ -187,6 +217,8 @@ class Steering:
         self.strokes: list[Stroke | None] = [None] * n
         #: where a foot stopped short stands (body frame), until it leaves the ground
         self.rest: list[Vec2 | None] = [None] * n
+        #: each foot's last move off the stance stroke: from, to (via point, alpha)
+        self._lines: list[tuple[tuple[int, float], tuple[int, float]] | None] = [None] * n
         self._shorts = False  # whether a stroke is waiting for its STOP_LEG
         #: counters: re-aims sent (DIRN or MOVE to a pushing foot), strokes stopped short
         self.reaims = 0
@@ -230,6 +262,44 @@ class Steering:
                              f"{fastest * 1000:.0f} mm/s, outside Robot.limits.foot_speed = "
                              f"{lim.foot_speed * 1000:.0f} mm/s ({lim.gait})")
         return fastest
+
+    def clamp(self, lim: Limits, old: Twist3, new: Twist3) -> tuple[Twist3, str | None]:
+        """``new`` and None if it is inside ``lim``; else the twist nearest ``new`` inside it
+        on the straight way from ``old`` (from standing still if ``old`` is outside too), and
+        :meth:`check`'s message for ``new`` (the limit it passes). For a key of ``hexotica
+        drive``, which steps one component: that component stops at the limit, the others stay."""
+        try:
+            self.check(lim, *new)
+            return new, None
+        except ValueError as exc:
+            why = str(exc)
+        start = old if self._inside(lim, old) else (0.0, 0.0, 0.0)
+
+        def at(f: float) -> Twist3:
+            return (start[0] + f * (new[0] - start[0]), start[1] + f * (new[1] - start[1]),
+                    start[2] + f * (new[2] - start[2]))
+
+        # the first way out along the line (the pivot rule makes the envelope non-convex):
+        # a scan, then halving
+        lo, hi = 0.0, 1.0
+        for k in range(1, CLAMP_SCAN + 1):
+            if not self._inside(lim, at(k / CLAMP_SCAN)):
+                hi = k / CLAMP_SCAN
+                break
+            lo = k / CLAMP_SCAN
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if self._inside(lim, at(mid)) else (lo, mid)
+        best = at(lo)
+        tidy = (round(best[0], 6), round(best[1], 6), round(best[2], 6))
+        return (tidy if self._inside(lim, tidy) else best), why
+
+    def _inside(self, lim: Limits, tw: Twist3) -> bool:
+        try:
+            self.check(lim, *tw)
+        except ValueError:
+            return False
+        return True
 
     def fastest(self, tw: Twist3) -> float:
         """The fastest body-point speed over the feet's centres for twist ``tw`` (m/s)."""
@@ -283,13 +353,16 @@ class Steering:
         key: tuple[Twist3, float] = (self.current, float(gait.stance_speed))
         if key == self._force_key:
             return self._force
-        tw = self.current
+        tw = self._capped(gait, self.current)
+        self._force_key, self._force = key, tw
+        return tw
+
+    def _capped(self, gait: GaitBase, tw: Twist3) -> Twist3:
         fastest = self.fastest(tw)
         cap = gait.stance_speed / 1000.0
         if fastest > cap > 0:
             k = cap / fastest
             tw = (tw[0] * k, tw[1] * k, tw[2] * k)
-        self._force_key, self._force = key, tw
         return tw
 
     # -- the gait's moves --------------------------------------------------------------------
@@ -331,12 +404,23 @@ class Steering:
         elif via == RAISED_AHEAD or (via == TOUCH_DOWN and (
                 track.reported in (RAISED_BEHIND, RAISED_AHEAD)
                 or track.via in (RAISED_BEHIND, RAISED_AHEAD))):
-            # nearest to where the foot is (raised behind) or heading (a point in the air)
-            ref = self._at(track, RAISED_BEHIND if via == RAISED_AHEAD else (
+            # nearest to where the foot is (raised behind; touch-down for one sent back up)
+            # or heading (a point in the air)
+            ref = self._at(track, (TOUCH_DOWN if track.via == TOUCH_DOWN else RAISED_BEHIND)
+                           if via == RAISED_AHEAD else (
                 track.via if track.via in (RAISED_BEHIND, RAISED_AHEAD) else RAISED_AHEAD))
-            land = self.landing(gait, i, tw, ref)
+            land = self.landing(gait, i, self._capped(gait, self.target), ref)
             if land is not None:
                 alpha = land
+        if stroke is None and track.via is not None:
+            # from where the foot is heading (the line of a move sent again: where it began)
+            line = self._lines[i] if track.via == via and not track.reached else None
+            start = line[0] if line is not None else (track.via, track.alpha_sent)
+            self._lines[i] = (start, (via, alpha))
+            if speed > gait.air_speed:
+                # a hurried move through the air: no faster than the joints follow on its line
+                speed = max(float(gait.air_speed), min(speed, self._joint_bound(
+                    i, self._at3(i, *start), self._at3(i, via, alpha))))
         if abs(body.wrap(alpha - track.alpha_sent)) > ALPHA_EPS:
             await track.leg.dirn(alpha)
             track.alpha_sent = alpha
@@ -449,6 +533,33 @@ class Steering:
             start = (r[0] - half * u[0], r[1] - half * u[1])
         return start
 
+    def _at3(self, i: int, via: int, alpha: float) -> Vec3:
+        """Via point ``via`` of leg ``i`` turned for ``alpha``, in the leg's own frame."""
+        ident = self.ids[i]
+        return body.to_leg(self.desc, ident, body.via_point(self.desc, ident, via, alpha))
+
+    def _joint_bound(self, i: int, a: Vec3, b: Vec3) -> float:
+        """The fastest foot speed (mm/s) on the straight line ``a`` -> ``b`` (leg frame) at
+        which no joint of leg ``i`` needs more than JOINT_SHARE of its ``max_joint_speed`` (the
+        slave would scale the move down and latch ERR_MTR_SPD_LTD)."""
+        d = math.dist(a, b)
+        if d < 1e-6:
+            return float(WIRE_SPEED * 1000.0)
+        u = tuple((b[k] - a[k]) / d for k in range(3))
+        geom = self.desc.leg.geometry
+        peak = 0.0
+        for n in range(JOINT_SAMPLES + 1):
+            f = n / JOINT_SAMPLES
+            q = inverse(geom, [a[k] + f * (b[k] - a[k]) for k in range(3)]).q
+            if not all(math.isfinite(x) for x in q):
+                continue
+            jv = self._kin.joint_velocities(float(q[0]), float(q[1]), float(q[2]),
+                                            (u[0], u[1], u[2]))
+            peak = max(peak, *(abs(x) for x in jv))
+        if peak <= 0.0:
+            return float(WIRE_SPEED * 1000.0)
+        return JOINT_SHARE * self.desc.leg.max_joint_speed / peak * 1000.0
+
     def _at(self, t: LegTrack, via: int) -> Vec2:
         """Where via point ``via`` of ``t``'s leg is, turned as last sent (body frame)."""
         x, y, _ = body.via_point(self.desc, self.ids[t.index], via, t.alpha_sent)
@@ -471,6 +582,7 @@ class Steering:
         """Every pushing foot along the twist ``tw`` from where it is, for what is left of its
         stroke's time; every foot in the air to land where the next stroke starts."""
         groups: dict[tuple[int, int], list[tuple[LegTrack, Stroke | None, float]]] = {}
+        goal = self._capped(gait, self.target)  # a foot in the air lands after the ramp
         for t in gait.tracks:
             s = self.strokes[t.index]
             if not t.enabled or t.reached:
@@ -480,8 +592,19 @@ class Steering:
                     continue  # about to end: let it
                 groups.setdefault(s.group, []).append((t, s, s.t_end))
             elif t.via in (RAISED_AHEAD, TOUCH_DOWN) and (
-                    t.via == RAISED_AHEAD or t.reported in (RAISED_BEHIND, RAISED_AHEAD)):
-                land = self.landing(gait, t.index, tw, self._at(t, t.via))
+                    t.via == RAISED_AHEAD or t.reported in (LIFT_OFF, RAISED_BEHIND,
+                                                            RAISED_AHEAD)):
+                # (a foot sent to touch-down from lift-off comes straight down from its lift:
+                # a hurried tripod's; on the ground a gait never moves it that way)
+                if t.via == TOUCH_DOWN and t.reported == RAISED_AHEAD and (
+                        (now - t.sent_at) * t.speed / 1000.0 > LOW * gait.paths.lower):
+                    # nearly down: turned now, it would sweep along the ground; if it lands far
+                    # from where the twist the ramp heads to wants it, it goes back up
+                    if self._lands_far(gait, t, goal) and not self._next_lands_near(
+                            gait, goal, now):
+                        gait.restep()
+                    continue
+                land = self.landing(gait, t.index, goal, self._at(t, t.via))
                 if land is not None and abs(body.wrap(land - t.alpha_sent)) > ALPHA_EPS:
                     await t.leg.dirn(land)
                     t.alpha_sent = land
@@ -510,9 +633,12 @@ class Steering:
                 new.append((t, alpha, fresh))
             ends = [ns.binding() for _, _, ns in new if ns is not None]
             end = min(ends, default=now)
-            if end <= now + 0.5 * self.tick_s and any(ns is not None for _, _, ns in new):
-                # a stuck foot ended its group: let the legs in the air come down
-                gait.hurry(self._lands_near(gait, tw))
+            if any(ns is not None for _, _, ns in new) and (
+                    end <= now + 0.5 * self.tick_s or end + WAIT < self._swing_lands(gait, now)):
+                # a stuck foot ended its group, or the new lines leave the circles long before
+                # the legs in the air would land: let them come down sooner (straight down if
+                # they land, for the twist the ramp heads to, about where they lifted off)
+                gait.hurry(self._lands_near(gait, goal))
             collapsed = end <= now + 0.5 * self.tick_s
             for t, alpha, planned in new:
                 if planned is None or collapsed or math.isnan(alpha) or \
@@ -563,10 +689,13 @@ class Steering:
 
     def _lands_near(self, gait: GaitBase, tw: Twist3) -> bool:
         """Whether every leg on its way up lands, for ``tw``, within NEAR of where it lifted off
-        (then it may come straight down)."""
+        (then it may come straight down); False if none is on its way up (a leg about to lift
+        finishes its lift first, or it would drag along the ground)."""
+        rising = False
         for t in gait.tracks:
             if not t.enabled or t.reached or t.via != RAISED_BEHIND:
                 continue
+            rising = True
             land = self.landing(gait, t.index, tw, self._at(t, LIFT_OFF))
             if land is None:
                 return False
@@ -574,7 +703,57 @@ class Steering:
             b = body.via_point(self.desc, self.ids[t.index], LIFT_OFF, t.alpha_sent)
             if math.dist(a[:2], b[:2]) > NEAR:
                 return False
-        return True
+        return rising
+
+    def _next_lands_near(self, gait: GaitBase, tw: Twist3, now: float) -> bool:
+        """Whether the legs that lift next (every one at or on its way to lift-off) are about
+        to (their strokes end within RESTEP_SLACK) and land, for ``tw``, within NEAR of where
+        they lift off: then they come straight back down, sooner than a foot about to land
+        goes back up and down again (a change to backwards as the stance ends)."""
+        legs = [t for t in gait.tracks if t.enabled and t.via == LIFT_OFF]
+        for t in legs:
+            s = self.strokes[t.index]
+            if not t.reached and (s is None or s.t_end - now > RESTEP_SLACK):
+                return False
+            land = self.landing(gait, t.index, tw, self._at(t, LIFT_OFF))
+            if land is None:
+                return False
+            a = body.via_point(self.desc, self.ids[t.index], TOUCH_DOWN, land)
+            if math.dist(a[:2], self._at(t, LIFT_OFF)) > NEAR:
+                return False
+        return bool(legs)
+
+    def _lands_far(self, gait: GaitBase, t: LegTrack, tw: Twist3) -> bool:
+        """Whether ``t``'s foot, on its way down, lands more than NEAR from where the next
+        stroke for ``tw`` starts."""
+        land = self.landing(gait, t.index, tw, self._at(t, TOUCH_DOWN))
+        if land is None:
+            return False
+        a = body.via_point(self.desc, self.ids[t.index], TOUCH_DOWN, land)
+        return math.dist(a[:2], self._at(t, TOUCH_DOWN)) > NEAR
+
+    def _swing_lands(self, gait: GaitBase, now: float) -> float:
+        """When the last leg in the air would land on its normal path (loop time; ``now`` if
+        none is in the air): what is left of its move at its speed, then the rest of the swing
+        (lift, carry forward, lower) at the gait's air speed."""
+        paths = gait.paths
+        after = {RAISED_BEHIND: paths.forward + paths.lower, RAISED_AHEAD: paths.lower,
+                 TOUCH_DOWN: 0.0}
+        length = {RAISED_BEHIND: paths.lift, RAISED_AHEAD: paths.forward,
+                  TOUCH_DOWN: paths.lower}
+        air = max(gait.air_speed, 1) / 1000.0
+        last = now
+        for t in gait.tracks:
+            if not t.enabled or t.via not in after:
+                continue
+            if t.via == TOUCH_DOWN and t.reported not in (RAISED_BEHIND, RAISED_AHEAD):
+                continue  # on the ground, or a first move
+            if t.reached and t.via == TOUCH_DOWN:
+                continue
+            left = 0.0 if t.reached else max(
+                0.0, length[t.via] - (now - t.sent_at) * max(t.speed, 1) / 1000.0)
+            last = max(last, now + left / (max(t.speed, 1) / 1000.0) + after[t.via] / air)
+        return last
 
     @staticmethod
     def _group(gait: GaitBase) -> tuple[int, int]:

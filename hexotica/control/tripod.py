@@ -35,7 +35,6 @@ from hexotica.control.gait import (
     LIFT_OFF,
     RAISED_AHEAD,
     RAISED_BEHIND,
-    REPOSITION_SPEED,
     TOUCH_DOWN,
     GaitBase,
     LegProxy,
@@ -58,6 +57,11 @@ TRIPOD_START = (TOUCH_DOWN, LIFT_OFF)
 def _other(side: Side) -> Side:
     return Side.LEFT if side is Side.RIGHT else Side.RIGHT
 
+
+#: the speed (mm/s) of a hurried swing (:meth:`Tripod.hurry`, :meth:`Tripod.restep`), or the
+#: gait's own swing speed if faster: the wave's own swing at its default speed runs at 214 mm/s;
+#: the steering slows a move whose joints would not follow (ERR_MTR_SPD_LTD)
+HURRY_SPEED = 200
 
 #: the stance foot speed (= the body's nominal speed), mm/s, unless told otherwise: the
 #: swing at twice that stays under the joints' speed limit
@@ -109,6 +113,9 @@ class Tripod(GaitBase):
         self._hurry = False
         self._hurried = False
         self._direct = False
+        #: the swinging tripod, on its way down, goes back up to land again (:meth:`restep`)
+        self._restep = False
+        self._restepped = False  # ... and did this phase: a hurry does not cut its way up short
 
     def tune(self, speed: float) -> None:
         """Stance at ``speed`` mm/s, swing at the path ratio times that."""
@@ -167,13 +174,18 @@ class Tripod(GaitBase):
         for tripod in self.tripods:
             if self._hurry and not self._hurried and tripod.seq == SWING:
                 await self._hurry_swing(tripod)
+            if self._restep and tripod.seq == SWING and tripod.position == TOUCH_DOWN:
+                # back up to raised ahead (aimed for the new twist), then down again
+                self._restep, self._restepped = False, True
+                tripod.ndx = SWING.index(RAISED_AHEAD)
+                await self.move(tripod, RAISED_AHEAD, max(tripod.speed, HURRY_SPEED))
             if not await self.chk_pos(tripod):
                 done = False
             elif tripod.ndx + 1 < len(tripod.seq):
                 tripod.ndx += 1
                 if self._hurry and tripod.seq == SWING and tripod.seq[tripod.ndx] == RAISED_AHEAD:
                     tripod.ndx += 1
-                    tripod.speed = max(tripod.speed, REPOSITION_SPEED)
+                    tripod.speed = max(tripod.speed, HURRY_SPEED)
                 await self.move(tripod, tripod.seq[tripod.ndx], tripod.speed)
                 done = False
         if not done:
@@ -182,7 +194,7 @@ class Tripod(GaitBase):
         if self.phase >= 0:
             self.steps += 1
         self.phase = (self.phase + 1) % len(TRIPOD_TABLE)
-        self._hurry = self._hurried = False
+        self._hurry = self._hurried = self._restep = self._restepped = False
         self.begin_phase()
         for tripod, seq in zip(self.tripods, TRIPOD_TABLE[self.phase], strict=True):
             tripod.seq, tripod.ndx = seq, 0
@@ -194,13 +206,18 @@ class Tripod(GaitBase):
             self._hurry = True
             self._direct = direct
 
+    def restep(self) -> None:
+        if self.phase is not None and self.phase >= 0:
+            self._restep = True
+
     async def _hurry_swing(self, tripod: TripodLegs) -> None:
-        """Bring the swinging tripod down as soon as it can: at least REPOSITION_SPEED, and from
-        on its way up ahead straight down; on its way up, the lift is finished, faster, first,
+        """Bring the swinging tripod down as soon as it can: at least HURRY_SPEED, and from
+        on its way up ahead straight down (unless it is going back up from low, :meth:`restep`:
+        that rise is finished first); on its way up, the lift is finished, faster, first,
         unless the steering said it may come straight down (``direct``)."""
         self._hurried = True
-        tripod.speed = max(tripod.speed, REPOSITION_SPEED)
-        if tripod.position == RAISED_AHEAD or (
+        tripod.speed = max(tripod.speed, HURRY_SPEED)
+        if (tripod.position == RAISED_AHEAD and not self._restepped) or (
                 self._direct and tripod.position == RAISED_BEHIND
                 and not all(t.reached for t in tripod.legs)):
             tripod.ndx = len(SWING) - 1
