@@ -61,6 +61,7 @@ from hexotica.control.shift_plan import (
     Phase,
     ShiftPlan,
     replay,
+    reversed_plan,
     rounded,
     start_feet,
     step,
@@ -257,9 +258,18 @@ def greedy_plan(centres: Sequence[Vec2], legs: Sequence[int],
     return best
 
 
-def plan_for(centres: Sequence[Vec2], legs: Sequence[int], radius: float) -> ShiftPlan | None:
+def plan_for(centres: Sequence[Vec2], legs: Sequence[int], radius: float,
+             backwards: bool = False) -> ShiftPlan | None:
     """The shifting wave's plan over ``legs``: the packaged table's for the packaged robot
-    description (:func:`~hexotica.control.shift_plan.tabulated`), else :func:`greedy_plan`."""
+    description (:func:`~hexotica.control.shift_plan.tabulated`), else :func:`greedy_plan`;
+    ``backwards``: the front-to-back image of the plan of the legs' front-to-back images
+    (:func:`~hexotica.control.shift_plan.reversed_plan`)."""
+    if backwards:
+        def back(i: int) -> int:
+            x, y = centres[i]
+            return min(range(len(centres)), key=lambda j: math.dist(centres[j], (-x, y)))
+        ahead = plan_for(centres, sorted(back(i) for i in legs), radius)
+        return None if ahead is None else reversed_plan(ahead, centres, radius)
     found, plan = tabulated(centres, legs, radius)
     if found:
         return plan
@@ -317,6 +327,9 @@ class ShiftWave(GaitBase):
         self.radius = 0.5 * math.dist(p[TOUCH_DOWN][:2], p[LIFT_OFF][:2])
         self.tick_s = 1.0 / rate
         self.plan = plan
+        #: where the start-up puts every foot (the plan's start): lift-off, or touch-down for a
+        #: plan that walks backwards
+        self.start_via = TOUCH_DOWN if plan.front else LIFT_OFF
         self._n = 0  # the phase of the plan walking (or next)
         self._land: Vec2 = (0.0, 0.0)
         self.phase: int | None = None
@@ -343,23 +356,33 @@ class ShiftWave(GaitBase):
         return 255.0
 
     def start_positions(self) -> dict[int, int]:
-        """Every foot at lift-off: from where a drain leaves the feet (touch-down or lift-off)
-        the start-up gets there on the ground (a stance push), no leg is lifted unshifted."""
-        return {t.index: LIFT_OFF for t in self.order}
+        """Every foot at lift-off (touch-down, walking backwards: :attr:`start_via`): from
+        where a drain leaves the feet (touch-down or lift-off) the start-up gets there on the
+        ground (a stance push), no leg is lifted unshifted."""
+        return {t.index: self.start_via for t in self.order}
 
     def adopt(self, tracks: Sequence[LegTrack]) -> None:
-        """As every gait, but every foot is pushed to its lift-off point (DIRN 0 first), even
-        one the steering stopped short there: the model starts where :func:`shift_order`
-        planned from."""
+        """As every gait, but every foot is pushed along the ground to its start (:attr:`
+        start_via`, DIRN 0 first), even one the steering stopped short there: the model starts
+        where the plan does."""
         super().adopt(tracks)
         assert self._reposition is not None
-        for t in self.order:
-            if t.reported == LIFT_OFF and not self._reposition[t.index]:
-                self._reposition[t.index] = [LIFT_OFF]
+        for t in self.order:  # on the ground: a stance push, never a lift
+            self._reposition[t.index] = [self.start_via]
             t.alpha = 0.0
 
+    async def drain_step(self) -> bool:
+        """As every gait, but a phase under way is walked to its end as planned first (its
+        shift and swing, the stance feet stopped where the plan has them), unless one of its
+        legs was taken out meanwhile."""
+        if (self.phase is not None and self.phase >= 0 and self._stage != "plan"
+                and all(t.enabled for t in self.order)):
+            await self.handler()
+            return False
+        return await super().drain_step()
+
     async def send(self, track: LegTrack, via: int, speed: float) -> None:
-        if track.alpha_sent != 0.0 and via == LIFT_OFF:
+        if track.alpha_sent != 0.0 and via == self.start_via:
             await track.leg.dirn(0.0)
             track.alpha_sent = 0.0
         await super().send(track, via, speed)
@@ -369,7 +392,7 @@ class ShiftWave(GaitBase):
         self._stage = "plan"
         self._k = self._n = 0
         for t in self.order:
-            via = t.reported if t.reported in (TOUCH_DOWN, LIFT_OFF) else LIFT_OFF
+            via = t.reported if t.reported in (TOUCH_DOWN, LIFT_OFF) else self.start_via
             self.feet[t.index] = rounded(self._via(t, via))
         self.begin_phase()
 
@@ -430,8 +453,9 @@ class ShiftWave(GaitBase):
         :class:`~hexotica.control.gait.StepTimeout` on an overrun."""
         self.calls += 1
         if self.phase is None:
-            for t in self.order:
-                await self._move(t, LIFT_OFF, self.air_speed)
+            for t in self.order:  # on the ground to the start (DIRN 0: the plan's start)
+                await self._dirn(t, 0.0)
+                await self._move(t, self.start_via, self.air_speed)
             self.phase = -1
             return
         if self.phase == -1:

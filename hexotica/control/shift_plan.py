@@ -83,6 +83,8 @@ class ShiftPlan:
     margin: float
     travel: float
     how: str
+    #: the plan starts from every foot at the front of its circle (touch-down), not the back
+    front: bool = False
 
     def phase(self, n: int) -> Phase:
         """The ``n``-th phase walked (from 0)."""
@@ -101,6 +103,11 @@ class ShiftPlan:
         return {"legs": list(self.legs), "prefix": [ph(p) for p in self.prefix],
                 "cycle": [ph(p) for p in self.cycle], "how": self.how}
 
+    def with_margins(self, prefix: Sequence[Phase], cycle: Sequence[Phase], margin: float,
+                     travel: float) -> ShiftPlan:
+        return ShiftPlan(self.legs, tuple(prefix), tuple(cycle), margin, travel, self.how,
+                         self.front)
+
 
 def rounded(p: Vec2) -> Vec2:
     """A model position to the micrometre: the gait's model and :func:`replay` agree on it
@@ -118,9 +125,12 @@ def support_margin(feet: Sequence[Vec2]) -> float:
                for (ax, ay), (bx, by) in zip(hull, hull[1:] + hull[:1], strict=True))
 
 
-def start_feet(centres: Sequence[Vec2], legs: Sequence[int], radius: float) -> dict[int, Vec2]:
-    """Every foot at its lift-off point, the back of its circle (where a plan starts)."""
-    return {i: rounded((centres[i][0] - radius, centres[i][1])) for i in legs}
+def start_feet(centres: Sequence[Vec2], legs: Sequence[int], radius: float,
+               front: bool = False) -> dict[int, Vec2]:
+    """Every foot at its lift-off point, the back of its circle (where a plan starts), or at
+    its touch-down point, the front (``front``: a reversed plan's start)."""
+    dx = radius if front else -radius
+    return {i: rounded((centres[i][0] + dx, centres[i][1])) for i in legs}
 
 
 def step(feet: dict[int, Vec2], p: Phase) -> tuple[dict[int, Vec2], dict[int, Vec2]]:
@@ -141,7 +151,7 @@ def replay(plan: ShiftPlan, centres: Sequence[Vec2], radius: float,
     """``plan`` with every phase's exact least margin (and the plan's: over the prefix and
     ``cycles`` cycles), and how far (m) any foot got from its centre, walked from
     :func:`start_feet`."""
-    feet = start_feet(centres, plan.legs, radius)
+    feet = start_feet(centres, plan.legs, radius, plan.front)
     reach = 0.0
     out: list[Phase] = []
     n = len(plan.prefix) + cycles * len(plan.cycle)
@@ -162,7 +172,7 @@ def replay(plan: ShiftPlan, centres: Sequence[Vec2], radius: float,
                   for p, q in zip(cycle, tail, strict=False)) + cycle[len(tail):]
     margin = min(p.margin for p in out)
     travel = -sum(p.s[0] + p.w[0] for p in plan.cycle)
-    return ShiftPlan(plan.legs, prefix, cycle, margin, travel, plan.how), reach
+    return plan.with_margins(prefix, cycle, margin, travel), reach
 
 
 # -- the linear programs ------------------------------------------------------------------------
@@ -369,6 +379,22 @@ def image(centres: Sequence[Vec2], i: int) -> int:
     return min(range(len(centres)), key=lambda j: math.dist(centres[j], (x, -y)))
 
 
+def reversed_plan(plan: ShiftPlan, centres: Sequence[Vec2], radius: float) -> ShiftPlan:
+    """``plan``'s front-to-back image (the leg whose centre is nearest each leg's mirrored
+    front for back, every vector's x turned round, the start at the other end of the circles):
+    a plan that walks backwards (measured again: :func:`replay`)."""
+    def back(i: int) -> int:
+        x, y = centres[i]
+        return min(range(len(centres)), key=lambda j: math.dist(centres[j], (-x, y)))
+
+    def ph(p: Phase) -> Phase:
+        return Phase(back(p.leg), (-p.s[0], p.s[1]), (-p.w[0], p.w[1]), (-p.land[0], p.land[1]))
+    legs = tuple(sorted(back(i) for i in plan.legs))
+    out = ShiftPlan(legs, tuple(map(ph, plan.prefix)), tuple(map(ph, plan.cycle)), 0.0, 0.0,
+                    f"{plan.how} reversed", not plan.front)
+    return replay(out, centres, radius)[0]
+
+
 def mirrored(plan: ShiftPlan, centres: Sequence[Vec2], radius: float) -> ShiftPlan:
     """``plan``'s mirror image, left for right (measured again: :func:`replay`)."""
     def ph(p: Phase) -> Phase:
@@ -376,7 +402,7 @@ def mirrored(plan: ShiftPlan, centres: Sequence[Vec2], radius: float) -> ShiftPl
                      (p.land[0], -p.land[1]))
     legs = tuple(sorted(image(centres, i) for i in plan.legs))
     out = ShiftPlan(legs, tuple(map(ph, plan.prefix)), tuple(map(ph, plan.cycle)), 0.0, 0.0,
-                    f"{plan.how} mirrored")
+                    f"{plan.how} mirrored", plan.front)
     return replay(out, centres, radius)[0]
 
 

@@ -142,10 +142,7 @@ class GaitDriver:
         refusal of a failed or closed robot)."""
         self.modes.check(Event.WALK)
         self._check_gait(gait, walking=self.moving)
-        if self._shift and (twist.vx < 0 or twist.vy != 0 or twist.wz != 0):
-            lost = ", ".join(name for _, name, _ in self.legs_lost)
-            raise ValueError(f"with {lost} out of service the shifting wave walks straight "
-                             f"forward only, not {twist}")
+        plan = self._plan_for(twist)  # with legs out: the plan for the twist's heading
         if envelope:
             self.steering.check(self.steering.limits(gait), twist.vx, twist.vy, twist.wz)
         cmd = body.leg_commands(twist, self.centres)
@@ -155,6 +152,12 @@ class GaitDriver:
         if before is Mode.STOPPING:
             self._stops.release(StopOverridden(
                 f"stop overridden: walking on at {twist} before the robot stood"))
+        if plan is not None and plan is not self._plan:  # a new heading: drain, walk it
+            self._plan = plan
+            if before is Mode.STANDING:
+                self._replace_gait(self.selected)
+            elif self.modes.mode is Mode.WALKING:
+                self.modes.on(Event.CHANGE_GAIT)
         self.command, self.speed = twist, cmd.fastest * 1000.0
         self.steering.command(twist.vx, twist.vy, twist.wz)
         for track in self.gait.tracks:  # steered: a slower leg takes a shorter stroke
@@ -278,6 +281,25 @@ class GaitDriver:
                 await self.legs[i].move(RAISED_AHEAD, max(self.gait.air_speed, 60))
 
     # -- helpers -----------------------------------------------------------------------------
+
+    def _plan_for(self, twist: Twist) -> ShiftPlan | None:
+        """While the shifting wave walks: its plan for ``twist``, straight forward or backward
+        (ValueError for any other); else None."""
+        if not self._shift or self._plan is None:
+            return None
+        back = twist.vx < 0
+        if twist.vy != 0 or twist.wz != 0:
+            lost = ", ".join(name for _, name, _ in self.legs_lost)
+            raise ValueError(f"with {lost} out of service the shifting wave walks straight "
+                             f"forward or backward only, not {twist}")
+        if back == self._plan.front:  # the plan walking already has this heading
+            return self._plan
+        plan = plan_for(self.centres, sorted(self._plan.legs), self.stroke / 2, back)
+        if plan is None:
+            lost = ", ".join(name for _, name, _ in self.legs_lost)
+            raise ValueError(f"with {lost} out of service the shifting wave has no plan that "
+                             f"walks {'backward' if back else 'forward'}")
+        return plan
 
     def _check_gait(self, name: str, *, walking: bool) -> None:
         spec = gait_spec(name)

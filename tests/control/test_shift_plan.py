@@ -89,3 +89,16 @@ def test_another_geometry_falls_back_to_the_greedy_search_which_stops_once_the_w
     assert checked.margin >= shift.MARGIN - 1e-9
     assert reach <= RADIUS + 2e-6
     assert shift.plan_for(wider, _keep((1,)), RADIUS) is plan  # cached
+
+
+@pytest.mark.parametrize("lost", [(i,) for i in range(6)] + [(0, 5), (1, 4), (2, 3)])
+def test_the_backward_plan_is_the_forward_one_turned_round_and_keeps_its_margin(
+        lost: tuple[int, ...]) -> None:
+    plan = shift.plan_for(CENTRES, _keep(lost), RADIUS, backwards=True)
+    assert plan is not None
+    assert plan.front  # starts from every foot at touch-down
+    checked, reach = replay(plan, CENTRES, RADIUS, cycles=5)
+    assert reach <= RADIUS + 2e-6
+    assert checked.margin >= (MARGIN_ONE if len(lost) == 1 else MARGIN_TWO)
+    assert checked.travel < -0.02  # m per cycle, backwards
+    assert abs(shift_plan.drift(checked)) < 0.001

@@ -71,7 +71,64 @@ def test_the_shifting_wave_refuses_a_twist_it_would_not_follow() -> None:
             assert robot.gait == "wave (5 legs, shifting)"
             with pytest.raises(ValueError, match="FRONT LEFT out of service the shifting wave"):
                 await robot.drive(0.0, 0.01, 0.0)
+            with pytest.raises(ValueError, match="forward or backward only"):
+                await robot.drive(0.01, 0.0, 0.05)
             await robot.drive(0.01, 0.0, 0.0)  # forward: walks on
             assert robot.walking
 
     run_virtual(main())
+
+
+@pytest.mark.parametrize("lost", ["FRONT RIGHT", "MID LEFT", "REAR LEFT"])
+def test_the_shifting_wave_walks_backward_and_forward_again(lost: str) -> None:
+    async def main() -> tuple[float, float, float, str]:
+        async with hexotica.simulated_robot(seed=0) as robot:
+            await robot.walk("tripod")
+            await robot.wait(seconds=BEFORE)
+            await robot.disable_leg(lost)
+            await robot.wait(seconds=6.0)
+            await robot.drive(-0.01, 0.0, 0.0)
+            await robot.wait(seconds=5.0)  # the phase under way, the start-up at the front
+            assert robot.sim is not None
+            p0 = robot.sim.pose
+            await robot.wait(seconds=10.0)
+            p1 = robot.sim.pose
+            await robot.drive(0.01, 0.0, 0.0)
+            await robot.wait(seconds=5.0)
+            p2 = robot.sim.pose
+            await robot.wait(seconds=10.0)
+            p3 = robot.sim.pose
+            obs = robot.sim.observation
+            least = min(m for t, m in zip(obs.t, obs.margins, strict=True)
+                        if t >= BEFORE and not math.isnan(m))
+            return (p1.x - p0.x) / 10.0, (p3.x - p2.x) / 10.0, least, robot.driver.gait.name
+
+    back, ahead, least, gait = run_virtual(main())
+    print(f"{lost}: backward {back * 1000:.1f} mm/s, forward again {ahead * 1000:.1f} mm/s, least "
+          f"margin {least * 100:.2f} cm ({gait})")
+    assert least >= MARGIN
+    assert -back >= SHARE * _healthy()
+    assert ahead >= SHARE * _healthy()
+
+
+def test_a_standing_shifting_wave_starts_backward() -> None:
+    async def main() -> tuple[float, float]:
+        async with hexotica.simulated_robot(seed=0) as robot:
+            await robot.walk("tripod")
+            await robot.wait(seconds=BEFORE)
+            await robot.disable_leg("FRONT LEFT")
+            await robot.wait(seconds=4.0)
+            await robot.stop()
+            await robot.drive(-0.01, 0.0, 0.0)
+            await robot.wait(seconds=3.0)
+            assert robot.sim is not None
+            p0 = robot.sim.pose
+            await robot.wait(seconds=10.0)
+            obs = robot.sim.observation
+            least = min(m for t, m in zip(obs.t, obs.margins, strict=True)
+                        if t >= BEFORE and not math.isnan(m))
+            return (robot.sim.pose.x - p0.x) / 10.0, least
+
+    back, least = run_virtual(main())
+    assert least >= MARGIN
+    assert -back >= SHARE * _healthy()
