@@ -33,7 +33,8 @@ others stand); it walks a lost front or mid leg, not a lost rear one (docs/fault
 
 The master's model of the feet is open loop (the segments at their speeds, for the time they
 ran); every landing is a via point, so the error does not outlast a cycle. The body walks
-straight forward; a sideways or turning command is not followed while the body shifts.
+straight forward, backward, left or right, a plan for each; a turn, or a twist between those
+headings, is not followed while the body shifts.
 """
 
 from __future__ import annotations
@@ -259,19 +260,21 @@ def greedy_plan(centres: Sequence[Vec2], legs: Sequence[int],
 
 
 def plan_for(centres: Sequence[Vec2], legs: Sequence[int], radius: float,
-             backwards: bool = False) -> ShiftPlan | None:
-    """The shifting wave's plan over ``legs``: the packaged table's for the packaged robot
-    description (:func:`~hexotica.control.shift_plan.tabulated`), else :func:`greedy_plan`;
-    ``backwards``: the front-to-back image of the plan of the legs' front-to-back images
-    (:func:`~hexotica.control.shift_plan.reversed_plan`)."""
-    if backwards:
+             heading: str = "forward") -> ShiftPlan | None:
+    """The shifting wave's plan over ``legs`` walking ``heading`` (one of
+    :data:`~hexotica.control.shift_plan.HEADINGS`): forward, the packaged table's for the
+    packaged robot description (:func:`~hexotica.control.shift_plan.tabulated`), else
+    :func:`greedy_plan`; backward, the front-to-back image of the forward plan of the legs'
+    front-to-back images (:func:`~hexotica.control.shift_plan.reversed_plan`); left or right,
+    the table's (None for another geometry)."""
+    if heading == "backward":
         def back(i: int) -> int:
             x, y = centres[i]
             return min(range(len(centres)), key=lambda j: math.dist(centres[j], (-x, y)))
         ahead = plan_for(centres, sorted(back(i) for i in legs), radius)
         return None if ahead is None else reversed_plan(ahead, centres, radius)
-    found, plan = tabulated(centres, legs, radius)
-    if found:
+    found, plan = tabulated(centres, legs, radius, heading)
+    if found or heading != "forward":
         return plan
     return greedy_plan(centres, legs, radius)
 

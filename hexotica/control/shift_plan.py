@@ -58,6 +58,11 @@ TRUST = 0.25
 SHIFT_COST = 0.35
 #: the table of plans for the packaged robot description
 TABLE = "data/shift_plans.json"
+#: the headings a plan walks, as unit vectors of the body's motion (body frame)
+HEADINGS = {"forward": (1.0, 0.0), "backward": (-1.0, 0.0), "left": (0.0, 1.0),
+            "right": (0.0, -1.0)}
+#: the headings the linear programs are run for (the others are images of these)
+SOLVED = ("forward", "left")
 
 
 @dataclass(frozen=True)
@@ -85,6 +90,8 @@ class ShiftPlan:
     how: str
     #: the plan starts from every foot at the front of its circle (touch-down), not the back
     front: bool = False
+    #: where it walks the body: one of :data:`HEADINGS`
+    heading: str = "forward"
 
     def phase(self, n: int) -> Phase:
         """The ``n``-th phase walked (from 0)."""
@@ -100,13 +107,14 @@ class ShiftPlan:
     def to_json(self) -> dict[str, Any]:
         def ph(p: Phase) -> list[Any]:
             return [p.leg, list(p.s), list(p.w), list(p.land)]
-        return {"legs": list(self.legs), "prefix": [ph(p) for p in self.prefix],
-                "cycle": [ph(p) for p in self.cycle], "how": self.how}
+        doc = {"legs": list(self.legs), "prefix": [ph(p) for p in self.prefix],
+               "cycle": [ph(p) for p in self.cycle], "how": self.how}
+        return doc if self.heading == "forward" else doc | {"heading": self.heading}
 
     def with_margins(self, prefix: Sequence[Phase], cycle: Sequence[Phase], margin: float,
                      travel: float) -> ShiftPlan:
         return ShiftPlan(self.legs, tuple(prefix), tuple(cycle), margin, travel, self.how,
-                         self.front)
+                         self.front, self.heading)
 
 
 def rounded(p: Vec2) -> Vec2:
@@ -142,8 +150,15 @@ def step(feet: dict[int, Vec2], p: Phase) -> tuple[dict[int, Vec2], dict[int, Ve
 
 
 def drift(plan: ShiftPlan) -> float:
-    """How far (m) a cycle of ``plan`` carries the body sideways (to the left)."""
-    return -sum(p.s[1] + p.w[1] for p in plan.cycle)
+    """How far (m) a cycle of ``plan`` carries the body across its heading (to its left)."""
+    hx, hy = HEADINGS[plan.heading]
+    return -sum((p.s[1] + p.w[1]) * hx - (p.s[0] + p.w[0]) * hy for p in plan.cycle)
+
+
+def along(plan: ShiftPlan) -> float:
+    """How far (m) a cycle of ``plan`` carries the body along its heading."""
+    hx, hy = HEADINGS[plan.heading]
+    return -sum((p.s[0] + p.w[0]) * hx + (p.s[1] + p.w[1]) * hy for p in plan.cycle)
 
 
 def replay(plan: ShiftPlan, centres: Sequence[Vec2], radius: float,
@@ -193,11 +208,12 @@ class _Affine:
 
 
 def _solve(seq: Sequence[int], legs: Sequence[int], centres: Sequence[Vec2], radius: float,
-           margin: float, theta0: float) -> tuple[float, np.ndarray] | None:
+           margin: float, theta0: float, heading: Vec2) -> tuple[float, np.ndarray] | None:
     """The linearised programs (the module docstring) for the swings ``seq``: one start-up
     cycle from :func:`start_feet`, then the periodic cycle. Variables per phase: s (2), w (2),
     the landing angle (1), and the shift's cost (2, >= |s_x|, |s_y|); phases 0..P-1 are the
-    start-up's, P..2P-1 the cycle's. Returns (the objective, x), or None if infeasible."""
+    start-up's, P..2P-1 the cycle's; the body walks along unit ``heading``. Returns (the
+    objective, x), or None if infeasible."""
     from scipy.optimize import linprog  # type: ignore[import-untyped]  # offline only
 
     p_n = len(seq)
@@ -293,17 +309,19 @@ def _solve(seq: Sequence[int], legs: Sequence[int], centres: Sequence[Vec2], rad
             for ax in (0, 1):
                 eq_rows.append(diff.m[ax] - per.m[ax])
                 eq_rhs.append(float(per.c[ax] - diff.c[ax]))
-        # the cycle walks straight ahead: no sideways travel over it
+        # the cycle walks straight along the heading: no travel across it
         row = np.zeros(nv)
         for k in range(p_n, n_ph):
-            row[7 * k + 1] = row[7 * k + 3] = 1.0
+            row[7 * k] = row[7 * k + 2] = -heading[1]
+            row[7 * k + 1] = row[7 * k + 3] = heading[0]
         eq_rows.append(row)
         eq_rhs.append(0.0)
         cost = np.zeros(nv)
         for k in range(n_ph):
             w = 1.0 if k >= p_n else 0.1
-            cost[7 * k] += w
-            cost[7 * k + 2] += w
+            for ax in (0, 1):  # the feet's travel against the heading: the body's along it
+                cost[7 * k + ax] += w * heading[ax]
+                cost[7 * k + 2 + ax] += w * heading[ax]
             cost[7 * k + 5] += w * SHIFT_COST
             cost[7 * k + 6] += w * SHIFT_COST
         bounds = []
@@ -324,7 +342,7 @@ def _solve(seq: Sequence[int], legs: Sequence[int], centres: Sequence[Vec2], rad
 
 
 def _plan_of(seq: Sequence[int], legs: Sequence[int], centres: Sequence[Vec2], radius: float,
-             x: np.ndarray, how: str) -> ShiftPlan:
+             x: np.ndarray, how: str, heading: str) -> ShiftPlan:
     p_n = len(seq)
     phases = []
     for k in range(2 * p_n):
@@ -337,7 +355,8 @@ def _plan_of(seq: Sequence[int], legs: Sequence[int], centres: Sequence[Vec2], r
         c = centres[j]
         phases.append(Phase(j, clean(s), clean(w),
                             rounded((c[0] + radius * math.cos(t), c[1] + radius * math.sin(t)))))
-    return ShiftPlan(tuple(legs), tuple(phases[:p_n]), tuple(phases[p_n:]), 0.0, 0.0, how)
+    return ShiftPlan(tuple(legs), tuple(phases[:p_n]), tuple(phases[p_n:]), 0.0, 0.0, how,
+                     heading=heading)
 
 
 #: the landing angles the linearised programs start from (rad)
@@ -345,22 +364,29 @@ THETA0 = (0.0, 0.5, -0.5)
 
 
 def optimal_plan(centres: Sequence[Vec2], legs: Sequence[int], radius: float, margin: float,
-                 only: tuple[Sequence[int], float] | None = None) -> ShiftPlan | None:
+                 only: tuple[Sequence[int], float] | None = None,
+                 heading: str = "forward") -> ShiftPlan | None:
     """The plan (the module docstring) whose cycle walks furthest less its shifts' cost, over
     every order of swings (the first leg fixed) and start of the landing angles (or ``only``
     that order and start: how the plan's ``how`` says it was found), keeping ``margin`` exactly
-    (:func:`replay`) and every foot inside its circle; None if no order has one."""
+    (:func:`replay`) and every foot inside its circle, walking ``heading`` (the landing
+    angles start turned to it); None if no order has one."""
     legs = list(legs)
     best: tuple[float, ShiftPlan] | None = None
     tries = [([legs[0], *rest], theta0) for rest in itertools.permutations(legs[1:])
              for theta0 in THETA0] if only is None else [(list(only[0]), only[1])]
+    h = HEADINGS[heading]
+    turn = math.atan2(h[1], h[0])
     for seq, theta0 in tries:
-        got = _solve(seq, legs, centres, radius, margin + 0.0005, theta0)
+        got = _solve(seq, legs, centres, radius, margin + 0.0005, theta0 + turn, h)
         if got is None:
             continue
         how = f"lp {','.join(map(str, seq))} {theta0:g}"
-        plan, reach = replay(_plan_of(seq, legs, centres, radius, got[1], how), centres, radius)
-        if plan.margin < margin or reach > radius + 2e-6 or plan.travel <= 0:
+        if heading != "forward":
+            how = f"lp-{heading} {how[3:]}"
+        plan, reach = replay(_plan_of(seq, legs, centres, radius, got[1], how, heading), centres,
+                             radius)
+        if plan.margin < margin or reach > radius + 2e-6 or along(plan) <= 0:
             continue
         if best is None or got[0] > best[0] + 1e-9:
             best = (got[0], plan)
@@ -390,8 +416,9 @@ def reversed_plan(plan: ShiftPlan, centres: Sequence[Vec2], radius: float) -> Sh
     def ph(p: Phase) -> Phase:
         return Phase(back(p.leg), (-p.s[0], p.s[1]), (-p.w[0], p.w[1]), (-p.land[0], p.land[1]))
     legs = tuple(sorted(back(i) for i in plan.legs))
+    turned = {"forward": "backward", "backward": "forward"}.get(plan.heading, plan.heading)
     out = ShiftPlan(legs, tuple(map(ph, plan.prefix)), tuple(map(ph, plan.cycle)), 0.0, 0.0,
-                    f"{plan.how} reversed", not plan.front)
+                    f"{plan.how} reversed", not plan.front, turned)
     return replay(out, centres, radius)[0]
 
 
@@ -401,38 +428,51 @@ def mirrored(plan: ShiftPlan, centres: Sequence[Vec2], radius: float) -> ShiftPl
         return Phase(image(centres, p.leg), (p.s[0], -p.s[1]), (p.w[0], -p.w[1]),
                      (p.land[0], -p.land[1]))
     legs = tuple(sorted(image(centres, i) for i in plan.legs))
+    turned = {"left": "right", "right": "left"}.get(plan.heading, plan.heading)
     out = ShiftPlan(legs, tuple(map(ph, plan.prefix)), tuple(map(ph, plan.cycle)), 0.0, 0.0,
-                    f"{plan.how} mirrored", plan.front)
+                    f"{plan.how} mirrored", plan.front, turned)
     return replay(out, centres, radius)[0]
 
 
 def recompute(centres: Sequence[Vec2], radius: float, how: str, margin: float) -> ShiftPlan | None:
-    """The plan a table's entry says how it was found (``lp ORDER THETA0 [mirrored]``)."""
-    _, seq, theta0, *mirror = how.split()
+    """The plan a table's entry says how it was found (``lp[-HEADING] ORDER THETA0
+    [mirrored]``)."""
+    method, seq, theta0, *mirror = how.split()
     order = [int(i) for i in seq.split(",")]
-    plan = optimal_plan(centres, sorted(order), radius, margin, only=(order, float(theta0)))
+    heading = method[3:] or "forward"
+    plan = optimal_plan(centres, sorted(order), radius, margin, only=(order, float(theta0)),
+                        heading=heading)
     return plan if plan is None or not mirror else mirrored(plan, centres, radius)
 
 
-def build_table(centres: Sequence[Vec2], radius: float) -> dict[str, Any]:
+def build_table(centres: Sequence[Vec2], radius: float,
+                headings: Sequence[str] = SOLVED) -> dict[str, Any]:
     """Every plan for one and two lost legs of six, for the geometry ``centres``, ``radius``
-    (None where none walks): the table :func:`tabulated` reads. A set of legs walks the better
-    of its own plan and the mirror image of its image's (the programs' choices are not
-    mirror-symmetric: one side may find a plan the other does not)."""
+    (None where none walks), per heading of ``headings`` (``plans``: forward): the table
+    :func:`tabulated` reads. A set of legs walks the better of its own plan and the mirror
+    image of its image's (the programs' choices are not mirror-symmetric: one side may find a
+    plan the other does not); walking left, the mirror image is a walk to the right (a plan of
+    its own is not tabulated: :func:`tabulated` mirrors the left one)."""
     n = len(centres)
-    found: dict[str, ShiftPlan | None] = {}
-    for lost in [*itertools.combinations(range(n), 1), *itertools.combinations(range(n), 2)]:
-        legs = [i for i in range(n) if i not in lost]
-        margin = MARGIN_ONE if len(lost) == 1 else MARGIN_TWO
-        plan = found[_key(legs)] = optimal_plan(centres, legs, radius, margin)
-        print(f"lost {lost}: {'none' if plan is None else plan.how}", flush=True)
-    plans: dict[str, Any] = {}
-    for key, plan in found.items():
-        other = found[_key([image(centres, int(i)) for i in key.split(",")])]
-        if other is not None and (plan is None or other.travel > plan.travel + 1e-9):
-            plan = mirrored(other, centres, radius)
-        plans[key] = None if plan is None else plan.to_json()
-    return {"centres": [list(c) for c in centres], "radius": radius, "plans": plans}
+    out: dict[str, Any] = {"centres": [list(c) for c in centres], "radius": radius}
+    for heading in headings:
+        found: dict[str, ShiftPlan | None] = {}
+        for lost in [*itertools.combinations(range(n), 1),
+                     *itertools.combinations(range(n), 2)]:
+            legs = [i for i in range(n) if i not in lost]
+            margin = MARGIN_ONE if len(lost) == 1 else MARGIN_TWO
+            plan = found[_key(legs)] = optimal_plan(centres, legs, radius, margin,
+                                                    heading=heading)
+            print(f"{heading}, lost {lost}: {'none' if plan is None else plan.how}", flush=True)
+        plans: dict[str, Any] = {}
+        for key, plan in found.items():
+            other = found[_key([image(centres, int(i)) for i in key.split(",")])]
+            if heading == "forward" and other is not None and (
+                    plan is None or along(other) > along(plan) + 1e-9):
+                plan = mirrored(other, centres, radius)
+            plans[key] = None if plan is None else plan.to_json()
+        out["plans" if heading == "forward" else heading] = plans
+    return out
 
 
 def from_json(doc: dict[str, Any], centres: Sequence[Vec2], radius: float) -> ShiftPlan:
@@ -441,17 +481,19 @@ def from_json(doc: dict[str, Any], centres: Sequence[Vec2], radius: float) -> Sh
         return Phase(int(v[0]), (float(v[1][0]), float(v[1][1])),
                      (float(v[2][0]), float(v[2][1])), (float(v[3][0]), float(v[3][1])))
     plan = ShiftPlan(tuple(doc["legs"]), tuple(ph(v) for v in doc["prefix"]),
-                     tuple(ph(v) for v in doc["cycle"]), 0.0, 0.0, str(doc["how"]))
+                     tuple(ph(v) for v in doc["cycle"]), 0.0, 0.0, str(doc["how"]),
+                     heading=str(doc.get("heading", "forward")))
     return replay(plan, centres, radius)[0]
 
 
 _TABLE: dict[str, Any] | None = None
 
 
-def tabulated(centres: Sequence[Vec2], legs: Sequence[int],
-              radius: float) -> tuple[bool, ShiftPlan | None]:
-    """Whether the packaged table is for this geometry and has an entry for ``legs``, and its
-    plan for them (None: none walks)."""
+def tabulated(centres: Sequence[Vec2], legs: Sequence[int], radius: float,
+              heading: str = "forward") -> tuple[bool, ShiftPlan | None]:
+    """Whether the packaged table is for this geometry and has an entry for ``legs`` walking
+    ``heading`` (forward, left, or right: the mirror image of the left plan of the legs'
+    images), and its plan for them (None: none walks)."""
     global _TABLE
     if _TABLE is None:
         _TABLE = json.loads(resources.files("hexotica").joinpath(TABLE).read_text("utf-8"))
@@ -459,10 +501,14 @@ def tabulated(centres: Sequence[Vec2], legs: Sequence[int],
     same = (len(table["centres"]) == len(centres) and abs(table["radius"] - radius) < 1e-9
             and all(math.dist(a, b) < 1e-9 for a, b in zip(table["centres"], centres,
                                                               strict=True)))
+    if heading == "right":
+        found, left = tabulated(centres, [image(centres, i) for i in legs], radius, "left")
+        return found, None if left is None else mirrored(left, centres, radius)
+    section = table.get("plans" if heading == "forward" else heading, {})
     key = _key(legs)
-    if not same or key not in table["plans"]:
+    if not same or key not in section:
         return False, None
-    doc = table["plans"][key]
+    doc = section[key]
     return True, None if doc is None else from_json(doc, centres, radius)
 
 

@@ -283,22 +283,22 @@ class GaitDriver:
     # -- helpers -----------------------------------------------------------------------------
 
     def _plan_for(self, twist: Twist) -> ShiftPlan | None:
-        """While the shifting wave walks: its plan for ``twist``, straight forward or backward
-        (ValueError for any other); else None."""
+        """While the shifting wave walks: its plan for ``twist``, straight forward, backward,
+        left or right (ValueError for any other twist); else None."""
         if not self._shift or self._plan is None:
             return None
-        back = twist.vx < 0
-        if twist.vy != 0 or twist.wz != 0:
-            lost = ", ".join(name for _, name, _ in self.legs_lost)
+        lost = ", ".join(name for _, name, _ in self.legs_lost)
+        if twist.wz != 0 or (twist.vx != 0 and twist.vy != 0):
             raise ValueError(f"with {lost} out of service the shifting wave walks straight "
-                             f"forward or backward only, not {twist}")
-        if back == self._plan.front:  # the plan walking already has this heading
+                             f"forward, backward, left or right only, not {twist}")
+        heading = ("backward" if twist.vx < 0 else "left" if twist.vy > 0
+                   else "right" if twist.vy < 0 else "forward")
+        if heading == self._plan.heading:
             return self._plan
-        plan = plan_for(self.centres, sorted(self._plan.legs), self.stroke / 2, back)
+        plan = plan_for(self.centres, sorted(self._plan.legs), self.stroke / 2, heading)
         if plan is None:
-            lost = ", ".join(name for _, name, _ in self.legs_lost)
             raise ValueError(f"with {lost} out of service the shifting wave has no plan that "
-                             f"walks {'backward' if back else 'forward'}")
+                             f"walks {heading}")
         return plan
 
     def _check_gait(self, name: str, *, walking: bool) -> None:

@@ -29,17 +29,20 @@ def _keep(lost: tuple[int, ...]) -> list[int]:
 def test_the_table_is_for_the_packaged_description_and_every_one_and_two_lost_legs() -> None:
     assert TABLE["radius"] == pytest.approx(RADIUS)
     assert all(math.dist(a, b) < 1e-12 for a, b in zip(TABLE["centres"], CENTRES, strict=True))
-    assert sorted(TABLE["plans"]) == sorted(",".join(map(str, _keep(lost))) for lost in LOST)
+    for section in ("plans", "left"):
+        assert sorted(TABLE[section]) == sorted(",".join(map(str, _keep(lost))) for lost in LOST)
 
 
+@pytest.mark.parametrize("section", ["plans", "left"])
 @pytest.mark.parametrize("lost", LOST)
-def test_the_table_is_what_the_linear_programs_find(lost: tuple[int, ...]) -> None:
+def test_the_table_is_what_the_linear_programs_find(lost: tuple[int, ...], section: str) -> None:
     pytest.importorskip("scipy")
     keep = _keep(lost)
-    doc = TABLE["plans"][",".join(map(str, keep))]
+    doc = TABLE[section][",".join(map(str, keep))]
     margin = MARGIN_ONE if len(lost) == 1 else MARGIN_TWO
     if doc is None:  # no order walks: all of them are tried again
-        assert shift_plan.optimal_plan(CENTRES, keep, RADIUS, margin) is None
+        heading = "forward" if section == "plans" else section
+        assert shift_plan.optimal_plan(CENTRES, keep, RADIUS, margin, heading=heading) is None
         return
     again = shift_plan.recompute(CENTRES, RADIUS, doc["how"], margin)
     assert again is not None
@@ -94,11 +97,26 @@ def test_another_geometry_falls_back_to_the_greedy_search_which_stops_once_the_w
 @pytest.mark.parametrize("lost", [(i,) for i in range(6)] + [(0, 5), (1, 4), (2, 3)])
 def test_the_backward_plan_is_the_forward_one_turned_round_and_keeps_its_margin(
         lost: tuple[int, ...]) -> None:
-    plan = shift.plan_for(CENTRES, _keep(lost), RADIUS, backwards=True)
+    plan = shift.plan_for(CENTRES, _keep(lost), RADIUS, "backward")
     assert plan is not None
     assert plan.front  # starts from every foot at touch-down
+    assert plan.heading == "backward"
     checked, reach = replay(plan, CENTRES, RADIUS, cycles=5)
     assert reach <= RADIUS + 2e-6
     assert checked.margin >= (MARGIN_ONE if len(lost) == 1 else MARGIN_TWO)
     assert checked.travel < -0.02  # m per cycle, backwards
+    assert abs(shift_plan.drift(checked)) < 0.001
+
+
+@pytest.mark.parametrize("heading", ["left", "right"])
+@pytest.mark.parametrize("lost", [(i,) for i in range(6)] + [(0, 5), (1, 4), (2, 3)])
+def test_the_sideways_plans_keep_their_margin_and_walk_straight_across(
+        lost: tuple[int, ...], heading: str) -> None:
+    plan = shift.plan_for(CENTRES, _keep(lost), RADIUS, heading)
+    assert plan is not None
+    assert plan.heading == heading
+    checked, reach = replay(plan, CENTRES, RADIUS, cycles=5)
+    assert reach <= RADIUS + 2e-6
+    assert checked.margin >= (MARGIN_ONE if len(lost) == 1 else MARGIN_TWO)
+    assert shift_plan.along(checked) > 0.02  # m per cycle
     assert abs(shift_plan.drift(checked)) < 0.001

@@ -70,9 +70,9 @@ def test_the_shifting_wave_refuses_a_twist_it_would_not_follow() -> None:
             await robot.wait(seconds=2.0)
             assert robot.gait == "wave (5 legs, shifting)"
             with pytest.raises(ValueError, match="FRONT LEFT out of service the shifting wave"):
-                await robot.drive(0.0, 0.01, 0.0)
-            with pytest.raises(ValueError, match="forward or backward only"):
-                await robot.drive(0.01, 0.0, 0.05)
+                await robot.drive(0.0, 0.0, 0.05)
+            with pytest.raises(ValueError, match="forward, backward, left or right only"):
+                await robot.drive(0.01, 0.01, 0.0)
             await robot.drive(0.01, 0.0, 0.0)  # forward: walks on
             assert robot.walking
 
@@ -132,3 +132,36 @@ def test_a_standing_shifting_wave_starts_backward() -> None:
     back, least = run_virtual(main())
     assert least >= MARGIN
     assert -back >= SHARE * _healthy()
+
+
+@pytest.mark.parametrize("lost", ["FRONT LEFT", "REAR RIGHT"])
+def test_the_shifting_wave_walks_left_and_right(lost: str) -> None:
+    async def main() -> tuple[float, float, float, float]:
+        async with hexotica.simulated_robot(seed=0) as robot:
+            await robot.walk("tripod")
+            await robot.wait(seconds=BEFORE)
+            await robot.disable_leg(lost)
+            await robot.wait(seconds=6.0)
+            assert robot.sim is not None
+            got = []
+            for vy in (0.01, -0.01):
+                await robot.drive(0.0, vy, 0.0)
+                await robot.wait(seconds=5.0)  # the phase under way, the start-up
+                p0 = robot.sim.pose
+                await robot.wait(seconds=10.0)
+                p1 = robot.sim.pose
+                got += [(p1.y - p0.y) / 10.0, abs(p1.x - p0.x) / 10.0]
+            obs = robot.sim.observation
+            least = min(m for t, m in zip(obs.t, obs.margins, strict=True)
+                        if t >= BEFORE and not math.isnan(m))
+            left, across_l, right, across_r = got
+            print(f"{lost}: left {left * 1000:.1f} mm/s, right {-right * 1000:.1f} mm/s "
+                  f"(forward or back {across_l * 1000:.1f}, {across_r * 1000:.1f} mm/s), least "
+                  f"margin {least * 100:.2f} cm")
+            return left, right, max(across_l, across_r), least
+
+    left, right, across, least = run_virtual(main())
+    assert least >= MARGIN
+    assert left >= SHARE * _healthy()
+    assert -right >= SHARE * _healthy()
+    assert across < 0.15 * min(left, -right)
