@@ -202,6 +202,10 @@ class GaitDriver:
             if planned is not None and planned.margin > margin:
                 order, margin, self._plan = planned.order, planned.margin, planned
                 shift = True
+                heading = _heading(self.command)  # walking on the way the command goes
+                if heading not in (None, "forward"):
+                    self._plan = plan_for(self.centres, keep, self.stroke / 2,
+                                          heading) or planned
         if margin < MIN_MARGIN:
             lost = ", ".join(self.names[i] for i in sorted(out))
             text = (f"{why}; no statically stable gait is left without {lost} "
@@ -288,11 +292,10 @@ class GaitDriver:
         if not self._shift or self._plan is None:
             return None
         lost = ", ".join(name for _, name, _ in self.legs_lost)
-        if twist.wz != 0 or (twist.vx != 0 and twist.vy != 0):
+        heading = _heading(twist)
+        if heading is None:
             raise ValueError(f"with {lost} out of service the shifting wave walks straight "
                              f"forward, backward, left or right only, not {twist}")
-        heading = ("backward" if twist.vx < 0 else "left" if twist.vy > 0
-                   else "right" if twist.vy < 0 else "forward")
         if heading == self._plan.heading:
             return self._plan
         plan = plan_for(self.centres, sorted(self._plan.legs), self.stroke / 2, heading)
@@ -348,3 +351,12 @@ class GaitDriver:
             if info.slave_num == slave and info.leg_num == leg:
                 return i
         raise ValueError(f"no leg {leg} on slave {slave}")
+
+
+def _heading(twist: Twist) -> str | None:
+    """The shifting wave's heading for ``twist`` (:data:`~hexotica.control.shift_plan.
+    HEADINGS`; a zero twist: forward), or None for a turn or a twist between two headings."""
+    if twist.wz != 0 or (twist.vx != 0 and twist.vy != 0):
+        return None
+    return ("backward" if twist.vx < 0 else "left" if twist.vy > 0
+            else "right" if twist.vy < 0 else "forward")

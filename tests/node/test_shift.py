@@ -165,3 +165,24 @@ def test_the_shifting_wave_walks_left_and_right(lost: str) -> None:
     assert left >= SHARE * _healthy()
     assert -right >= SHARE * _healthy()
     assert across < 0.15 * min(left, -right)
+
+
+def test_a_leg_lost_walking_backward_walks_on_backward() -> None:
+    async def main() -> tuple[float, float, str]:
+        async with hexotica.simulated_robot(seed=0) as robot:
+            await robot.drive(-0.01, 0.0, 0.0)
+            await robot.wait(seconds=BEFORE)
+            await robot.disable_leg("MID RIGHT")
+            await robot.wait(seconds=6.0)
+            assert robot.sim is not None
+            p0 = robot.sim.pose
+            await robot.wait(seconds=10.0)
+            obs = robot.sim.observation
+            least = min(m for t, m in zip(obs.t, obs.margins, strict=True)
+                        if t >= BEFORE and not math.isnan(m))
+            return (robot.sim.pose.x - p0.x) / 10.0, least, robot.gait
+
+    back, least, gait = run_virtual(main())
+    assert gait == "wave (5 legs, shifting)"
+    assert least >= MARGIN
+    assert -back >= SHARE * _healthy()
