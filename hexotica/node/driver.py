@@ -177,10 +177,7 @@ class GaitDriver:
         refusal of a failed or closed robot)."""
         self.modes.check(Event.WALK)
         self._check_gait(gait, walking=self.moving)
-        if self._shift and (twist.vx < 0 or twist.vy != 0 or twist.wz != 0):
-            lost = ", ".join(name for _, name, _ in self.legs_lost)
-            raise ValueError(f"with {lost} out of service the shifting wave walks straight "
-                             f"forward only, not {twist}")
+        plan = self._plan_for(twist)  # with legs out: the plan for the twist's heading
         if envelope:
             self.steering.check(self.steering.limits(gait), twist.vx, twist.vy, twist.wz)
         cmd = body.leg_commands(twist, self.centres)
@@ -192,6 +189,12 @@ class GaitDriver:
         if before is Mode.STOPPING:
             self._stops.release(StopOverridden(
                 f"stop overridden: walking on at {twist} before the robot stood"))
+        if plan is not None and plan is not self._plan:  # a new heading: drain, walk it
+            self._plan = plan
+            if before is Mode.STANDING:
+                self._replace_gait(self.selected)
+            elif self.modes.mode is Mode.WALKING:
+                self.modes.on(Event.CHANGE_GAIT)
         self.command, self.speed = twist, cmd.fastest * 1000.0
         self.steering.command(twist.vx, twist.vy, twist.wz)
         for track in self.gait.tracks:  # steered: a slower leg takes a shorter stroke
@@ -261,6 +264,10 @@ class GaitDriver:
             if planned is not None and planned.margin > margin:
                 order, margin, self._plan = planned.order, planned.margin, planned
                 shift = True
+                heading = _heading(self.command)  # walking on the way the command goes
+                if heading not in (None, "forward"):
+                    self._plan = plan_for(self.centres, keep, self.stroke / 2,
+                                          heading) or planned
         if margin < MIN_MARGIN:
             lost = ", ".join(self.names[i] for i in sorted(out))
             text = (f"{why}; no statically stable gait is left without {lost} "
@@ -413,6 +420,24 @@ class GaitDriver:
 
     # -- helpers -----------------------------------------------------------------------------
 
+    def _plan_for(self, twist: Twist) -> ShiftPlan | None:
+        """While the shifting wave walks: its plan for ``twist``, straight forward, backward,
+        left or right (ValueError for any other twist); else None."""
+        if not self._shift or self._plan is None:
+            return None
+        lost = ", ".join(name for _, name, _ in self.legs_lost)
+        heading = _heading(twist)
+        if heading is None:
+            raise ValueError(f"with {lost} out of service the shifting wave walks straight "
+                             f"forward, backward, left or right only, not {twist}")
+        if heading == self._plan.heading:
+            return self._plan
+        plan = plan_for(self.centres, sorted(self._plan.legs), self.stroke / 2, heading)
+        if plan is None:
+            raise ValueError(f"with {lost} out of service the shifting wave has no plan that "
+                             f"walks {heading}")
+        return plan
+
     def _check_gait(self, name: str, *, walking: bool) -> None:
         spec = gait_spec(name)
         if not spec.walks and walking:
@@ -466,3 +491,12 @@ class GaitDriver:
             if info.slave_num == slave and info.leg_num == leg:
                 return i
         raise ValueError(f"no leg {leg} on slave {slave}")
+
+
+def _heading(twist: Twist) -> str | None:
+    """The shifting wave's heading for ``twist`` (:data:`~hexotica.control.shift_plan.
+    HEADINGS`; a zero twist: forward), or None for a turn or a twist between two headings."""
+    if twist.wz != 0 or (twist.vx != 0 and twist.vy != 0):
+        return None
+    return ("backward" if twist.vx < 0 else "left" if twist.vy > 0
+            else "right" if twist.vy < 0 else "forward")
