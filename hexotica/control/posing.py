@@ -60,7 +60,7 @@ from hexotica.control.gait import (
     foot_speed,
 )
 from hexotica.control.latch import display
-from hexotica.control.steer import ray_exit
+from hexotica.control.steer import Segment, ray_exit
 from hexotica.errors import HexoticaError
 from hexotica.proto import Severity
 
@@ -182,24 +182,6 @@ def check_pose(lim: PoseLimits, names: Sequence[str], centres: Sequence[Vec2], x
                          f"reach (Robot.pose_limits.reach = {lim.reach * 1000:.0f} mm)")
 
 
-class _Segment:
-    """A foot's straight move: from ``p0`` at ``t0`` along unit ``u`` at ``speed`` (m/s) for
-    ``dist`` (m)."""
-
-    __slots__ = ("dist", "p0", "speed", "t0", "u")
-
-    def __init__(self, p0: Vec2, u: Vec2, speed: float, t0: float, dist: float) -> None:
-        self.p0, self.u, self.speed, self.t0, self.dist = p0, u, speed, t0, dist
-
-    @property
-    def t_end(self) -> float:
-        return self.t0 + self.dist / self.speed
-
-    def at(self, t: float) -> Vec2:
-        s = max(0.0, min(self.dist, (t - self.t0) * self.speed))
-        return (self.p0[0] + s * self.u[0], self.p0[1] + s * self.u[1])
-
-
 class Posing:
     """The body's posing over the legs ``ids`` (in the gait's track order) of ``desc``; see
     the module docstring. The driver calls :meth:`aim` with each target, :meth:`step` once a
@@ -229,7 +211,7 @@ class Posing:
         self._todo: list[list[int]] = []
         self._deadline = math.inf
         self._started = 0.0
-        self._moving: dict[int, _Segment] = {}
+        self._moving: dict[int, Segment] = {}
         self._replan = False
         self._halting = False
         self._watched = 0  # the moving legs' status, one a tick, round robin
@@ -422,7 +404,7 @@ class Posing:
                 t.alpha_sent = alpha
             wire = foot_speed(POSE_SPEED * dist / longest)
             await self._move(gait, t, LIFT_OFF, wire, math.atan2(-u[1], -u[0]))
-            self._moving[k] = _Segment(f, u, wire / 1000.0, gait.now(), dist)
+            self._moving[k] = Segment(f, u, wire / 1000.0, gait.now(), dist)
         self._deadline = max(s.t_end for s in self._moving.values()) + STAGE_SLACK
 
     async def _move(self, gait: GaitBase, t: LegTrack, via: int, speed: float,

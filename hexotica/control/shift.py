@@ -69,7 +69,7 @@ from hexotica.control.shift_plan import (
     tabulated,
 )
 from hexotica.control.stability import hull_indices
-from hexotica.control.steer import ray_exit
+from hexotica.control.steer import Segment, ray_exit
 
 Vec2 = tuple[float, float]
 
@@ -283,24 +283,6 @@ def plan_for(centres: Sequence[Vec2], legs: Sequence[int], radius: float,
 SWING_TRAVEL_SPEED = 60.0
 
 
-class _Segment:
-    """A stance foot's straight move: from ``p0`` at ``t0`` along unit ``u`` at ``speed`` (m/s)
-    for ``dist`` (m)."""
-
-    __slots__ = ("dist", "p0", "speed", "t0", "u")
-
-    def __init__(self, p0: Vec2, u: Vec2, speed: float, t0: float, dist: float) -> None:
-        self.p0, self.u, self.speed, self.t0, self.dist = p0, u, speed, t0, dist
-
-    @property
-    def t_end(self) -> float:
-        return self.t0 + self.dist / self.speed
-
-    def at(self, t: float) -> Vec2:
-        s = max(0.0, min(self.dist, (t - self.t0) * self.speed))
-        return (self.p0[0] + s * self.u[0], self.p0[1] + s * self.u[1])
-
-
 class ShiftWave(GaitBase):
     """The shifting wave over the legs of ``order`` (the others are out of service), walking
     ``plan`` phase by phase (:class:`~hexotica.control.shift_plan.ShiftPlan`, in track indices;
@@ -340,7 +322,7 @@ class ShiftWave(GaitBase):
         self._k = 0
         self._ndx = -1
         self.feet: dict[int, Vec2] = {}
-        self._moving: dict[int, _Segment] = {}
+        self._moving: dict[int, Segment] = {}
         self._w: Vec2 = (0.0, 0.0)
         #: the least planned margin so far (m), and the shifts sent
         self.least_margin = math.inf
@@ -433,7 +415,7 @@ class ShiftWave(GaitBase):
             ex, ey = q[0] + lam * u[0], q[1] + lam * u[1]
             await self._dirn(t, math.atan2(-ey, -ex))
             await self._move(t, LIFT_OFF, speed * 1000.0, math.atan2(-u[1], -u[0]))
-            self._moving[t.index] = _Segment(p, u, foot_speed(speed * 1000.0) / 1000.0,
+            self._moving[t.index] = Segment(p, u, foot_speed(speed * 1000.0) / 1000.0,
                                              self.now(), min(dist, lam))
 
     async def _halt(self, due: float) -> None:

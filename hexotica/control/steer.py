@@ -156,6 +156,25 @@ def ray_exit(q: Vec2, u: Vec2, radius: float) -> float:
     return max(0.0, -qu + math.sqrt(max(0.0, disc)))
 
 
+class Segment:
+    """A foot's straight move on the ground, stopped by time: from ``p0`` at loop time ``t0``
+    along unit ``u`` at ``speed`` (m/s, as sent) for ``dist`` (m) (the body shift's and the
+    posing's; a STOP_LEG ends it at the tick nearest ``t_end``)."""
+
+    __slots__ = ("dist", "p0", "speed", "t0", "u")
+
+    def __init__(self, p0: Vec2, u: Vec2, speed: float, t0: float, dist: float) -> None:
+        self.p0, self.u, self.speed, self.t0, self.dist = p0, u, speed, t0, dist
+
+    @property
+    def t_end(self) -> float:
+        return self.t0 + self.dist / self.speed
+
+    def at(self, t: float) -> Vec2:
+        s = max(0.0, min(self.dist, (t - self.t0) * self.speed))
+        return (self.p0[0] + s * self.u[0], self.p0[1] + s * self.u[1])
+
+
 class Stroke:
     """A stance foot's planned straight move: from ``p0`` at loop time ``t0`` along unit ``u``
     at ``speed`` (m/s, as sent) for ``dist`` (m), ending at ``t_end``; ``short`` if that is
