@@ -18,7 +18,9 @@ For a body twist ``(vx, vy, wz)`` the foot at ``r`` must move at ``u = -(v + wz 
   via point reported, then straight at the commanded speed), the ray along ``u`` leaves the stroke
   circle after ``lam = -q.u + sqrt((q.u)^2 - |q|^2 + R^2)``, ``q = p - c``; DIRN turns the
   lift-off point onto it (``alpha`` the angle of ``-(p + lam u - c)``) and MOVE_LEG gives the
-  speed ``|u|``. The stroke lasts the gait's stance time ``T = stroke / stance speed`` (or what
+  speed ``|u|`` (sent also with a DIRN to a stroke about to end: a slave whose foot already
+  arrived does not retarget on DIRN, MOVE_LEG starts the new stroke from where it stands). The
+  stroke lasts the gait's stance time ``T = stroke / stance speed`` (or what
   is left of it): the foot covers ``min(lam, |u| T)``, and where that is short of ``lam`` the
   master sends STOP_LEG when it is covered. Strokes started in the same tick (a tripod) end
   together, at the earliest of their ends. A slower leg takes a shorter stroke, never a longer
@@ -31,7 +33,8 @@ For a body twist ``(vx, vy, wz)`` the foot at ``r`` must move at ``u = -(v + wz 
   A re-aimed group whose new lines leave the circles more than ``WAIT`` before the legs in the
   air would land on their normal swing (a change just after the stance touched down at the
   front of its circles) hurries them too, straight down from their lift if they land, for the
-  twist the ramp heads to, within ``NEAR`` of where they lifted off. A foot more than ``LOW``
+  twist the ramp heads to, within ``NEAR`` of where they lifted off (or, before they lift, of
+  where they stand: a change to backwards as the phase turns). A foot more than ``LOW``
   of its way down from raised ahead is not turned any more (it would sweep along the ground and
   drag the body); if it would land more than ``NEAR`` from where the new twist wants it, the
   gait sends it back up to raised ahead, aimed anew, and down again
@@ -660,7 +663,12 @@ class Steering:
         if turned:
             await t.leg.dirn(alpha)  # the moving foot retargets to its lift-off point, turned
             t.alpha_sent = alpha
-        if wire != t.speed or not turned:
+        # a slave whose foot has already arrived (in position within its tolerance, not yet
+        # polled) does not retarget on DIRN (LEG.LIB turns a moving leg's target only): the
+        # MOVE_LEG starts the new stroke from where it stands
+        ended = old is None or old.t_end - now < 2.0 * self.tick_s + self.tolerance / max(
+            old.speed, STILL)
+        if wire != t.speed or not turned or ended:
             await t.leg.move(LIFT_OFF, wire)
             t.speed = wire
         self.strokes[t.index] = s
@@ -703,6 +711,21 @@ class Steering:
             b = body.via_point(self.desc, self.ids[t.index], LIFT_OFF, t.alpha_sent)
             if math.dist(a[:2], b[:2]) > NEAR:
                 return False
+        if not rising:
+            # the legs about to lift (at lift-off, their strokes done, not stopped short) come
+            # straight back down if they land, for the twist the ramp heads to, where they stand
+            # (a change to backwards as the phase turns)
+            goal = self._capped(gait, self.target)
+            lifting = [t for t in gait.tracks if t.enabled and t.reached and t.via == LIFT_OFF
+                       and t.reported == LIFT_OFF and self.rest[t.index] is None]
+            for t in lifting:
+                land = self.landing(gait, t.index, goal, self._at(t, LIFT_OFF))
+                if land is None:
+                    return False
+                a = body.via_point(self.desc, self.ids[t.index], TOUCH_DOWN, land)
+                if math.dist(a[:2], self._at(t, LIFT_OFF)) > NEAR:
+                    return False
+            return bool(lifting)
         return rising
 
     def _next_lands_near(self, gait: GaitBase, tw: Twist3, now: float) -> bool:

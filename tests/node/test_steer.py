@@ -82,12 +82,14 @@ def test_a_new_twist_reaches_the_body_at_the_next_tick(at: float, change: str, g
 
 #: a change as the swinging tripod comes down (its stance starts at about 5.30 s)
 LANDING = (5.12, 5.15, 5.18, 5.21, 5.24, 5.27, 5.30)
-#: the changes in the last 0.1 s before the swinging tripod lands: nearly down, it goes back up
-#: to land where the new twist wants it (or lands where the old one did, with no stroke for the
-#: new one), and the body stands meanwhile: it moves 34-46% of the new twist's distance within
-#: 1 s (not met yet; benchmarks/steer_sweep.py sweeps the whole phase)
-LATE = {(at, change) for at in (5.24, 5.27, 5.30) for change in NEW} - {
-    (5.27, "backwards"), (5.30, "backwards")} | {(5.21, "backwards")}
+#: the changes to sideways or a turn in the last 0.1 s before the swinging tripod lands: nearly
+#: down, it goes back up to land where the new twist wants it, and the body stands meanwhile:
+#: it moves 34-46% of the new twist's distance within 1 s (not met yet;
+#: benchmarks/steer_sweep.py sweeps the whole phase). A change to backwards there is met: the
+#: stance feet take it even when their slave has already reported them in position (5.21 s:
+#: MOVE_LEG after the DIRN), and the legs about to lift come straight back down where they
+#: stand (5.24 s)
+LATE = {(at, change) for at in (5.24, 5.27, 5.30) for change in ("sideways", "turn")}
 
 
 @pytest.mark.parametrize("change", list(NEW))
@@ -101,7 +103,7 @@ def test_a_foot_about_to_land_is_not_swept_along_the_ground(at: float, change: s
 
 @pytest.mark.parametrize(("at", "change"), [
     pytest.param(at, change, marks=[pytest.mark.xfail(
-        strict=True, reason="the landed tripod has no stroke for the new twist: see LATE")]
+        strict=True, reason="the landing tripod goes back up and down, the body stands: LATE")]
         if (at, change) in LATE else []) for at in LANDING for change in NEW])
 def test_a_change_as_the_swinging_tripod_lands_reaches_the_body_within_a_second(
         at: float, change: str) -> None:
