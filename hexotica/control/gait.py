@@ -295,6 +295,10 @@ class GaitBase:
         them no stroke: a gait that can, sends them back up to raised ahead (the steering aims
         it anew) and down again, at a hurried swing's speed."""
 
+    def come_down(self) -> None:
+        """The legs sent back up (:meth:`restep`) have risen enough to come straight down to
+        their new touch-down points: a gait that can, sends them there now."""
+
     @property
     def cycles(self) -> int:
         """Full gait cycles completed."""

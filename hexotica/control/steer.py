@@ -37,8 +37,12 @@ For a body twist ``(vx, vy, wz)`` the foot at ``r`` must move at ``u = -(v + wz 
   where they stand: a change to backwards as the phase turns). A foot more than ``LOW``
   of its way down from raised ahead is not turned any more (it would sweep along the ground and
   drag the body); if it would land more than ``NEAR`` from where the new twist wants it, the
-  gait sends it back up to raised ahead, aimed anew, and down again
-  (:meth:`~hexotica.control.gait.GaitBase.restep`). A hurried move through the air is no
+  gait sends it back up toward raised ahead, aimed anew, and down again
+  (:meth:`~hexotica.control.gait.GaitBase.restep`): aimed at the longest chord for the new
+  twist whose start is within ``NEAR`` of where it was landing (a shorter first stroke), it
+  comes straight down once it has risen ``RESTEP_RISE`` (:meth:`~GaitBase.come_down`; not
+  while the stance still pushes, or it would stand against the push), no faster than it
+  rose. A hurried move through the air is no
   faster than its joints follow along its line (``JOINT_SHARE`` of ``max_joint_speed``: the
   slave would scale it down and latch ERR_MTR_SPD_LTD).
 - **A swing** lands where the next stroke needs the foot: the chord of length ``L = |u| T``
@@ -108,6 +112,10 @@ LOW = 0.5
 #: a foot about to land is not sent back up if the legs that lift next end their strokes within
 #: this long (s) and come straight back down (:meth:`Steering._next_lands_near`)
 RESTEP_SLACK = 0.2
+#: a foot sent back up to land again (:meth:`~hexotica.control.gait.GaitBase.restep`) comes
+#: straight down to its new touch-down point once it has risen this high (m): the line down
+#: from there stays off the ground, and it does not climb all the way to raised ahead first
+RESTEP_RISE = 0.01
 #: a hurried move through the air asks no joint for more than this share of its
 #: ``max_joint_speed`` (the slave's course correction adds a little), checked at this many
 #: points along its line
@@ -223,6 +231,10 @@ class Steering:
         #: each foot's last move off the stance stroke: from, to (via point, alpha)
         self._lines: list[tuple[tuple[int, float], tuple[int, float]] | None] = [None] * n
         self._shorts = False  # whether a stroke is waiting for its STOP_LEG
+        #: the legs sent back up from on their way down (a restep), until they come down: when
+        self._rising: dict[int, float] = {}
+        #: a restepped foot's shorter first chord (half its length, m), until its stance
+        self._reach: dict[int, float] = {}
         #: counters: re-aims sent (DIRN or MOVE to a pushing foot), strokes stopped short
         self.reaims = 0
         self.stops = 0
@@ -325,7 +337,8 @@ class Steering:
         changed, stop the strokes that have covered their distance; the work to await, or None
         on the common tick that has nothing to do (which then costs no coroutine)."""
         if (self.current is self.target and self._force_key is not None
-                and self._force_key[1] == gait.stance_speed and not self._shorts):
+                and self._force_key[1] == gait.stance_speed and not self._shorts
+                and not self._rising):
             return None
         return self._tick(gait)
 
@@ -339,6 +352,11 @@ class Steering:
         if tw != self._aimed and _differs(tw, self._aimed):
             self._aimed = tw
             await self._reaim(gait, tw, now)
+        if self._rising and self._risen(gait, now) and not any(
+                s is not None and not t.reached and s.t_end - now > RESTEP_SLACK
+                for t, s in zip(gait.tracks, self.strokes, strict=True)):
+            # (not while the stance pushes on: landed, it would stand against the push)
+            gait.come_down()
         due = now + 0.5 * self.tick_s
         for i, s in enumerate(self.strokes):
             if s is None or not s.short or s.t_end > due:
@@ -412,9 +430,23 @@ class Steering:
             ref = self._at(track, (TOUCH_DOWN if track.via == TOUCH_DOWN else RAISED_BEHIND)
                            if via == RAISED_AHEAD else (
                 track.via if track.via in (RAISED_BEHIND, RAISED_AHEAD) else RAISED_AHEAD))
-            land = self.landing(gait, i, self._capped(gait, self.target), ref)
+            goal = self._capped(gait, self.target)
+            if via == RAISED_AHEAD and track.via == TOUCH_DOWN:  # a restep: land near
+                near = self._restep_reach(gait, i, goal, ref)
+                if near is not None:
+                    self._reach[i] = near
+            land = self.landing(gait, i, goal, ref)
             if land is not None:
                 alpha = land
+        # a restep coming down from part way up (:meth:`_risen`): where it is on its rise
+        part = self._on_rise(track, now) if via == TOUCH_DOWN else None
+        if part is not None:
+            # no faster than it rose: a quicker reversal asks more of the motors than they give
+            speed = min(speed, float(track.speed))
+        if via == RAISED_AHEAD and track.via == TOUCH_DOWN:
+            self._rising[i] = now  # a restep: it comes down once it has risen (_risen)
+        elif not (via == RAISED_AHEAD and track.via == RAISED_AHEAD and i in self._rising):
+            self._rising.pop(i, None)  # (aimed anew on its way up: it rises on)
         if stroke is None and track.via is not None:
             # from where the foot is heading (the line of a move sent again: where it began)
             line = self._lines[i] if track.via == via and not track.reached else None
@@ -423,7 +455,7 @@ class Steering:
             if speed > gait.air_speed:
                 # a hurried move through the air: no faster than the joints follow on its line
                 speed = max(float(gait.air_speed), min(speed, self._joint_bound(
-                    i, self._at3(i, *start), self._at3(i, via, alpha))))
+                    i, part or self._at3(i, *start), self._at3(i, via, alpha))))
         if abs(body.wrap(alpha - track.alpha_sent)) > ALPHA_EPS:
             await track.leg.dirn(alpha)
             track.alpha_sent = alpha
@@ -439,6 +471,8 @@ class Steering:
         self.strokes[i] = stroke
         if via != LIFT_OFF:
             self.rest[i] = None
+        if via in (LIFT_OFF, RAISED_BEHIND):
+            self._reach.pop(i, None)  # landed (or lifting anew): its own chord from now on
         if stroke is None:
             heading = track.alpha_sent
         gait.log.add(sent, i, "move", via, wire, heading)
@@ -496,6 +530,29 @@ class Steering:
 
     def landing(self, gait: GaitBase, i: int, tw: Twist3,
                 ref: Sequence[float] | None = None) -> float | None:
+        """:meth:`_landing` for leg ``i``, on the shorter chord of a restep until it lands."""
+        reach = self._reach.get(i)
+        if reach is None:
+            return self._landing(gait, i, tw, ref)
+        return self._landing(gait, i, tw, ref, reach)
+
+    def _restep_reach(self, gait: GaitBase, i: int, tw: Twist3, ref: Vec2) -> float | None:
+        """The longest half chord (m) for ``tw`` whose start lies within NEAR of ``ref`` (a
+        foot sent back up from nearly down lands near: a shorter first stroke, sooner), or
+        None if even a short one does not."""
+        half = self.radius
+        while half >= 0.25 * self.radius:
+            land = self._landing(gait, i, tw, ref, half)
+            if land is None:
+                return None
+            a = body.via_point(self.desc, self.ids[i], TOUCH_DOWN, land)
+            if math.dist(a[:2], ref[:2]) <= NEAR:
+                return half
+            half -= 0.001
+        return None
+
+    def _landing(self, gait: GaitBase, i: int, tw: Twist3,
+                 ref: Sequence[float] | None = None, reach: float | None = None) -> float | None:
         """The direction (DIRN) whose touch-down point starts the next stroke's chord for twist
         ``tw`` (module docstring); None if the foot is not to push. A chord shorter than the
         stroke has two places, either side of the centre: the one whose start is nearer ``ref``
@@ -503,7 +560,7 @@ class Steering:
         pushed), else the outward one (the wider support polygon)."""
         best: tuple[float, Vec2] | None = None
         for side in ((1.0, -1.0) if ref is not None else (1.0,)):
-            start = self._chord_start(gait, i, tw, side)
+            start = self._chord_start(gait, i, tw, side, reach)
             if start is None:
                 return None
             d = 0.0 if ref is None else math.dist(start, ref[:2])
@@ -513,7 +570,8 @@ class Steering:
         c = self.centres[i]
         return math.atan2(best[1][1] - c[1], best[1][0] - c[0])
 
-    def _chord_start(self, gait: GaitBase, i: int, tw: Twist3, side: float) -> Vec2 | None:
+    def _chord_start(self, gait: GaitBase, i: int, tw: Twist3, side: float,
+                     reach: float | None = None) -> Vec2 | None:
         c = self.centres[i]
         r = c
         T = self.stance_time(gait)
@@ -527,7 +585,7 @@ class Steering:
             u = (-vx / sp, -vy / sp)
             # the chord is the phase's push and the in-position tolerance: the slave reports
             # the foot there that much before the end, at the end of the phase
-            half = min(0.5 * (sp * T + self.tolerance), R)
+            half = min(0.5 * (sp * T + self.tolerance), R, R if reach is None else reach)
             h = math.sqrt(max(0.0, R * R - half * half))
             n = (-u[1], u[0])
             if (n[0] * c[0] + n[1] * c[1]) * side < 0:  # side 1: outward
@@ -727,6 +785,29 @@ class Steering:
                     return False
             return bool(lifting)
         return rising
+
+    def _on_rise(self, t: LegTrack, now: float) -> Vec3 | None:
+        """Where ``t``'s foot is on its way back up (a restep; leg frame), else None."""
+        since = self._rising.get(t.index)
+        line = self._lines[t.index]
+        if since is None or line is None or t.via != RAISED_AHEAD:
+            return None
+        a, b = self._at3(t.index, *line[0]), self._at3(t.index, *line[1])
+        length = math.dist(a, b)
+        f = 1.0 if length <= 0.0 else min(1.0, (now - since) * t.speed / 1000.0 / length)
+        return (a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]), a[2] + f * (b[2] - a[2]))
+
+    def _risen(self, gait: GaitBase, now: float) -> bool:
+        """Whether every leg sent back up (a restep) has risen RESTEP_RISE on its line (from
+        where it was heading down to raised ahead, turned anew), or arrived."""
+        for i in self._rising:
+            p = self._on_rise(gait.tracks[i], now)
+            line = self._lines[i]
+            if p is None or line is None or gait.tracks[i].reached:
+                continue
+            if p[2] - self._at3(i, *line[0])[2] < RESTEP_RISE:
+                return False
+        return True
 
     def _next_lands_near(self, gait: GaitBase, tw: Twist3, now: float) -> bool:
         """Whether the legs that lift next (every one at or on its way to lift-off) are about

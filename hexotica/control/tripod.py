@@ -116,6 +116,7 @@ class Tripod(GaitBase):
         #: the swinging tripod, on its way down, goes back up to land again (:meth:`restep`)
         self._restep = False
         self._restepped = False  # ... and did this phase: a hurry does not cut its way up short
+        self._down = False  # ... and comes straight down now (:meth:`come_down`)
 
     def tune(self, speed: float) -> None:
         """Stance at ``speed`` mm/s, swing at the path ratio times that."""
@@ -179,6 +180,11 @@ class Tripod(GaitBase):
                 self._restep, self._restepped = False, True
                 tripod.ndx = SWING.index(RAISED_AHEAD)
                 await self.move(tripod, RAISED_AHEAD, max(tripod.speed, HURRY_SPEED))
+            elif self._down and tripod.seq == SWING and tripod.position == RAISED_AHEAD:
+                self._down = False
+                if not all(t.reached for t in tripod.legs):
+                    await self.move(tripod, TOUCH_DOWN, tripod.speed)
+                    tripod.ndx = len(SWING) - 1
             if not await self.chk_pos(tripod):
                 done = False
             elif tripod.ndx + 1 < len(tripod.seq):
@@ -194,7 +200,7 @@ class Tripod(GaitBase):
         if self.phase >= 0:
             self.steps += 1
         self.phase = (self.phase + 1) % len(TRIPOD_TABLE)
-        self._hurry = self._hurried = self._restep = self._restepped = False
+        self._hurry = self._hurried = self._restep = self._restepped = self._down = False
         self.begin_phase()
         for tripod, seq in zip(self.tripods, TRIPOD_TABLE[self.phase], strict=True):
             tripod.seq, tripod.ndx = seq, 0
@@ -209,6 +215,10 @@ class Tripod(GaitBase):
     def restep(self) -> None:
         if self.phase is not None and self.phase >= 0:
             self._restep = True
+
+    def come_down(self) -> None:
+        if self._restepped:
+            self._down = True
 
     async def _hurry_swing(self, tripod: TripodLegs) -> None:
         """Bring the swinging tripod down as soon as it can: at least HURRY_SPEED, and from

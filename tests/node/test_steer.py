@@ -82,14 +82,6 @@ def test_a_new_twist_reaches_the_body_at_the_next_tick(at: float, change: str, g
 
 #: a change as the swinging tripod comes down (its stance starts at about 5.30 s)
 LANDING = (5.12, 5.15, 5.18, 5.21, 5.24, 5.27, 5.30)
-#: the changes to sideways or a turn in the last 0.1 s before the swinging tripod lands: nearly
-#: down, it goes back up to land where the new twist wants it, and the body stands meanwhile:
-#: it moves 34-46% of the new twist's distance within 1 s (not met yet;
-#: benchmarks/steer_sweep.py sweeps the whole phase). A change to backwards there is met: the
-#: stance feet take it even when their slave has already reported them in position (5.21 s:
-#: MOVE_LEG after the DIRN), and the legs about to lift come straight back down where they
-#: stand (5.24 s)
-LATE = {(at, change) for at in (5.24, 5.27, 5.30) for change in ("sideways", "turn")}
 
 
 @pytest.mark.parametrize("change", list(NEW))
@@ -101,12 +93,14 @@ def test_a_foot_about_to_land_is_not_swept_along_the_ground(at: float, change: s
     assert warnings == 0
 
 
-@pytest.mark.parametrize(("at", "change"), [
-    pytest.param(at, change, marks=[pytest.mark.xfail(
-        strict=True, reason="the landing tripod goes back up and down, the body stands: LATE")]
-        if (at, change) in LATE else []) for at in LANDING for change in NEW])
+@pytest.mark.parametrize("change", list(NEW))
+@pytest.mark.parametrize("at", LANDING)
 def test_a_change_as_the_swinging_tripod_lands_reaches_the_body_within_a_second(
         at: float, change: str) -> None:
+    # in the last 0.1 s before it lands (5.21-5.30 s), the tripod nearly down goes back up only
+    # part way and comes straight down to a shorter first chord near where it was going; the
+    # stance feet take a change to backwards even if their slave already reported them in
+    # position, and the legs about to lift come straight back down where they stand
     _, moved, want, _ = _change(at, change, "tripod")
     assert moved >= 0.5 * want, f"moved {moved:.4f} (m or rad) in 1 s of {want} per s"
 
