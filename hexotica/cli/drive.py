@@ -49,7 +49,7 @@ from hexotica.cli.options import add_physics_option, check_physics, integer, rea
 from hexotica.cli.recording import add_record_option, check_record, recording
 from hexotica.cli.viewing import add_view_option, check_view, viewing
 from hexotica.node.modes import PoseOverridden, RobotBusy, StopOverridden
-from hexotica.node.teleop import KEYS, Action, Command, Teleop
+from hexotica.node.teleop import KEYS, Action, Command, Teleop, within
 
 if TYPE_CHECKING:
     from hexotica.cli.drive_panel import Screen
@@ -329,7 +329,7 @@ async def _sender(robot: Drivable, screen: Screen, todo: asyncio.Queue[str]) -> 
                              pose=robot.body_pose).key(name)
             if command is None:
                 continue
-            command, limit = _within(robot, command)
+            command, limit = within(command, robot.command, robot.steering, robot.limits)
             # noted before it is sent: a stop takes until every foot is down
             screen.note(f"{robot.now:7.2f} s  {_label(name)}: {_describe(command)}"
                         + ("" if limit is None else f"  at the limit: {limit}"))
@@ -343,20 +343,6 @@ async def _sender(robot: Drivable, screen: Screen, todo: asyncio.Queue[str]) -> 
                 screen.note(f"{robot.now:7.2f} s  {_label(name)}: refused: {exc}")
         finally:
             todo.task_done()
-
-
-def _within(robot: Drivable, command: Command) -> tuple[Command, str | None]:
-    """A drive command past ``robot.limits`` cut back to the envelope's edge along the key's
-    step (:meth:`~hexotica.control.steer.Steering.clamp`), and the limit it met; any other
-    command as it is."""
-    from hexotica.control.body import Twist
-
-    if command.kind != "drive":
-        return command, None
-    old, new = robot.command, command.twist
-    tw, limit = robot.steering.clamp(robot.limits, (old.vx, old.vy, old.wz),
-                                     (new.vx, new.vy, new.wz))
-    return (command if limit is None else Command("drive", twist=Twist(*tw))), limit
 
 
 async def _send(robot: Drivable, command: Command) -> None:

@@ -12,7 +12,8 @@ fastest foot stays under 255 mm/s); "faster" and "slower" scale the whole twist.
 The pose keys (i/k forward/back, j/l left/right, u/o turn left/right, h home) step the standing
 body's pose (``Robot.pose_body``, REP 103) by ``POSE_STEP`` (m) or ``POSE_STEP_YAW`` (rad) from
 where it stands (``Robot.body_pose``); the robot refuses a pose outside its reach, or while it
-walks, and says why.
+walks, and says why. A drive key past ``Robot.limits`` drives at the envelope's edge
+(:func:`within`), on the terminal and on the page.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from dataclasses import dataclass, field, replace
 
 from hexotica.control.body import Twist
 from hexotica.control.posing import BodyPose
+from hexotica.control.steer import Limits, Steering
 
 #: per key press
 STEP_V = 0.01  # m/s
@@ -99,6 +101,18 @@ class Command:
     twist: Twist = field(default_factory=Twist)
     gait: str = ""
     pose: BodyPose = field(default_factory=BodyPose)
+
+
+def within(command: Command, old: Twist, steering: Steering,
+           limits: Limits) -> tuple[Command, str | None]:
+    """A drive command past ``limits`` cut back to the envelope's edge along the key's step
+    from ``old`` (:meth:`~hexotica.control.steer.Steering.clamp`), and the limit it met; any
+    other command as it is. The terminal's keys and the page's go through it alike."""
+    if command.kind != "drive":
+        return command, None
+    new = command.twist
+    tw, limit = steering.clamp(limits, (old.vx, old.vy, old.wz), (new.vx, new.vy, new.wz))
+    return (command if limit is None else Command("drive", twist=Twist(*tw))), limit
 
 
 def _clamp(x: float, limit: float) -> float:

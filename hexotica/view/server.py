@@ -59,9 +59,10 @@ from aiohttp.http_exceptions import HttpProcessingError
 from hexotica.control.body import Twist
 from hexotica.control.description import RobotDescription
 from hexotica.control.posing import BodyPose
+from hexotica.control.steer import Limits, Steering
 from hexotica.errors import HexoticaError
 from hexotica.node.telemetry import Snapshot, as_dict
-from hexotica.node.teleop import Action, Command, Teleop
+from hexotica.node.teleop import Action, Command, Teleop, within
 from hexotica.view.frames import Framer, History
 from hexotica.view.replay import Replay, Rewind
 
@@ -105,6 +106,10 @@ class LiveRobot(Protocol):
     def gait(self) -> str: ...
     def telemetry(self) -> AsyncIterator[Snapshot]: ...
     async def drive(self, vx: float, vy: float, wz: float) -> None: ...
+    @property
+    def steering(self) -> Steering: ...
+    @property
+    def limits(self) -> Limits: ...
     async def change_gait(self, name: str) -> None: ...
     async def stop(self) -> None: ...
     @property
@@ -193,6 +198,7 @@ class _LiveFeed:
             raise ValueError(f"the live view takes key or action, not {kind!r}")
         if cmd is None:
             return {"type": "ack", "command": None}
+        cmd, limit = within(cmd, robot.command, robot.steering, robot.limits)
         if cmd.kind == "drive":
             await robot.drive(cmd.twist.vx, cmd.twist.vy, cmd.twist.wz)
         elif cmd.kind == "gait":
@@ -203,7 +209,10 @@ class _LiveFeed:
             await robot.pose_body(cmd.pose.x, cmd.pose.y, cmd.pose.z, cmd.pose.yaw)
         else:
             raise ValueError("quit is the terminal's: the page cannot end the run")
-        return {"type": "ack", "command": _command(cmd)}
+        ack: dict[str, Any] = {"type": "ack", "command": _command(cmd)}
+        if limit is not None:  # a key past the envelope drives at its edge
+            ack["limit"] = limit
+        return ack
 
 
 def _command(cmd: Command) -> dict[str, Any]:

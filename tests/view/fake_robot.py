@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import functools
 import math
 from collections.abc import AsyncIterator
 
@@ -16,6 +17,7 @@ from hexotica.control import description
 from hexotica.control.body import Pose, Twist, hip, stance_centre
 from hexotica.control.description import RobotDescription
 from hexotica.control.posing import BodyPose
+from hexotica.control.steer import Limits, Steering
 from hexotica.node.telemetry import BusFigures, LegPhase, LegSnapshot, Snapshot
 from hexotica.proto import ErrorRecord
 
@@ -37,6 +39,15 @@ class FakeRobot:
         self._ids = [i for spec in self.desc.slaves for i in spec.legs]
         self._queues: list[asyncio.Queue[Snapshot | None]] = []
         self._task: asyncio.Task[None] | None = None
+
+    @functools.cached_property
+    def steering(self) -> Steering:
+        """The description's (for its envelope: the fake itself follows any twist)."""
+        return Steering(self.desc, self._ids, rate=self.rate)
+
+    @property
+    def limits(self) -> Limits:
+        return self.steering.limits(self.gait)
 
     async def __aenter__(self) -> FakeRobot:
         self._task = asyncio.create_task(self._run())

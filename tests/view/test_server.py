@@ -93,6 +93,24 @@ async def test_keys_from_the_page_drive_the_robot_as_hexotica_drive_does(view: A
         assert robot.calls[-1] == ("stop", ())
 
 
+async def test_a_key_from_the_page_past_the_limits_drives_at_their_edge(view: Any) -> None:
+    """As hexotica drive's keys do (tests/cli/test_drive_limits.py): the page is told."""
+    robot, server = view
+    vx = robot.limits.vx
+    async with aiohttp.ClientSession() as http, \
+            http.ws_connect(f"{_origin(server)}/ws", origin=_origin(server)) as ws:
+        await robot.drive(vx - 0.005, 0.0, 0.0)
+        await ws.send_json({"type": "key", "key": "ArrowUp"})  # + 0.01 m/s: past the edge
+        ack = (await _messages(ws, "ack"))[-1]
+        assert robot.calls[-1] == ("drive", (vx, 0.0, 0.0))
+        assert ack["command"]["twist"] == {"vx": vx, "vy": 0.0, "wz": 0.0}
+        assert "Robot.limits.vx" in ack["limit"]
+        await ws.send_json({"type": "key", "key": "ArrowDown"})  # inside: no limit said
+        ack = (await _messages(ws, "ack"))[-1]
+        assert "limit" not in ack
+        assert robot.calls[-1] == ("drive", (round(vx - 0.01, 6), 0.0, 0.0))
+
+
 async def test_the_pose_keys_from_the_page_pose_the_body(view: Any) -> None:
     robot, server = view
     async with aiohttp.ClientSession() as http, \

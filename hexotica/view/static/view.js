@@ -59,7 +59,8 @@
         break;
       case "frame": onFrame(msg); break;
       case "status": onStatus(msg); break;
-      case "ack": say(msg.command ? describe(msg.command) : ""); break;
+      case "ack": say((msg.command ? describe(msg.command) : "")
+                      + (msg.limit ? `  at the limit: ${msg.limit}` : "")); break;
       case "error": say(msg.message, true); break;
       case "end": say("the run has ended"); $("conn").textContent = "ended"; break;
       default: break;
