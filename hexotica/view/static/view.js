@@ -499,7 +499,11 @@
         g.fillRect(tx(a), top + rowH * i + 2, Math.max(1, tx(b) - tx(a)), rowH - 4);
       });
     }
-    // whole seconds of run time
+    timeAxis(g, tx, t0, t1, H);
+  }
+
+  // whole seconds of run time along the bottom of a strip chart of height H
+  function timeAxis(g, tx, t0, t1, H) {
     g.fillStyle = COLORS.hip;
     for (let s = Math.ceil(t0); s <= t1; s++) {
       const x = tx(s);
@@ -552,13 +556,7 @@
     g.fillStyle = COLORS.command; g.fillText("commanded", left, 11);
     g.fillStyle = COLORS.track; g.fillText("measured (odometry)", left + 75, 11);
     if (f.sim) { g.fillStyle = COLORS.truth; g.fillText("true (simulation)", left + 200, 11); }
-    g.fillStyle = COLORS.hip;
-    for (let s = Math.ceil(t0); s <= t1; s++) {
-      const x = tx(s);
-      g.fillRect(x, H - 16, 1, 4);
-      if (s % 2 === 0) g.fillText(`${s}`, x - 4, H - 2);
-    }
-    g.fillText("t (s)", 4, H - 2);
+    timeAxis(g, tx, t0, t1, H);
   }
 
   // -- controls ---------------------------------------------------------------------------------
